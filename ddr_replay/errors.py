@@ -1,0 +1,44 @@
+"""Errors the library raises for bad input; the CLI turns them into a one-line message and exit 2.
+
+Anything that is not a ``DdrReplayError`` is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class DdrReplayError(Exception):
+    """A problem with what the user gave us (a file, a topic, an option), named in the message."""
+
+    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.path = Path(path) if path is not None else None
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.message}" if self.path is not None else self.message
+
+
+class UsageError(DdrReplayError):
+    """Options that contradict each other or name something that does not exist."""
+
+
+class LogError(DdrReplayError):
+    """A log that cannot be opened or read."""
+
+
+class LogDamagedError(LogError):
+    """A truncated or corrupted storage file. ``--salvage`` may recover what precedes the damage."""
+
+
+class TopicError(LogError):
+    """A topic that is missing from a log, or whose messages cannot be decoded."""
+
+
+class TransformError(DdrReplayError):
+    """A transform lookup that the recorded TF tree cannot answer."""
+
+
+class OutputError(DdrReplayError):
+    """An output that would overwrite something (without --force) or land inside an input log."""

@@ -1,0 +1,250 @@
+"""Frozen struct-of-arrays records that the stages hand to each other.
+
+Every record holds ``n`` samples of one topic. Times are int64 nanoseconds. ``t_ns`` is the time that
+orders the samples (the header stamp or the log time, see ``time_source``); both original times are kept.
+Vectors are ``(n, 3)``, quaternions ``(n, 4)`` in ROS order ``(x, y, z, w)``, covariances full matrices
+``(n, 6, 6)`` or ``(n, 3, 3)`` in the message's own row-major order. Strings are object arrays.
+Records are never modified in place: ``select`` and ``dataclasses.replace`` make new ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar, Self
+
+import numpy as np
+
+from ddr_replay import geometry
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TimeSeries:
+    """Fields every record shares."""
+
+    topic: str
+    msgtype: str
+    time_source: str  # "header" or "log": which time ``t_ns`` holds
+    t_ns: np.ndarray  # (n,) int64, orders the samples
+    header_ns: np.ndarray  # (n,) int64, header stamp; 0 where the message has no header
+    log_ns: np.ndarray  # (n,) int64, the time the recorder received the message
+    frame_id: np.ndarray  # (n,) object, header.frame_id ('' where none)
+
+    # Names of (n, k...) array fields and the column prefix they flatten to in ``columns()``.
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {}
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+    def select(self, index: np.ndarray | slice) -> Self:
+        """The samples at ``index`` (boolean mask, integer indices or a slice), as a new record."""
+        n = len(self)
+        changes = {
+            f.name: getattr(self, f.name)[index]
+            for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), np.ndarray)
+            and getattr(self, f.name).ndim >= 1
+            and getattr(self, f.name).shape[0] == n
+        }
+        return dataclasses.replace(self, **changes)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat 1-D columns (for CSV, Parquet, DataFrames): one per scalar, vectors split by axis."""
+        cols: dict[str, np.ndarray] = {
+            "t_ns": self.t_ns,
+            "header_stamp_ns": self.header_ns,
+            "log_time_ns": self.log_ns,
+            "frame_id": self.frame_id,
+        }
+        for f in dataclasses.fields(self):
+            if f.name in cols or f.name in ("topic", "msgtype", "time_source", "t_ns", "header_ns", "log_ns"):
+                continue
+            value = getattr(self, f.name)
+            if not isinstance(value, np.ndarray):
+                continue
+            names = self._flatten.get(f.name)
+            flat = value.reshape(len(self), -1) if value.ndim > 1 else value[:, None]
+            if isinstance(names, tuple):
+                for i, name in enumerate(names):
+                    cols[name] = flat[:, i]
+            elif isinstance(names, str):
+                for i in range(flat.shape[1]):
+                    cols[f"{names}_{i}"] = flat[:, i]
+            else:
+                cols[f.name] = flat[:, 0] if flat.shape[1] == 1 else flat
+        return cols
+
+    def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())
+
+
+_XYZ = ("x", "y", "z")
+_QUAT = ("qx", "qy", "qz", "qw")
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class OdometrySamples(TimeSeries):
+    """nav_msgs/Odometry: pose in ``frame_id``, twist in ``child_frame_id``."""
+
+    child_frame_id: np.ndarray  # (n,) object
+    position: np.ndarray  # (n, 3) m
+    orientation: np.ndarray  # (n, 4)
+    pose_covariance: np.ndarray  # (n, 6, 6) x y z roll pitch yaw
+    linear_velocity: np.ndarray  # (n, 3) m/s
+    angular_velocity: np.ndarray  # (n, 3) rad/s
+    twist_covariance: np.ndarray  # (n, 6, 6)
+
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {
+        "position": _XYZ,
+        "orientation": _QUAT,
+        "pose_covariance": "pose_cov",
+        "linear_velocity": ("vx", "vy", "vz"),
+        "angular_velocity": ("wx", "wy", "wz"),
+        "twist_covariance": "twist_cov",
+    }
+
+    @property
+    def yaw_rad(self) -> np.ndarray:
+        return geometry.yaw(self.orientation)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ImuSamples(TimeSeries):
+    """sensor_msgs/Imu. A covariance whose first element is -1 means "not provided" (REP 145)."""
+
+    orientation: np.ndarray  # (n, 4)
+    orientation_covariance: np.ndarray  # (n, 3, 3)
+    angular_velocity: np.ndarray  # (n, 3) rad/s
+    angular_velocity_covariance: np.ndarray  # (n, 3, 3)
+    linear_acceleration: np.ndarray  # (n, 3) m/s^2
+    linear_acceleration_covariance: np.ndarray  # (n, 3, 3)
+
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {
+        "orientation": _QUAT,
+        "orientation_covariance": "orientation_cov",
+        "angular_velocity": ("wx", "wy", "wz"),
+        "angular_velocity_covariance": "angular_velocity_cov",
+        "linear_acceleration": ("ax", "ay", "az"),
+        "linear_acceleration_covariance": "linear_acceleration_cov",
+    }
+
+    @property
+    def yaw_rad(self) -> np.ndarray:
+        return geometry.yaw(self.orientation)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TwistSamples(TimeSeries):
+    """geometry_msgs/Twist, TwistStamped, TwistWithCovarianceStamped (velocity commands among them).
+
+    ``covariance`` is NaN for the types that carry none; ``header_ns`` is 0 for plain Twist.
+    """
+
+    linear: np.ndarray  # (n, 3) m/s
+    angular: np.ndarray  # (n, 3) rad/s
+    covariance: np.ndarray  # (n, 6, 6)
+
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {
+        "linear": ("vx", "vy", "vz"),
+        "angular": ("wx", "wy", "wz"),
+        "covariance": "cov",
+    }
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PoseSamples(TimeSeries):
+    """geometry_msgs/PoseStamped, PoseWithCovarianceStamped. ``covariance`` is NaN where absent."""
+
+    position: np.ndarray  # (n, 3) m
+    orientation: np.ndarray  # (n, 4)
+    covariance: np.ndarray  # (n, 6, 6)
+
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {
+        "position": _XYZ,
+        "orientation": _QUAT,
+        "covariance": "cov",
+    }
+
+    @property
+    def yaw_rad(self) -> np.ndarray:
+        return geometry.yaw(self.orientation)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TransformSamples(TimeSeries):
+    """tf2_msgs/TFMessage flattened to one row per transform: ``frame_id`` is the parent frame."""
+
+    child_frame_id: np.ndarray  # (n,) object
+    translation: np.ndarray  # (n, 3) m, child origin in the parent frame
+    rotation: np.ndarray  # (n, 4), child orientation in the parent frame
+    is_static: np.ndarray  # (n,) bool, from /tf_static
+
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {
+        "translation": _XYZ,
+        "rotation": _QUAT,
+    }
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class WheelVelsSamples(TimeSeries):
+    """irobot_create_msgs/WheelVels."""
+
+    velocity_left: np.ndarray  # (n,) rad/s
+    velocity_right: np.ndarray  # (n,) rad/s
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class WheelTicksSamples(TimeSeries):
+    """irobot_create_msgs/WheelTicks (508.8 ticks per wheel revolution on a Create3)."""
+
+    ticks_left: np.ndarray  # (n,) int64
+    ticks_right: np.ndarray  # (n,) int64
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class MouseSamples(TimeSeries):
+    """irobot_create_msgs/Mouse. ``sensor_frame`` is the message's own ``frame_id`` counter (uint32)."""
+
+    integrated_x: np.ndarray  # (n,) m
+    integrated_y: np.ndarray  # (n,) m
+    sensor_frame: np.ndarray  # (n,) int64
+    last_squal: np.ndarray  # (n,) int64, surface quality
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class SlipStatusSamples(TimeSeries):
+    """irobot_create_msgs/SlipStatus."""
+
+    is_slipping: np.ndarray  # (n,) bool
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class GenericSamples(TimeSeries):
+    """Any other type: the message's numeric and string fields by path (``pose.position.x``)."""
+
+    fields: dict[str, np.ndarray]
+
+    def select(self, index: np.ndarray | slice) -> Self:
+        base = super().select(index)
+        return dataclasses.replace(base, fields={k: v[index] for k, v in self.fields.items()})
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols = {
+            "t_ns": self.t_ns,
+            "header_stamp_ns": self.header_ns,
+            "log_time_ns": self.log_ns,
+            "frame_id": self.frame_id,
+        }
+        for path, value in self.fields.items():
+            if value.ndim == 1:
+                cols[path] = value
+            else:
+                flat = value.reshape(len(self), -1)
+                for i in range(flat.shape[1]):
+                    cols[f"{path}.{i}"] = flat[:, i]
+        return cols
