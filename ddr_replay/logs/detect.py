@@ -1,0 +1,73 @@
+"""Which format a path holds, decided by content (magic bytes), not by name.
+
+A rosbag2 folder named ``run.bag`` is still a rosbag2 folder (quirk 3); a ``.bag`` file is a ROS 1
+bag only if it starts with the ROS 1 magic; a ``.mcap`` file is a rosbag2 storage file when it carries
+rosbag2's metadata record, else a plain MCAP file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ddr_replay.errors import LogError
+
+SQLITE_MAGIC = b"SQLite format 3\x00"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+STORAGE_SUFFIXES = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")
+
+
+def sniff(path: Path) -> str:
+    """"sqlite3", "mcap", "rosbag1", "zstd", "empty" or "unknown" for one file."""
+    with path.open("rb") as f:
+        head = f.read(16)
+    if not head:
+        return "empty"
+    if head.startswith(SQLITE_MAGIC):
+        return "sqlite3"
+    if head.startswith(MCAP_MAGIC):
+        return "mcap"
+    if head.startswith(ROS1_MAGIC[:13]):
+        return "rosbag1"
+    if head.startswith(b"#ROSBAG V"):
+        return "rosbag1-old"
+    if head.startswith(ZSTD_MAGIC):
+        return "zstd"
+    return "unknown"
+
+
+def storage_files_in(folder: Path) -> list[Path]:
+    """Storage files of a rosbag2 folder, in split order (``name_0``, ``name_1``, ... ``name_10``)."""
+
+    def split_index(p: Path) -> tuple[str, int, str]:
+        stem = p.name.split(".")[0]
+        head, _, tail = stem.rpartition("_")
+        return (head, int(tail), p.name) if tail.isdigit() else (stem, -1, p.name)
+
+    files = [p for p in folder.iterdir() if p.is_file() and p.name.endswith(STORAGE_SUFFIXES)]
+    return sorted(files, key=split_index)
+
+
+def classify(path: Path) -> str:
+    """"rosbag2-folder", "sqlite3", "mcap" or "rosbag1"; raises LogError for anything else."""
+    if not path.exists():
+        raise LogError("no such file or folder", path=path)
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file() or storage_files_in(path):
+            return "rosbag2-folder"
+        if any(p.suffix == ".bag" for p in path.iterdir()):
+            raise LogError("a folder of ROS 1 bags; give each .bag file", path=path)
+        raise LogError("folder holds no metadata.yaml and no .db3 or .mcap storage file", path=path)
+    if path.name == "metadata.yaml":
+        return "rosbag2-folder"
+    kind = sniff(path)
+    if kind in ("sqlite3", "mcap", "rosbag1"):
+        return kind
+    if kind == "empty":
+        raise LogError("file is empty (0 bytes)", path=path)
+    if kind == "rosbag1-old":
+        raise LogError("ROS 1 bag format older than 2.0; migrate it with `rosbag fix` first", path=path)
+    if kind == "zstd":
+        raise LogError("zstd-compressed file; open the rosbag2 folder that holds it", path=path)
+    raise LogError("not a ROS log: unknown file signature (expected rosbag2, MCAP or ROS 1 bag)", path=path)

@@ -1,0 +1,108 @@
+"""rosbag2 folders: metadata.yaml read as advice, the storage files as the truth.
+
+metadata.yaml is often wrong in real folders: topics listed in another order than the storage
+(quirk 1), files renamed after recording (quirk 4), sentinel times in empty bags (quirk 8). The reader
+takes topics, counts and times from the storage files and reports where metadata.yaml disagrees.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePath
+
+import yaml
+
+from ddr_replay.logs.detect import sniff, storage_files_in
+
+SUPPORTED_VERSIONS = range(1, 10)
+
+
+@dataclass
+class FolderInfo:
+    folder: Path
+    files: list[Path]
+    storage_identifier: str | None = None
+    version: int | None = None
+    ros_distro: str | None = None
+    compression_mode: str | None = None  # None, "file" or "message" (zstd)
+    topic_counts: dict[str, int] = field(default_factory=dict)  # what metadata.yaml claims
+    custom_data: dict[str, str] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+
+def read_folder(folder: Path) -> FolderInfo:
+    meta_path = folder / "metadata.yaml"
+    info = FolderInfo(folder=folder, files=[])
+    meta: dict = {}
+    if meta_path.is_file():
+        try:
+            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8", errors="replace"))
+            meta = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
+            if not isinstance(meta, dict) or not meta:
+                info.problems.append("metadata.yaml has no rosbag2_bagfile_information; reading the storage files directly")
+                meta = {}
+        except yaml.YAMLError as err:
+            first = str(err).splitlines()[0]
+            info.problems.append(f"metadata.yaml is not valid YAML ({first}); reading the storage files directly")
+    else:
+        info.problems.append("no metadata.yaml; reading the storage files directly")
+
+    version = meta.get("version")
+    if isinstance(version, int):
+        info.version = version
+        if version not in SUPPORTED_VERSIONS:
+            info.problems.append(f"metadata.yaml version {version} is newer than the known 1-9; reading the storage directly")
+    if isinstance(meta.get("storage_identifier"), str):
+        info.storage_identifier = meta["storage_identifier"]
+    if isinstance(meta.get("ros_distro"), str) and meta["ros_distro"]:
+        info.ros_distro = meta["ros_distro"]
+    mode = str(meta.get("compression_mode") or "").lower()
+    if mode in ("file", "message"):
+        fmt = str(meta.get("compression_format") or "")
+        if fmt and fmt != "zstd":
+            info.problems.append(f"compression format {fmt!r} is not supported (only zstd)")
+        info.compression_mode = mode
+    custom = meta.get("custom_data")
+    if isinstance(custom, dict):
+        info.custom_data = {str(k): str(v) for k, v in custom.items()}
+    for entry in meta.get("topics_with_message_count") or []:
+        try:
+            info.topic_counts[entry["topic_metadata"]["name"]] = int(entry["message_count"])
+        except (KeyError, TypeError, ValueError):
+            continue
+
+    listed = [folder / PurePath(str(p)).name for p in meta.get("relative_file_paths") or []]
+    missing = [p for p in listed if not p.is_file()]
+    for p in missing:
+        info.problems.append(f"metadata.yaml names storage file {p.name}, which does not exist")
+    if listed and not missing:
+        info.files = listed
+    else:
+        found = storage_files_in(folder)
+        if missing and found:
+            names = ", ".join(p.name for p in found)
+            info.problems.append(f"reading the storage files found in the folder instead: {names}")
+        info.files = found
+    return info
+
+
+def decompress_files(files: list[Path], tmpdir: Path) -> list[Path]:
+    """File-compressed bags: each ``x.db3.zstd`` is decompressed into ``tmpdir`` (never beside the input)."""
+    from backports import zstd  # rosbags' own dependency on Python < 3.14
+
+    out = []
+    for path in files:
+        if sniff(path) != "zstd":
+            out.append(path)
+            continue
+        target = tmpdir / path.name.removesuffix(".zstd")
+        with path.open("rb") as src, zstd.open(src, "rb") as zin, target.open("wb") as dst:
+            shutil.copyfileobj(zin, dst)
+        out.append(target)
+    return out
+
+
+def make_tmpdir() -> tempfile.TemporaryDirectory:
+    return tempfile.TemporaryDirectory(prefix="ddr-replay-")

@@ -1,0 +1,124 @@
+"""Storage backends: one per on-disk format, each exposing the same small interface.
+
+A backend lists its ``channels`` (one per topic and type it stores) and returns raw serialized
+messages in bulk (``read``), which is what the typed extraction wants: arrays, not a generator of
+objects. ``scan`` gives per-channel counts, first/last log time and the first message (to check that
+the type decodes) in one pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One stored stream: a topic with one type (a topic with two types has two channels)."""
+
+    key: int  # unique within its storage
+    topic: str
+    msgtype: str  # normalized: pkg/msg/Name
+    definition: str  # the definition stored in the log ('' when none)
+    definition_format: str  # "msg", "idl" or ''
+    serialization: str  # "cdr", "ros1", or the encoding found (then not decodable)
+    count: int | None  # messages stored; None where counting means reading the whole storage
+
+
+@dataclass
+class ChannelStats:
+    count: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    first_raw: bytes | None = None
+
+
+@dataclass
+class RawMessages:
+    """Messages of some channels in log-time order."""
+
+    keys: np.ndarray  # (n,) int64 channel keys
+    log_ns: np.ndarray  # (n,) int64
+    data: list[bytes]
+
+    @staticmethod
+    def empty() -> RawMessages:
+        return RawMessages(np.zeros(0, np.int64), np.zeros(0, np.int64), [])
+
+
+class Storage(Protocol):
+    path: Path
+    kind: str  # "sqlite3", "mcap", "rosbag1"
+    channels: list[Channel]
+    custom_data: dict[str, str]
+    salvage_note: str | None  # what --salvage recovered, None when the file was whole
+
+    def scan(self) -> dict[int, ChannelStats]: ...
+
+    def read(self, keys: Collection[int]) -> RawMessages: ...
+
+    def close(self) -> None: ...
+
+
+def sort_by_time(keys: list[int], log_ns: list[int], data: list[bytes]) -> RawMessages:
+    """Stable sort by log time (ties keep storage order)."""
+    k = np.asarray(keys, dtype=np.int64)
+    t = np.asarray(log_ns, dtype=np.int64)
+    if t.size and np.any(t[1:] < t[:-1]):
+        order = np.argsort(t, kind="stable")
+        return RawMessages(k[order], t[order], [data[i] for i in order])
+    return RawMessages(k, t, data)
+
+
+class MemoryStorage:
+    """Messages already in memory: what ``--salvage`` recovered from a damaged file."""
+
+    def __init__(
+        self,
+        path: Path,
+        kind: str,
+        channels: list[Channel],
+        messages: list[tuple[int, int, bytes]],
+        *,
+        salvage_note: str | None,
+        custom_data: dict[str, str] | None = None,
+    ) -> None:
+        self.path = path
+        self.kind = kind
+        counts: dict[int, int] = {}
+        for key, _t, _d in messages:
+            counts[key] = counts.get(key, 0) + 1
+        self.channels = [
+            Channel(c.key, c.topic, c.msgtype, c.definition, c.definition_format, c.serialization, counts.get(c.key, 0))
+            for c in channels
+        ]
+        self._messages = messages
+        self.custom_data = custom_data or {}
+        self.salvage_note = salvage_note
+
+    def scan(self) -> dict[int, ChannelStats]:
+        stats = {c.key: ChannelStats() for c in self.channels}
+        for key, t, data in self._messages:
+            account(stats[key], t, data)
+        return stats
+
+    def read(self, keys: Collection[int]) -> RawMessages:
+        wanted = set(keys)
+        rows = [m for m in self._messages if m[0] in wanted]
+        return sort_by_time([r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows])
+
+    def close(self) -> None:
+        self._messages = []
+
+
+def account(stats: ChannelStats, t: int, data: bytes) -> None:
+    stats.count += 1
+    if stats.first_ns is None or t < stats.first_ns:
+        stats.first_ns = t
+        stats.first_raw = bytes(data)
+    if stats.last_ns is None or t > stats.last_ns:
+        stats.last_ns = t

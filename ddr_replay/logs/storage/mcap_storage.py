@@ -1,0 +1,330 @@
+"""MCAP files: rosbag2's mcap storage and plain MCAP files with ros2msg / ros2idl schemas.
+
+Messages are read with rosbags' MCAP reader (about 3x faster than the mcap package); the mcap package
+reads metadata records (where a scenario lives) and files whose profile is not ``ros2``, and salvages
+damaged files record by record: a truncated MCAP keeps every message before the damage.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Collection
+from pathlib import Path
+
+import yaml
+
+from ddr_replay.errors import LogDamagedError
+from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, account, sort_by_time
+from ddr_replay.logs.typesys import normalize_msgtype
+
+MAGIC = b"\x89MCAP0\r\n"
+SCENARIO_RECORD = "ddr_replay.scenario"  # metadata record {"json": <scenario JSON>} in plain MCAP files
+_FORMATS = {"ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl"}
+
+
+def _damaged(path: Path, what: str) -> LogDamagedError:
+    return LogDamagedError(
+        f"MCAP file is damaged or truncated ({what}); --salvage reads the messages before the damage",
+        path=path,
+    )
+
+
+def _channel(key: int, topic: str, schema_name: str, schema_encoding: str, schema_data: str, encoding: str, count: int) -> Channel:
+    serialization = "cdr" if encoding == "cdr" else (encoding or "none")
+    return Channel(
+        key, topic, normalize_msgtype(schema_name) if schema_name else "", schema_data,
+        _FORMATS.get(schema_encoding, ""), serialization, count,
+    )
+
+
+def _custom_from_metadata(records: dict[str, dict[str, str]]) -> dict[str, str]:
+    custom: dict[str, str] = {}
+    serialized = records.get("rosbag2", {}).get("serialized_metadata")
+    if serialized:
+        try:
+            meta = yaml.safe_load(serialized)
+            info = meta.get("rosbag2_bagfile_information", meta) if isinstance(meta, dict) else {}
+            data = info.get("custom_data") if isinstance(info, dict) else None
+            if isinstance(data, dict):
+                custom.update({str(k): str(v) for k, v in data.items()})
+        except yaml.YAMLError:
+            pass
+    if SCENARIO_RECORD in records and "json" in records[SCENARIO_RECORD]:
+        custom[SCENARIO_RECORD] = records[SCENARIO_RECORD]["json"]
+    return custom
+
+
+def _read_metadata_records(path: Path) -> dict[str, dict[str, str]]:
+    from mcap.reader import make_reader
+
+    records: dict[str, dict[str, str]] = {}
+    try:
+        with path.open("rb") as f:
+            for md in make_reader(f).iter_metadata():
+                records[md.name] = dict(md.metadata)  # the last record of a name wins (rosbag2 rewrites it)
+    except Exception:  # noqa: BLE001 - metadata is optional; damage is reported by the message reader
+        return {}
+    return records
+
+
+class McapStorage:
+    """Fast path: rosbags' reader over an intact MCAP file with the ros2 profile."""
+
+    kind = "mcap"
+
+    def __init__(self, path: Path) -> None:
+        from rosbags.rosbag2.errors import ReaderError
+        from rosbags.rosbag2.storage_mcap import McapReader
+
+        self.path = path
+        self.salvage_note: str | None = None
+        self._reader = McapReader(path)
+        try:
+            self._reader.open()
+        except ReaderError as err:
+            raise _damaged(path, str(err).rstrip(".")) from None
+        except (OSError, ValueError, IndexError, KeyError, TypeError) as err:
+            raise _damaged(path, f"{type(err).__name__}: {err}") from None
+        self._conns = {c.id: c for c in self._reader.connections}
+        schemas = {s.name: s for s in self._reader.schemas.values()}
+        self.channels = []
+        for c in self._reader.connections:
+            schema = schemas.get(c.msgtype)
+            self.channels.append(
+                _channel(
+                    c.id, c.topic, c.msgtype if c.msgtype != "__schemaless__" else "",
+                    schema.encoding if schema else "", schema.data if schema else "",
+                    c.ext.serialization_format, c.msgcount,
+                )
+            )
+        records = _read_metadata_records(path)
+        self.metadata_records = set(records)
+        self.custom_data = _custom_from_metadata(records)
+
+    def _iterate(self, keys: Collection[int]):
+        from rosbags.rosbag2.errors import ReaderError
+
+        conns = [self._conns[k] for k in keys if k in self._conns]
+        if not conns:
+            return
+        try:
+            yield from self._reader.messages(conns)
+        except ReaderError as err:
+            raise _damaged(self.path, str(err).rstrip(".")) from None
+        except (OSError, ValueError, IndexError, TypeError) as err:
+            raise _damaged(self.path, f"{type(err).__name__}: {err}") from None
+
+    def scan(self) -> dict[int, ChannelStats]:
+        stats = {c.key: ChannelStats() for c in self.channels}
+        raw = self.read(list(self._conns))
+        for key, t, data in zip(raw.keys.tolist(), raw.log_ns.tolist(), raw.data, strict=True):
+            account(stats[key], t, data)
+        return stats
+
+    def read(self, keys: Collection[int]) -> RawMessages:
+        wanted = {k for k in keys if k in self._conns}
+        k: list[int] = []
+        t: list[int] = []
+        d: list[bytes] = []
+        if not wanted:
+            return RawMessages.empty()
+        if self._reader.chunks:
+            for chunk in self._reader.chunks:
+                if any(chunk.channel_count.get(c, 0) for c in wanted):
+                    self._read_chunk(chunk, wanted, k, t, d)
+        else:
+            for conn, ts, data in self._iterate(wanted):
+                k.append(conn.id)
+                t.append(ts)
+                d.append(data)
+        return sort_by_time(k, t, d)
+
+    def _read_chunk(self, chunk, wanted: set[int], keys: list[int], times: list[int], data: list[bytes]) -> None:
+        """Message records of one chunk, parsed straight from the decompressed bytes (no per-record
+        objects): about twice as fast as rosbags' reader, which is what the typed extraction waits on."""
+        from rosbags.rosbag2.errors import ReaderError
+        from rosbags.rosbag2.storage_mcap import decompress
+
+        bio = self._reader.bio
+        try:
+            bio.seek(chunk.chunk_start_offset + 9 + 24)
+            (crc,) = struct.unpack("<I", bio.read(4))
+            bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+            compressed = bio.read(chunk.compressed_size)
+            raw = decompress(compressed, chunk.compression, chunk.uncompressed_size, crc)
+        except (ReaderError, OSError, ValueError, struct.error) as err:
+            raise _damaged(self.path, str(err).rstrip(".")) from None
+        unpack_len, unpack_msg = struct.Struct("<Q").unpack_from, struct.Struct("<HIQ").unpack_from
+        pos, end = 0, len(raw)
+        try:
+            while pos < end:
+                op = raw[pos]
+                (length,) = unpack_len(raw, pos + 1)
+                if op == 0x05:
+                    cid, _seq, log_time = unpack_msg(raw, pos + 9)
+                    if cid in wanted:
+                        keys.append(cid)
+                        times.append(log_time)
+                        data.append(raw[pos + 31 : pos + 9 + length])
+                pos += 9 + length
+        except struct.error:
+            raise _damaged(self.path, "message record cut inside a chunk") from None
+        if pos != end:
+            raise _damaged(self.path, "chunk records overrun the chunk")
+
+    def close(self) -> None:
+        self._reader.close()
+
+
+def is_ros2_profile(path: Path) -> bool:
+    """The header record's profile (``ros2`` for rosbag2 and mcap_ros2 files)."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as f:
+            return make_reader(f).get_header().profile == "ros2"
+    except Exception:  # noqa: BLE001
+        return True  # let the fast reader report the damage
+
+
+class _Cut(Exception):
+    pass
+
+
+def _mcap_records(buf: bytes | memoryview, start: int, *, partial_chunks: bool):
+    """(opcode, content) of each record; a last record cut short is yielded as far as it goes when it
+    is a chunk (its messages may still be recovered), then ``_Cut`` ends the walk."""
+    pos, end = start, len(buf)
+    while pos < end:
+        if pos + 9 > end:
+            raise _Cut("record header cut")
+        op = buf[pos]
+        (length,) = struct.unpack_from("<Q", buf, pos + 1)
+        if pos + 9 + length > end:
+            if partial_chunks and op == 0x06:
+                yield op, buf[pos + 9 : end]
+            raise _Cut("record cut short")
+        yield op, buf[pos + 9 : pos + 9 + length]
+        pos += 9 + length
+
+
+def _string(buf, pos: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    if pos + 4 + n > len(buf):
+        raise _Cut("string cut")
+    return bytes(buf[pos + 4 : pos + 4 + n]).decode("utf-8", errors="replace"), pos + 4 + n
+
+
+def _string_map(buf, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    pos += 4
+    stop = pos + n
+    out = {}
+    while pos < stop:
+        key, pos = _string(buf, pos)
+        value, pos = _string(buf, pos)
+        out[key] = value
+    return out, stop
+
+
+def _decompress_chunk(compression: str, data: bytes, size: int, crc: int) -> tuple[bytes, str | None]:
+    """A chunk's records; for a damaged or cut chunk, what decompresses, and what went wrong."""
+    import zlib
+
+    try:
+        if compression == "":
+            raw = bytes(data)
+        elif compression == "zstd":
+            raw = _zstd_partial(data)
+        elif compression == "lz4":
+            from lz4.frame import LZ4FrameDecompressor
+
+            raw = LZ4FrameDecompressor().decompress(bytes(data))
+        else:
+            return b"", f"unknown chunk compression {compression!r}"
+    except Exception as err:  # noqa: BLE001 - zstd / lz4 errors on damaged data
+        return b"", f"chunk does not decompress ({type(err).__name__})"
+    if len(raw) != size:
+        return raw, "chunk cut short"
+    if crc and zlib.crc32(raw) != crc:
+        return raw, "chunk checksum mismatch"
+    return raw, None
+
+
+def _zstd_partial(data: bytes) -> bytes:
+    try:
+        from compression import zstd  # Python 3.14+
+    except ImportError:
+        from backports import zstd
+    return zstd.ZstdDecompressor().decompress(bytes(data))
+
+
+def load_mcap_generic(path: Path, *, salvage: bool) -> MemoryStorage:
+    """Read an MCAP file record by record: files of any profile, and damaged ones.
+
+    Without ``salvage`` a damaged file is an error; with it, every message before the damage is kept,
+    including those of a chunk cut short. Messages of a chunk whose checksum fails are dropped.
+    """
+    buf = path.read_bytes()
+    if not buf.startswith(MAGIC):
+        raise LogDamagedError("not an MCAP file (bad magic); nothing to salvage", path=path)
+    schemas: dict[int, tuple[str, str, str]] = {}
+    channels: dict[int, tuple[str, int, str]] = {}
+    records: dict[str, dict[str, str]] = {}
+    messages: list[tuple[int, int, bytes]] = []
+    error: str | None = None
+
+    def take(op: int, rec) -> None:
+        if op == 0x03:
+            (sid,) = struct.unpack_from("<H", rec, 0)
+            name, p = _string(rec, 2)
+            encoding, p = _string(rec, p)
+            (n,) = struct.unpack_from("<I", rec, p)
+            schemas[sid] = (name, encoding, bytes(rec[p + 4 : p + 4 + n]).decode("utf-8", errors="replace"))
+        elif op == 0x04:
+            cid, sid = struct.unpack_from("<HH", rec, 0)
+            topic, p = _string(rec, 4)
+            encoding, p = _string(rec, p)
+            channels[cid] = (topic, sid, encoding)
+        elif op == 0x05:
+            cid, _seq, log_time = struct.unpack_from("<HIQ", rec, 0)
+            messages.append((cid, log_time, bytes(rec[22:])))
+        elif op == 0x0C:
+            name, p = _string(rec, 0)
+            records[name], _ = _string_map(rec, p)
+
+    try:
+        for op, rec in _mcap_records(memoryview(buf), len(MAGIC), partial_chunks=True):
+            if op != 0x06:
+                take(op, rec)
+                continue
+            _start, _end, size, crc = struct.unpack_from("<QQQI", rec, 0)
+            compression, p = _string(rec, 28)
+            (n,) = struct.unpack_from("<Q", rec, p)
+            raw, problem = _decompress_chunk(compression, rec[p + 8 : p + 8 + n], size, crc)
+            if problem == "chunk checksum mismatch":
+                raise _Cut(problem)
+            for op2, rec2 in _mcap_records(raw, 0, partial_chunks=False):
+                take(op2, rec2)
+            if problem:
+                raise _Cut(problem)
+    except (_Cut, struct.error, UnicodeDecodeError) as err:
+        error = str(err) if isinstance(err, _Cut) else f"{type(err).__name__}: {err}"
+    if error and not salvage:
+        raise _damaged(path, error)
+    if error and not messages and not channels:
+        raise LogDamagedError(f"MCAP file is damaged beyond salvage ({error})", path=path)
+    chans = []
+    for cid, (topic, sid, encoding) in channels.items():
+        name, schema_encoding, data = schemas.get(sid, ("", "", ""))
+        chans.append(_channel(cid, topic, name, schema_encoding, data, encoding, 0))
+    known = set(channels)
+    messages = [m for m in messages if m[0] in known]
+    note = f"recovered {len(messages)} messages" + (f" before the damage ({error})" if error else " (no damage met)")
+    storage = MemoryStorage(
+        path, "mcap", chans, messages,
+        salvage_note=note if salvage else None,
+        custom_data=_custom_from_metadata(records),
+    )
+    storage.metadata_records = set(records)  # type: ignore[attr-defined]
+    return storage

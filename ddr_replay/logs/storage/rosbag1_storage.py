@@ -1,0 +1,197 @@
+"""ROS 1 bags (format 2.0), read with rosbags; salvaged with a sequential record scanner.
+
+rosbags needs the index at the end of the file, which a bag cut short (recorder killed, disk full,
+interrupted copy) does not have. The scanner walks the records from the start instead and keeps every
+message of every chunk that is complete.
+"""
+
+from __future__ import annotations
+
+import bz2
+import struct
+from collections.abc import Collection
+from pathlib import Path
+
+from ddr_replay.errors import LogDamagedError
+from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, account, sort_by_time
+from ddr_replay.logs.typesys import normalize_msgtype
+
+MAGIC = b"#ROSBAG V2.0\n"
+OP_MSG_DATA, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
+
+
+def _damaged(path: Path, what: str) -> LogDamagedError:
+    return LogDamagedError(
+        f"ROS 1 bag is damaged or truncated ({what}); --salvage reads the messages before the damage",
+        path=path,
+    )
+
+
+class Rosbag1Storage:
+    kind = "rosbag1"
+
+    def __init__(self, path: Path) -> None:
+        from rosbags.rosbag1 import Reader, ReaderError
+
+        self.path = path
+        self.salvage_note: str | None = None
+        self.custom_data: dict[str, str] = {}
+        self._reader = Reader(path)
+        try:
+            self._reader.open()
+        except ReaderError as err:
+            raise _damaged(path, str(err).rstrip(".")) from None
+        except (OSError, ValueError, IndexError, KeyError, TypeError, struct.error) as err:
+            raise _damaged(path, f"{type(err).__name__}: {err}") from None
+        self._conns = {c.id: c for c in self._reader.connections}
+        self.channels = [
+            Channel(c.id, c.topic, normalize_msgtype(c.msgtype), c.msgdef.data, "msg" if c.msgdef.data else "", "ros1", c.msgcount)
+            for c in self._reader.connections
+        ]
+
+    def _iterate(self, keys: Collection[int]):
+        from rosbags.rosbag1 import ReaderError
+
+        conns = [self._conns[k] for k in keys if k in self._conns]
+        if not conns:
+            return
+        try:
+            yield from self._reader.messages(connections=conns)
+        except ReaderError as err:
+            raise _damaged(self.path, str(err).rstrip(".")) from None
+        except (OSError, ValueError, IndexError, TypeError, struct.error) as err:
+            raise _damaged(self.path, f"{type(err).__name__}: {err}") from None
+
+    def scan(self) -> dict[int, ChannelStats]:
+        stats = {c.key: ChannelStats() for c in self.channels}
+        for conn, t, data in self._iterate(list(self._conns)):
+            account(stats[conn.id], t, data)
+        return stats
+
+    def read(self, keys: Collection[int]) -> RawMessages:
+        k: list[int] = []
+        t: list[int] = []
+        d: list[bytes] = []
+        for conn, ts, data in self._iterate(keys):
+            k.append(conn.id)
+            t.append(ts)
+            d.append(data)
+        return sort_by_time(k, t, d)
+
+    def close(self) -> None:
+        self._reader.close()
+
+
+class _Truncated(Exception):
+    pass
+
+
+def _fields(header: bytes) -> dict[str, bytes]:
+    out: dict[str, bytes] = {}
+    pos = 0
+    while pos < len(header):
+        if pos + 4 > len(header):
+            raise _Truncated("header field length cut")
+        (n,) = struct.unpack_from("<I", header, pos)
+        pos += 4
+        if pos + n > len(header):
+            raise _Truncated("header field cut")
+        name, _, value = header[pos : pos + n].partition(b"=")
+        out[name.decode("ascii", errors="replace")] = value
+        pos += n
+    return out
+
+
+def _records(buf: bytes, start: int = 0, *, partial_last: bool = False):
+    """(fields, data) of each record in ``buf``; stops with ``_Truncated`` at the first incomplete one,
+    or, with ``partial_last``, yields the data that is there of a last record cut short (then stops)."""
+    pos = start
+    while pos < len(buf):
+        if pos + 4 > len(buf):
+            raise _Truncated("record header length cut")
+        (hlen,) = struct.unpack_from("<I", buf, pos)
+        if pos + 4 + hlen + 4 > len(buf):
+            raise _Truncated("record header cut")
+        fields = _fields(buf[pos + 4 : pos + 4 + hlen])
+        pos += 4 + hlen
+        (dlen,) = struct.unpack_from("<I", buf, pos)
+        pos += 4
+        if pos + dlen > len(buf):
+            if partial_last:
+                yield fields, buf[pos:]
+            raise _Truncated("record data cut")
+        yield fields, buf[pos : pos + dlen]
+        pos += dlen
+
+
+def _decompress(compression: bytes, data: bytes, *, partial: bool = False) -> bytes:
+    """Chunk payload; a ``partial`` (cut) one gives what decompresses before the cut."""
+    if compression == b"none":
+        return data
+    if compression == b"bz2":
+        if partial:
+            try:
+                return bz2.BZ2Decompressor().decompress(data)
+            except (OSError, EOFError):
+                return b""
+        return bz2.decompress(data)
+    if compression == b"lz4":
+        from lz4.frame import LZ4FrameDecompressor, decompress
+
+        if partial:
+            try:
+                return LZ4FrameDecompressor().decompress(data)
+            except RuntimeError:
+                return b""
+        return decompress(data)
+    raise _Truncated(f"unknown chunk compression {compression!r}")
+
+
+def salvage_rosbag1(path: Path) -> MemoryStorage:
+    """Every message of complete records, and those of a chunk cut short that still decode."""
+    buf = path.read_bytes()
+    if not buf.startswith(MAGIC):
+        raise LogDamagedError("not a ROS 1 bag 2.0 (bad magic); nothing to salvage", path=path)
+    channels: dict[int, Channel] = {}
+    messages: list[tuple[int, int, bytes]] = []
+    error = None
+
+    def take(fields: dict[str, bytes], data: bytes) -> None:
+        op = fields.get("op", b"\0")[0]
+        if op == OP_CONNECTION:
+            (conn,) = struct.unpack("<I", fields["conn"])
+            header = _fields(data)
+            msgtype = normalize_msgtype(header.get("type", b"").decode())
+            channels.setdefault(
+                conn,
+                Channel(conn, fields["topic"].decode(), msgtype,
+                        header.get("message_definition", b"").decode("utf-8", errors="replace"), "msg", "ros1", 0),
+            )
+        elif op == OP_MSG_DATA:
+            (conn,) = struct.unpack("<I", fields["conn"])
+            sec, nsec = struct.unpack("<II", fields["time"])
+            messages.append((conn, sec * 1_000_000_000 + nsec, data))
+
+    try:
+        for fields, data in _records(buf, len(MAGIC), partial_last=True):
+            if fields.get("op", b"\0")[0] != OP_CHUNK:
+                take(fields, data)
+                continue
+            compression = fields.get("compression", b"none")
+            try:
+                inner = _decompress(compression, data)
+            except (OSError, EOFError, ValueError, RuntimeError):
+                inner = _decompress(compression, data, partial=True)  # a chunk cut short
+            try:
+                for f2, d2 in _records(inner):
+                    take(f2, d2)
+            except _Truncated:
+                raise _Truncated("chunk cut short") from None
+    except (_Truncated, struct.error, KeyError, OSError, ValueError, RuntimeError) as err:
+        error = f"{type(err).__name__}: {err}" if not isinstance(err, _Truncated) else str(err)
+    messages = [m for m in messages if m[0] in channels]
+    if not messages and not channels:
+        raise LogDamagedError(f"ROS 1 bag is damaged beyond salvage ({error})", path=path)
+    note = f"recovered {len(messages)} messages" + (f" before the damage ({error})" if error else " (no damage met)")
+    return MemoryStorage(path, "rosbag1", list(channels.values()), messages, salvage_note=note)
+

@@ -1,0 +1,213 @@
+"""rosbag2 sqlite3 storage (``.db3``), read with the standard library's sqlite3.
+
+Opened read-only and ``immutable`` so that nothing (not even a ``-shm`` file) is written beside the
+input. A non-empty ``-wal`` file holds writes the recorder never checkpointed (it crashed or was killed);
+immutable mode would ignore them, so then a private copy of the database and its WAL is read instead.
+Topics come from the storage's own ``topics`` table, never from metadata.yaml's order (quirk 1).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+import tempfile
+from collections.abc import Collection
+from pathlib import Path
+from urllib.parse import quote
+
+import numpy as np
+import yaml
+
+from ddr_replay.errors import LogDamagedError, LogError
+from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages
+from ddr_replay.logs.typesys import normalize_msgtype
+
+_FORMATS = {"ros2msg": "msg", "ros2idl": "idl"}
+
+
+def _connect(path: Path) -> tuple[sqlite3.Connection, tempfile.TemporaryDirectory | None]:
+    wal = path.with_name(path.name + "-wal")
+    tmp = None
+    if wal.exists() and wal.stat().st_size > 0:
+        tmp = tempfile.TemporaryDirectory(prefix="ddr-replay-")
+        copy = Path(tmp.name) / path.name
+        shutil.copyfile(path, copy)
+        shutil.copyfile(wal, copy.with_name(copy.name + "-wal"))
+        uri = f"file:{quote(str(copy))}?mode=ro"
+    else:
+        uri = f"file:{quote(str(path))}?mode=ro&immutable=1"
+    return sqlite3.connect(uri, uri=True, check_same_thread=False), tmp
+
+
+def _damaged(path: Path, err: Exception) -> LogDamagedError:
+    return LogDamagedError(
+        f"sqlite3 storage is damaged or truncated ({err}); --salvage reads the messages before the damage",
+        path=path,
+    )
+
+
+def _check_length(path: Path) -> None:
+    """A file shorter than the pages its header declares was cut short (copy, disk full, crash).
+
+    SQLite itself may not notice until a query reaches a missing page, and a COUNT can even succeed,
+    so the check is made up front. (With a non-empty WAL the header may lag behind; skip then.)
+    """
+    wal = path.with_name(path.name + "-wal")
+    if wal.exists() and wal.stat().st_size > 0:
+        return
+    with path.open("rb") as f:
+        header = f.read(100)
+    if len(header) < 100:
+        raise _damaged(path, "file shorter than its header")
+    page_size = int.from_bytes(header[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(header[28:32], "big")
+    valid = header[92:96] == header[24:28]  # the page count is trustworthy only then
+    size = path.stat().st_size
+    if valid and pages and size < pages * page_size:
+        raise _damaged(path, f"truncated: the header declares {pages * page_size} bytes, the file holds {size}")
+
+
+class Sqlite3Storage:
+    kind = "sqlite3"
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.salvage_note: str | None = None
+        _check_length(path)
+        try:
+            self._db, self._tmp = _connect(path)
+            self.channels = _read_channels(self._db, path)
+            self.custom_data = _read_custom_data(self._db)
+        except sqlite3.DatabaseError as err:
+            raise _damaged(path, err) from None
+
+    def scan(self) -> dict[int, ChannelStats]:
+        stats = {c.key: ChannelStats(count=0) for c in self.channels}
+        try:
+            rows = self._db.execute(
+                "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id"
+            ).fetchall()
+            for key, count, first, last in rows:
+                if key not in stats:
+                    continue
+                (raw,) = self._db.execute(
+                    "SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id LIMIT 1", (key,)
+                ).fetchone()
+                stats[key] = ChannelStats(count=count, first_ns=first, last_ns=last, first_raw=bytes(raw))
+        except sqlite3.DatabaseError as err:
+            raise _damaged(self.path, err) from None
+        return stats
+
+    def read(self, keys: Collection[int]) -> RawMessages:
+        ids = sorted(set(keys))
+        if not ids:
+            return RawMessages.empty()
+        marks = ",".join("?" * len(ids))
+        try:
+            rows = self._db.execute(
+                f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({marks}) "  # noqa: S608
+                "ORDER BY timestamp, id",
+                ids,
+            ).fetchall()
+        except sqlite3.DatabaseError as err:
+            raise _damaged(self.path, err) from None
+        if not rows:
+            return RawMessages.empty()
+        k, t, data = zip(*rows, strict=True)
+        return RawMessages(np.fromiter(k, np.int64, len(k)), np.fromiter(t, np.int64, len(t)), list(data))
+
+    def close(self) -> None:
+        self._db.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+
+def _read_channels(db: sqlite3.Connection, path: Path) -> list[Channel]:
+    """Channels of the topics table; counts are left to ``scan`` (counting reads the whole file)."""
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    if not {"topics", "messages"} <= tables:
+        raise LogError("not a rosbag2 sqlite3 storage (no topics/messages tables)", path=path)
+    columns = {r[1] for r in db.execute("PRAGMA table_info(topics)")}
+    fmt_col = "serialization_format" if "serialization_format" in columns else "'cdr'"
+    definitions: dict[str, tuple[str, str]] = {}
+    if "message_definitions" in tables:
+        for name, encoding, text in db.execute(
+            "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions ORDER BY id"
+        ):
+            if text:
+                definitions.setdefault(normalize_msgtype(name), (text, _FORMATS.get(encoding, "")))
+    channels = []
+    for key, name, msgtype, serialization in db.execute(
+        f"SELECT id, name, type, {fmt_col} FROM topics ORDER BY id"  # noqa: S608 - column name, not input
+    ):
+        msgtype = normalize_msgtype(msgtype)
+        text, fmt = definitions.get(msgtype, ("", ""))
+        channels.append(Channel(key, name, msgtype, text, fmt, serialization or "cdr", None))
+    return channels
+
+
+def _read_custom_data(db: sqlite3.Connection) -> dict[str, str]:
+    """custom_data of the metadata copy that newer rosbag2 versions keep inside the database."""
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    if "metadata" not in tables:
+        return {}
+    row = db.execute("SELECT metadata FROM metadata ORDER BY id DESC LIMIT 1").fetchone()
+    if not row or not row[0]:
+        return {}
+    try:
+        meta = yaml.safe_load(row[0])
+    except yaml.YAMLError:
+        return {}
+    info = meta.get("rosbag2_bagfile_information", meta) if isinstance(meta, dict) else {}
+    custom = info.get("custom_data") if isinstance(info, dict) else None
+    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
+
+
+def _repaired_copy(path: Path, tmpdir: Path) -> Path:
+    """A copy cut to whole pages, its header's page count set to what is there: SQLite then reads
+    the pages that exist instead of refusing the whole file."""
+    data = bytearray(path.read_bytes())
+    if len(data) < 100 or not data.startswith(b"SQLite format 3\x00"):
+        raise LogDamagedError("sqlite3 storage is damaged beyond salvage (no valid header)", path=path)
+    page_size = int.from_bytes(data[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = len(data) // page_size
+    del data[pages * page_size :]
+    data[28:32] = pages.to_bytes(4, "big")
+    data[18] = data[19] = 1  # legacy (rollback) journal: the copy's WAL, if any, was folded in by sqlite
+    copy = tmpdir / path.name
+    copy.write_bytes(bytes(data))
+    return copy
+
+
+def salvage_sqlite3(path: Path) -> MemoryStorage:
+    """Rows readable before the damage, in storage (id) order."""
+    tmp = tempfile.TemporaryDirectory(prefix="ddr-replay-")
+    try:
+        copy = _repaired_copy(path, Path(tmp.name))
+        db = sqlite3.connect(f"file:{quote(str(copy))}?mode=ro", uri=True)
+        try:
+            channels = _read_channels(db, path)
+        except sqlite3.DatabaseError as err:
+            raise LogDamagedError(f"sqlite3 storage is damaged beyond salvage: topics unreadable ({err})", path=path) from None
+        messages: list[tuple[int, int, bytes]] = []
+        error = None
+        try:
+            for key, t, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
+                messages.append((key, t, bytes(data)))
+        except sqlite3.DatabaseError as err:
+            error = err
+        custom = _safe_custom(db)
+        db.close()
+        note = f"recovered {len(messages)} messages" + (f" before the damage ({error})" if error else " (no damage met)")
+        return MemoryStorage(path, "sqlite3", channels, messages, salvage_note=note, custom_data=custom)
+    finally:
+        tmp.cleanup()
+
+
+def _safe_custom(db: sqlite3.Connection) -> dict[str, str]:
+    try:
+        return _read_custom_data(db)
+    except sqlite3.DatabaseError:
+        return {}
