@@ -1,0 +1,145 @@
+"""``ddr-replay``: the Typer app. Heavy modules (numpy, rosbags, pandas) load inside the commands."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.errors import handles_errors
+from ddr_replay import __version__
+
+app = typer.Typer(
+    name="ddr-replay",
+    help="Replay differential-drive robot logs offline: read, fuse, re-simulate, measure, view.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+class State:
+    quiet = False
+    verbose = 0
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"ddr-replay {__version__}")
+        raise typer.Exit(0)
+
+
+def _configure_logging(quiet: bool, verbose: int) -> None:
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
+    logger = logging.getLogger("ddr_replay")
+    logger.handlers.clear()
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("ddr-replay: %(levelname)s: %(message)s"))
+    logger.addHandler(handler)
+    logger.setLevel(level)
+    logger.propagate = False
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")] = False,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="Only errors on stderr; no progress bars.")] = False,
+    verbose: Annotated[int, typer.Option("-v", "--verbose", count=True, help="More detail on stderr (-vv: debug).")] = 0,
+) -> None:
+    State.quiet, State.verbose = quiet, verbose
+    _configure_logging(quiet, verbose)
+
+
+# Options shared by the commands that read logs.
+DistroOpt = Annotated[
+    str | None,
+    typer.Option("--distro", help="ROS typestore for types the log does not define (default: the log's, else humble / noetic)."),
+]
+MsgPathOpt = Annotated[
+    list[Path] | None,
+    typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg definitions (repeatable).", show_default=False),
+]
+SalvageOpt = Annotated[bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")]
+ProfileOpt = Annotated[str, typer.Option("--profile", help="Topic-name profile for sensor roles.")]
+RoleOpt = Annotated[
+    list[str] | None,
+    typer.Option("--role", help="Set a sensor role: ROLE=TOPIC (repeatable), e.g. wheel_odom=/odom.", show_default=False),
+]
+TimeOpt = Annotated[str, typer.Option("--time", help="Order samples by header stamp or log (receive) time: header|log.")]
+
+
+def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool):
+    from ddr_replay.logs import ReadOptions
+    from ddr_replay.logs.typesys import check_distro
+
+    return ReadOptions(distro=check_distro(distro), msg_paths=tuple(msg_path or ()), salvage=salvage)
+
+
+@app.command()
+@handles_errors
+def info(
+    logs: Annotated[list[Path], typer.Argument(metavar="LOG...", help="rosbag2 folders, .db3/.mcap files, ROS 1 .bag files.")],
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per log (a list for several).")] = False,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
+    profile: ProfileOpt = "create3",
+    role: RoleOpt = None,
+) -> None:
+    """Topics, types, counts, rates, time range, sensor roles and problems of each log."""
+    from cli import render
+    from cli.progress import progress
+    from ddr_replay import pipeline
+    from ddr_replay.logs.roles import parse_role_overrides
+
+    options = _read_options(distro, msg_path, salvage)
+    overrides = parse_role_overrides(role or [])
+    results = []
+    with progress(len(logs), "reading", quiet=State.quiet) as bar:
+        for path in logs:
+            bar.describe(f"reading {path.name}")
+            results.append(pipeline.info(path, options, profile=profile, roles=overrides))
+            bar.advance()
+    if as_json:
+        print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+    else:
+        for result in results:
+            render.info_table(result)
+
+
+@app.command()
+@handles_errors
+def export(
+    log: Annotated[Path, typer.Argument(metavar="LOG", help="The log to read.")],
+    topic: Annotated[str, typer.Option("--topic", help="Topic to export.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output file.")],
+    fmt: Annotated[str | None, typer.Option("--format", help="csv, parquet or tum (default: from the file name, else csv).")] = None,
+    time: TimeOpt = "header",
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
+) -> None:
+    """Write one topic as a table (CSV, Parquet) or as a TUM trajectory (evo reads it)."""
+    from ddr_replay import pipeline
+
+    summary = pipeline.export(
+        log, topic, output, fmt=fmt, time=time, force=force, options=_read_options(distro, msg_path, salvage)
+    )
+    if not State.quiet:
+        print(f"wrote {summary['rows']} rows of {topic} to {summary['out']} ({summary['format']}, "
+              f"ordered by {summary['time_source']} time)", file=sys.stderr)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    main()
