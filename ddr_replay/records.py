@@ -241,7 +241,13 @@ class GenericSamples(TimeSeries):
             "frame_id": self.frame_id,
         }
         for path, value in self.fields.items():
-            if value.ndim == 1:
+            if value.dtype == object and value.size and isinstance(value[0], np.ndarray | type(None)):
+                # a ragged field (its length changes between messages): one list per row
+                lists = np.empty(len(value), dtype=object)
+                for i, v in enumerate(value):
+                    lists[i] = None if v is None else v.tolist()
+                cols[path] = lists
+            elif value.ndim == 1:
                 cols[path] = value
             else:
                 flat = value.reshape(len(self), -1)

@@ -34,7 +34,10 @@ def order_by(series: rec.TimeSeries, time: str, *, has_header: bool, where: Path
     use_header = time == "header" and has_header and len(series) > 0
     if use_header and np.any(series.header_ns == 0):
         zero = int(np.count_nonzero(series.header_ns == 0))
-        log.warning("%s: %s: %d of %d header stamps are zero; ordered by log time", where, series.topic, zero, len(series))
+        static = isinstance(series, rec.TransformSamples) and bool(series.is_static.all())
+        if not static:  # static transforms hold at all times: their stamp does not matter
+            log.warning("%s: %s: %d of %d header stamps are zero; ordered by log time",
+                        where, series.topic, zero, len(series))
         use_header = False
     if use_header:
         t, source = series.header_ns, "header"

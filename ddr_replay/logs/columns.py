@@ -312,20 +312,38 @@ def decode_columns(decoder: Decoder, data: list[bytes], *, bulk: bool = True) ->
     return groups
 
 
-def merge_groups(groups: list[Group], n: int) -> dict[str, np.ndarray] | None:
-    """One column set for all ``n`` rows, in input order, when every group has the same paths."""
+def merge_groups(groups: list[Group], n: int, *, ragged: bool = False) -> dict[str, np.ndarray] | None:
+    """One column set for all ``n`` rows, in input order.
+
+    When the groups differ in paths or shapes (variable-length sequences: point clouds, joint
+    states with changing joints) this gives None, or with ``ragged`` object columns holding each
+    row's own value (None where a row lacks the path).
+    """
     if not groups:
         return None
     keys = list(groups[0].columns)
-    if any(list(g.columns) != keys for g in groups[1:]):
-        return None
-    if len(groups) == 1 and groups[0].rows.size == n and np.all(groups[0].rows == np.arange(n)):
+    same_keys = all(list(g.columns) == keys for g in groups[1:])
+    if same_keys and len(groups) == 1 and groups[0].rows.size == n and np.all(groups[0].rows == np.arange(n)):
         return groups[0].columns
-    order = np.argsort(np.concatenate([g.rows for g in groups]), kind="stable")
+    if not same_keys and not ragged:
+        return None
+    for g in groups[1:]:
+        keys += [k for k in g.columns if k not in keys]
+    rows = np.concatenate([g.rows for g in groups])
+    order = np.argsort(rows, kind="stable")
     merged = {}
     for key in keys:
-        parts = [g.columns[key] for g in groups]
-        if any(p.shape[1:] != parts[0].shape[1:] for p in parts):
+        parts = [g.columns.get(key) for g in groups]
+        if all(p is not None for p in parts) and all(p.shape[1:] == parts[0].shape[1:] for p in parts):
+            merged[key] = np.concatenate(parts)[order]
+            continue
+        if not ragged:
             return None
-        merged[key] = np.concatenate(parts)[order]
+        column = np.empty(rows.size, dtype=object)
+        position = 0
+        for g, part in zip(groups, parts, strict=True):
+            for j in range(g.rows.size):
+                column[position + j] = None if part is None else part[j]
+            position += g.rows.size
+        merged[key] = column[order]
     return merged

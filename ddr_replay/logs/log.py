@@ -240,16 +240,15 @@ class Log:
             raise TopicError(f"topic {topic}: a message does not decode as {t.msgtype} ({err})", path=self.path) from None
         if t.msgtype == TF_TYPE:
             return self._transforms(topic, raw, groups, time)
-        cols = merge_groups(groups, n) if n else None
         entry = EXTRACTORS.get(t.msgtype)
-        if cols is None and n:
-            raise TopicError(f"topic {topic}: messages of {t.msgtype} change shape; read them with Log.messages()", path=self.path)
-        cols = cols or {}
+        # Types without a record may change shape from message to message (point clouds): ragged columns.
+        cols = (merge_groups(groups, n, ragged=entry is None) if n else None) or {}
         if entry is None:
             header_ns, frame_id = header_fields(cols, n, "header.stamp.sec" in cols)
+            fields = {k: v for k, v in cols.items() if not k.startswith("header.")} if "header.stamp.sec" in cols else cols
             series: rec.TimeSeries = rec.GenericSamples(
                 topic=topic, msgtype=t.msgtype, time_source="log", t_ns=raw.log_ns, header_ns=header_ns,
-                log_ns=raw.log_ns, frame_id=frame_id, fields=cols,
+                log_ns=raw.log_ns, frame_id=frame_id, fields=fields,
             )
         else:
             cls, has_header, extract = entry

@@ -182,3 +182,15 @@ def test_bulk_decoding_equals_rosbags(shared_data, log_path, topic):
             assert list(a[key]) == list(b[key]), key
         else:
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_point_clouds_of_changing_size_read_as_ragged_columns(shared_data, tmp_path):
+    # /projected_stable_scan: PointCloud2 whose width changes from message to message.
+    with open_log(shared_data / "comprobo24/drive_square") as log:
+        cloud = log.read("/projected_stable_scan")
+    assert len(cloud) == 186 and len(set(cloud.fields["width"].tolist())) > 1
+    sizes = np.array([len(d) for d in cloud.fields["data"]])
+    np.testing.assert_array_equal(sizes, cloud.fields["width"] * cloud.fields["height"] * cloud.fields["point_step"])
+    assert "header.frame_id" not in cloud.fields  # the header is in frame_id / header_ns
+    frame = cloud.to_dataframe()
+    assert len(frame["data"][0]) == sizes[0]
