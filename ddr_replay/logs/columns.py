@@ -181,19 +181,13 @@ def _decode_block(block: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:
     present = [entry for entry in layout.numbers if entry[3] != (0,)]
     runs = _runs(present)
     if runs:
-        widths = [sum(c for _p, _f, c in members) for _o, _c, members in runs]
-        dtype = np.dtype(
-            {
-                "names": [f"r{i}" for i in range(len(runs))],
-                "formats": [(code, (w,)) for (_o, code, _m), w in zip(runs, widths, strict=True)],
-                "offsets": [o for o, _c, _m in runs],
-                "itemsize": layout.size,
-            }
-        )
         flat = block.reshape(-1) if block.flags.c_contiguous else np.ascontiguousarray(block).reshape(-1)
-        records = flat.view(dtype)
-        for i, (_o, code, members) in enumerate(runs):
-            values = records[f"r{i}"].astype(np.dtype(code).newbyteorder("="), copy=True)
+        for offset, code, members in runs:
+            dtype = np.dtype(code)
+            width = sum(c for _p, _f, c in members)
+            # A (k, width) strided view of the run in every row, copied out row by row.
+            view = np.ndarray((k, width), dtype=dtype, buffer=flat, offset=offset, strides=(layout.size, dtype.itemsize))
+            values = view.copy() if dtype.isnative else view.astype(dtype.newbyteorder("="))
             for path, first, count in members:
                 if path.endswith("\0"):
                     cols[path[:-1]] = values[:, first]

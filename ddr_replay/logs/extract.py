@@ -23,15 +23,15 @@ def stamp_ns(cols: Columns, prefix: str = "header.") -> np.ndarray:
 
 
 def _vec3(cols: Columns, p: str) -> np.ndarray:
-    return np.stack([cols[f"{p}.x"], cols[f"{p}.y"], cols[f"{p}.z"]], axis=1).astype(float)
+    return np.stack([cols[f"{p}.x"], cols[f"{p}.y"], cols[f"{p}.z"]], axis=1).astype(float, copy=False)
 
 
 def _quat(cols: Columns, p: str) -> np.ndarray:
-    return np.stack([cols[f"{p}.x"], cols[f"{p}.y"], cols[f"{p}.z"], cols[f"{p}.w"]], axis=1).astype(float)
+    return np.stack([cols[f"{p}.x"], cols[f"{p}.y"], cols[f"{p}.z"], cols[f"{p}.w"]], axis=1).astype(float, copy=False)
 
 
 def _cov(cols: Columns, p: str, k: int) -> np.ndarray:
-    return cols[p].astype(float).reshape(-1, k, k)
+    return np.asarray(cols[p], dtype=float).reshape(-1, k, k)
 
 
 def _nan_cov(n: int) -> np.ndarray:

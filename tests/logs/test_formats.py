@@ -180,3 +180,28 @@ def test_transforms_and_lookup(tmp_path):
     t, q = buf.lookup("base_link", "imu_link")
     np.testing.assert_allclose(t, [0.05, 0.0, 0.1], atol=1e-12)
     assert geometry.yaw(q) == pytest.approx(np.pi / 2)
+
+
+def test_mcap_without_message_indexes(tmp_path):
+    # Writers may skip message and chunk indexes; every message must still be found.
+    from mcap.writer import IndexType, Writer
+
+    from ddr_replay.logs.messages import MessageFactory
+    from ddr_replay.logs.typesys import writer_typestore
+
+    ts = writer_typestore()
+    f = MessageFactory(ts)
+    path = tmp_path / "noindex.mcap"
+    msgdef, _ = ts.generate_msgdef("nav_msgs/msg/Odometry", ros_version=2)
+    with path.open("wb") as fh:
+        w = Writer(fh, index_types=IndexType.NONE)
+        w.start(profile="ros2", library="test")
+        channel = w.register_channel("/odom", "cdr", w.register_schema("nav_msgs/msg/Odometry", "ros2msg", msgdef.encode()))
+        for i in range(12):
+            t = T0 + i * DT
+            w.add_message(channel, log_time=t, publish_time=t,
+                          data=bytes(ts.serialize_cdr(f.odometry(t, position=(i, 0, 0)), "nav_msgs/msg/Odometry")))
+        w.finish()
+    with open_log(path) as log:
+        assert log.topics()["/odom"].count == 12
+        np.testing.assert_array_equal(log.read("/odom").position[:, 0], np.arange(12))

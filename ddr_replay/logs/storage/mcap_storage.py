@@ -130,7 +130,8 @@ class McapStorage:
             return RawMessages.empty()
         if self._reader.chunks:
             for chunk in self._reader.chunks:
-                if any(chunk.channel_count.get(c, 0) for c in wanted):
+                # A file written without message indexes has no per-chunk counts: read every chunk.
+                if not chunk.channel_count or any(chunk.channel_count.get(c, 0) for c in wanted):
                     self._read_chunk(chunk, wanted, k, t, d)
         else:
             for conn, ts, data in self._iterate(wanted):
