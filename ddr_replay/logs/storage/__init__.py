@@ -8,7 +8,7 @@ the type decodes) in one pass.
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -101,10 +101,7 @@ class MemoryStorage:
         self.salvage_note = salvage_note
 
     def scan(self) -> dict[int, ChannelStats]:
-        stats = {c.key: ChannelStats() for c in self.channels}
-        for key, t, data in self._messages:
-            account(stats[key], t, data)
-        return stats
+        return stats_of(self.channels, self.read([c.key for c in self.channels]))
 
     def read(self, keys: Collection[int]) -> RawMessages:
         wanted = set(keys)
@@ -115,10 +112,25 @@ class MemoryStorage:
         self._messages = []
 
 
-def account(stats: ChannelStats, t: int, data: bytes) -> None:
-    stats.count += 1
-    if stats.first_ns is None or t < stats.first_ns:
-        stats.first_ns = t
-        stats.first_raw = bytes(data)
-    if stats.last_ns is None or t > stats.last_ns:
-        stats.last_ns = t
+def collect(messages: Iterable[tuple[int, int, bytes]]) -> RawMessages:
+    """(channel key, log time, data) items -> RawMessages in log-time order."""
+    keys: list[int] = []
+    times: list[int] = []
+    data: list[bytes] = []
+    for key, t, d in messages:
+        keys.append(key)
+        times.append(t)
+        data.append(d)
+    return sort_by_time(keys, times, data)
+
+
+def stats_of(channels: list[Channel], raw: RawMessages) -> dict[int, ChannelStats]:
+    """Per-channel count, first and last log time and first message of time-ordered ``raw``."""
+    stats = {c.key: ChannelStats() for c in channels}
+    for key, t, data in zip(raw.keys.tolist(), raw.log_ns.tolist(), raw.data, strict=True):
+        st = stats[key]
+        if st.count == 0:
+            st.first_ns, st.first_raw = t, bytes(data)
+        st.count += 1
+        st.last_ns = t
+    return stats

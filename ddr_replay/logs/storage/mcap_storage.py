@@ -14,7 +14,15 @@ from pathlib import Path
 import yaml
 
 from ddr_replay.errors import LogDamagedError
-from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, account, sort_by_time
+from ddr_replay.logs.storage import (
+    Channel,
+    ChannelStats,
+    MemoryStorage,
+    RawMessages,
+    collect,
+    sort_by_time,
+    stats_of,
+)
 from ddr_replay.logs.typesys import normalize_msgtype
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -115,11 +123,7 @@ class McapStorage:
             raise _damaged(self.path, f"{type(err).__name__}: {err}") from None
 
     def scan(self) -> dict[int, ChannelStats]:
-        stats = {c.key: ChannelStats() for c in self.channels}
-        raw = self.read(list(self._conns))
-        for key, t, data in zip(raw.keys.tolist(), raw.log_ns.tolist(), raw.data, strict=True):
-            account(stats[key], t, data)
-        return stats
+        return stats_of(self.channels, self.read(list(self._conns)))
 
     def read(self, keys: Collection[int]) -> RawMessages:
         wanted = {k for k in keys if k in self._conns}
@@ -134,10 +138,7 @@ class McapStorage:
                 if not chunk.channel_count or any(chunk.channel_count.get(c, 0) for c in wanted):
                     self._read_chunk(chunk, wanted, k, t, d)
         else:
-            for conn, ts, data in self._iterate(wanted):
-                k.append(conn.id)
-                t.append(ts)
-                d.append(data)
+            return collect((conn.id, ts, data) for conn, ts, data in self._iterate(wanted))
         return sort_by_time(k, t, d)
 
     def _read_chunk(self, chunk, wanted: set[int], keys: list[int], times: list[int], data: list[bytes]) -> None:

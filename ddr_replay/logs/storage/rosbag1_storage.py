@@ -13,7 +13,7 @@ from collections.abc import Collection
 from pathlib import Path
 
 from ddr_replay.errors import LogDamagedError
-from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, account, sort_by_time
+from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, collect, stats_of
 from ddr_replay.logs.typesys import normalize_msgtype
 
 MAGIC = b"#ROSBAG V2.0\n"
@@ -63,20 +63,10 @@ class Rosbag1Storage:
             raise _damaged(self.path, f"{type(err).__name__}: {err}") from None
 
     def scan(self) -> dict[int, ChannelStats]:
-        stats = {c.key: ChannelStats() for c in self.channels}
-        for conn, t, data in self._iterate(list(self._conns)):
-            account(stats[conn.id], t, data)
-        return stats
+        return stats_of(self.channels, self.read(list(self._conns)))
 
     def read(self, keys: Collection[int]) -> RawMessages:
-        k: list[int] = []
-        t: list[int] = []
-        d: list[bytes] = []
-        for conn, ts, data in self._iterate(keys):
-            k.append(conn.id)
-            t.append(ts)
-            d.append(data)
-        return sort_by_time(k, t, d)
+        return collect((conn.id, t, data) for conn, t, data in self._iterate(keys))
 
     def close(self) -> None:
         self._reader.close()
