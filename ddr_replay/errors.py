@@ -42,3 +42,11 @@ class TransformError(DdrReplayError):
 
 class OutputError(DdrReplayError):
     """An output that would overwrite something (without --force) or land inside an input log."""
+
+
+class ConfigError(DdrReplayError):
+    """A configuration file or option that cannot be used as given."""
+
+
+class EstimationError(DdrReplayError):
+    """An EKF replay that cannot run with the log and configuration given (a missing transform, ...)."""

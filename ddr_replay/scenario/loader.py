@@ -1,0 +1,29 @@
+"""Pick the right loader for an EKF configuration file (or a preset)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ddr_replay.errors import ConfigError, UsageError
+from ddr_replay.scenario.ekf_config import EkfConfig
+
+
+def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None, node: str | None = None) -> EkfConfig:
+    """A robot_localization parameter file (``ros__parameters``), a native TOML/YAML file, or a preset."""
+    from ddr_replay.scenario.native import load_native
+    from ddr_replay.scenario.presets import load_preset
+    from ddr_replay.scenario.robot_localization import load_robot_localization
+
+    if (path is None) == (preset is None):
+        raise UsageError("give either --config FILE or --preset NAME")
+    if preset is not None:
+        return load_preset(preset)
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("no such file", path=path)
+    if path.suffix.lower() == ".toml":
+        return load_native(path)
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if "ros__parameters" in text:
+        return load_robot_localization(path, node=node)
+    return load_native(path)

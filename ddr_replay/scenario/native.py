@@ -1,0 +1,222 @@
+"""ddr-replay's own EKF configuration (TOML or YAML): robot_localization's parameters with friendlier
+names, per-sensor covariance policies, and topics by role.
+
+```toml
+[ekf]
+frequency = 30.0
+two_d_mode = true
+process_noise = 0.05                 # a number (the diagonal), 15 values, or 225
+initial_covariance = 1e-9
+
+[[ekf.sensor]]
+name = "wheel"                       # label in reports and in --fault
+role = "wheel_odom"                  # or topic = "/odom"
+type = "odom"                        # odom | pose | twist | imu; default: from the role / the topic's type
+fuse = ["vx", "vy", "vyaw"]
+differential = false
+rejection_threshold = 5.0            # every part; or pose_ / twist_ / linear_acceleration_rejection_threshold
+covariance = { scale = 4.0 }         # "message" (default), { fixed = { vx = 0.01, vyaw = 0.02 } }, { scale = k }
+```
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import ConfigError
+from ddr_replay.logs.roles import ROLES
+from ddr_replay.scenario.ekf_config import (
+    SENSOR_KINDS,
+    STATE_NAMES,
+    ControlConfig,
+    CovarianceOverride,
+    EkfConfig,
+    SensorConfig,
+)
+from ddr_replay.scenario.yaml_io import load_yaml
+
+EKF_KEYS = {
+    "frequency", "sensor_timeout", "two_d_mode", "map_frame", "odom_frame", "base_link_frame", "world_frame",
+    "base_link_frame_output", "process_noise", "initial_covariance", "initial_state", "dynamic_process_noise",
+    "predict_to_current_time", "gravity", "emulate_timer", "sensor", "control",
+}
+SENSOR_KEYS = {
+    "name", "role", "topic", "type", "fuse", "update_vector", "differential", "relative", "pose_use_child_frame",
+    "rejection_threshold", "pose_rejection_threshold", "twist_rejection_threshold",
+    "linear_acceleration_rejection_threshold", "covariance", "remove_gravity",
+}
+CONTROL_KEYS = {"enabled", "topic", "role", "timeout", "axes", "acceleration_limits", "deceleration_limits",
+                "acceleration_gains", "deceleration_gains"}
+ROLE_KINDS = {"wheel_odom": "odom", "lidar_odom": "auto", "visual_odom": "auto", "ground_truth": "auto",
+              "imu": "imu"}
+
+
+def _unknown(keys, valid: set[str], where: str, path: Path) -> None:
+    for key in keys:
+        if key not in valid:
+            close = difflib.get_close_matches(key, sorted(valid), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]}?" if close else f" (keys: {', '.join(sorted(valid))})"
+            raise ConfigError(f"{where}: unknown key {key!r}{hint}", path=path)
+
+
+def _matrix(value, key: str, path: Path) -> np.ndarray:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value) * np.eye(15)
+    if isinstance(value, list) and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+        if len(value) == 15:
+            return np.diag(np.asarray(value, float))
+        if len(value) == 225:
+            return np.asarray(value, float).reshape(15, 15)
+    raise ConfigError(f"ekf.{key}: give a number (the diagonal), 15 values or 225", path=path)
+
+
+def _fuse(entry: dict, where: str, path: Path) -> tuple[bool, ...]:
+    if "update_vector" in entry:
+        uv = entry["update_vector"]
+        if not isinstance(uv, list) or len(uv) != 15 or not all(isinstance(v, bool) for v in uv):
+            raise ConfigError(f"{where}.update_vector: 15 true/false values", path=path)
+        return tuple(uv)
+    names = entry.get("fuse")
+    if not isinstance(names, list) or not names:
+        raise ConfigError(f"{where}: say what to fuse, e.g. fuse = [\"vx\", \"vyaw\"]", path=path)
+    for n in names:
+        if n not in STATE_NAMES:
+            close = difflib.get_close_matches(str(n), STATE_NAMES, n=1)
+            hint = f"; did you mean {close[0]}?" if close else f" (states: {', '.join(STATE_NAMES)})"
+            raise ConfigError(f"{where}.fuse: unknown state {n!r}{hint}", path=path)
+    return tuple(name in names for name in STATE_NAMES)
+
+
+def _covariance(value, where: str, path: Path) -> CovarianceOverride:
+    if value is None or value == "message":
+        return CovarianceOverride()
+    if isinstance(value, dict) and set(value) == {"scale"}:
+        return CovarianceOverride(mode="scale", scale=float(value["scale"]))
+    if isinstance(value, dict) and set(value) == {"fixed"}:
+        fixed = value["fixed"]
+        if isinstance(fixed, dict):
+            _unknown(fixed, set(STATE_NAMES), f"{where}.covariance.fixed", path)
+            diag = tuple(float(fixed.get(n, 0.0)) for n in STATE_NAMES)
+        elif isinstance(fixed, list) and len(fixed) == 15:
+            diag = tuple(float(v) for v in fixed)
+        else:
+            raise ConfigError(f"{where}.covariance.fixed: a table of state = variance, or 15 values", path=path)
+        return CovarianceOverride(mode="fixed", diagonal=diag)
+    raise ConfigError(f"{where}.covariance: \"message\", {{ fixed = ... }} or {{ scale = ... }}", path=path)
+
+
+def _threshold(entry: dict, key: str) -> float:
+    value = entry.get(key, entry.get("rejection_threshold"))
+    return math.inf if value is None else float(value)
+
+
+def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
+    where = f"ekf.sensor[{i}]"
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{where}: a table", path=path)
+    _unknown(entry, SENSOR_KEYS, where, path)
+    role, topic = entry.get("role"), entry.get("topic")
+    if (role is None) == (topic is None):
+        raise ConfigError(f"{where}: give either role or topic", path=path)
+    if role is not None and role not in ROLES:
+        close = difflib.get_close_matches(str(role), ROLES, n=1)
+        raise ConfigError(f"{where}.role: unknown role {role!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+    kind = entry.get("type") or (ROLE_KINDS.get(role, "auto") if role else "auto")
+    if kind not in (*SENSOR_KINDS, "auto"):
+        raise ConfigError(f"{where}.type: one of {', '.join(SENSOR_KINDS)}", path=path)
+    return SensorConfig(
+        kind=kind, index=i, topic=f"role:{role}" if role else str(topic), update_vector=_fuse(entry, where, path),
+        differential=bool(entry.get("differential", False)), relative=bool(entry.get("relative", False)),
+        pose_use_child_frame=bool(entry.get("pose_use_child_frame", False)),
+        pose_rejection_threshold=_threshold(entry, "pose_rejection_threshold"),
+        twist_rejection_threshold=_threshold(entry, "twist_rejection_threshold"),
+        linear_acceleration_rejection_threshold=_threshold(entry, "linear_acceleration_rejection_threshold"),
+        remove_gravitational_acceleration=bool(entry.get("remove_gravity", False)),
+        covariance=_covariance(entry.get("covariance"), where, path),
+        label=str(entry.get("name", "")),
+    )
+
+
+def _control(value, path: Path) -> ControlConfig:
+    if not value:
+        return ControlConfig()
+    _unknown(value, CONTROL_KEYS, "ekf.control", path)
+    axes = value.get("axes", ["vx", "vyaw"])
+    names = ("vx", "vy", "vz", "vroll", "vpitch", "vyaw")
+    _unknown(axes, set(names), "ekf.control.axes", path)
+
+    def six(key, default):
+        v = value.get(key, default)
+        return tuple(float(x) for x in v) if isinstance(v, list) and len(v) == 6 else default
+
+    acc_lim = six("acceleration_limits", (1.0,) * 6)
+    acc_gain = six("acceleration_gains", (1.0,) * 6)
+    topic = value.get("topic")
+    return ControlConfig(
+        enabled=bool(value.get("enabled", True)), topic=str(topic) if topic else f"role:{value.get('role', 'cmd_vel')}",
+        timeout=float(value.get("timeout", 0.2)), config=tuple(n in axes for n in names),
+        acceleration_limits=acc_lim, deceleration_limits=six("deceleration_limits", acc_lim),
+        acceleration_gains=acc_gain, deceleration_gains=six("deceleration_gains", acc_gain),
+    )
+
+
+def from_mapping(doc: dict, path: Path, *, source: str | None = None) -> EkfConfig:
+    if not isinstance(doc, dict) or not isinstance(doc.get("ekf"), dict):
+        raise ConfigError("a native configuration has an [ekf] table", path=path)
+    _unknown(doc, {"ekf"}, "top level", path)
+    ekf = doc["ekf"]
+    _unknown(ekf, EKF_KEYS, "ekf", path)
+    sensors = ekf.get("sensor") or []
+    if not isinstance(sensors, list) or not sensors:
+        raise ConfigError("ekf: configure at least one [[ekf.sensor]]", path=path)
+    kwargs = {}
+    if "process_noise" in ekf:
+        kwargs["process_noise_covariance"] = _matrix(ekf["process_noise"], "process_noise", path)
+    if "initial_covariance" in ekf:
+        kwargs["initial_estimate_covariance"] = _matrix(ekf["initial_covariance"], "initial_covariance", path)
+    if "initial_state" in ekf:
+        x0 = ekf["initial_state"]
+        if not isinstance(x0, list) or len(x0) != 15:
+            raise ConfigError("ekf.initial_state: 15 values", path=path)
+        kwargs["initial_state"] = np.asarray(x0, float)
+    frequency = float(ekf.get("frequency", 30.0))
+    if frequency <= 0:
+        raise ConfigError("ekf.frequency must be positive", path=path)
+    timeout = ekf.get("sensor_timeout")
+    return EkfConfig(
+        sensors=tuple(_sensor(e, i, path) for i, e in enumerate(sensors)),
+        frequency=frequency,
+        sensor_timeout=None if timeout is None else float(timeout),
+        two_d_mode=bool(ekf.get("two_d_mode", False)),
+        map_frame=str(ekf.get("map_frame", "map")), odom_frame=str(ekf.get("odom_frame", "odom")),
+        base_link_frame=str(ekf.get("base_link_frame", "base_link")),
+        world_frame=ekf.get("world_frame"), base_link_frame_output=ekf.get("base_link_frame_output"),
+        dynamic_process_noise_covariance=bool(ekf.get("dynamic_process_noise", False)),
+        predict_to_current_time=bool(ekf.get("predict_to_current_time", False)),
+        gravitational_acceleration=float(ekf.get("gravity", 9.80665)),
+        emulate_timer=bool(ekf.get("emulate_timer", False)),
+        control=_control(ekf.get("control"), path),
+        source=source or str(path),
+        **kwargs,
+    )
+
+
+def load_native(path: str | Path) -> EkfConfig:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot read ({err.strerror})", path=path) from None
+    if path.suffix.lower() == ".toml":
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"not valid TOML ({err})", path=path) from None
+    else:
+        doc = load_yaml(text)
+    return from_mapping(doc, path)
