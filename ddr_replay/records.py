@@ -254,3 +254,47 @@ class GenericSamples(TimeSeries):
                 for i in range(flat.shape[1]):
                     cols[f"{path}.{i}"] = flat[:, i]
         return cols
+
+
+_STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class EstimateTrace:
+    """The EKF's state after every fused measurement: robot_localization's 15 states in its order.
+
+    ``published`` marks the rows the live node would have published (one per period of its
+    ``frequency``); ``pose_covariance`` / ``twist_covariance`` hold the 6 x 6 blocks of those rows.
+    """
+
+    t_ns: np.ndarray  # (n,) last measurement time (what /odometry/filtered is stamped with)
+    state: np.ndarray  # (n, 15) x y z roll pitch yaw vx vy vz vroll vpitch vyaw ax ay az
+    variance: np.ndarray  # (n, 15) diagonal of P
+    sensor: np.ndarray  # (n,) index of the input fused at this row (-1: a timer prediction)
+    part: np.ndarray  # (n,) 0 pose, 1 twist, 2 acceleration, -1 prediction
+    published: np.ndarray  # (n,) bool
+    pose_covariance: np.ndarray  # (k, 6, 6), k = published rows
+    twist_covariance: np.ndarray  # (k, 6, 6)
+    sensor_names: tuple[str, ...]
+    world_frame: str
+    child_frame: str
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols: dict[str, np.ndarray] = {"t_ns": self.t_ns}
+        for i, name in enumerate(_STATE_NAMES):
+            cols[name] = self.state[:, i]
+        for i, name in enumerate(_STATE_NAMES):
+            cols[f"var_{name}"] = self.variance[:, i]
+        names = np.array(list(self.sensor_names) + ["predict"], dtype=object)
+        cols["sensor"] = names[self.sensor]  # -1 picks "predict"
+        cols["part"] = np.array(["pose", "twist", "acceleration", "predict"], dtype=object)[self.part]
+        cols["published"] = self.published
+        return cols
+
+    def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())

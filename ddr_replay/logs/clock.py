@@ -53,10 +53,10 @@ def offset_ns(series: rec.TimeSeries) -> int | None:
     """Median of header stamp minus log time, for a header-ordered series."""
     if series.time_source != "header" or len(series) == 0:
         return None
-    return _median(series.header_ns - series.log_ns)
+    return median_ns(series.header_ns - series.log_ns)
 
 
-def _median(values: np.ndarray | list[int]) -> int:
+def median_ns(values: np.ndarray | list[int]) -> int:
     """Lower median in integer arithmetic (float64 cannot hold epoch nanoseconds exactly)."""
     ordered = np.sort(np.asarray(values, dtype=np.int64))
     return int(ordered[(ordered.size - 1) // 2])
@@ -74,7 +74,7 @@ def to_common_clock(series: dict[str, rec.TimeSeries], *, where: Path | None = N
         else:
             clusters.append([name])
     main = max(clusters, key=lambda c: (len(c), -min(abs(offsets[n]) for n in c)))
-    reference = _median([offsets[n] for n in main])
+    reference = median_ns([offsets[n] for n in main])
     reference_is_log = abs(reference) <= DOMAIN_TOLERANCE_NS
     out = {}
     for name, s in series.items():

@@ -1,0 +1,316 @@
+"""The compiled loop of the fast engine (numba). Imported only when the fast engine first runs:
+importing this module compiles it, or loads it from numba's on-disk cache."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+njit = nb.njit(cache=True, fastmath=False, nogil=True)
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+@njit
+def normalize(a):
+    r = np.fmod(a + PI, TWO_PI)  # C fmod: the sign of the dividend
+    return r + PI if r <= 0.0 else r - PI
+
+@njit
+def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
+    e = u - v
+    sp = u if abs(e) <= abs(u) + 0.01 else 0.0
+    if abs(sp) < abs(v):
+        lim, gain = dec_lim, dec_gain
+    else:
+        lim, gain = acc_lim, acc_gain
+    a = gain * e
+    return min(max(a, -lim), lim)
+
+@njit
+def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T):
+    uacc = np.zeros(6)
+    if use_ctrl:
+        for i in range(6):
+            if ccfg[i]:
+                uacc[i] = control_acc(x[6 + i], cmd[i], acc_lim[i], acc_gain[i], dec_lim[i], dec_gain[i])
+    sr, cr = math.sin(x[3]), math.cos(x[3])
+    sp, cp = math.sin(x[4]), math.cos(x[4])
+    sy, cy = math.sin(x[5]), math.cos(x[5])
+    cpi = 1.0 / cp
+    tp = sp * cpi
+    h = 0.5 * dt * dt
+    for i in range(15):
+        for j in range(15):
+            F[i, j] = 0.0
+        F[i, i] = 1.0
+    r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    r20, r21, r22 = -sp, cp * sr, cp * cr
+    F[0, 6], F[0, 7], F[0, 8] = r00 * dt, r01 * dt, r02 * dt
+    F[1, 6], F[1, 7], F[1, 8] = r10 * dt, r11 * dt, r12 * dt
+    F[2, 6], F[2, 7], F[2, 8] = r20 * dt, r21 * dt, r22 * dt
+    F[0, 12], F[0, 13], F[0, 14] = r00 * h, r01 * h, r02 * h
+    F[1, 12], F[1, 13], F[1, 14] = r10 * h, r11 * h, r12 * h
+    F[2, 12], F[2, 13], F[2, 14] = r20 * h, r21 * h, r22 * h
+    F[3, 9] = dt
+    F[3, 10] = sr * tp * dt
+    F[3, 11] = cr * tp * dt
+    F[4, 10] = cr * dt
+    F[4, 11] = -sr * dt
+    F[5, 10] = sr * cpi * dt
+    F[5, 11] = cr * cpi * dt
+    F[6, 12] = dt
+    F[7, 13] = dt
+    F[8, 14] = dt
+    vx, vy, vz, vpitch, vyaw = x[6], x[7], x[8], x[10], x[11]
+    ax, ay, az = x[12], x[13], x[14]
+    for i in range(15):
+        for j in range(15):
+            J[i, j] = F[i, j]
+
+    def d(a, b, c):
+        return (a * vx + b * vy + c * vz) * dt + (a * ax + b * ay + c * az) * h
+
+    J[0, 3] = d(0.0, cy * sp * cr + sy * sr, -cy * sp * sr + sy * cr)
+    J[0, 4] = d(-cy * sp, cy * cp * sr, cy * cp * cr)
+    J[0, 5] = d(-sy * cp, -sy * sp * sr - cy * cr, -sy * sp * cr + cy * sr)
+    J[1, 3] = d(0.0, sy * sp * cr - cy * sr, -sy * sp * sr - cy * cr)
+    J[1, 4] = d(-sy * sp, sy * cp * sr, sy * cp * cr)
+    J[1, 5] = d(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr)
+    J[2, 3] = d(0.0, cp * cr, -cp * sr)
+    J[2, 4] = d(-cp, -sp * sr, -sp * cr)
+    J[3, 3] = 1.0 + (cr * tp * vpitch - sr * tp * vyaw) * dt
+    J[3, 4] = (cpi * cpi * sr * vpitch + cpi * cpi * cr * vyaw) * dt
+    J[4, 3] = (-sr * vpitch - cr * vyaw) * dt
+    J[5, 3] = (cr * cpi * vpitch - sr * cpi * vyaw) * dt
+    J[5, 4] = (sr * tp * cpi * vpitch + cr * tp * cpi * vyaw) * dt
+    qscale = 1.0
+    if dynamic:
+        n2 = 0.0
+        for i in range(6, 12):
+            n2 += x[i] * x[i]
+        qscale = n2
+    if use_ctrl:
+        for i in range(3):
+            if ccfg[3 + i]:
+                x[9 + i] += uacc[3 + i] * dt
+            if ccfg[i]:
+                x[12 + i] = uacc[i]
+    xn = np.zeros(15)
+    for i in range(15):
+        s = 0.0
+        for j in range(15):
+            if F[i, j] != 0.0:
+                s += F[i, j] * x[j]
+        xn[i] = s
+    for i in range(15):
+        x[i] = xn[i]
+    for i in range(3, 6):
+        x[i] = normalize(x[i])
+    # T = J P, then P = T J^T + dt Q (J is sparse: skip its zeros)
+    for i in range(15):
+        for j in range(15):
+            s = 0.0
+            for k in range(15):
+                if J[i, k] != 0.0:
+                    s += J[i, k] * P[k, j]
+            T[i, j] = s
+    for i in range(15):
+        for j in range(15):
+            s = 0.0
+            for k in range(15):
+                if J[j, k] != 0.0:
+                    s += T[i, k] * J[j, k]
+            q = Q[i, j]
+            if dynamic and i < 6 and j < 6:
+                q = q * qscale
+            P[i, j] = s + dt * q
+
+@njit
+def invert(S, m, Sinv):
+    A = S[:m, :m].copy()
+    for i in range(m):
+        for j in range(m):
+            Sinv[i, j] = 1.0 if i == j else 0.0
+    for c in range(m):
+        p = c
+        best = abs(A[c, c])
+        for r in range(c + 1, m):
+            if abs(A[r, c]) > best:
+                best = abs(A[r, c])
+                p = r
+        if p != c:
+            for j in range(m):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+                Sinv[c, j], Sinv[p, j] = Sinv[p, j], Sinv[c, j]
+        piv = A[c, c]
+        for j in range(m):
+            A[c, j] /= piv
+            Sinv[c, j] /= piv
+        for r in range(m):
+            if r != c:
+                f = A[r, c]
+                if f != 0.0:
+                    for j in range(m):
+                        A[r, j] -= f * A[c, j]
+                        Sinv[r, j] -= f * Sinv[c, j]
+
+@njit
+def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, part_all, twod_all, thr2_all,
+           lever_all, grav_all, x, P, Q, dynamic, gravity, use_ctrl, ccfg, acc_lim, acc_gain, dec_lim, dec_gain,
+           initialized, last, out_t, out_x, out_pd, out_ev, out_pose, out_twist, status, nis, innov, two_d_idx,
+           two_d_var):
+    F = np.zeros((15, 15))
+    J = np.zeros((15, 15))
+    T = np.zeros((15, 15))
+    R = np.zeros((15, 15))
+    S = np.zeros((15, 15))
+    Sinv = np.zeros((15, 15))
+    K = np.zeros((15, 15))
+    AP = np.zeros((15, 15))
+    Rs = np.zeros((15, 15))
+    idx = np.zeros(15, np.int64)
+    z = np.zeros(15)
+    y = np.zeros(15)
+    offsets = (0, 6, 12)
+    orow = 0
+    for e in range(kinds.shape[0]):
+        t = ev_t[e]
+        if kinds[e] == 1:
+            if initialized and t > last:
+                predict(x, P, (t - last) * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
+                        dec_lim, dec_gain, F, J, T)
+                last = t
+        else:
+            jm = ev_index[e]
+            two_d = twod_all[jm]
+            for i in range(15):
+                z[i] = z_all[jm, i]
+            if lever_all[jm, 0] != 0.0 or lever_all[jm, 1] != 0.0 or lever_all[jm, 2] != 0.0:
+                lx, ly, lz = lever_all[jm, 0], lever_all[jm, 1], lever_all[jm, 2]
+                wx, wy, wz = x[9], x[10], x[11]
+                z[6] += ly * wz - lz * wy
+                z[7] += lz * wx - lx * wz
+                if not two_d:
+                    z[8] += lx * wy - ly * wx
+            if grav_all[jm]:
+                sr, cr = math.sin(x[3]), math.cos(x[3])
+                sp, cp = math.sin(x[4]), math.cos(x[4])
+                # R(state)^T (0, 0, g): the third row of R times g (yaw does not enter)
+                z[12] -= -sp * gravity
+                z[13] -= cp * sr * gravity
+                if not two_d:
+                    z[14] -= cp * cr * gravity
+            # the 15 x 15 measurement covariance of this row
+            for i in range(15):
+                for j in range(15):
+                    R[i, j] = 0.0
+            o = offsets[part_all[jm]]
+            k6 = 3 if part_all[jm] == 2 else 6
+            for i in range(k6):
+                for j in range(k6):
+                    R[o + i, o + j] = block_all[jm, i, j]
+            if two_d:
+                for i in two_d_idx:
+                    R[i, i] = two_d_var
+            if not initialized:
+                for i in range(15):
+                    if mask_all[jm, i]:
+                        x[i] = z[i]
+                        for j in range(15):
+                            if mask_all[jm, j]:
+                                P[i, j] = R[i, j]
+                initialized = True
+                last = t
+                status[jm] = 3
+            else:
+                delta = t - last
+                if delta > 0:
+                    predict(x, P, delta * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
+                            dec_lim, dec_gain, F, J, T)
+                m = 0
+                for i in range(15):
+                    if mask_all[jm, i] and math.isfinite(z[i]):
+                        idx[m] = i
+                        m += 1
+                if m == 0:
+                    status[jm] = 4
+                else:
+                    for a in range(m):
+                        ia = idx[a]
+                        yv = z[ia] - x[ia]
+                        if ia == 3 or ia == 4 or ia == 5:
+                            yv = normalize(yv)
+                        y[a] = yv
+                        innov[jm, ia] = yv
+                        for b in range(m):
+                            rv = R[ia, idx[b]]
+                            if a == b:
+                                rv = abs(rv)
+                                if rv < 1e-9:
+                                    rv = 1e-9
+                            S[a, b] = P[ia, idx[b]] + rv
+                            Rs[a, b] = rv  # the clamped R, kept for the Joseph term
+                    invert(S, m, Sinv)
+                    d2 = 0.0
+                    for a in range(m):
+                        s = 0.0
+                        for b in range(m):
+                            s += Sinv[a, b] * y[b]
+                        d2 += y[a] * s
+                    nis[jm] = d2
+                    if d2 >= thr2_all[jm]:
+                        status[jm] = 2
+                    else:
+                        # K = P H^T S^-1  (15 x m)
+                        for i in range(15):
+                            for b in range(m):
+                                s = 0.0
+                                for a in range(m):
+                                    s += P[i, idx[a]] * Sinv[a, b]
+                                K[i, b] = s
+                        for i in range(15):
+                            s = 0.0
+                            for a in range(m):
+                                s += K[i, a] * y[a]
+                            x[i] += s
+                        # AP = (I - K H) P = P - K P[idx, :]
+                        for i in range(15):
+                            for j in range(15):
+                                s = P[i, j]
+                                for a in range(m):
+                                    s -= K[i, a] * P[idx[a], j]
+                                AP[i, j] = s
+                        # P = AP (I - K H)^T + K R K^T = AP - AP[:, idx] K^T + (K R) K^T
+                        for i in range(15):
+                            for b in range(m):
+                                s = 0.0
+                                for a in range(m):
+                                    s += K[i, a] * Rs[a, b]
+                                T[i, b] = s  # K R
+                        for i in range(15):
+                            for j in range(15):
+                                s = AP[i, j]
+                                for a in range(m):
+                                    s += (T[i, a] - AP[i, idx[a]]) * K[j, a]
+                                P[i, j] = s
+                        for i in range(3, 6):
+                            x[i] = normalize(x[i])
+                        status[jm] = 1
+                if delta >= 0:
+                    last = t
+        out_t[e] = last if initialized else t
+        if initialized:
+            for i in range(15):
+                out_x[e, i] = x[i]
+                out_pd[e, i] = P[i, i]
+        if ev_output[e]:
+            out_ev[orow] = e
+            for i in range(6):
+                for j in range(6):
+                    out_pose[orow, i, j] = P[i, j]
+                    out_twist[orow, i, j] = P[6 + i, 6 + j]
+            orow += 1
+    return initialized, last

@@ -1,0 +1,46 @@
+"""The fast engine: the same filter as ``engine_filterpy``, compiled with numba.
+
+One compiled loop runs every event of the schedule. The update uses that H only selects states:
+``(I - KH) P (I - KH)^T + K R K^T`` is formed from ``P[idx, :]`` and ``K`` without 15 x 15 products, which
+is the Joseph form exactly, not the short form. Tests hold it to the reference engine at 1e-9.
+numba compiles ``_fast_kernel`` on first use (a few seconds) and caches it on disk afterwards.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ddr_replay.estimation.engine_common import EngineResult, ProcessInputs
+from ddr_replay.estimation.measurement import Measurements
+from ddr_replay.estimation.schedule import Schedule
+from ddr_replay.estimation.state import TWO_D_INDICES, TWO_D_VARIANCE
+
+_TWO_D = np.array(TWO_D_INDICES, np.int64)
+
+
+def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> EngineResult:
+    from ddr_replay.estimation._fast_kernel import kernel
+
+    e = len(schedule)
+    result = EngineResult.allocate(e, len(meas), int(schedule.output.sum()))
+    x = np.array(inputs.x0, dtype=float, order="C", copy=True)
+    P = np.array(inputs.P0, dtype=float, order="C", copy=True)  # one compiled signature: C order always
+    c = inputs.control
+    if c is None:
+        cmds, use_ctrl = np.zeros((e, 6)), False
+        ccfg, lims = np.zeros(6, bool), [np.zeros(6)] * 4
+    else:
+        cmds, use_ctrl = np.ascontiguousarray(c.command, float), True
+        ccfg, lims = np.asarray(c.config, bool), [np.asarray(v, float) for v in (c.acc_lim, c.acc_gain, c.dec_lim, c.dec_gain)]
+    initialized, last = kernel(
+        schedule.kind, schedule.index, schedule.t_ns, schedule.output, cmds,
+        np.ascontiguousarray(meas.z), np.ascontiguousarray(meas.mask), np.ascontiguousarray(meas.block),
+        meas.part, meas.two_d, meas.threshold2, np.ascontiguousarray(meas.lever), meas.gravity_from_state,
+        x, P, np.ascontiguousarray(inputs.Q, float), bool(inputs.dynamic_q), float(inputs.gravity), use_ctrl, ccfg,
+        *lims, bool(inputs.initialized), np.int64(inputs.last_t_ns), result.t_ns, result.x, result.p_diag,
+        result.output_event, result.pose_cov, result.twist_cov, result.status, result.nis, result.innovation,
+        _TWO_D, TWO_D_VARIANCE,
+    )
+    result.final_x, result.final_P = x, P
+    result.initialized, result.last_t_ns = bool(initialized), int(last)
+    return result

@@ -1,0 +1,358 @@
+"""From a topic's records to robot_localization measurements (ros_filter.cpp's prepare* functions).
+
+Vectorized over the messages of one topic. Frames come from static (or latest) transforms, as the
+node's lookups fall back to the latest transform (robot_localization.md 3.3). Messages whose stamp is
+older than the previous one on the same topic are dropped, as the node's callbacks do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ddr_replay import records as rec
+from ddr_replay.errors import ConfigError, EstimationError, TransformError
+from ddr_replay.estimation.measurement import PART_ACCEL, PART_POSE, PART_TWIST, Measurements
+from ddr_replay.estimation.state import (
+    TWO_D_INDICES,
+    TWO_D_VARIANCE,
+    clean_quaternions,
+    matrix_from_quaternion,
+    normalize_angle,
+    rotation_rpy,
+    rotation_rpy_many,
+    rpy_from_matrix,
+)
+from ddr_replay.logs.tf import TransformBuffer
+from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
+
+MASK_EPS = 1e-6  # a rotated update-vector row counts as "on" from this norm
+
+
+class Frames:
+    """Static transforms the preparation needs, with the node's conventions."""
+
+    def __init__(self, tf: TransformBuffer, base_link: str) -> None:
+        self.tf = tf
+        self.base_link = base_link
+
+    def lookup(self, target: str, source: str, why: str) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation 3 x 3, translation) of target <- source; identity for equal or empty frames."""
+        target, source = target.lstrip("/"), source.lstrip("/")
+        if not source or not target or source == target:
+            return np.eye(3), np.zeros(3)
+        try:
+            t, q = self.tf.lookup(target, source)  # the latest transform, as the node falls back to
+        except TransformError as err:
+            raise EstimationError(
+                f"{why}: no transform from {source} to {target} in the log ({err}); "
+                f"give it with --static-tf \"{target} {source} X Y Z ROLL PITCH YAW\""
+            ) from None
+        return matrix_from_quaternion(np.asarray(q)[None])[0], np.asarray(t, float)
+
+
+def _rotated_mask(R: np.ndarray, flags: tuple[bool, ...] | np.ndarray) -> np.ndarray:
+    """rownorm(R diag(flags)) >= 1e-6: a rotated sensor can switch on extra axes."""
+    return np.linalg.norm(R * np.asarray(flags, float)[None, :], axis=1) >= MASK_EPS
+
+
+def _rot6(R: np.ndarray) -> np.ndarray:
+    out = np.zeros((6, 6))
+    out[:3, :3] = R
+    out[3:, 3:] = R
+    return out
+
+
+def _override(cov: np.ndarray, sensor: SensorConfig, block: slice) -> np.ndarray:
+    """The sensor's covariance policy applied to a (n, k, k) block of the message covariance."""
+    o = sensor.covariance
+    if o.mode == "scale":
+        return cov * o.scale
+    if o.mode == "fixed":
+        diag = np.asarray(o.diagonal, float)[block]
+        return np.broadcast_to(np.diag(diag), cov.shape).copy()
+    return cov
+
+
+def _check_covariance(cov: np.ndarray, sensor: SensorConfig, topic: str) -> None:
+    if np.isnan(cov).all() and sensor.covariance.mode != "fixed":
+        raise ConfigError(
+            f"{sensor.display}: {topic} carries no covariance; give the sensor a fixed covariance "
+            "(covariance = {mode = \"fixed\", ...} in a native config)"
+        )
+
+
+def _arrival_keep(series: rec.TimeSeries) -> np.ndarray:
+    """Rows in arrival (log-time) order, without those stamped older than an earlier arrival: the
+    node's callbacks drop a message older than the previous one on its topic (equal stamps pass)."""
+    order = np.argsort(series.log_ns, kind="stable")
+    t = series.t_ns[order]
+    if t.size == 0:
+        return order
+    keep = np.ones(t.size, bool)
+    keep[1:] = t[1:] >= np.maximum.accumulate(t)[:-1]
+    return order[keep]
+
+
+def _base(n: int) -> dict:
+    return {
+        "z": np.zeros((n, 15)), "mask": np.zeros((n, 15), bool), "block": np.zeros((n, 6, 6)),
+        "lever": np.zeros((n, 3)), "gravity_from_state": np.zeros(n, bool),
+    }
+
+
+def _finish(series: rec.TimeSeries, idx: np.ndarray, sensor_index: int, part: int, threshold: float,
+            parts: dict, two_d: bool) -> Measurements:
+    n = idx.size
+    if two_d:
+        for i in TWO_D_INDICES:
+            parts["z"][:, i] = 0.0
+            parts["mask"][:, i] = True
+    return Measurements(
+        t_ns=series.t_ns[idx], log_ns=series.log_ns[idx], sensor=np.full(n, sensor_index, np.int64),
+        part=np.full(n, part, np.int64), seq=idx.astype(np.int64), z=parts["z"], mask=parts["mask"],
+        block=parts["block"], two_d=np.full(n, two_d), threshold2=np.full(n, threshold * threshold),
+        lever=parts["lever"], gravity_from_state=parts["gravity_from_state"],
+    )
+
+
+def _apply_two_d_block(block: np.ndarray, part: int, two_d: bool) -> np.ndarray:
+    """forceTwoD's diagonal variances inside the part's own block (off-diagonals stay)."""
+    if not two_d:
+        return block
+    offset = (0, 6, 12)[part]
+    for i in TWO_D_INDICES:
+        j = i - offset
+        if 0 <= j < (3 if part == PART_ACCEL else 6):
+            block[:, j, j] = TWO_D_VARIANCE
+    return block
+
+
+# -- pose ---------------------------------------------------------------------------------------------
+def _pose_matrices(position: np.ndarray, orientation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return matrix_from_quaternion(clean_quaternions(orientation)), np.asarray(position, float)
+
+
+def prepare_pose(
+    series: rec.TimeSeries, position: np.ndarray, orientation: np.ndarray, covariance: np.ndarray,
+    sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames, *, imu: bool = False,
+    extra_flags: np.ndarray | None = None, child_frame: np.ndarray | None = None,
+) -> Measurements:
+    """preparePose for one topic: absolute, relative or differential."""
+    uv = np.asarray(sensor.update_vector, bool)
+    keep = _arrival_keep(series)
+    R_msg, t_msg = _pose_matrices(position[keep], orientation[keep])
+    C = _override(np.nan_to_num(covariance[keep], nan=0.0), sensor, slice(0, 6))
+    frame = series.frame_id[keep[0]] if keep.size else ""
+    threshold = sensor.pose_rejection_threshold
+    what = f"{sensor.display} ({series.topic})"
+
+    if imu:
+        # Orientation of an IMU: offset by the mounting and rotated by its yaw only (3.3 step 5).
+        R_bi, _t = frames.lookup(cfg.base_link_frame, frame, what)
+        r0, p0, y0 = rpy_from_matrix(R_bi[None])[0]
+        rpy = rpy_from_matrix(R_msg)
+        v = np.stack([normalize_angle(rpy[:, 0] - r0), normalize_angle(rpy[:, 1] - p0),
+                      normalize_angle(rpy[:, 2] - y0)], axis=1)
+        Rz = rotation_rpy(0.0, 0.0, y0)
+        v = v @ Rz.T
+        R_msg = rotation_rpy_many(v)
+        t_msg = np.zeros_like(t_msg)
+        R_target, t_target = Rz, np.zeros(3)
+        transform_R, transform_t = np.eye(3), np.zeros(3)  # the target transform becomes identity
+    else:
+        source = frame
+        R_target, t_target = frames.lookup(cfg.world, source, what)
+        transform_R, transform_t = R_target, t_target
+        if sensor.pose_use_child_frame and child_frame is not None and keep.size:
+            child = child_frame[keep[0]]
+            R_src, t_src = frames.lookup(child, cfg.base_link_frame, what)  # base_link in the child frame
+            rot_s = _rot6(R_src)
+            C = np.einsum("ji,njk,kl->nil", rot_s, C, rot_s)  # C = Rot6s^T C Rot6s
+            t_msg = t_msg + np.einsum("nij,j->ni", R_msg, t_src)
+            R_msg = R_msg @ R_src
+
+    if sensor.differential:
+        return _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index, cfg, frames,
+                             imu=imu, threshold=threshold)
+
+    mask = np.zeros(15, bool)
+    mask[0:3] = _rotated_mask(R_target, uv[0:3])
+    mask[3:6] = _rotated_mask(R_target, uv[3:6])
+    if extra_flags is not None:
+        mask[12:15] = extra_flags
+    rot6 = _rot6(R_target)
+    C = np.einsum("ij,njk,lk->nil", rot6, C, rot6)
+    if sensor.relative and keep.size:
+        R0, t0 = R_msg[0], t_msg[0]
+        t_msg = (t_msg - t0) @ R0  # R0^T (t - t0), row vectors
+        R_msg = np.einsum("ji,njk->nik", R0, R_msg)
+    R_world = np.einsum("ij,njk->nik", transform_R, R_msg)
+    t_world = t_msg @ transform_R.T + transform_t
+    parts = _base(keep.size)
+    parts["z"][:, 0:3] = t_world
+    parts["z"][:, 3:6] = rpy_from_matrix(R_world) if keep.size else np.zeros((0, 3))
+    parts["mask"][:] = mask
+    parts["block"] = _apply_two_d_block(C, PART_POSE, cfg.two_d_mode)
+    return _finish(series, keep, sensor_index, PART_POSE, threshold, parts, cfg.two_d_mode)
+
+
+def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index, cfg, frames, *, imu, threshold):
+    """Differential pose: consecutive poses of the topic become a body-frame velocity (3.3 step 7)."""
+    uv = np.asarray(sensor.update_vector, bool)
+    if keep.size < 2:
+        return _finish(series, keep[:0], sensor_index, PART_TWIST, threshold, _base(0), cfg.two_d_mode)
+    # In differential non-IMU mode the source frame is the target frame: the transform is identity.
+    R_rot = R_target if imu else np.eye(3)
+    cur = slice(1, None)
+    prev = slice(None, -1)
+    R_delta = np.einsum("nji,njk->nik", R_msg[prev], R_msg[cur])  # R_prev^T R_cur
+    t_delta = np.einsum("nji,nj->ni", R_msg[prev], t_msg[cur] - t_msg[prev])
+    R_delta = np.einsum("ij,njk,lk->nil", R_rot, R_delta, R_rot)
+    t_delta = t_delta @ R_rot.T
+    dt = (series.t_ns[keep[cur]] - series.t_ns[keep[prev]]) / 1e9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v_lin = t_delta / dt[:, None]
+        v_ang = rpy_from_matrix(R_delta) / dt[:, None]
+    rot6 = _rot6(R_rot)
+    C_cur = np.einsum("ij,njk,lk->nil", rot6, C[cur], rot6)
+    C_prev = np.einsum("ij,njk,lk->nil", rot6, C[prev], rot6)
+    twist_cov = (C_cur + C_prev) * dt[:, None, None]  # times dt, as the node does (issues #356, #881)
+    mask6 = np.concatenate([_rotated_mask(R_rot, uv[0:3]), _rotated_mask(R_rot, uv[3:6])])
+    idx = keep[cur]
+    # ... then prepareTwist with the twist in the source frame, which is base_link here.
+    return _twist_common(series, idx, v_lin, v_ang, twist_cov, mask6, np.eye(3), np.zeros(3), sensor,
+                         sensor_index, cfg, threshold, extra_flags=None)
+
+
+# -- twist --------------------------------------------------------------------------------------------
+def _twist_common(series, idx, linear, angular, cov, flags6, R, t, sensor, sensor_index, cfg, threshold,
+                  *, extra_flags):
+    parts = _base(idx.size)
+    parts["z"][:, 6:9] = linear @ R.T
+    parts["z"][:, 9:12] = angular @ R.T
+    parts["mask"][:, 6:9] = _rotated_mask(R, flags6[0:3])
+    parts["mask"][:, 9:12] = _rotated_mask(R, flags6[3:6])
+    if extra_flags is not None:
+        parts["mask"][:, 12:15] = extra_flags
+    rot6 = _rot6(R)
+    parts["block"] = _apply_two_d_block(np.einsum("ij,njk,lk->nil", rot6, cov, rot6), PART_TWIST, cfg.two_d_mode)
+    parts["lever"][:] = t
+    return _finish(series, idx, sensor_index, PART_TWIST, threshold, parts, cfg.two_d_mode)
+
+
+def prepare_twist(
+    series: rec.TimeSeries, linear: np.ndarray, angular: np.ndarray, covariance: np.ndarray, frame_ids: np.ndarray,
+    sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames, *, threshold: float,
+    flags6: np.ndarray, extra_flags: np.ndarray | None,
+) -> Measurements:
+    """prepareTwist: into base_link, with the lever arm of the sensor's offset (3.4)."""
+    keep = _arrival_keep(series)
+    frame = (frame_ids[keep[0]] if keep.size else "") or cfg.base_link_frame
+    R, t = frames.lookup(cfg.base_link_frame, frame, f"{sensor.display} ({series.topic})")
+    cov = _override(np.nan_to_num(covariance[keep], nan=0.0), sensor, slice(6, 12))
+    return _twist_common(series, keep, linear[keep], angular[keep], cov, flags6, R, t, sensor, sensor_index,
+                         cfg, threshold, extra_flags=extra_flags)
+
+
+# -- IMU ----------------------------------------------------------------------------------------------
+def _not_provided(cov: np.ndarray) -> np.ndarray:
+    """REP 145: covariance[0] == -1 means the field is not provided."""
+    return np.abs(cov[:, 0, 0] + 1.0) < 1e-9
+
+
+def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig,
+                frames: Frames) -> list[Measurements]:
+    uv = np.asarray(sensor.update_vector, bool)
+    out: list[Measurements] = []
+    what = f"{sensor.display} ({series.topic})"
+    frame = series.frame_id[0] if len(series) else ""
+    R_bi, _t = frames.lookup(cfg.base_link_frame, frame, what)
+    no_orientation = _not_provided(series.orientation_covariance)
+
+    if uv[3:6].any():
+        part = series.select(~no_orientation)
+        cov6 = np.zeros((len(part), 6, 6))
+        cov6[:, 3:, 3:] = part.orientation_covariance
+        orientation_only = dataclasses.replace(sensor, update_vector=tuple(uv[0:6]) + (False,) * 9)
+        out.append(prepare_pose(part, np.zeros((len(part), 3)), part.orientation, cov6, orientation_only,
+                                sensor_index, cfg, frames, imu=True))
+
+    if uv[9:12].any():
+        part = series.select(~_not_provided(series.angular_velocity_covariance))
+        cov6 = np.zeros((len(part), 6, 6))
+        cov6[:, 3:, 3:] = part.angular_velocity_covariance
+        flags6 = np.concatenate([[False, False, False], uv[9:12]])
+        out.append(prepare_twist(
+            part, np.zeros((len(part), 3)), part.angular_velocity, cov6, part.frame_id, sensor, sensor_index,
+            cfg, frames, threshold=sensor.twist_rejection_threshold, flags6=flags6, extra_flags=None,
+        ))
+
+    if uv[12:15].any():
+        ok = ~_not_provided(series.linear_acceleration_covariance)
+        part = series.select(ok)
+        keep = _arrival_keep(part)
+        a = part.linear_acceleration[keep].copy()
+        gravity_from_state = np.zeros(keep.size, bool)
+        if sensor.remove_gravitational_acceleration:
+            g = np.array([0.0, 0.0, cfg.gravitational_acceleration])
+            has_q = ~no_orientation[ok][keep]
+            Rq = matrix_from_quaternion(clean_quaternions(part.orientation[keep]))
+            if sensor.relative:
+                g_s = np.einsum("ji,njk,k->ni", R_bi, np.transpose(Rq, (0, 2, 1)), g)  # R_t^-1 R(q)^-1 g
+            else:
+                g_s = np.einsum("nji,j->ni", Rq, g)  # R(q)^-1 g, in the IMU frame
+            a[has_q] -= g_s[has_q]  # removed in the IMU frame, before rotating (3.5, humble order)
+            gravity_from_state = ~has_q  # no orientation: the engine removes R(state)^T g
+        cov = _override(part.linear_acceleration_covariance[keep].copy(), sensor, slice(12, 15))
+        parts = _base(keep.size)
+        parts["z"][:, 12:15] = a @ R_bi.T
+        parts["mask"][:, 12:15] = _rotated_mask(R_bi, uv[12:15])
+        block = np.zeros((keep.size, 6, 6))
+        block[:, :3, :3] = np.einsum("ij,njk,lk->nil", R_bi, cov, R_bi)
+        parts["block"] = _apply_two_d_block(block, PART_ACCEL, cfg.two_d_mode)
+        parts["gravity_from_state"] = gravity_from_state
+        out.append(_finish(part, keep, sensor_index, PART_ACCEL, sensor.linear_acceleration_rejection_threshold,
+                           parts, cfg.two_d_mode))
+    return out
+
+
+# -- dispatch -----------------------------------------------------------------------------------------
+def prepare_sensor(series: rec.TimeSeries, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig,
+                   frames: Frames) -> list[Measurements]:
+    """All measurement parts of one input topic."""
+    uv = np.asarray(sensor.update_vector, bool)
+    accel_flags = uv[12:15] if uv[12:15].any() else None  # odom/twist do not clear them (3.1)
+    kind = sensor.kind
+    if kind == "imu":
+        if not isinstance(series, rec.ImuSamples):
+            raise ConfigError(f"{sensor.display}: {series.topic} is {series.msgtype}, imu inputs take sensor_msgs/Imu")
+        return prepare_imu(series, sensor, sensor_index, cfg, frames)
+    out: list[Measurements] = []
+    if kind in ("odom", "pose"):
+        if isinstance(series, rec.OdometrySamples):
+            pos, ori, cov, child = series.position, series.orientation, series.pose_covariance, series.child_frame_id
+        elif isinstance(series, rec.PoseSamples) and kind == "pose":
+            pos, ori, cov, child = series.position, series.orientation, series.covariance, None
+            _check_covariance(cov, sensor, series.topic)
+        else:
+            raise ConfigError(f"{sensor.display}: {series.topic} is {series.msgtype}, which a {kind} input cannot take")
+        if uv[0:6].any() or (kind == "odom" and accel_flags is not None):
+            out.append(prepare_pose(series, pos, ori, cov, sensor, sensor_index, cfg, frames,
+                                    extra_flags=accel_flags if kind == "odom" else None, child_frame=child))
+    if kind in ("odom", "twist"):
+        if isinstance(series, rec.OdometrySamples):
+            lin, ang, cov, frames_ids = series.linear_velocity, series.angular_velocity, series.twist_covariance, series.child_frame_id
+        elif isinstance(series, rec.TwistSamples) and kind == "twist":
+            lin, ang, cov, frames_ids = series.linear, series.angular, series.covariance, series.frame_id
+            _check_covariance(cov, sensor, series.topic)
+        else:
+            raise ConfigError(f"{sensor.display}: {series.topic} is {series.msgtype}, which a {kind} input cannot take")
+        if uv[6:12].any() or accel_flags is not None:
+            out.append(prepare_twist(series, lin, ang, cov, frames_ids, sensor, sensor_index, cfg, frames,
+                                     threshold=sensor.twist_rejection_threshold, flags6=uv[6:12],
+                                     extra_flags=accel_flags))
+    return out
+
+

@@ -1,0 +1,256 @@
+"""Re-run the state estimation of a logged run: configuration + log -> fused trajectory and statistics."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ddr_replay import records as rec
+from ddr_replay.errors import ConfigError, UsageError
+from ddr_replay.estimation import faults as faults_mod
+from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
+from ddr_replay.estimation.measurement import PART_NAMES, Measurements
+from ddr_replay.estimation.prepare import Frames, prepare_sensor
+from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
+from ddr_replay.estimation.state import STATE_NAMES
+from ddr_replay.logs import TransformBuffer, clock
+from ddr_replay.logs.log import Log
+from ddr_replay.logs.roles import RoleMap
+from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
+
+log = logging.getLogger("ddr_replay")
+ENGINES = ("fast", "filterpy")
+
+
+@dataclass
+class EkfRun:
+    """Everything one replay produced, kept for the outputs and for later stages."""
+
+    config: EkfConfig
+    topics: dict[str, str]  # sensor name -> topic
+    measurements: Measurements
+    schedule: Schedule
+    result: EngineResult
+    engine: str
+    elapsed_s: float
+    notes: list[str] = field(default_factory=list)
+    arrival_offset_ns: int = 0  # stamps minus log times, when the stamps run on another clock
+
+    def trace(self) -> rec.EstimateTrace:
+        """The state after every fused measurement (or timer prediction)."""
+        r, s = self.result, self.schedule
+        ok = ~np.isnan(r.x[:, 0])
+        sensor = np.where(s.kind == 0, self.measurements.sensor[np.maximum(s.index, 0)], -1)
+        part = np.where(s.kind == 0, self.measurements.part[np.maximum(s.index, 0)], -1)
+        out_rows = np.zeros(len(s), bool)
+        out_rows[r.output_event] = True
+        keep = np.flatnonzero(ok)
+        k_of = np.cumsum(out_rows) - 1
+        published = keep[out_rows[keep]]
+        return rec.EstimateTrace(
+            t_ns=r.t_ns[keep], state=r.x[keep], variance=r.p_diag[keep], sensor=sensor[keep], part=part[keep],
+            published=out_rows[keep], pose_covariance=r.pose_cov[k_of[published]],
+            twist_covariance=r.twist_cov[k_of[published]],
+            sensor_names=tuple(s.name for s in self.config.sensors),
+            world_frame=self.config.world, child_frame=self.config.base_link_frame_output or self.config.base_link_frame,
+        )
+
+    def final(self) -> dict:
+        """The last published state (what robot_localization's bag tests compare)."""
+        x = self.result.final_x
+        out = {"t": self.result.last_t_ns / 1e9, "t_ns": int(self.result.last_t_ns)}
+        for i, name in enumerate(STATE_NAMES):
+            if name in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw"):
+                out[name] = float(x[i])
+        return out
+
+    def sensor_stats(self) -> dict[str, dict]:
+        m, r = self.measurements, self.result
+        stats = {}
+        for i, sensor in enumerate(self.config.sensors):
+            if sensor.name not in self.topics:
+                continue  # the log had no topic for it
+            rows = m.sensor == i
+            status = r.status[rows]
+            entry = {
+                "label": sensor.display, "topic": self.topics.get(sensor.name), "measurements": int(rows.sum()),
+                "used": int(np.count_nonzero((status == 1) | (status == 3))),
+                "rejected": int(np.count_nonzero(status == 2)),
+                "empty": int(np.count_nonzero(status == 4)),
+                "parts": {},
+            }
+            for p, pname in enumerate(PART_NAMES):
+                sel = rows & (m.part == p)
+                if not sel.any():
+                    continue
+                innov = r.innovation[sel]
+                judged = (r.status[sel] == 1) | (r.status[sel] == 2)
+                fused = np.flatnonzero(m.mask[sel].any(axis=0))
+                rms = {}
+                for k in fused:
+                    v = innov[judged, k]
+                    v = v[np.isfinite(v)]
+                    if v.size:
+                        rms[STATE_NAMES[k]] = float(np.sqrt(np.mean(v * v)))
+                nis = r.nis[sel][judged]
+                dof = m.mask[sel].sum(axis=1)[judged]
+                entry["parts"][pname] = {
+                    "measurements": int(sel.sum()),
+                    "used": int(np.count_nonzero((r.status[sel] == 1) | (r.status[sel] == 3))),
+                    "rejected": int(np.count_nonzero(r.status[sel] == 2)),
+                    "innovation_rms": rms,
+                    "nis_mean": float(np.nanmean(nis)) if nis.size and np.isfinite(nis).any() else None,
+                    "nis_dof_mean": float(dof.mean()) if dof.size else None,
+                }
+            stats[sensor.display] = entry
+        return stats
+
+
+KIND_OF_TYPE = {
+    "nav_msgs/msg/Odometry": "odom",
+    "geometry_msgs/msg/PoseWithCovarianceStamped": "pose",
+    "geometry_msgs/msg/PoseStamped": "pose",
+    "geometry_msgs/msg/TwistWithCovarianceStamped": "twist",
+    "sensor_msgs/msg/Imu": "imu",
+}
+
+
+def _with_kind(sensor: SensorConfig, topic: str, log_: Log) -> SensorConfig:
+    """A sensor of type "auto" (native configs, presets) takes its kind from the topic's type."""
+    if sensor.kind != "auto":
+        return sensor
+    msgtype = log_.msgtype(topic)
+    kind = KIND_OF_TYPE.get(msgtype)
+    if kind is None:
+        raise ConfigError(f"{sensor.display}: {topic} is {msgtype}, which no EKF input takes", path=log_.path)
+    return dataclasses.replace(sensor, kind=kind)
+
+
+def resolve_topics(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
+    """(index, sensor, topic) of the sensors this log can feed, and notes on those it cannot."""
+    resolved, notes = _resolve(cfg, log_, roles)
+    return [(i, _with_kind(s, t, log_), t) for i, s, t in resolved], notes
+
+
+def _resolve(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
+    names = log_.topic_names
+    resolved, notes = [], []
+    for i, sensor in enumerate(cfg.sensors):
+        topic = sensor.topic
+        if topic.startswith("role:"):
+            role = topic[5:]
+            found = roles.get(role)
+            if found is None:
+                notes.append(f"{sensor.display}: the log has no {role} topic; sensor skipped (set it with --role {role}=TOPIC)")
+                continue
+            resolved.append((i, sensor, found))
+            continue
+        if topic in names:
+            resolved.append((i, sensor, topic))
+            continue
+        rooted = "/" + topic.lstrip("/")
+        suffix = [n for n in names if n.endswith(rooted)]
+        if rooted in names:
+            resolved.append((i, sensor, rooted))
+        elif len(suffix) == 1:
+            notes.append(f"{sensor.name}: topic {topic} read as {suffix[0]}")
+            resolved.append((i, sensor, suffix[0]))
+        else:
+            raise ConfigError(f"{sensor.name}: topic {topic} is not in the log (topics: {', '.join(names)})",
+                              path=log_.path)
+    return resolved, notes
+
+
+def control_inputs(cfg: EkfConfig, log_: Log, roles: RoleMap, schedule: Schedule, clock_offset: int) -> ControlInputs:
+    """The command in force at each event: the latest cmd_vel received no more than control_timeout
+    before it (robot_localization times commands by their arrival), else zeros."""
+    c = cfg.control
+    topic = roles.get(c.topic[5:]) if c.topic.startswith("role:") else c.topic
+    if topic is None or topic not in log_.topic_names:
+        raise ConfigError(f"use_control: no command topic {c.topic} in the log", path=log_.path)
+    cmd = log_.read(topic, time="log")
+    if not isinstance(cmd, rec.TwistSamples):
+        raise ConfigError(f"use_control: {topic} is {cmd.msgtype}, not a Twist", path=log_.path)
+    t_cmd = cmd.log_ns + clock_offset
+    values = np.concatenate([cmd.linear, cmd.angular], axis=1)
+    j = np.searchsorted(t_cmd, schedule.t_ns, side="right") - 1
+    command = np.zeros((len(schedule), 6))
+    valid = j >= 0
+    age = np.where(valid, schedule.t_ns - t_cmd[np.maximum(j, 0)], np.iinfo(np.int64).max)
+    fresh = valid & (age < int(round(c.timeout * 1e9)))
+    command[fresh] = values[j[fresh]]
+    return ControlInputs(command, np.asarray(c.config, bool), np.asarray(c.acceleration_limits),
+                         np.asarray(c.acceleration_gains), np.asarray(c.deceleration_limits),
+                         np.asarray(c.deceleration_gains))
+
+
+def run_ekf(
+    log_: Log,
+    cfg: EkfConfig,
+    *,
+    engine: str = "fast",
+    roles: RoleMap | None = None,
+    static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
+    faults: Sequence[faults_mod.Fault] = (),
+    time_source: str = "header",
+) -> EkfRun:
+    if engine not in ENGINES:
+        raise UsageError(f"--engine {engine!r}: choose fast or filterpy")
+    start = time.perf_counter()
+    if roles is None:
+        from ddr_replay.pipeline import log_roles
+
+        roles = log_roles(log_)
+    resolved, notes = resolve_topics(cfg, log_, roles)
+    for note in list(cfg.notes) + notes:
+        log.info("%s", note)
+    if not resolved:
+        raise ConfigError("no configured sensor has a topic in this log", path=log_.path)
+    sensors = list(cfg.sensors)
+    for i, sensor, _t in resolved:
+        sensors[i] = sensor
+    cfg = dataclasses.replace(cfg, sensors=tuple(sensors))
+    topics = sorted({t for _i, _s, t in resolved})
+    series = log_.read_many(topics, time=time_source)
+    fused: dict[str, set[str]] = {}
+    for _i, s, t in resolved:
+        fused.setdefault(t, set()).update(n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on)
+    series = faults_mod.apply(
+        faults, series, {s.name: t for _i, s, t in resolved}, roles, log_.start_ns or 0,
+        labels={s.label: s.name for _i, s, _t in resolved if s.label}, fused=fused,
+    )
+    tf = TransformBuffer(log_.transforms(time="log"))
+    for parent, child, t, q in static_tfs:
+        tf.set_static(parent, child, t, q)
+    frames = Frames(tf, cfg.base_link_frame)
+    parts: list[Measurements] = []
+    for i, sensor, topic in resolved:
+        parts += prepare_sensor(series[topic], sensor, i, cfg, frames)
+    meas = Measurements.concat(parts)
+    # Arrival (log) times on the stamps' clock, for the timer: only shifted when the stamps are another
+    # clock (sim or boot time), so that the recorded latencies stay.
+    gap = clock.median_ns(meas.t_ns - meas.log_ns) if len(meas) else 0
+    arrival_offset = gap if abs(gap) > clock.DOMAIN_TOLERANCE_NS else 0
+    schedule = timer_order(meas, cfg, arrival_offset) if cfg.emulate_timer else stamp_order(meas, cfg)
+    control = None
+    if cfg.control.enabled:
+        offsets = [off for s in series.values() if (off := clock.offset_ns(s)) is not None]
+        offset = offsets[0] if offsets else 0  # commands arrive on log time; stamps may be another clock
+        control = control_inputs(cfg, log_, roles, schedule, offset)
+    inputs = ProcessInputs(
+        x0=np.asarray(cfg.initial_state, float), P0=np.asarray(cfg.initial_estimate_covariance, float),
+        Q=np.asarray(cfg.process_noise_covariance, float), dynamic_q=cfg.dynamic_process_noise_covariance,
+        gravity=cfg.gravitational_acceleration, control=control,
+    )
+    if engine == "fast":
+        from ddr_replay.estimation import engine_fast as eng
+    else:
+        from ddr_replay.estimation import engine_filterpy as eng
+    result = eng.run(meas, schedule, inputs)
+    return EkfRun(cfg, {s.name: t for _i, s, t in resolved}, meas, schedule, result, engine,
+                  time.perf_counter() - start, list(cfg.notes) + notes, arrival_offset)
