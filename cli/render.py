@@ -51,3 +51,29 @@ def info_table(result: dict) -> None:
     for problem in result["problems"]:
         console.print(f"  problem: {problem}")
     console.print()
+
+
+def ekf_summary(summary: dict) -> None:
+    from rich.table import Table
+
+    console = _console()
+    f = summary["final"]
+    console.print(f"[bold]{summary['log']}[/bold]  EKF ({summary['engine']} engine), {summary['config']}")
+    console.print(
+        f"  {summary['measurements']} measurements fused in {summary['elapsed_s']:.3f} s; final at t = {f['t']:.3f} s: "
+        f"x {f['x']:.4f}  y {f['y']:.4f}  z {f['z']:.4f}  yaw {f['yaw']:.4f}  vx {f['vx']:.4f}  vyaw {f['vyaw']:.4f}"
+    )
+    table = Table(show_edge=False, pad_edge=False)
+    for col in ("input", "topic", "part", "used", "rejected", "innovation RMS", "NIS mean"):
+        table.add_column(col, overflow="fold")
+    for name, s in summary["sensors"].items():
+        for part, p in s["parts"].items():
+            rms = ", ".join(f"{k} {v:.3g}" for k, v in p["innovation_rms"].items())
+            nis = "-" if p["nis_mean"] is None else f"{p['nis_mean']:.2f} (dof {p['nis_dof_mean']:.1f})"
+            table.add_row(name, s["topic"] or "", part, str(p["used"]), str(p["rejected"]), rms, nis)
+    console.print(table)
+    for note in summary["notes"]:
+        console.print(f"  note: {note}")
+    for name, path in summary.get("outputs", {}).items():
+        console.print(f"  {name}: {path}")
+    console.print()

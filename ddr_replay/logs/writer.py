@@ -104,3 +104,46 @@ class LogWriter:
             self._writer.add_message(conn, log_time=int(log_ns), data=data, publish_time=int(log_ns))
         else:
             self._writer.write(conn, int(log_ns), data)
+
+
+def copy_with_topics(log, out: Path, extra: dict[str, tuple[str, list[tuple[int, object]]]]) -> dict:
+    """A new rosbag2 (MCAP storage) log at ``out``: every topic of ``log`` that can be re-encoded as
+    ROS 2 CDR (ROS 1 data is converted), plus ``extra`` topics: name -> (type, [(log_ns, message)]).
+    The input is only read. Returns what was copied and what was skipped."""
+    from ddr_replay.errors import TopicError
+
+    copied, skipped = [], []
+    with LogWriter(out, storage="mcap") as w:
+        sources = []
+        for topic in log.topic_names:
+            try:
+                decoder = log.decoder(topic)
+            except TopicError as err:
+                skipped.append(f"{topic}: {err.message}")
+                continue
+            sources.append((topic, decoder))
+        streams = []
+        ros2 = writer_typestore()  # ROS 1 data converts to CDR through the ROS 2 definition of its type
+        for topic, decoder in sources:
+            store = decoder.typestore
+            if decoder.ros1:
+                if decoder.msgtype not in ros2.fielddefs:
+                    skipped.append(f"{topic}: {decoder.msgtype} has no ROS 2 definition to convert to")
+                    continue
+                store = ros2
+            raw = log.read_raw(topic)
+            msgdef, _ = store.generate_msgdef(decoder.msgtype, ros_version=2)
+            conn = w._writer.add_connection(topic, decoder.msgtype, msgdef=msgdef, rihs01=store.hash_rihs01(decoder.msgtype))
+            data = raw.data
+            if decoder.ros1:
+                data = [bytes(store.ros1_to_cdr(d, decoder.msgtype)) for d in data]
+            streams += [(int(t), conn, d) for t, d in zip(raw.log_ns.tolist(), data, strict=True)]
+            copied.append(topic)
+        for topic, (msgtype, messages) in extra.items():
+            conn = w._connection(topic, msgtype)
+            streams += [(int(t), conn, w.serialize(m, msgtype)) for t, m in messages]
+            copied.append(topic)
+        streams.sort(key=lambda s: s[0])
+        for t, conn, d in streams:
+            w._writer.write(conn, t, d)
+    return {"topics": copied, "skipped": skipped}
