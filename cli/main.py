@@ -173,6 +173,50 @@ def ekf(
         render.ekf_summary(summary)
 
 
+@app.command()
+@handles_errors
+def control(
+    log: Annotated[Path, typer.Argument(metavar="LOG", help="The log to re-simulate over.")],
+    preset: Annotated[str | None, typer.Option("--preset", help="create3 or bumperbot (default: the log's scenario, else create3).")] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="TOML/YAML file with a [controller] table of parameters.")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a parameter: KEY=VALUE (repeatable), e.g. k1=0.6.", show_default=False)] = None,
+    eta: Annotated[str | None, typer.Option("--eta", help="Sweep the learning rate: 0,0.4,0.8.")] = None,
+    state: Annotated[str, typer.Option("--state", help="fused (EKF), wheel_odom, ground_truth, or a topic.")] = "fused",
+    rate: Annotated[float | None, typer.Option("--rate", help="Tick at this rate (Hz) instead of at the logged /cmd_vel times.")] = None,
+    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | line:... | figure8:... | file:PATH | topic:/x | fit")] = None,
+    ekf_config: Annotated[Path | None, typer.Option("--ekf-config", help="EKF configuration for --state fused.")] = None,
+    ekf_preset: Annotated[str | None, typer.Option("--ekf-preset", help="EKF preset for --state fused (default paper).")] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Folder for control.parquet/.csv and summary.json.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite files in a non-empty output folder.")] = False,
+    role: RoleOpt = None,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
+) -> None:
+    """Re-simulate the paper's controller open-loop over the logged states; compare with /cmd_vel."""
+    from cli import render
+    from ddr_replay import pipeline
+    from ddr_replay.errors import UsageError
+    from ddr_replay.logs.roles import parse_role_overrides
+
+    etas = None
+    if eta is not None:
+        try:
+            etas = [float(v) for v in eta.split(",")]
+        except ValueError:
+            raise UsageError(f"--eta {eta!r}: a comma-separated list of numbers, e.g. 0,0.4,0.8") from None
+    summary = pipeline.control(
+        log, preset=preset, config=config, overrides=pipeline.parse_sets(set_ or []), state=state, rate=rate,
+        reference=reference, etas=etas, ekf_config=ekf_config, ekf_preset=ekf_preset, out_dir=output, force=force,
+        roles=parse_role_overrides(role or []), options=_read_options(distro, msg_path, salvage),
+    )
+    if as_json:
+        print(json.dumps(summary, indent=2))
+    else:
+        render.control_summary(summary)
+
+
 def main() -> None:
     """Console-script entry point."""
     app()

@@ -77,3 +77,35 @@ def ekf_summary(summary: dict) -> None:
     for name, path in summary.get("outputs", {}).items():
         console.print(f"  {name}: {path}")
     console.print()
+
+
+def _num(v, fmt=".4f") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def control_summary(summary: dict) -> None:
+    from rich.table import Table
+
+    console = _console()
+    p = summary["parameters"]
+    e = summary["cmd_error"]
+    console.print(f"[bold]{summary['log']}[/bold]  controller {p['preset']} (eta {p['eta_v']:g}/{p['eta_omega']:g}, "
+                  f"{p['conversion']} conversion), state {summary['state']}")
+    console.print(f"  {summary['ticks']} ticks at {summary['tick_rule']}")
+    console.print(f"  command vs logged: v RMSE {_num(e['v_rmse'])} (max {_num(e['v_max'])}) m/s, "
+                  f"omega RMSE {_num(e['omega_rmse'])} (max {_num(e['omega_max'])}) rad/s, lag {_num(e['lag_s'], '.3f')} s")
+    console.print(f"  one-step predicted tracking error: {summary['one_step_tracking_error_m']:.4f} m")
+    if "sweep" in summary:
+        table = Table(show_edge=False, pad_edge=False)
+        for col in ("eta", "v RMSE", "omega RMSE", "lag s", "one-step tracking m", "v~ RMS v", "v~ RMS omega"):
+            table.add_column(col, justify="right")
+        for row in summary["sweep"]:
+            c = row["cmd_error"]
+            table.add_row(f"{row['eta']:g}", _num(c["v_rmse"]), _num(c["omega_rmse"]), _num(c["lag_s"], ".3f"),
+                          f"{row['one_step_tracking_error_m']:.4f}", f"{row['v_tilde_rms'][0]:.4f}", f"{row['v_tilde_rms'][1]:.4f}")
+        console.print(table)
+    for note in summary["notes"]:
+        console.print(f"  note: {note}")
+    for name, path in summary.get("outputs", {}).items():
+        console.print(f"  {name}: {path}")
+    console.print()

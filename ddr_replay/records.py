@@ -298,3 +298,69 @@ class EstimateTrace:
         import pandas as pd
 
         return pd.DataFrame(self.columns())
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class StateSamples:
+    """A planar robot state stream: what the controller sees (EKF output, odometry, ground truth)."""
+
+    source: str
+    t_ns: np.ndarray  # (n,)
+    x: np.ndarray  # (n,) m, world frame
+    y: np.ndarray
+    theta: np.ndarray  # (n,) rad
+    v: np.ndarray  # (n,) m/s forward, body frame
+    omega: np.ndarray  # (n,) rad/s
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ControlTrace:
+    """Everything the controller computed, one row per tick (see ``ddr_replay.control.controller``)."""
+
+    t_ns: np.ndarray  # (n,) tick times
+    t_s: np.ndarray  # (n,) seconds since the controller start
+    state: np.ndarray  # (n, 5) x, y, theta, v, omega seen
+    reference: np.ndarray  # (n, 5) x_r, y_r, theta_r, v_d, omega_d
+    errors: np.ndarray  # (n, 3) e_x, e_y, e_theta (Kanayama, robot frame)
+    v_c: np.ndarray  # (n, 2)
+    vr_dot: np.ndarray  # (n, 2)
+    v_tilde: np.ndarray  # (n, 2)
+    d_hat: np.ndarray  # (n, 2)
+    tau: np.ndarray  # (n, 2) right, left
+    accel: np.ndarray  # (n, 2)
+    cmd_raw: np.ndarray  # (n, 2)
+    cmd: np.ndarray  # (n, 2) v, omega
+    phi_v: np.ndarray  # (n, k)
+    phi_omega: np.ndarray
+    w_v: np.ndarray  # (n, k) weights used at the tick
+    w_omega: np.ndarray
+    logged_cmd: np.ndarray  # (n, 2) the log's /cmd_vel at the tick (NaN where none)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols: dict[str, np.ndarray] = {"t_ns": self.t_ns, "t_s": self.t_s}
+        pairs = [("state", ("x", "y", "theta", "v", "omega")), ("reference", ("x_r", "y_r", "theta_r", "v_d", "omega_d")),
+                 ("errors", ("e_x", "e_y", "e_theta")), ("v_c", ("v_c", "omega_c")), ("vr_dot", ("vr_dot_v", "vr_dot_omega")),
+                 ("v_tilde", ("v_tilde_v", "v_tilde_omega")), ("d_hat", ("d_hat_v", "d_hat_omega")),
+                 ("tau", ("tau_right", "tau_left")), ("accel", ("accel_v", "accel_omega")),
+                 ("cmd_raw", ("cmd_raw_v", "cmd_raw_omega")), ("cmd", ("cmd_v", "cmd_omega")),
+                 ("logged_cmd", ("logged_v", "logged_omega"))]
+        for attr, names in pairs:
+            value = getattr(self, attr)
+            for i, name in enumerate(names):
+                cols[name] = value[:, i]
+        for attr, prefix in (("phi_v", "phi_v"), ("phi_omega", "phi_omega"), ("w_v", "w_v"), ("w_omega", "w_omega")):
+            value = getattr(self, attr)
+            for i in range(value.shape[1]):
+                cols[f"{prefix}_{i}"] = value[:, i]
+        return cols
+
+    def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())

@@ -1,0 +1,132 @@
+"""The intelligent controller: Kanayama -> FBL inner law with an adaptive RBF disturbance estimate ->
+velocity command (paper sections 3-5). One class, stepped tick by tick, used by the open-loop
+re-simulation and the closed-loop simulator alike.
+
+At each tick with measured pose ``(x, y, theta)`` and body velocity ``v = (v_x, omega)``:
+
+1. reference at ``t`` (seconds since the controller start): pose, ``v_d``, ``omega_d`` (and derivatives);
+2. Kanayama: pose error of the controlled point ``(x + d cos theta, y + d sin theta)``, ``v_c``;
+3. ``v_r := v_c``, ``v~ = v - v_r``, ``v_r'`` by backward difference (or the reference's derivative);
+4. RBF: ``phi_i(s_i)`` with ``s_i = v_i`` (or ``v~_i``), ``d^_i = w_i . phi_i``;
+5. ``tau = B^-1 C v + B^-1 M (v_r' - Lambda v~ - d^)``;
+6. ``v' = M^-1 (B tau - C v)``; command ``v + dt v'`` (or the integrated command state), saturated;
+7. weights adapt: ``w_i += dt eta_i v~_i phi_i``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ddr_replay.control import dynamics, kanayama
+from ddr_replay.control.rbf import RBFNetwork
+from ddr_replay.scenario.controller_config import ControllerConfig
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """Everything the controller computed at one tick."""
+
+    t: float
+    x_r: float
+    y_r: float
+    theta_r: float
+    v_d: float
+    omega_d: float
+    e_x: float
+    e_y: float
+    e_theta: float
+    v_c: np.ndarray  # (2,)
+    vr_dot: np.ndarray  # (2,)
+    v_tilde: np.ndarray  # (2,)
+    phi_v: np.ndarray
+    phi_omega: np.ndarray
+    d_hat: np.ndarray  # (2,)
+    w_v: np.ndarray  # weights used at this tick (before adapting)
+    w_omega: np.ndarray
+    tau: np.ndarray  # (2,) right, left
+    accel: np.ndarray  # (2,) v'
+    cmd_raw: np.ndarray  # (2,) before saturation
+    cmd: np.ndarray  # (2,) v, omega sent to the robot
+
+
+def saturate(v: float, omega: float, cfg: ControllerConfig) -> tuple[float, float]:
+    """|v| <= max_speed, |omega| <= max_yaw_rate, each wheel |v +- omega b / 2| <= max_speed (both
+    wheels scaled together, keeping the curvature)."""
+    v = float(np.clip(v, -cfg.max_speed, cfg.max_speed))
+    omega = float(np.clip(omega, -cfg.max_yaw_rate, cfg.max_yaw_rate))
+    half = 0.5 * cfg.wheel_base
+    fastest = max(abs(v + omega * half), abs(v - omega * half))
+    if fastest > cfg.max_speed:
+        k = cfg.max_speed / fastest
+        v, omega = v * k, omega * k
+    return v, omega
+
+
+class IntelligentController:
+    def __init__(self, cfg: ControllerConfig, reference) -> None:
+        self.cfg = cfg
+        self.reference = reference
+        self.net_v = RBFNetwork(cfg.centres_v, cfg.widths_v, cfg.w0_v, cfg.eta_v)
+        self.net_omega = RBFNetwork(cfg.centres_omega, cfg.widths_omega, cfg.w0_omega, cfg.eta_omega)
+        self.M = dynamics.mass_matrix(cfg.m, cfg.I_z, cfg.d)
+        self.M_inv = np.linalg.inv(self.M)
+        self.B = dynamics.input_matrix(cfg.R, cfg.L)
+        self.B_inv = dynamics.input_matrix_inverse(cfg.R, cfg.L)
+        self.Lambda = np.diag([cfg.lambda_v, cfg.lambda_omega])
+        self._prev_vr: np.ndarray | None = None
+        self._cmd_state: np.ndarray | None = None
+
+    def outer(self, t: float, x: float, y: float, theta: float) -> tuple:
+        """Reference and Kanayama loop: (reference sample, e_x, e_y, e_theta, v_c)."""
+        cfg = self.cfg
+        ref = self.reference.at(t)
+        xc, yc = x + cfg.d * np.cos(theta), y + cfg.d * np.sin(theta)
+        e_x, e_y, e_th = kanayama.pose_error(xc, yc, theta, float(ref.x), float(ref.y), float(ref.theta))
+        v_c = np.array(kanayama.velocity_command(e_x, e_y, e_th, float(ref.v), float(ref.omega), cfg.k1, cfg.k2, cfg.k3))
+        return ref, e_x, e_y, e_th, v_c
+
+    def inner(self, v: np.ndarray, v_r: np.ndarray, vr_dot: np.ndarray, dt: float) -> dict:
+        """FBL + RBF on the velocity loop for reference ``v_r`` (the Kanayama output): torques, the
+        model's acceleration, and the network's update (explicit Euler at ``dt``)."""
+        cfg = self.cfg
+        v_tilde = v - v_r
+        s = v_tilde if cfg.rbf_input == "v_tilde" else v
+        phi_v = self.net_v.activations(s[0])
+        phi_w = self.net_omega.activations(s[1])
+        w_v, w_w = self.net_v.weights.copy(), self.net_omega.weights.copy()
+        d_hat = np.array([self.net_v.estimate(phi_v), self.net_omega.estimate(phi_w)])
+        C = dynamics.coriolis_matrix(cfg.m, cfg.d, v[1])
+        tau = self.B_inv @ (C @ v) + self.B_inv @ (self.M @ (vr_dot - self.Lambda @ v_tilde - d_hat))
+        accel = self.M_inv @ (self.B @ tau - C @ v)
+        self.net_v.adapt(v_tilde[0], phi_v, dt)
+        self.net_omega.adapt(v_tilde[1], phi_w, dt)
+        return {"v_tilde": v_tilde, "phi_v": phi_v, "phi_omega": phi_w, "w_v": w_v, "w_omega": w_w,
+                "d_hat": d_hat, "tau": tau, "accel": accel}
+
+    def step(self, t: float, x: float, y: float, theta: float, v_x: float, omega: float, dt: float) -> ControlStep:
+        cfg = self.cfg
+        ref, e_x, e_y, e_th, v_c = self.outer(t, x, y, theta)
+        v = np.array([v_x, omega])
+        if cfg.vr_dot == "feedforward":
+            vr_dot = np.array([float(ref.dv), float(ref.domega)])
+        elif self._prev_vr is None or dt <= 0:
+            vr_dot = np.zeros(2)
+        else:
+            vr_dot = (v_c - self._prev_vr) / dt
+        self._prev_vr = v_c
+        inner = self.inner(v, v_c, vr_dot, dt)
+        accel = inner["accel"]
+        if cfg.conversion == "integrate":
+            if self._cmd_state is None:
+                self._cmd_state = v.copy()
+            cmd_raw = self._cmd_state + dt * accel
+        else:
+            cmd_raw = v + dt * accel
+        cmd = np.array(saturate(cmd_raw[0], cmd_raw[1], cfg))
+        if cfg.conversion == "integrate":
+            self._cmd_state = cmd.copy()  # the command state cannot wind up past the limits
+        return ControlStep(t, float(ref.x), float(ref.y), float(ref.theta), float(ref.v), float(ref.omega),
+                           e_x, e_y, e_th, v_c, vr_dot, inner["v_tilde"], inner["phi_v"], inner["phi_omega"],
+                           inner["d_hat"], inner["w_v"], inner["w_omega"], inner["tau"], accel, cmd_raw, cmd)

@@ -1,0 +1,178 @@
+"""Reference trajectories: pose, feed-forward velocity and its derivative at any time.
+
+``at(t)`` takes seconds since the reference's start (scalar or array) and returns a
+``ReferenceSample`` with ``x, y, theta`` (world frame), ``v, omega`` (the feed-forward ``v_d,
+omega_d``) and ``dv, domega``. A circle (paper section 6): ``x = cx + r cos(w t + phase)``,
+``y = cy + r sin(w t + phase)``, ``theta = atan2(y', x')``, ``v = r |w|``, ``omega = w``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    dv: np.ndarray
+    domega: np.ndarray
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Circle:
+    cx: float
+    cy: float
+    r: float
+    omega: float  # signed: > 0 counter-clockwise
+    phase: float = 0.0
+    kind: str = "circle"
+
+    def at(self, t) -> ReferenceSample:
+        t = np.asarray(t, float)
+        a = self.omega * t + self.phase
+        x = self.cx + self.r * np.cos(a)
+        y = self.cy + self.r * np.sin(a)
+        theta = _wrap(a + np.sign(self.omega) * np.pi / 2)  # atan2(y', x') of the tangent
+        one = np.ones_like(t)
+        return ReferenceSample(x, y, theta, self.r * abs(self.omega) * one, self.omega * one, 0 * t, 0 * t)
+
+
+@dataclass(frozen=True)
+class Line:
+    x0: float
+    y0: float
+    heading: float
+    speed: float
+    kind: str = "line"
+
+    def at(self, t) -> ReferenceSample:
+        t = np.asarray(t, float)
+        one = np.ones_like(t)
+        return ReferenceSample(self.x0 + self.speed * t * np.cos(self.heading), self.y0 + self.speed * t * np.sin(self.heading),
+                               self.heading * one, self.speed * one, 0 * t, 0 * t, 0 * t)
+
+
+@dataclass(frozen=True)
+class FigureEight:
+    """Lemniscate of Gerono: ``x = cx + a sin(w t)``, ``y = cy + (a / 2) sin(2 w t)``."""
+
+    cx: float
+    cy: float
+    a: float
+    omega: float
+    kind: str = "figure8"
+
+    def at(self, t) -> ReferenceSample:
+        t = np.asarray(t, float)
+        w, a = self.omega, self.a
+        s = w * t
+        x, y = self.cx + a * np.sin(s), self.cy + 0.5 * a * np.sin(2 * s)
+        dx, dy = a * w * np.cos(s), a * w * np.cos(2 * s)
+        ddx, ddy = -a * w * w * np.sin(s), -2 * a * w * w * np.sin(2 * s)
+        dddx, dddy = -a * w ** 3 * np.cos(s), -4 * a * w ** 3 * np.cos(2 * s)
+        v = np.hypot(dx, dy)
+        cross = dx * ddy - dy * ddx
+        omega = cross / np.maximum(v * v, 1e-12)
+        dv = (dx * ddx + dy * ddy) / np.maximum(v, 1e-12)
+        dcross = dx * dddy - dy * dddx
+        domega = (dcross * v * v - cross * 2 * v * dv) / np.maximum(v ** 4, 1e-12)
+        return ReferenceSample(x, y, np.arctan2(dy, dx), v, omega, dv, domega)
+
+
+@dataclass(frozen=True)
+class Path2D:
+    """A time-stamped reference path (from a file or a pose topic), interpolated; velocities by
+    finite differences of the path."""
+
+    t: np.ndarray  # seconds since the reference start
+    px: np.ndarray
+    py: np.ndarray
+    kind: str = "path"
+
+    def at(self, t) -> ReferenceSample:
+        t = np.asarray(t, float)
+        x = np.interp(t, self.t, self.px)
+        y = np.interp(t, self.t, self.py)
+        dx = np.gradient(self.px, self.t)
+        dy = np.gradient(self.py, self.t)
+        heading = np.unwrap(np.arctan2(dy, dx))
+        speed = np.hypot(dx, dy)
+        omega = np.gradient(heading, self.t)
+        dv = np.gradient(speed, self.t)
+        domega = np.gradient(omega, self.t)
+        return ReferenceSample(x, y, _wrap(np.interp(t, self.t, heading)), np.interp(t, self.t, speed),
+                               np.interp(t, self.t, omega), np.interp(t, self.t, dv), np.interp(t, self.t, domega))
+
+
+def path_from_file(path: str | Path) -> Path2D:
+    """TUM (``t x y z qx qy qz qw``, seconds) or CSV with columns t (or t_ns), x, y."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("reference path file does not exist", path=path)
+    text = path.read_text(encoding="utf-8", errors="replace")
+    first = next((ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")), "")
+    if "," in first:
+        import pandas as pd
+
+        frame = pd.read_csv(path)
+        if "t_ns" in frame:
+            t = (frame["t_ns"].to_numpy(np.int64) - int(frame["t_ns"].iloc[0])) / 1e9
+        elif "t" in frame:
+            t = frame["t"].to_numpy(float) - float(frame["t"].iloc[0])
+        else:
+            raise ConfigError("reference CSV needs a t or t_ns column, and x, y", path=path)
+        return Path2D(t, frame["x"].to_numpy(float), frame["y"].to_numpy(float))
+    table = np.loadtxt(path, comments="#", ndmin=2)
+    if table.shape[1] < 3:
+        raise ConfigError("reference file: expected TUM columns t x y z qx qy qz qw", path=path)
+    return Path2D(table[:, 0] - table[0, 0], table[:, 1], table[:, 2])
+
+
+def fit_circle(t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> Circle:
+    """A circle reference fitted to a driven path: centre and radius by least squares (Kasa), rate and
+    phase from the unwrapped angle about the centre, linear in time."""
+    t_s, x, y = (np.asarray(v, float) for v in (t_s, x, y))
+    if t_s.size < 3:
+        raise ConfigError("too few poses to fit a circle reference")
+    A = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    (p, q, c), *_ = np.linalg.lstsq(A, b, rcond=None)
+    cx, cy = p / 2.0, q / 2.0
+    r = float(np.sqrt(c + cx * cx + cy * cy))
+    angle = np.unwrap(np.arctan2(y - cy, x - cx))
+    omega, phase = np.polyfit(t_s, angle, 1)
+    return Circle(float(cx), float(cy), r, float(omega), float(_wrap(phase)))
+
+
+def make_reference(cfg, *, log=None, t0_ns: int = 0):
+    """The reference object of a ReferenceConfig (``path`` may name a pose topic of ``log``)."""
+    if cfg.kind == "circle":
+        return Circle(cfg.cx, cfg.cy, cfg.r, cfg.omega, cfg.phase)
+    if cfg.kind == "line":
+        return Line(cfg.x0, cfg.y0, cfg.heading, cfg.speed)
+    if cfg.kind == "figure8":
+        return FigureEight(cfg.cx, cfg.cy, cfg.a, cfg.omega)
+    if cfg.kind == "path":
+        if cfg.path.startswith("topic:"):
+            if log is None:
+                raise ConfigError("a reference topic needs the log")
+            series = log.read(cfg.path[6:])
+            if not hasattr(series, "position"):
+                raise ConfigError(f"reference topic {cfg.path[6:]} carries no poses")
+            keep = series.t_ns >= t0_ns
+            return Path2D((series.t_ns[keep] - t0_ns) / 1e9, series.position[keep, 0], series.position[keep, 1])
+        return path_from_file(cfg.path)
+    raise ConfigError(f"unknown reference kind {cfg.kind!r}")

@@ -1,0 +1,152 @@
+"""The trajectory-tracking controller's parameters (paper-method.md sections 2-7) and its presets.
+
+Every **(option)** of the method is a field here: ``d`` (centre-of-mass offset), ``rbf_input``,
+``vr_dot``, ``conversion``. Presets hold the paper's values; any field can be overridden.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass, field
+
+from ddr_replay.errors import ConfigError
+
+PAPER_CENTRES = (-1.0, -0.5, -0.25, 0.25, 0.5, 1.0)
+PAPER_WIDTHS = (0.3, 0.2, 0.1, 0.1, 0.2, 0.3)
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """The reference the robot tracks. ``kind``: circle, line, figure8, path."""
+
+    kind: str = "circle"
+    cx: float = 0.0
+    cy: float = 0.0
+    r: float = 0.5
+    omega: float = 0.5  # rad/s, signed: > 0 counter-clockwise
+    phase: float = 0.0  # rad: the angle on the circle at t = 0
+    t0_ns: int | None = None  # when t = 0; None: the controller start (first /cmd_vel)
+    x0: float = 0.0  # line: start point, heading and speed
+    y0: float = 0.0
+    heading: float = 0.0
+    speed: float = 0.2
+    a: float = 1.0  # figure8: half-width
+    path: str = ""  # path: a CSV/TUM file or "topic:/name"
+
+    def to_json(self) -> dict:
+        return {k: v for k, v in dataclasses.asdict(self).items() if v not in ("",)}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    preset: str = "create3"
+    # plant model (paper section 2)
+    m: float = 2.5
+    I_z: float = 0.5
+    d: float = 0.0  # centre of mass ahead of the axle midpoint (option; 0 makes C = 0)
+    R: float = 0.035  # wheel radius
+    L: float = 0.287  # the paper's "wheel separation", used as printed (section 2)
+    # inner loop (section 3)
+    lambda_v: float = 1.0
+    lambda_omega: float = 1.0
+    eta_v: float = 0.8
+    eta_omega: float = 0.8
+    centres_v: tuple[float, ...] = PAPER_CENTRES
+    widths_v: tuple[float, ...] = PAPER_WIDTHS
+    centres_omega: tuple[float, ...] = PAPER_CENTRES
+    widths_omega: tuple[float, ...] = PAPER_WIDTHS
+    w0_v: tuple[float, ...] = (0.0,) * 6
+    w0_omega: tuple[float, ...] = (0.0,) * 6
+    rbf_input: str = "v"  # option: "v" (the measured velocity, as the paper writes) or "v_tilde"
+    vr_dot: str = "backward"  # option: "backward" difference of v_r, or "feedforward" (the reference's analytic derivative)
+    # outer loop (section 4)
+    k1: float = 0.5
+    k2: float = 1.0
+    k3: float = 1.5
+    # torque -> command (section 5)
+    conversion: str = "measured"  # option: "measured" (cmd = v + dt v') or "integrate" (cmd += dt v')
+    max_speed: float = 0.46
+    max_yaw_rate: float = 1.9
+    wheel_base: float = 0.233  # for the per-wheel speed limit (the robot's own separation)
+    rate_hz: float = 20.0
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+
+    @property
+    def eta_zero(self) -> bool:
+        return self.eta_v == 0.0 and self.eta_omega == 0.0
+
+    def to_json(self) -> dict:
+        out = dataclasses.asdict(self)
+        out["reference"] = self.reference.to_json()
+        return out
+
+
+PRESETS = {
+    "create3": ControllerConfig(),
+    "bumperbot": ControllerConfig(
+        preset="bumperbot", m=0.10054, I_z=0.003, R=0.034, L=0.17, lambda_v=3.0, lambda_omega=3.0,
+        eta_v=10.0, eta_omega=10.0, max_speed=1.0, max_yaw_rate=3.0, wheel_base=0.17,
+        reference=ReferenceConfig(r=1.0, omega=0.4),
+    ),
+}
+CHOICES = {"rbf_input": ("v", "v_tilde"), "vr_dot": ("backward", "feedforward"), "conversion": ("measured", "integrate")}
+REFERENCE_KINDS = ("circle", "line", "figure8", "path")
+
+
+def controller_preset(name: str) -> ControllerConfig:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown controller preset {name!r} (presets: {', '.join(PRESETS)})")
+    return PRESETS[name]
+
+
+def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "controller") -> ControllerConfig:
+    """``cfg`` with fields replaced; ``eta`` / ``lambda`` set both components; ``reference.*`` keys or a
+    ``reference`` table change the reference. Unknown keys are errors naming the closest valid one."""
+    names = {f.name for f in dataclasses.fields(cfg)}
+    ref_names = {f.name for f in dataclasses.fields(ReferenceConfig)}
+    changes: dict = {}
+    ref_changes: dict = {}
+    for key, value in values.items():
+        if key == "eta":
+            changes["eta_v"] = changes["eta_omega"] = float(value)
+        elif key == "lambda":
+            changes["lambda_v"] = changes["lambda_omega"] = float(value)
+        elif key == "reference" and isinstance(value, dict):
+            for k, v in value.items():
+                ref_changes[k] = v
+        elif key.startswith("reference."):
+            ref_changes[key.split(".", 1)[1]] = value
+        elif key in names and key != "reference":
+            changes[key] = value
+        else:
+            valid = sorted(names | {"eta", "lambda"} | {f"reference.{n}" for n in ref_names})
+            close = difflib.get_close_matches(key, valid, n=1)
+            raise ConfigError(f"{where}: unknown parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))
+    for key, value in ref_changes.items():
+        if key not in ref_names:
+            close = difflib.get_close_matches(key, sorted(ref_names), n=1)
+            raise ConfigError(f"{where}: unknown reference parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))
+    for key, allowed in CHOICES.items():
+        if key in changes and changes[key] not in allowed:
+            raise ConfigError(f"{where}: {key} must be one of {', '.join(allowed)}, not {changes[key]!r}")
+    if "kind" in ref_changes and ref_changes["kind"] not in REFERENCE_KINDS:
+        raise ConfigError(f"{where}: reference kind must be one of {', '.join(REFERENCE_KINDS)}")
+    for key, value in list(changes.items()):
+        current = getattr(cfg, key)
+        if isinstance(current, tuple):
+            changes[key] = tuple(float(v) for v in value)
+        elif isinstance(current, float):
+            changes[key] = float(value)
+    ref = cfg.reference
+    if ref_changes:
+        typed = {}
+        for k, v in ref_changes.items():
+            if k in ("kind", "path"):
+                typed[k] = str(v)
+            elif k == "t0_ns":
+                typed[k] = None if v is None else int(v)
+            else:
+                typed[k] = float(v)
+        ref = dataclasses.replace(ref, **typed)
+    return dataclasses.replace(cfg, **changes, reference=ref)
