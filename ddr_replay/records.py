@@ -51,6 +51,19 @@ class TimeSeries:
         }
         return dataclasses.replace(self, **changes)
 
+    @classmethod
+    def concat(cls, parts: list[Self]) -> Self:
+        """One record of several of the same type and topic, rows in the given order."""
+        first = parts[0]
+        if len(parts) == 1:
+            return first
+        changes = {
+            f.name: np.concatenate([getattr(p, f.name) for p in parts])
+            for f in dataclasses.fields(first)
+            if isinstance(getattr(first, f.name), np.ndarray)
+        }
+        return dataclasses.replace(first, **changes)
+
     def columns(self) -> dict[str, np.ndarray]:
         """Flat 1-D columns (for CSV, Parquet, DataFrames): one per scalar, vectors split by axis."""
         cols: dict[str, np.ndarray] = {

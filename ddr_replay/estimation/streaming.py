@@ -1,0 +1,90 @@
+"""The EKF fed tick by tick, for a closed loop (the simulator's controller reads it at 20 Hz).
+
+``advance(t)`` fuses everything added since the last call, in the same order and with the same
+preparation as the offline replay of the finished log, so that a re-simulation of that log sees
+the very states the controller saw. Each topic keeps its first message (the anchor of relative
+inputs) and its last one (the previous pose of differential inputs, the running stamp of the
+age check) as context for the next batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ddr_replay import records as rec
+from ddr_replay.estimation.engine_common import ProcessInputs
+from ddr_replay.estimation.measurement import Measurements
+from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
+from ddr_replay.estimation.schedule import stamp_order
+from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
+
+
+class StreamingEkf:
+    def __init__(self, cfg: EkfConfig, inputs: list[tuple[int, SensorConfig, str]], frames: Frames,
+                 engine: str = "fast") -> None:
+        self.cfg = cfg
+        self.inputs = inputs
+        self.frames = frames
+        self.state = ProcessInputs(
+            x0=np.asarray(cfg.initial_state, float).copy(), P0=np.asarray(cfg.initial_estimate_covariance, float).copy(),
+            Q=np.asarray(cfg.process_noise_covariance, float), dynamic_q=cfg.dynamic_process_noise_covariance,
+            gravity=cfg.gravitational_acceleration,
+        )
+        if engine == "fast":
+            from ddr_replay.estimation import engine_fast as eng
+        else:
+            from ddr_replay.estimation import engine_filterpy as eng
+        self._engine = eng
+        topics = {t for _i, _s, t in inputs}
+        self._pending: dict[str, list[rec.TimeSeries]] = {t: [] for t in topics}
+        self._context: dict[str, rec.TimeSeries | None] = {t: None for t in topics}
+        self._seen: dict[str, int] = dict.fromkeys(topics, 0)
+
+    def add(self, topic: str, samples: rec.TimeSeries) -> None:
+        if topic in self._pending and len(samples):
+            self._pending[topic].append(samples)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.state.x0
+
+    @property
+    def initialized(self) -> bool:
+        return self.state.initialized
+
+    def advance(self) -> np.ndarray:
+        """Fuse the samples added so far; the state after the last of them."""
+        parts: list[Measurements] = []
+        batches = {}
+        for topic, pending in self._pending.items():
+            if pending:
+                batches[topic] = type(pending[0]).concat(pending)
+                pending.clear()
+        for index, sensor, topic in self.inputs:
+            if topic not in batches:
+                continue
+            new = batches[topic]
+            context = self._context[topic]
+            chunk = new if context is None else type(new).concat([context, new])
+            c = 0 if context is None else len(context)
+            offset = self._seen[topic] - c  # global row number of chunk row 0
+            for m in prepare_sensor(chunk, sensor, index, self.cfg, self.frames):
+                keep = np.flatnonzero(m.seq >= c)
+                m = m.take(keep)
+                parts.append(Measurements(*(getattr(m, f) if f != "seq" else m.seq + offset for f in m.__dataclass_fields__)))
+        for topic, new in batches.items():
+            context = self._context[topic]
+            chunk = new if context is None else type(new).concat([context, new])
+            kept = _arrival_keep(chunk)
+            first = chunk.select(np.array([0])) if context is None else context.select(np.array([0]))
+            last = chunk.select(kept[-1:]) if kept.size else first
+            self._context[topic] = type(new).concat([first, last])
+            self._seen[topic] += len(new)
+        meas = Measurements.concat(parts)
+        if len(meas):
+            result = self._engine.run(meas, stamp_order(meas, self.cfg), self.state)
+            self.state = ProcessInputs(
+                x0=result.final_x, P0=result.final_P, Q=self.state.Q, dynamic_q=self.state.dynamic_q,
+                gravity=self.state.gravity, initialized=result.initialized, last_t_ns=result.last_t_ns,
+            )
+        return self.state.x0
