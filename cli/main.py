@@ -83,7 +83,7 @@ def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool
 @app.command()
 @handles_errors
 def info(
-    logs: Annotated[list[Path], typer.Argument(metavar="LOG...", help="rosbag2 folders, .db3/.mcap files, ROS 1 .bag files.")],
+    logs: Annotated[list[Path], typer.Argument(metavar="LOG...", help="rosbag2 folders, .db3/.mcap files, ROS 1 .bag files, or folders of logs.")],
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per log (a list for several).")] = False,
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
@@ -97,8 +97,13 @@ def info(
     from ddr_replay import pipeline
     from ddr_replay.logs.roles import parse_role_overrides
 
+    from ddr_replay.logs.detect import expand_logs
+
     options = _read_options(distro, msg_path, salvage)
     overrides = parse_role_overrides(role or [])
+    logs, skipped = expand_logs(logs)
+    for note in skipped:
+        print(f"ddr-replay: note: {note}", file=sys.stderr)
     results = []
     with progress(len(logs), "reading", quiet=State.quiet) as bar:
         for path in logs:
@@ -215,6 +220,43 @@ def control(
         print(json.dumps(summary, indent=2))
     else:
         render.control_summary(summary)
+
+
+@app.command()
+@handles_errors
+def simulate(
+    output: Annotated[Path, typer.Option("-o", "--output", help="The log to write (a rosbag2 folder, or a .mcap file).")],
+    preset: Annotated[str, typer.Option("--preset", help="create3 or bumperbot.")] = "create3",
+    controller: Annotated[str, typer.Option("--controller", help="fbl (eta = 0) or intelligent.")] = "intelligent",
+    eta: Annotated[float | None, typer.Option("--eta", help="Learning rate of the intelligent controller (default: the preset's).")] = None,
+    floor: Annotated[str, typer.Option("--floor", help="smooth, rugged or soft.")] = "smooth",
+    duration: Annotated[float, typer.Option("--duration", help="Seconds of control.")] = 90.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of every noise source.")] = 0,
+    storage: Annotated[str, typer.Option("--storage", help="sqlite3, mcap (rosbag2) or mcap-file (plain MCAP).")] = "mcap",
+    vo_failure: Annotated[list[str] | None, typer.Option("--vo-failure", help="Visual-odometry failure START-END (s since the start): no poses, then a map re-initialisation jump.", show_default=False)] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a controller parameter: KEY=VALUE.", show_default=False)] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing output.")] = False,
+) -> None:
+    """Simulate a closed-loop run (plant, sensors, EKF, controller) and write it as an ordinary ROS 2 log."""
+    from cli.progress import progress
+    from ddr_replay import pipeline
+
+    with progress(1000, f"simulating {duration:g} s", quiet=State.quiet) as bar:
+        done = [0]
+
+        def report(fraction: float) -> None:
+            step = int(fraction * 1000)
+            bar.advance(step - done[0])
+            done[0] = step
+
+        summary = pipeline.simulate(
+            output, preset=preset, controller=controller, eta=eta, floor=floor, duration_s=duration, seed=seed,
+            storage=storage, vo_failures=vo_failure or (), overrides=pipeline.parse_sets(set_ or []), force=force,
+            progress=report,
+        )
+    if not State.quiet:
+        print(f"wrote {summary['messages']} messages to {summary['path']} ({storage}); "
+              f"replay it with: ddr-replay control {summary['path']}", file=sys.stderr)
 
 
 def main() -> None:

@@ -30,6 +30,7 @@ class LogWriter:
         scenario: dict | None = None,
         custom_data: dict[str, str] | None = None,
         version: int = 9,
+        compression: str = "none",
     ) -> None:
         if storage not in STORAGES:
             raise ValueError(f"storage {storage!r}: choose one of {', '.join(STORAGES)}")
@@ -42,6 +43,9 @@ class LogWriter:
         if scenario is not None:
             self.custom[SCENARIO_KEY] = json.dumps(scenario, sort_keys=True)
         self.version = version
+        if compression not in ("none", "zstd"):
+            raise ValueError("compression: none or zstd")
+        self.compression = compression  # zstd: MCAP chunks (both MCAP kinds), each message (sqlite3)
         self._conns: dict[str, object] = {}
         self._writer = None
 
@@ -49,8 +53,13 @@ class LogWriter:
         if self.storage in ("sqlite3", "mcap"):
             from rosbags.rosbag2 import StoragePlugin, Writer
 
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
             plugin = StoragePlugin.SQLITE3 if self.storage == "sqlite3" else StoragePlugin.MCAP
             self._writer = Writer(self.path, version=self.version, storage_plugin=plugin)
+            if self.compression == "zstd":
+                mode = CompressionMode.MESSAGE if self.storage == "sqlite3" else CompressionMode.STORAGE
+                self._writer.set_compression(mode, CompressionFormat.ZSTD)
             for k, v in self.custom.items():
                 self._writer.set_custom_data(k, v)
             self._writer.open()
@@ -62,8 +71,11 @@ class LogWriter:
         else:
             from mcap.writer import Writer as McapWriter
 
+            from mcap.writer import CompressionType
+
             self._file = self.path.open("wb")
-            self._writer = McapWriter(self._file)
+            kind = CompressionType.ZSTD if self.compression == "zstd" else CompressionType.NONE
+            self._writer = McapWriter(self._file, compression=kind)
             self._writer.start(profile="ros2", library="ddr-replay")
             for k, v in self.custom.items():
                 if k == SCENARIO_KEY:

@@ -35,7 +35,10 @@ class ReferenceConfig:
     path: str = ""  # path: a CSV/TUM file or "topic:/name"
 
     def to_json(self) -> dict:
-        return {k: v for k, v in dataclasses.asdict(self).items() if v not in ("",)}
+        """The fields this kind of reference uses."""
+        used = {"circle": ("cx", "cy", "r", "omega", "phase"), "line": ("x0", "y0", "heading", "speed"),
+                "figure8": ("cx", "cy", "a", "omega"), "path": ("path",)}[self.kind]
+        return {"kind": self.kind, **{k: getattr(self, k) for k in used}, "t0_ns": self.t0_ns}
 
 
 @dataclass(frozen=True)
@@ -123,7 +126,7 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
             valid = sorted(names | {"eta", "lambda"} | {f"reference.{n}" for n in ref_names})
             close = difflib.get_close_matches(key, valid, n=1)
             raise ConfigError(f"{where}: unknown parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))
-    for key, value in ref_changes.items():
+    for key in ref_changes:
         if key not in ref_names:
             close = difflib.get_close_matches(key, sorted(ref_names), n=1)
             raise ConfigError(f"{where}: unknown reference parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))

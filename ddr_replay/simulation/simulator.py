@@ -1,0 +1,177 @@
+"""The closed loop: plant at 1 kHz, sensors at their rates, the EKF and the controller at 20 Hz.
+
+At each control tick ``t_k`` (from the controller start, every ``1 / rate_hz``): the sensors sampled
+at or before ``t_k`` are fused (the EKF in the loop sees a measurement at its stamp), the
+controller steps on the fused state with ``dt = t_k - t_(k-1)``, and its command is logged on
+``/cmd_vel`` at ``t_k`` and reaches the robot after the actuator delay. These are the tick rules of
+``ddr_replay.control.resim``, so ``ddr-replay control`` reproduces the logged commands. The robot
+starts at rest at the origin of ``odom`` facing +x, on the reference circle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay import __version__
+from ddr_replay.control import IntelligentController, make_reference
+from ddr_replay.errors import UsageError
+from ddr_replay.estimation.prepare import Frames
+from ddr_replay.estimation.streaming import StreamingEkf
+from ddr_replay.logs.messages import MessageFactory
+from ddr_replay.logs.tf import TransformBuffer
+from ddr_replay.logs.writer import LogWriter
+from ddr_replay.scenario.controller_config import ControllerConfig, ReferenceConfig, controller_preset, with_overrides
+from ddr_replay.scenario.presets import load_preset
+from ddr_replay.simulation.floors import FLOORS
+from ddr_replay.simulation.plant import Plant
+from ddr_replay.simulation.robots import ROBOTS
+from ddr_replay.simulation.sensors import Sensors, VoFailure, message_of, records_of, static_transforms
+
+START_NS = 1_767_225_600_000_000_000  # 2026-01-01 00:00:00 UTC: every simulated log starts here
+PHYSICS_DT_MS = 1.0
+CONTROLLERS = ("fbl", "intelligent")
+EKF_TOPICS = {"wheel_odom": "/odom", "imu": "/imu", "lidar_odom": "/odom_rf2o", "visual_odom": "/visual_odom"}
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    preset: str = "create3"  # robot and controller preset: create3 or bumperbot
+    controller: str = "intelligent"  # fbl (eta = 0) or intelligent
+    eta: float | None = None  # learning rate of the intelligent controller; None: the preset's
+    floor: str = "smooth"
+    duration_s: float = 90.0  # controller running time
+    seed: int = 0
+    lead_in_s: float = 1.0  # sensors and EKF run this long before the controller starts
+    vo_failures: tuple[VoFailure, ...] = ()
+    controller_overrides: dict = field(default_factory=dict)
+
+    def check(self) -> None:
+        if self.preset not in ROBOTS:
+            raise UsageError(f"--preset {self.preset!r}: choose one of {', '.join(ROBOTS)}")
+        if self.controller not in CONTROLLERS:
+            raise UsageError(f"--controller {self.controller!r}: choose fbl or intelligent")
+        if self.floor not in FLOORS:
+            raise UsageError(f"--floor {self.floor!r}: choose one of {', '.join(FLOORS)}")
+        if not self.duration_s > 0:
+            raise UsageError("--duration must be positive")
+        if self.controller == "fbl" and self.eta not in (None, 0.0):
+            raise UsageError("--eta applies to the intelligent controller; fbl is eta = 0")
+
+
+def controller_for(cfg: SimulationConfig) -> ControllerConfig:
+    base = controller_preset(cfg.preset)
+    eta = 0.0 if cfg.controller == "fbl" else (base.eta_v if cfg.eta is None else cfg.eta)
+    r, w = base.reference.r, base.reference.omega
+    # The circle through the start pose (origin, facing +x), counter-clockwise: centre (0, r).
+    ref = ReferenceConfig(kind="circle", cx=0.0, cy=r, r=r, omega=w, phase=-math.pi / 2,
+                          t0_ns=START_NS + int(round(cfg.lead_in_s * 1e9)))
+    ctrl = dataclasses.replace(base, eta_v=eta, eta_omega=eta, reference=ref)
+    return with_overrides(ctrl, cfg.controller_overrides, where="simulation") if cfg.controller_overrides else ctrl
+
+
+def scenario_of(cfg: SimulationConfig, ctrl: ControllerConfig) -> dict:
+    params = ctrl.to_json()
+    reference = params.pop("reference")
+    return {
+        "generator": f"ddr-replay {__version__} simulate",
+        "preset": cfg.preset,
+        "controller": cfg.controller,
+        "eta": ctrl.eta_v,
+        "floor": cfg.floor,
+        "seed": cfg.seed,
+        "duration_s": cfg.duration_s,
+        "controller_start_ns": reference["t0_ns"],
+        "reference": reference,
+        "controller_params": params,
+        "ekf": "preset paper",
+        "robot": ROBOTS[cfg.preset].to_json(),
+        "floor_params": FLOORS[cfg.floor].to_json(),
+        "vo_failures": [dataclasses.asdict(f) for f in cfg.vo_failures],
+        "topics": {"cmd_vel": "/cmd_vel", "ground_truth": "/ground_truth", **EKF_TOPICS},
+    }
+
+
+def _ekf_inputs(ekf_cfg):
+    """The paper preset's sensors on this simulator's topics (kinds resolved as the replay does)."""
+    inputs = []
+    for i, sensor in enumerate(ekf_cfg.sensors):
+        role = sensor.topic.removeprefix("role:")
+        topic = EKF_TOPICS[role]
+        inputs.append((i, dataclasses.replace(sensor, kind="imu" if role == "imu" else "odom"), topic))
+    return inputs
+
+
+def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
+             progress: Callable[[float], None] | None = None) -> dict:
+    """Run the closed loop and write the log to ``out``; returns a summary."""
+    cfg.check()
+    robot, floor = ROBOTS[cfg.preset], FLOORS[cfg.floor]
+    ctrl_cfg = controller_for(cfg)
+    scenario = scenario_of(cfg, ctrl_cfg)
+    t0_ns = ctrl_cfg.reference.t0_ns
+    plant = Plant(robot, floor)
+    sensors = Sensors(robot, cfg.seed, START_NS, cfg.vo_failures)
+    tfs = static_transforms()
+    ekf_cfg = load_preset("paper")
+    frames = Frames(TransformBuffer.from_static([(p, c, np.asarray(t), np.asarray(q)) for p, c, t, q in tfs]),
+                    ekf_cfg.base_link_frame)
+    ekf = StreamingEkf(ekf_cfg, _ekf_inputs(ekf_cfg), frames)
+    controller = IntelligentController(ctrl_cfg, make_reference(ctrl_cfg.reference))
+    ekf_topics = set(EKF_TOPICS.values())
+    period_ms = 1000.0 / ctrl_cfg.rate_hz
+    lead_ms = cfg.lead_in_s * 1000.0
+    end_ms = lead_ms + cfg.duration_s * 1000.0
+    out = Path(out)
+    messages: list[tuple[int, str, object, str]] = []
+    pending: dict[str, list] = {t: [] for t in ekf_topics}
+    with LogWriter(out, storage=storage, scenario=scenario, compression="zstd") as writer:
+        f = MessageFactory(writer.ts)
+        messages.append((START_NS, "/tf_static", f.tf_message(
+            [f.transform_stamped(START_NS, p, c, t, q) for p, c, t, q in tfs]), "tf2_msgs/msg/TFMessage"))
+        next_tick = lead_ms
+        prev_tick_ns = None
+        step = 0
+        n_steps = int(round(end_ms / PHYSICS_DT_MS))
+        while step <= n_steps:
+            t_ms = step * PHYSICS_DT_MS
+            for sample in sensors.due(t_ms, plant.s):
+                if sample.topic in ekf_topics:
+                    pending[sample.topic].append(sample)
+                messages.append((sample.log_ns, sample.topic, message_of(sample, f), sample.msgtype))
+                if sample.topic == "/odom":
+                    v = sample.values
+                    messages.append((sample.log_ns + 100_000, "/tf", f.tf_message([f.transform_stamped(
+                        sample.stamp_ns, "odom", "base_link", v["position"], v["orientation"])]), "tf2_msgs/msg/TFMessage"))
+            if t_ms + 1e-9 >= next_tick and t_ms <= end_ms + 1e-9:
+                tick_ns = START_NS + int(round(t_ms * 1e6))
+                for topic, items in pending.items():
+                    if items:
+                        ekf.add(topic, records_of(items))
+                        items.clear()
+                x = ekf.advance()
+                dt = 1.0 / ctrl_cfg.rate_hz if prev_tick_ns is None else (tick_ns - prev_tick_ns) / 1e9
+                prev_tick_ns = tick_ns
+                st = controller.step((tick_ns - t0_ns) / 1e9, float(x[0]), float(x[1]), float(x[5]), float(x[6]),
+                                     float(x[11]), dt)
+                v_cmd, w_cmd = float(st.cmd[0]), float(st.cmd[1])
+                messages.append((tick_ns, "/cmd_vel", f.twist((v_cmd, 0.0, 0.0), (0.0, 0.0, w_cmd)), "geometry_msgs/msg/Twist"))
+                plant.command(t_ms / 1000.0, v_cmd, w_cmd)
+                next_tick += period_ms
+            plant.step(PHYSICS_DT_MS / 1000.0)
+            sensors.integrate(plant.s, PHYSICS_DT_MS / 1000.0)
+            step += 1
+            if progress is not None and step % 1000 == 0:
+                progress(min(1.0, t_ms / end_ms))
+        messages.sort(key=lambda m: m[0])
+        for log_ns, topic, msg, msgtype in messages:
+            writer.write(topic, log_ns, msg, msgtype)
+    if progress is not None:
+        progress(1.0)
+    return {"path": str(out), "storage": storage, "messages": len(messages), "scenario": scenario,
+            "final_true_pose": [plant.s.x, plant.s.y, plant.s.theta]}
