@@ -1,46 +1,53 @@
-"""The bundled sample logs: regenerated bit for bit, and holding what their README says."""
+"""The bundled sample logs: regenerated bit for bit, holding what their README says, and replayed."""
 
 from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from ddr_replay import pipeline
-from ddr_replay.logs import open_log
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 
 
-def load_generator():
+def generator():
     spec = importlib.util.spec_from_file_location("sample_generate", SAMPLES / "generate.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-def test_regenerates_bit_for_bit(tmp_path):
-    generator = load_generator()
-    fresh = generator.write_kinematic_circle(tmp_path / "create3_circle_kinematic.mcap")
-    assert fresh.read_bytes() == (SAMPLES / "create3_circle_kinematic.mcap").read_bytes()
+def tree(path: Path) -> dict[str, bytes]:
+    if path.is_file():
+        return {path.name: path.read_bytes()}
+    return {p.relative_to(path).as_posix(): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
-def test_kinematic_circle_content():
-    result = pipeline.info(SAMPLES / "create3_circle_kinematic.mcap")
-    rates = {t["name"]: t["rate_hz"] for t in result["topics"]}
-    assert rates["/odom"] == pytest.approx(20.0, rel=1e-3)
-    assert rates["/imu"] == pytest.approx(100.0, rel=1e-3)
-    assert rates["/wheel_vels"] == pytest.approx(62.5, rel=1e-3)
-    assert result["scenario"]["reference"] == {"kind": "circle", "cx": 0.0, "cy": 0.0, "r": 0.5, "omega": 0.5,
-                                               "t0_ns": result["scenario"]["controller_start_ns"]}
-    assert result["roles"] == {"wheel_odom": "/odom", "imu": "/imu", "cmd_vel": "/cmd_vel", "wheel_vels": "/wheel_vels"}
-    with open_log(SAMPLES / "create3_circle_kinematic.mcap") as log:
-        odom = log.read("/odom")
-        wheels = log.read("/wheel_vels")
-    # On the circle of radius 0.5 m (odometry noise is 2 mm).
-    radius = np.hypot(odom.position[:, 0], odom.position[:, 1])
-    assert np.abs(radius - 0.5).max() < 0.01
-    # Differential drive: (right - left) * R / wheel_base is the yaw rate, 0.5 rad/s.
-    np.testing.assert_allclose((wheels.velocity_right - wheels.velocity_left) * 0.03575 / 0.233, 0.5, rtol=1e-5)
+@pytest.mark.parametrize("name", ["create3_fbl_smooth", "create3_intelligent_rugged", "create3_fbl_soft.mcap"])
+def test_regenerates_bit_for_bit(tmp_path, name):
+    (written,) = generator().generate(tmp_path, [name])
+    assert tree(written) == tree(SAMPLES / name)
+
+
+def test_every_log_of_the_table_is_there():
+    names = set(generator().LOGS)
+    assert names == {p.name for p in SAMPLES.iterdir() if p.name not in ("README.md", "generate.py")}
+    readme = (SAMPLES / "README.md").read_text()
+    for name in names:
+        assert f"`{name}" in readme
+    assert sum(p.stat().st_size for p in SAMPLES.rglob("*") if p.is_file()) < 20e6
+
+
+@pytest.mark.parametrize("name", sorted(generator().LOGS))
+def test_scenario_and_commands_reproduced(name):
+    info = pipeline.info(SAMPLES / name)
+    cfg, storage = generator().LOGS[name]
+    assert info["storage"] == ("sqlite3" if storage == "sqlite3" else "mcap")
+    assert info["format"] == ("mcap" if storage == "mcap-file" else "rosbag2")
+    sc = info["scenario"]
+    assert (sc["preset"], sc["controller"], sc["floor"], sc["seed"]) == (cfg.preset, cfg.controller, cfg.floor, cfg.seed)
+    assert info["duration_s"] == pytest.approx(cfg.duration_s + 1.0, abs=0.1)
+    summary = pipeline.control(SAMPLES / name)
+    assert summary["cmd_error"]["v_max"] < 1e-9 and summary["cmd_error"]["omega_max"] < 1e-9

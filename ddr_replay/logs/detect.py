@@ -49,15 +49,31 @@ def storage_files_in(folder: Path) -> list[Path]:
     return sorted(files, key=split_index)
 
 
+def _is_rosbag2_storage(path: Path) -> bool:
+    """An MCAP file written by rosbag2 (it carries rosbag2's metadata record), not a plain MCAP log."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as f:
+            return any(md.name == "rosbag2" for md in make_reader(f).iter_metadata())
+    except Exception:  # noqa: BLE001 - a damaged file: let the reader say what is wrong
+        return True
+
+
 def classify(path: Path) -> str:
     """"rosbag2-folder", "sqlite3", "mcap" or "rosbag1"; raises LogError for anything else."""
     if not path.exists():
         raise LogError("no such file or folder", path=path)
     if path.is_dir():
-        if (path / "metadata.yaml").is_file() or storage_files_in(path):
+        if (path / "metadata.yaml").is_file():
             return "rosbag2-folder"
-        if any(p.suffix == ".bag" for p in path.iterdir()):
-            raise LogError("a folder of ROS 1 bags; give each .bag file", path=path)
+        entries = list(path.iterdir())
+        if (any(p.is_dir() and (p / "metadata.yaml").is_file() for p in entries)
+                or any(p.suffix == ".bag" for p in entries)
+                or any(p.suffix == ".mcap" and not _is_rosbag2_storage(p) for p in entries if p.is_file())):
+            raise LogError("a folder of several logs, not one log", path=path)
+        if storage_files_in(path):
+            return "rosbag2-folder"  # its metadata.yaml is missing: the storage files are the log
         raise LogError("folder holds no metadata.yaml and no .db3 or .mcap storage file", path=path)
     if path.name == "metadata.yaml":
         return "rosbag2-folder"
@@ -71,3 +87,36 @@ def classify(path: Path) -> str:
     if kind == "zstd":
         raise LogError("zstd-compressed file; open the rosbag2 folder that holds it", path=path)
     raise LogError("not a ROS log: unknown file signature (expected rosbag2, MCAP or ROS 1 bag)", path=path)
+
+
+def expand_logs(paths: list[Path]) -> tuple[list[Path], list[str]]:
+    """The logs named by ``paths``: a folder of logs stands for the logs in it; with several paths (a
+    shell glob), files that are not logs are left out with a note. One path that is not a log is an
+    error, as is a list with no log at all."""
+    logs: list[Path] = []
+    notes: list[str] = []
+    for path in paths:
+        path = Path(path)
+        try:
+            classify(path)
+            logs.append(path)
+            continue
+        except LogError as err:
+            inner = sorted(p for p in path.iterdir() if _is_log(p)) if path.is_dir() else []
+            if inner:
+                logs.extend(inner)
+                continue
+            if len(paths) == 1:
+                raise
+            notes.append(f"{path}: skipped, {err.message}")
+    if not logs:
+        raise LogError("none of these is a log: " + ", ".join(str(p) for p in paths))
+    return logs, notes
+
+
+def _is_log(path: Path) -> bool:
+    try:
+        classify(path)
+    except (LogError, OSError):
+        return False
+    return True
