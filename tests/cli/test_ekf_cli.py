@@ -86,15 +86,18 @@ def test_errors(case, args, message):
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
 
 
-def test_preset_on_the_sample_log(tmp_path):
+def test_preset_on_a_sample_log():
     from pathlib import Path
 
-    sample = Path(__file__).resolve().parents[2] / "sample_logs" / "create3_circle_kinematic.mcap"
+    sample = Path(__file__).resolve().parents[2] / "sample_logs" / "create3_intelligent_rugged"
     result = run("ekf", sample, "--preset", "paper", "--json")
     assert result.exit_code == 0, result.stderr
     data = json.loads(result.stdout)
-    assert set(data["sensors"]) == {"wheel", "imu"}  # no lidar or visual odometry in this log
-    assert any("no lidar_odom topic" in n for n in data["notes"])
-    # The robot drove the circle at 0.25 m/s and 0.5 rad/s.
-    assert data["final"]["vx"] == pytest.approx(0.25, abs=0.01)
-    assert data["final"]["vyaw"] == pytest.approx(0.5, abs=0.01)
+    assert set(data["sensors"]) == {"wheel", "lidar", "vo", "imu"}
+    assert data["sensors"]["lidar"]["topic"] == "/odom_rf2o" and data["sensors"]["vo"]["topic"] == "/visual_odom"
+    # The robot drives the paper's circle: 0.25 m/s at 0.5 rad/s.
+    assert data["final"]["vx"] == pytest.approx(0.25, abs=0.03)
+    assert data["final"]["vyaw"] == pytest.approx(0.5, abs=0.05)
+    with open_log(sample) as log:
+        truth = log.read("/ground_truth")
+    assert np.hypot(data["final"]["x"] - truth.position[-1, 0], data["final"]["y"] - truth.position[-1, 1]) < 0.1
