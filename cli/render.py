@@ -109,3 +109,34 @@ def control_summary(summary: dict) -> None:
     for name, path in summary.get("outputs", {}).items():
         console.print(f"  {name}: {path}")
     console.print()
+
+
+def metrics_summary(result: dict) -> None:
+    from rich.table import Table
+
+    console = _console()
+    w = result["window"]
+    console.print(f"[bold]{result['log']}[/bold]  state {result['state']}; controller {result['controller']['preset']} "
+                  f"(eta {result['controller']['eta_v']:g})")
+    console.print(f"  steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']})")
+    table = Table(show_edge=False, pad_edge=False)
+    for col in ("error", "RMSE", "mean", "max", "std"):
+        table.add_column(col, justify="right" if col != "error" else "left")
+    for name in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading"):
+        st = result["stats"][name]
+        table.add_row(name, f"{st['rmse']:.4f}", f"{st['mean']:+.4f}", f"{st['max']:.4f}", f"{st['std']:.4f}")
+    console.print(table)
+    console.print(f"  E_v, E_omega: {result['velocity_error']}")
+    est = result.get("estimation")
+    if est:
+        t2 = Table(show_edge=False, pad_edge=False, title=f"against {est['ground_truth']} (alignment {est['alignment']})")
+        for col in ("source", "topic", "APE RMSE m", "yaw RMSE rad", "v RMSE m/s", "omega RMSE rad/s"):
+            t2.add_column(col)
+        for name, src in est["sources"].items():
+            t2.add_row(name, src["topic"], f"{src['ape_translation_rmse']:.4f}", f"{src['yaw']['rmse']:.4f}",
+                       f"{src['v']['rmse']:.4f}" if "v" in src else "-",
+                       f"{src['omega']['rmse']:.4f}" if "omega" in src else "-")
+        console.print(t2)
+    for note in result.get("notes", []):
+        console.print(f"  note: {note}")
+    console.print()

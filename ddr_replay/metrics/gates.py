@@ -1,0 +1,39 @@
+"""Regression gates: ``--fail-if "E_x>0.05"`` fails (exit 1) when the named number breaks the bound."""
+
+from __future__ import annotations
+
+import operator
+import re
+from dataclasses import dataclass
+
+from ddr_replay.errors import UsageError
+
+_OPS = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le, "==": operator.eq}
+_GATE = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*(>=|<=|==|>|<)\s*([-+0-9.eE]+)\s*$")
+
+
+@dataclass(frozen=True)
+class Gate:
+    metric: str
+    op: str
+    value: float
+    text: str
+
+    def failed(self, values: dict[str, float]) -> str | None:
+        """A one-line reason when the gate fails, else None."""
+        if self.metric not in values:
+            raise UsageError(f"--fail-if {self.text!r}: no metric {self.metric} (metrics: {', '.join(values)})")
+        actual = values[self.metric]
+        if _OPS[self.op](actual, self.value):
+            return f"{self.metric} = {actual:.6g} {self.op} {self.value:g}"
+        return None
+
+
+def parse_gate(text: str) -> Gate:
+    m = _GATE.match(text)
+    if not m:
+        raise UsageError(f"--fail-if {text!r}: write METRIC OP NUMBER, e.g. \"E_x>0.05\" (OP: > >= < <= ==)")
+    try:
+        return Gate(m.group(1), m.group(2), float(m.group(3)), text)
+    except ValueError:
+        raise UsageError(f"--fail-if {text!r}: {m.group(3)!r} is not a number") from None
