@@ -354,6 +354,67 @@ def table(
     _gates(fail_if, {r["metric"]: r["candidate"] for r in result["rows"]})
 
 
+@app.command()
+@handles_errors
+def view(
+    log: Annotated[Path, typer.Argument(metavar="LOG|RUN_DIR", help="A log, or a `ddr-replay run` output folder.")],
+    save: Annotated[Path | None, typer.Option("--save", help="Write the recording to FILE.rrd (no viewer needed).")] = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open the native Rerun viewer (needs a display).")] = False,
+    serve: Annotated[bool, typer.Option("--serve", help="Serve the web viewer on localhost.")] = False,
+    port: Annotated[int, typer.Option("--port", help="Web viewer port for --serve.")] = 9090,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --save file.")] = False,
+    ekf_config: Annotated[Path | None, typer.Option("--ekf-config", help="EKF configuration (default: the paper preset).")] = None,
+    role: RoleOpt = None,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
+) -> None:
+    """The whole run in the Rerun viewer: paths, the fused estimate, errors, commands, innovations."""
+    import os
+    import shutil
+    import subprocess
+
+    from ddr_replay import pipeline
+    from ddr_replay.errors import UsageError
+    from ddr_replay.logs.roles import parse_role_overrides
+
+    if not (save or spawn or serve):
+        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+            spawn = True
+        else:
+            raise UsageError("no display here: write the recording with --save FILE.rrd, or use --serve")
+    result = pipeline.view(log, save=save, force=force, ekf_config=ekf_config, roles=parse_role_overrides(role or []),
+                           options=_read_options(distro, msg_path, salvage))
+    rrd = result["path"]
+    if save and not State.quiet:
+        print(f"wrote {rrd}; open it with: rerun {rrd}", file=sys.stderr)
+    viewer = shutil.which("rerun")
+    if (spawn or serve) and viewer is None:
+        raise UsageError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
+    if spawn:
+        subprocess.Popen([viewer, rrd])  # noqa: S603 - the viewer of the installed rerun-sdk
+    if serve:
+        print(f"serving the web viewer on http://127.0.0.1:{port} (Ctrl-C to stop)", file=sys.stderr)
+        subprocess.run([viewer, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(port), rrd], check=False)  # noqa: S603
+
+
+@app.command()
+@handles_errors
+def figures(
+    logs: Annotated[list[Path], typer.Argument(metavar="LOG|RUN_DIR...", help="One run, or two to show side by side.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the figures.")],
+    fmt: Annotated[str, typer.Option("--format", help="png or pdf.")] = "png",
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing figures.")] = False,
+) -> None:
+    """The paper's figures as static images: trajectory against the reference, velocity errors."""
+    from ddr_replay import pipeline
+
+    written = pipeline.figures(logs, output, fmt=fmt, force=force)
+    if not State.quiet:
+        for path in written:
+            print(f"wrote {path}", file=sys.stderr)
+
+
 def main() -> None:
     """Console-script entry point."""
     app()

@@ -1,0 +1,68 @@
+"""Static figures for papers (matplotlib, no display needed): the trajectory against the reference,
+and the velocity errors over time; FBL and the intelligent controller side by side when both given."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ddr_replay.viz.scene import Scene
+
+FORMATS = ("png", "pdf")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") -> list[str]:
+    """``trajectory.FMT`` and ``velocity_errors.FMT`` in ``out_dir`` (one column per scene)."""
+    plt = _plt()
+    out = Path(out_dir)
+    written = []
+    n = len(scenes)
+    fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.8), squeeze=False)
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        if scene.reference is not None:
+            ax.plot(scene.reference.x, scene.reference.y, "--", color="0.6", lw=1.5, label="reference")
+        for name, style in (("ground_truth", "k-"), ("fused", "g-"), ("wheel_odom", "-")):
+            if name in scene.paths:
+                p = scene.paths[name]
+                ax.plot(p.x, p.y, style, lw=1.0, label=name.replace("_", " "))
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(scene.name)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    path = out / f"trajectory.{fmt}"
+    fig.savefig(path)
+    plt.close(fig)
+    written.append(str(path))
+
+    have = [s for s in scenes if "errors/velocity" in s.series]
+    if have:
+        fig, axes = plt.subplots(2, 1, figsize=(8.0, 5.5), sharex=True)
+        for scene in have:
+            s = scene.series["errors/velocity"]
+            t = (s.t_ns - (scene.controller_start_ns or scene.start_ns)) / 1e9
+            axes[0].plot(t, s.values[:, 0], lw=0.9, label=scene.name)
+            axes[1].plot(t, s.values[:, 1], lw=0.9, label=scene.name)
+        axes[0].set_ylabel("v error (m/s)")
+        axes[1].set_ylabel("omega error (rad/s)")
+        axes[1].set_xlabel("time since the controller start (s)")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+            ax.legend(loc="best", fontsize=8)
+            ax.axhline(0.0, color="0.5", lw=0.6)
+        fig.tight_layout()
+        path = out / f"velocity_errors.{fmt}"
+        fig.savefig(path)
+        plt.close(fig)
+        written.append(str(path))
+    return written

@@ -1,0 +1,122 @@
+"""A Rerun recording (``.rrd``) of a replay, with its blueprint, written in batches (``send_columns``).
+
+Timelines: ``log_time`` (timestamps) and ``time`` (duration since the start). Positions are shifted
+to a local origin (Rerun stores float32); the origin is logged at ``/world/origin``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.viz.scene import Scene
+
+COLORS = {"reference": (160, 160, 160), "ground_truth": (40, 40, 40), "wheel_odom": (230, 140, 30),
+          "lidar_odom": (40, 120, 220), "visual_odom": (160, 60, 200), "fused": (30, 170, 90)}
+
+
+def _times(rr, t_ns: np.ndarray, start_ns: int):
+    t = np.asarray(t_ns, np.int64)
+    return [rr.TimeColumn("log_time", timestamp=t.astype("datetime64[ns]")),
+            rr.TimeColumn("time", duration=(t - start_ns).astype("timedelta64[ns]"))]
+
+
+def _ellipse(center: np.ndarray, cov: np.ndarray, k: float = 2.0, n: int = 24) -> np.ndarray:
+    w, v = np.linalg.eigh(0.5 * (cov + cov.T))
+    w = np.sqrt(np.maximum(w, 0.0)) * k
+    a = np.linspace(0, 2 * np.pi, n)
+    return center + (v @ (w[:, None] * np.stack([np.cos(a), np.sin(a)]))).T
+
+
+def blueprint(scene: Scene, three_d: bool):
+    import rerun.blueprint as rrb
+
+    series = [rrb.TimeSeriesView(origin=f"/{group}", name=group.replace("_", " "))
+              for group in ("errors", "velocity", "yaw_rate") if any(k.startswith(group + "/") for k in scene.series)]
+    tabs = [rrb.TimeSeriesView(origin=f"/{group}", name=group.replace("_", " "))
+            for group in ("rbf", "innovation", "nis", "dropout", "imu", "commands")
+            if any(k.startswith(group + "/") for k in scene.series)]
+    right = series + ([rrb.Tabs(*tabs)] if tabs else [])
+    views = [rrb.Spatial2DView(origin="/world", name="top-down")]
+    if three_d:
+        views.append(rrb.Spatial3DView(origin="/world3d", name="3-D"))
+    left = rrb.Vertical(*views) if len(views) > 1 else views[0]
+    return rrb.Blueprint(rrb.Horizontal(left, rrb.Vertical(*right)) if right else left, collapse_panels=True)
+
+
+def write_recording(scene: Scene, out: str | Path) -> dict:
+    """Write ``scene`` to ``out`` (atomically); returns what was logged."""
+    import rerun as rr
+
+    out = Path(out)
+    ox, oy = scene.origin()
+    three_d = any(p.z is not None and p.z.size and float(np.ptp(p.z)) > 0.05 for p in scene.paths.values())
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    entities: list[str] = []
+    try:
+        rec = rr.RecordingStream("ddr_replay", recording_id=scene.name)
+        rec.save(tmp, default_blueprint=blueprint(scene, three_d))
+        rec.log("/world/origin", rr.TextDocument(f"positions relative to ({ox:.3f}, {oy:.3f}) m in the world frame"),
+                static=True)
+        if scene.reference is not None:
+            ref = scene.reference
+            rec.log("/world/reference", rr.LineStrips2D([np.column_stack([ref.x - ox, ref.y - oy])],
+                                                         colors=[COLORS["reference"]], radii=0.004), static=True)
+            entities.append("/world/reference")
+        for name, p in scene.paths.items():
+            xy = np.column_stack([p.x - ox, p.y - oy])
+            color = COLORS.get(name, (120, 120, 120))
+            rec.log(f"/world/{name}/path", rr.LineStrips2D([xy], colors=[color], radii=0.003), static=True)
+            rec.send_columns(f"/world/{name}/pose", indexes=_times(rr, p.t_ns, scene.start_ns),
+                             columns=rr.Points2D.columns(positions=xy).partition(np.ones(len(xy), int)))
+            entities += [f"/world/{name}/path", f"/world/{name}/pose"]
+            if p.yaw is not None and name == "fused":
+                vec = 0.1 * np.column_stack([np.cos(p.yaw), np.sin(p.yaw)])
+                rec.send_columns("/world/fused/heading", indexes=_times(rr, p.t_ns, scene.start_ns),
+                                 columns=rr.Arrows2D.columns(origins=xy, vectors=vec).partition(np.ones(len(xy), int)))
+                entities.append("/world/fused/heading")
+            if three_d and p.z is not None:
+                rec.log(f"/world3d/{name}", rr.LineStrips3D([np.column_stack([xy, p.z])], colors=[color]), static=True)
+        if scene.covariance is not None:
+            t, centers, covs = scene.covariance
+            strips = [_ellipse(c - (ox, oy), P) for c, P in zip(centers, covs, strict=True)]
+            rec.send_columns("/world/fused/covariance", indexes=_times(rr, t, scene.start_ns),
+                             columns=rr.LineStrips2D.columns(strips=strips).partition(np.ones(len(strips), int)))
+            entities.append("/world/fused/covariance")
+        if scene.rejected:
+            pts = np.array([(x - ox, y - oy) for _t, x, y, _s in scene.rejected])
+            rec.log("/world/rejected", rr.Points2D(pts, colors=[(220, 40, 40)], radii=0.012,
+                                                   labels=[s for *_r, s in scene.rejected]), static=True)
+            entities.append("/world/rejected")
+        for path, s in scene.series.items():
+            values = np.asarray(s.values, float)
+            if values.ndim == 1:
+                rec.send_columns(f"/{path}", indexes=_times(rr, s.t_ns, scene.start_ns),
+                                 columns=rr.Scalars.columns(scalars=values))
+                entities.append(f"/{path}")
+            else:
+                for k in range(values.shape[1]):
+                    name = s.names[k] if k < len(s.names) else str(k)
+                    rec.send_columns(f"/{path}/{name}", indexes=_times(rr, s.t_ns, scene.start_ns),
+                                     columns=rr.Scalars.columns(scalars=values[:, k]))
+                    entities.append(f"/{path}/{name}")
+        for topic, intervals in scene.dropouts.items():
+            if not intervals:
+                continue
+            t = np.array([v for a, b in intervals for v in (a, a, b, b)], np.int64)
+            level = np.tile([0.0, 1.0, 1.0, 0.0], len(intervals))
+            name = topic.strip("/").replace("/", "_")
+            rec.send_columns(f"/dropout/{name}", indexes=_times(rr, t, scene.start_ns),
+                             columns=rr.Scalars.columns(scalars=level))
+            entities.append(f"/dropout/{name}")
+        rec.disconnect()  # writes the footer: only then does the file read back
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return {"path": str(out), "entities": entities, "origin": [ox, oy], "three_d": three_d}
