@@ -600,7 +600,6 @@ def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, r
           options: ReadOptions | None = None, name: str | None = None):
     """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
     the controller re-simulation where the reference is known, sensor series and dropouts."""
-    from ddr_replay import records as rec
     from ddr_replay.estimation import run_ekf
     from ddr_replay.estimation.measurement import PART_NAMES
     from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
