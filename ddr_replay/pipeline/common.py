@@ -1,0 +1,61 @@
+"""Helpers the command functions share."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import UsageError
+from ddr_replay.logs import detect_roles
+from ddr_replay.logs.log import Log
+
+
+def log_roles(log: Log, *, profile: str | None = "create3", roles: dict[str, str] | None = None):
+    """Roles over the decodable topics of ``log``."""
+    types = {name: t.msgtype for name, t in log.topics().items() if t.decodable}
+    return detect_roles(types, profile=profile, overrides=roles)
+
+
+def parse_static_tf(text: str) -> tuple[str, str, np.ndarray, np.ndarray]:
+    """``"PARENT CHILD X Y Z ROLL PITCH YAW"`` (metres, radians), as tf2's static_transform_publisher."""
+    from ddr_replay import geometry
+
+    parts = text.split()
+    if len(parts) != 8:
+        raise UsageError(f"--static-tf {text!r}: write \"PARENT CHILD X Y Z ROLL PITCH YAW\" (metres, radians)")
+    try:
+        x, y, z, roll, pitch, yaw = (float(v) for v in parts[2:])
+    except ValueError:
+        raise UsageError(f"--static-tf {text!r}: X Y Z ROLL PITCH YAW must be numbers") from None
+    return parts[0], parts[1], np.array([x, y, z]), geometry.from_rpy(roll, pitch, yaw)
+
+
+def parse_sets(items: Sequence[str]) -> dict:
+    """``["k1=0.6", "conversion=integrate"]`` -> dict with numbers converted."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"--set {item!r}: write KEY=VALUE, e.g. --set k1=0.6")
+        value = value.strip()
+        try:
+            parsed: object = float(value)
+        except ValueError:
+            parsed = [float(v) for v in value.split(",")] if "," in value else value
+        out[key.strip()] = parsed
+    return out
+
+
+def _check_out_dir(out: Path, log_path: Path, force: bool) -> None:
+    from ddr_replay.errors import OutputError
+
+    resolved = out.resolve()
+    src = log_path.resolve()
+    if resolved == src or (src.is_dir() and src in resolved.parents):
+        raise OutputError("output folder would be inside the input log; choose another", path=out)
+    if out.exists() and not out.is_dir():
+        raise OutputError("exists and is not a folder", path=out)
+    if out.exists() and any(out.iterdir()) and not force:
+        raise OutputError("output folder is not empty; pass --force to overwrite its files", path=out)

@@ -1,0 +1,192 @@
+"""control: the controller re-simulated over a log's states."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import ConfigError, UsageError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.outputs import atomic_path
+from ddr_replay.pipeline.common import _check_out_dir, log_roles
+from ddr_replay.pipeline.fusion import state_stream
+
+
+def parse_reference(text: str):
+    """``circle:cx,cy,r,omega[,phase]``, ``line:x0,y0,heading,speed``, ``figure8:cx,cy,a,omega``,
+    ``file:PATH`` (CSV or TUM), ``topic:/name``, or ``fit`` (a circle fitted to the driven path)."""
+    from ddr_replay.scenario.controller_config import ReferenceConfig
+
+    kind, _, args = text.partition(":")
+    try:
+        values = [float(v) for v in args.split(",")] if kind in ("circle", "line", "figure8") else []
+    except ValueError:
+        raise UsageError(f"--reference {text!r}: the values must be numbers") from None
+    if kind == "circle" and len(values) in (4, 5):
+        return ReferenceConfig(kind="circle", cx=values[0], cy=values[1], r=values[2], omega=values[3],
+                               phase=values[4] if len(values) == 5 else 0.0)
+    if kind == "line" and len(values) == 4:
+        return ReferenceConfig(kind="line", x0=values[0], y0=values[1], heading=values[2], speed=values[3])
+    if kind == "figure8" and len(values) == 4:
+        return ReferenceConfig(kind="figure8", cx=values[0], cy=values[1], a=values[2], omega=values[3])
+    if kind == "file" and args:
+        return ReferenceConfig(kind="path", path=args)
+    if kind == "topic" and args:
+        return ReferenceConfig(kind="path", path=f"topic:{args}")
+    if text == "fit":
+        return "fit"
+    raise UsageError(f"--reference {text!r}: write circle:cx,cy,r,omega, line:x0,y0,heading,speed, "
+                     "figure8:cx,cy,a,omega, file:PATH, topic:/name or fit")
+
+
+def controller_config(scenario: dict | None, *, preset: str | None = None, config: str | Path | None = None,
+                      overrides: dict | None = None):
+    """Preset (given, else the log's scenario's, else create3), then the scenario's controller values,
+    then a config file's [controller] table, then command-line overrides."""
+    from ddr_replay.scenario.controller_config import PRESETS, controller_preset, with_overrides
+    from ddr_replay.scenario.yaml_io import load_yaml
+
+    scenario = scenario or {}
+    name = preset or (scenario.get("preset") if scenario.get("preset") in PRESETS else "create3")
+    cfg = controller_preset(name)
+    from_scenario: dict = {}
+    if scenario.get("controller") in ("fbl", "intelligent"):
+        from_scenario["eta"] = 0.0 if scenario["controller"] == "fbl" else scenario.get("eta", cfg.eta_v)
+    for key in ("eta_v", "eta_omega", "lambda_v", "lambda_omega", "k1", "k2", "k3", "conversion", "rbf_input",
+                "vr_dot", "rate_hz", "d", "max_speed"):
+        if key in scenario.get("controller_params", {}):
+            from_scenario[key] = scenario["controller_params"][key]
+    ref = scenario.get("reference")
+    if isinstance(ref, dict):
+        from_scenario["reference"] = {k: v for k, v in ref.items() if k in ("kind", "cx", "cy", "r", "omega", "phase", "t0_ns")}
+    cfg = with_overrides(cfg, from_scenario, where="the log's scenario")
+    if config is not None:
+        path = Path(config)
+        if not path.is_file():
+            raise ConfigError("no such file", path=path)
+        text = path.read_text(encoding="utf-8")
+        if path.suffix.lower() == ".toml":
+            import tomllib
+
+            doc = tomllib.loads(text)
+        else:
+            doc = load_yaml(text)
+        table = doc.get("controller") if isinstance(doc, dict) else None
+        if not isinstance(table, dict):
+            raise ConfigError("expected a [controller] table", path=path)
+        if "preset" in table:
+            cfg = controller_preset(str(table.pop("preset")))
+        cfg = with_overrides(cfg, table, where=str(path))
+    return with_overrides(cfg, overrides or {}, where="--set")
+
+
+@dataclasses.dataclass
+class ControlResult:
+    summary: dict  # what ``ddr-replay control --json`` prints
+    trace: object  # records.ControlTrace, one row per tick
+    states: object  # records.StateSamples the controller stepped over
+    ekf: object | None  # estimation.EkfRun when the state is the fused estimate
+    reference: object  # the reference trajectory (``at(t)``)
+    roles: object  # logs.RoleMap of the log
+
+
+def control(path: str | Path, **kwargs) -> dict:
+    """Re-simulate the controller open-loop over a logged run; compare with the logged commands.
+    Returns the summary (what ``--json`` prints); ``control_trace`` returns everything."""
+    return control_trace(path, **kwargs).summary
+
+
+def control_trace(
+    path: str | Path,
+    *,
+    preset: str | None = None,
+    config: str | Path | None = None,
+    overrides: dict | None = None,
+    state: str = "fused",
+    rate: float | None = None,
+    reference: str | None = None,
+    etas: Sequence[float] | None = None,
+    ekf_config: str | Path | None = None,
+    ekf_preset: str | None = None,
+    out_dir: str | Path | None = None,
+    force: bool = False,
+    roles: dict[str, str] | None = None,
+    options: ReadOptions | None = None,
+):
+    import dataclasses
+    import json
+
+    from ddr_replay.control import fit_circle, make_reference
+    from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
+    from ddr_replay.scenario.controller_config import ReferenceConfig
+
+    log_path = Path(path)
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        _check_out_dir(out, log_path, force)
+    notes: list[str] = []
+    with open_log(log_path, options) as log:
+        scenario = log.scenario
+        role_map = log_roles(log, roles=roles)
+        cfg = controller_config(scenario, preset=preset, config=config, overrides=overrides)
+        states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
+        cmd_topic = role_map.get("cmd_vel")
+        logged = None
+        if cmd_topic is not None:
+            cmd = log.read(cmd_topic, time="log")
+            logged = (cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]))
+        ref_cfg = parse_reference(reference) if reference else cfg.reference
+        if ref_cfg == "fit" or (reference is None and not scenario and config is None):
+            fitted = fit_circle((states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y)
+            ref_cfg = ReferenceConfig(kind="circle", cx=fitted.cx, cy=fitted.cy, r=fitted.r, omega=fitted.omega,
+                                      phase=fitted.phase, t0_ns=int(states.t_ns[0]))
+            notes.append(f"reference: a circle fitted to the {states.source} path (centre ({fitted.cx:.3f}, "
+                         f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s); set it with --reference")
+        t0 = ref_cfg.t0_ns
+        if t0 is None:
+            t0 = int((scenario or {}).get("controller_start_ns") or (logged[0][0] if logged and logged[0].size else states.t_ns[0]))
+        cfg = dataclasses.replace(cfg, reference=dataclasses.replace(ref_cfg, t0_ns=t0))
+        ref = make_reference(cfg.reference, log=log, t0_ns=t0)
+        if rate is None and logged is not None and logged[0].size:
+            ticks = logged[0]
+            tick_rule = f"the log times of {cmd_topic}"
+        else:
+            period = 1e9 / (rate or cfg.rate_hz)
+            ticks = np.arange(t0, states.t_ns[-1] + 1, period).astype(np.int64)
+            tick_rule = f"{rate or cfg.rate_hz:g} Hz from the controller start"
+        trace = resimulate(states, ticks, cfg, ref, t0, logged_cmd=logged)
+        summary = {
+            "log": str(log.path),
+            "ticks": len(trace),
+            "tick_rule": tick_rule,
+            "state": states.source,
+            "cmd_error": command_error(trace),
+            "one_step_tracking_error_m": one_step_tracking_error(trace, ref),
+            "final_weights": {"v": trace.w_v[-1].tolist(), "omega": trace.w_omega[-1].tolist()},
+            "parameters": cfg.to_json(),
+            "notes": notes,
+        }
+        if etas:
+            sweep = []
+            for eta in etas:
+                c = dataclasses.replace(cfg, eta_v=float(eta), eta_omega=float(eta))
+                tr = resimulate(states, ticks, c, ref, t0, logged_cmd=logged)
+                sweep.append({"eta": float(eta), "cmd_error": command_error(tr),
+                              "one_step_tracking_error_m": one_step_tracking_error(tr, ref),
+                              "v_tilde_rms": [float(np.sqrt(np.mean(tr.v_tilde[:, i] ** 2))) for i in range(2)]})
+            summary["sweep"] = sweep
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            frame = trace.to_dataframe()
+            with atomic_path(out / "control.parquet") as tmp:
+                frame.to_parquet(tmp, index=False)
+            with atomic_path(out / "control.csv") as tmp:
+                frame.to_csv(tmp, index=False)
+            with atomic_path(out / "summary.json") as tmp:
+                tmp.write_text(json.dumps(summary, indent=2))
+            summary["outputs"] = {"control_parquet": str(out / "control.parquet"), "control_csv": str(out / "control.csv"),
+                                  "summary": str(out / "summary.json")}
+    return ControlResult(summary, trace, states, ekf_run, ref, role_map)

@@ -1,0 +1,158 @@
+"""ekf: the EKF replay, its files and the log with /odometry/filtered; the state streams other commands judge."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import UsageError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.logs.log import Log
+from ddr_replay.outputs import atomic_path
+from ddr_replay.pipeline.common import _check_out_dir, log_roles, parse_static_tf
+
+
+def ekf(
+    path: str | Path,
+    *,
+    config: str | Path | None = None,
+    preset: str | None = None,
+    node: str | None = None,
+    out_dir: str | Path | None = None,
+    write_log: bool = False,
+    engine: str = "fast",
+    timer: bool | None = None,
+    static_tfs: Sequence[str] = (),
+    faults: Sequence[str] = (),
+    roles: dict[str, str] | None = None,
+    time: str = "header",
+    force: bool = False,
+    options: ReadOptions | None = None,
+) -> dict:
+    """Re-run the EKF on a log; write the fused trajectory and statistics; return the summary."""
+    import json
+
+    from ddr_replay.estimation import run_ekf
+    from ddr_replay.estimation.faults import parse_fault
+    from ddr_replay.scenario.loader import load_ekf_config
+
+    cfg = load_ekf_config(config, preset=preset, node=node)
+    if timer is not None:
+        cfg = dataclasses.replace(cfg, emulate_timer=timer)
+    tfs = [parse_static_tf(t) for t in static_tfs]
+    fault_list = [parse_fault(f) for f in faults]
+    log_path = Path(path)
+    out = Path(out_dir) if out_dir is not None else None
+    if write_log and out is None:
+        raise UsageError("--write-log needs -o DIR for the new log")
+    if out is not None:
+        _check_out_dir(out, log_path, force)
+    with open_log(log_path, options) as log:
+        role_map = log_roles(log, roles=roles)
+        run = run_ekf(log, cfg, engine=engine, roles=role_map, static_tfs=tfs, faults=fault_list, time_source=time)
+        trace = run.trace()
+        summary = {
+            "log": str(log.path),
+            "config": cfg.source,
+            "engine": engine,
+            "emulate_timer": cfg.emulate_timer,
+            "final": run.final(),
+            "sensors": run.sensor_stats(),
+            "measurements": len(run.measurements),
+            "events": len(run.schedule),
+            "published": int(trace.published.sum()),
+            "elapsed_s": round(run.elapsed_s, 4),
+            "faults": [f.text for f in fault_list],
+            "notes": run.notes,
+        }
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            frame = trace.to_dataframe()
+            with atomic_path(out / "fused.parquet") as tmp:
+                frame.to_parquet(tmp, index=False)
+            with atomic_path(out / "fused.csv") as tmp:
+                frame.to_csv(tmp, index=False)
+            with atomic_path(out / "config.json") as tmp:
+                tmp.write_text(json.dumps(run.config.to_json(), indent=2))
+            summary["outputs"] = {"fused_parquet": str(out / "fused.parquet"), "fused_csv": str(out / "fused.csv"),
+                                  "config": str(out / "config.json")}
+            if write_log:
+                summary["outputs"]["log"] = _write_filtered_log(log, run, trace, out)
+            with atomic_path(out / "summary.json") as tmp:
+                tmp.write_text(json.dumps(summary, indent=2))
+            summary["outputs"]["summary"] = str(out / "summary.json")
+    return summary
+
+
+def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
+    """The input's topics plus /odometry/filtered, as robot_localization publishes it."""
+    import shutil
+    import tempfile
+
+    from ddr_replay.logs.messages import MessageFactory
+    from ddr_replay.logs.typesys import writer_typestore
+    from ddr_replay import geometry
+    from ddr_replay.logs.writer import copy_with_topics
+
+    target = out / f"{log.path.name.removesuffix('.bag').removesuffix('.mcap')}_filtered"
+    if target.exists():
+        shutil.rmtree(target)
+    f = MessageFactory(writer_typestore())
+    rows = np.flatnonzero(trace.published)
+    messages = []
+    for k, i in enumerate(rows):
+        x = trace.state[i]
+        stamp = int(trace.t_ns[i])
+        q = geometry.from_rpy(x[3], x[4], x[5])
+        msg = f.odometry(
+            stamp, frame_id=trace.world_frame, child_frame_id=trace.child_frame,
+            position=x[0:3], orientation=q, linear=x[6:9], angular=x[9:12],
+            pose_covariance=trace.pose_covariance[k].reshape(-1), twist_covariance=trace.twist_covariance[k].reshape(-1),
+        )
+        messages.append((stamp - run.arrival_offset_ns, msg))
+    tmp = Path(tempfile.mkdtemp(prefix=".filtered-", dir=out))
+    try:
+        copy_with_topics(log, tmp / "log", {"/odometry/filtered": ("nav_msgs/msg/Odometry", messages)})
+        (tmp / "log").rename(target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return str(target)
+
+
+STATE_SOURCES = ("fused", "wheel_odom", "ground_truth")
+
+
+def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | None = None, roles=None):
+    """The planar state the controller sees: the EKF's fused estimate (re-run here), a role's topic, or
+    any Odometry / pose topic. Pose-only topics get velocities by finite differences."""
+    from ddr_replay import records as rec
+    from ddr_replay.estimation import run_ekf
+    from ddr_replay.scenario.loader import load_ekf_config
+
+    if source == "fused":
+        cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
+        run = run_ekf(log, cfg, roles=roles)
+        trace = run.trace()
+        x = trace.state
+        return rec.StateSamples(source=f"fused ({cfg.source})", t_ns=trace.t_ns, x=x[:, 0], y=x[:, 1], theta=x[:, 5],
+                                v=x[:, 6], omega=x[:, 11]), run
+    topic = roles.get(source) if source in STATE_SOURCES else source
+    if topic is None:
+        raise UsageError(f"--state {source}: the log has no {source} topic (set it with --role {source}=TOPIC)")
+    series = log.read(topic)
+    if isinstance(series, rec.OdometrySamples):
+        return rec.StateSamples(source=topic, t_ns=series.t_ns, x=series.position[:, 0], y=series.position[:, 1],
+                                theta=series.yaw_rad, v=series.linear_velocity[:, 0],
+                                omega=series.angular_velocity[:, 2]), None
+    if isinstance(series, rec.PoseSamples):
+        t = (series.t_ns - series.t_ns[0]) / 1e9
+        yaw = np.unwrap(series.yaw_rad)
+        vx = np.gradient(series.position[:, 0], t)
+        vy = np.gradient(series.position[:, 1], t)
+        return rec.StateSamples(source=f"{topic} (velocities by differences)", t_ns=series.t_ns,
+                                x=series.position[:, 0], y=series.position[:, 1], theta=series.yaw_rad,
+                                v=np.cos(yaw) * vx + np.sin(yaw) * vy, omega=np.gradient(yaw, t)), None
+    raise UsageError(f"--state {source}: {topic} is {series.msgtype}; give an Odometry or pose topic")

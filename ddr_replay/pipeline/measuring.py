@@ -1,0 +1,114 @@
+"""metrics and table: the steady-state errors and the paper's Table I."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import UsageError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.pipeline.controlling import control_trace
+
+
+def _trajectory(series):
+    from ddr_replay import records as rec
+    from ddr_replay.metrics.estimation import Trajectory
+
+    if isinstance(series, rec.OdometrySamples):
+        # A twist whose covariance says "not measured" (REP 105's huge variances) is not compared.
+        big = lambda k: len(series) and float(np.median(series.twist_covariance[:, k, k])) >= 1e3  # noqa: E731
+        return Trajectory(series.t_ns, series.position[:, 0], series.position[:, 1], series.yaw_rad,
+                          None if big(0) else series.linear_velocity[:, 0], None if big(5) else series.angular_velocity[:, 2])
+    if isinstance(series, rec.PoseSamples):
+        return Trajectory(series.t_ns, series.position[:, 0], series.position[:, 1], series.yaw_rad)
+    raise UsageError(f"{series.topic} is {series.msgtype}: no poses to compare")
+
+
+def metrics(
+    path: str | Path,
+    *,
+    state: str = "fused",
+    steady_from: float | None = None,
+    steady_to: float | None = None,
+    laps: float | None = None,
+    auto_window: bool = False,
+    velocity_error: str = "inner",
+    association: str = "interpolate",
+    tolerance_s: float = 0.02,
+    alignment: str = "none",
+    preset: str | None = None,
+    config: str | Path | None = None,
+    overrides: dict | None = None,
+    reference: str | None = None,
+    ekf_config: str | Path | None = None,
+    ekf_preset: str | None = None,
+    roles: dict[str, str] | None = None,
+    options: ReadOptions | None = None,
+) -> dict:
+    """Table I's steady-state errors of one run (and estimation errors when it has ground truth)."""
+    from ddr_replay.metrics.estimation import Trajectory, estimation_errors
+    from ddr_replay.metrics.tracking import ROWS, tracking_errors, tracking_metrics
+    from ddr_replay.metrics.windows import steady_state_window
+
+    if velocity_error not in ("inner", "feedforward"):
+        raise UsageError(f"--velocity-error {velocity_error!r}: choose inner or feedforward")
+    res = control_trace(path, preset=preset, config=config, overrides=overrides, state=state, reference=reference,
+                        ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, options=options)
+    tr = res.trace
+    pose, ref = tr.state[:, :3], tr.reference[:, :3]
+    if velocity_error == "inner":
+        vel = tr.v_tilde  # v - v_c: the inner loop's error (the paper's E_v, E_omega)
+    else:
+        vel = tr.state[:, 3:5] - tr.reference[:, 3:5]  # against the feed-forward v_d, omega_d
+    omega = res.summary["parameters"]["reference"].get("omega")
+    err = tracking_errors(pose, ref, vel)
+    window = steady_state_window(
+        tr.t_s, omega=omega, start_s=steady_from, end_s=steady_to, laps=laps,
+        auto_error=np.hypot(err["E_x"], err["E_y"]), rule="auto" if auto_window else None,
+    )
+    stats = tracking_metrics(tr.t_s, pose, ref, vel, window)
+    out: dict = {"log": res.summary["log"], "state": res.states.source}
+    out.update({name: stats[name].rmse for name in ROWS})
+    for name in ("along_track", "cross_track", "heading"):
+        out[name] = stats[name].rmse
+    out["stats"] = {name: st.to_json() for name, st in stats.items()}
+    out["window"] = window.to_json()
+    out["velocity_error"] = "v - v_c (inner loop)" if velocity_error == "inner" else "v - v_d (feed-forward)"
+    out["controller"] = {k: res.summary["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")}
+    out["reference"] = res.summary["parameters"]["reference"]
+    out["notes"] = res.summary["notes"]
+    gt_topic = res.roles.get("ground_truth")
+    if gt_topic is not None:
+        with open_log(Path(path), options) as log:
+            gt = _trajectory(log.read(gt_topic))
+            sources = {}
+            for role in ("wheel_odom", "lidar_odom", "visual_odom"):
+                topic = res.roles.get(role)
+                if topic is not None:
+                    sources[role] = (topic, _trajectory(log.read(topic)))
+        if res.ekf is not None:
+            et = res.ekf.trace()
+            sources["fused"] = ("EKF", Trajectory(et.t_ns, et.state[:, 0], et.state[:, 1], et.state[:, 5],
+                                                   et.state[:, 6], et.state[:, 11]))
+        out["estimation"] = {
+            "ground_truth": gt_topic, "association": association, "alignment": alignment,
+            "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,
+                                                                  tolerance_s=tolerance_s, alignment=alignment)}
+                        for name, (topic, traj) in sources.items()},
+        }
+    return out
+
+
+def table(baseline: Sequence[str | Path], candidate: Sequence[str | Path], *, labels=("FBL", "Intelligent"),
+          **metric_options) -> dict:
+    """Table I from runs of each side (each run's own metrics; several runs give mean and spread)."""
+    from ddr_replay.metrics.table import build_table
+
+    base = [metrics(p, **metric_options) for p in baseline]
+    cand = [metrics(p, **metric_options) for p in candidate]
+    out = build_table(base, cand, labels=labels)
+    out["baseline_logs"] = [str(p) for p in baseline]
+    out["candidate_logs"] = [str(p) for p in candidate]
+    return out

@@ -1,0 +1,124 @@
+"""info and export: what a log holds, one topic as a table."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import TopicError, UsageError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.outputs import atomic_path, check_output
+from ddr_replay.pipeline.common import log_roles
+
+
+EXPORT_FORMATS = ("csv", "parquet", "tum")
+
+
+def info(
+    path: str | Path,
+    options: ReadOptions | None = None,
+    *,
+    profile: str | None = "create3",
+    roles: dict[str, str] | None = None,
+) -> dict:
+    """What a log holds, as the JSON object ``ddr-replay info --json`` prints."""
+    with open_log(path, options) as log:
+        topics = log.topics()
+        role_map = log_roles(log, profile=profile, roles=roles)
+        result: dict = {
+            "path": str(log.path),
+            "format": log.format,
+            "storage": log.storage,
+            "files": [str(f) for f in log.files],
+            "start_ns": log.start_ns,
+            "end_ns": log.end_ns,
+            "duration_s": round(log.duration_s, 9),
+            "message_count": sum(t.count for t in topics.values()),
+            "topics": [
+                {
+                    "name": t.name,
+                    "type": t.msgtype,
+                    "count": t.count,
+                    "rate_hz": None if t.rate_hz is None else round(t.rate_hz, 3),
+                    "decodable": t.decodable,
+                    "problem": t.problem,
+                    "definition": t.definition_source,
+                }
+                for t in topics.values()
+            ],
+            "roles": role_map.to_json(),
+            "role_sources": dict(role_map.how),
+            "problems": list(log.problems),
+        }
+        if log.salvage_notes:
+            result["salvage"] = log.salvage_notes
+        scenario = log.scenario
+        if scenario is not None:
+            result["scenario"] = scenario
+        result["problems"] = list(log.problems)  # reading the scenario may add one
+        return result
+
+
+def info_many(paths: Sequence[str | Path], options: ReadOptions | None = None, **kwargs) -> list[dict]:
+    return [info(p, options, **kwargs) for p in paths]
+
+
+def export(
+    path: str | Path,
+    topic: str,
+    out: str | Path,
+    *,
+    fmt: str | None = None,
+    time: str = "header",
+    force: bool = False,
+    options: ReadOptions | None = None,
+) -> dict:
+    """Write one topic as a table (CSV, Parquet) or as a TUM trajectory; returns a summary."""
+    out = Path(out)
+    fmt = (fmt or _format_from_suffix(out)).lower()
+    if fmt not in EXPORT_FORMATS:
+        raise UsageError(f"--format {fmt!r}: choose one of {', '.join(EXPORT_FORMATS)}")
+    log_path = Path(path)
+    check_output(out, inputs=[log_path], force=force)
+    with open_log(log_path, options) as log:
+        series = log.read(topic, time=time)
+    if fmt == "tum":
+        position = getattr(series, "position", None)
+        orientation = getattr(series, "orientation", None)
+        if position is None or orientation is None:
+            raise TopicError(
+                f"topic {topic} is {series.msgtype}; TUM needs poses (Odometry, PoseStamped, "
+                "PoseWithCovarianceStamped)",
+                path=log_path,
+            )
+        with atomic_path(out) as tmp:
+            _write_tum(tmp, series.t_ns, position, orientation)
+        return {"out": str(out), "format": fmt, "rows": len(series), "time_source": series.time_source}
+    frame = series.to_dataframe()
+    with atomic_path(out) as tmp:
+        if fmt == "csv":
+            frame.to_csv(tmp, index=False)
+        else:
+            frame.to_parquet(tmp, index=False)
+    return {"out": str(out), "format": fmt, "rows": len(series), "columns": list(frame.columns),
+            "time_source": series.time_source}
+
+
+def _format_from_suffix(out: Path) -> str:
+    suffix = out.suffix.lower().lstrip(".")
+    if suffix in EXPORT_FORMATS:
+        return suffix
+    if suffix in ("txt", "tum"):
+        return "tum"
+    return "csv"
+
+
+def _write_tum(path: Path, t_ns: np.ndarray, position: np.ndarray, orientation: np.ndarray) -> None:
+    """TUM RGB-D format: ``timestamp tx ty tz qx qy qz qw``, timestamp in seconds (evo reads it)."""
+    sec = t_ns // 1_000_000_000
+    nsec = t_ns % 1_000_000_000
+    with path.open("w", encoding="ascii") as f:
+        for s, ns, p, q in zip(sec.tolist(), nsec.tolist(), position.tolist(), orientation.tolist(), strict=True):
+            f.write(f"{s}.{ns:09d} {p[0]:.9f} {p[1]:.9f} {p[2]:.9f} {q[0]:.9f} {q[1]:.9f} {q[2]:.9f} {q[3]:.9f}\n")

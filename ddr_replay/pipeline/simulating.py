@@ -1,0 +1,67 @@
+"""simulate: the closed-loop simulator's log."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+
+from ddr_replay.errors import UsageError
+
+
+def simulate(
+    out: str | Path,
+    *,
+    preset: str = "create3",
+    controller: str = "intelligent",
+    eta: float | None = None,
+    floor: str = "smooth",
+    duration_s: float = 90.0,
+    seed: int = 0,
+    storage: str = "mcap",
+    vo_failures: Sequence[str] = (),
+    overrides: dict | None = None,
+    force: bool = False,
+    progress=None,
+) -> dict:
+    """Run the closed-loop simulator and write an ordinary ROS 2 log (atomically: a temporary sibling
+    renamed into place)."""
+    import shutil
+    import tempfile
+
+    from ddr_replay.errors import OutputError
+    from ddr_replay.logs.writer import STORAGES
+    from ddr_replay.simulation import SimulationConfig
+    from ddr_replay.simulation import simulate as run_simulation
+    from ddr_replay.simulation.sensors import VoFailure
+
+    if storage not in STORAGES or storage == "rosbag1":
+        raise UsageError(f"--storage {storage!r}: choose sqlite3, mcap or mcap-file")
+    failures = []
+    for text in vo_failures:
+        a, sep, b = text.partition("-")
+        try:
+            failures.append(VoFailure(float(a), float(b)))
+        except ValueError:
+            raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start") from None
+        if not sep or failures[-1].end_s <= failures[-1].start_s:
+            raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start")
+    cfg = SimulationConfig(preset=preset, controller=controller, eta=eta, floor=floor, duration_s=duration_s, seed=seed,
+                           vo_failures=tuple(failures), controller_overrides=overrides or {})
+    cfg.check()
+    out = Path(out)
+    if out.exists() and not force:
+        raise OutputError("exists; pass --force to replace it", path=out)
+    if not out.parent.exists():
+        raise OutputError(f"folder {out.parent} does not exist", path=out)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        staged = tmp / out.name
+        summary = run_simulation(cfg, staged, storage=storage, progress=progress)
+        if out.exists():
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        staged.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    summary["path"] = str(out)
+    return summary

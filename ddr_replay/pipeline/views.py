@@ -1,0 +1,163 @@
+"""view and figures: the Rerun recording and the static figures."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import DdrReplayError, UsageError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.outputs import atomic_path, check_output
+from ddr_replay.pipeline.common import log_roles
+from ddr_replay.pipeline.controlling import control_trace
+
+
+def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, roles: dict[str, str] | None = None,
+          options: ReadOptions | None = None, name: str | None = None):
+    """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
+    the controller re-simulation where the reference is known, sensor series and dropouts."""
+    from ddr_replay.estimation import run_ekf
+    from ddr_replay.estimation.measurement import PART_NAMES
+    from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
+    from ddr_replay.scenario.loader import load_ekf_config
+    from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
+
+    log_path = Path(path)
+    with open_log(log_path, options) as log:
+        role_map = log_roles(log, roles=roles)
+        sc = Scene(name=name or log_path.name.removesuffix(".mcap"), start_ns=int(log.start_ns or 0),
+                   labels=dict(role_map.topics))
+        if log.scenario and log.scenario.get("controller"):
+            sc.labels["controller"] = str(log.scenario["controller"])
+        for role in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom"):
+            topic = role_map.get(role)
+            if topic is None:
+                continue
+            series = log.read(topic)
+            if hasattr(series, "position"):
+                sc.paths[role] = Path2D(series.t_ns, series.position[:, 0], series.position[:, 1], series.position[:, 2],
+                                        series.yaw_rad)
+                period = float(np.median(np.diff(series.log_ns))) / 1e9 if len(series) > 2 else 0.0
+                if period > 0:
+                    sc.dropouts[topic] = gaps(series.log_ns, period)
+        imu_topic = role_map.get("imu")
+        if imu_topic is not None:
+            imu = log.read(imu_topic)
+            sc.series["imu/angular_velocity"] = Series(imu.t_ns, imu.angular_velocity, ("x", "y", "z"))
+            sc.series["imu/linear_acceleration"] = Series(imu.t_ns, imu.linear_acceleration, ("x", "y", "z"))
+        cmd_topic = role_map.get("cmd_vel")
+        if cmd_topic is not None:
+            cmd = log.read(cmd_topic)
+            sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]), ("v", "omega"))
+        ekf_run = None
+        control = None
+        can_fuse = role_map.get("wheel_odom") is not None or imu_topic is not None
+        if log.scenario and can_fuse:
+            control = control_trace(log_path, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, options=options)
+            ekf_run = control.ekf
+        elif can_fuse:
+            try:
+                ekf_run = run_ekf(log, load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper")),
+                                  roles=role_map)
+            except DdrReplayError as err:
+                sc.labels["ekf"] = f"not run: {err.message}"
+    if ekf_run is not None:
+        tr = ekf_run.trace()
+        x = tr.state
+        sc.paths["fused"] = Path2D(tr.t_ns, x[:, 0], x[:, 1], x[:, 2], x[:, 5])
+        pub = np.flatnonzero(tr.published)
+        keep = pub[:: max(1, pub.size // 600)]  # covariance ellipses: a few hundred are plenty
+        k = np.searchsorted(pub, keep)
+        sc.covariance = (tr.t_ns[keep], x[keep][:, :2], tr.pose_covariance[k][:, :2, :2])
+        m, r = ekf_run.measurements, ekf_run.result
+        rejected = np.flatnonzero(r.status == 2)
+        names = [s.display for s in ekf_run.config.sensors]
+        for j in rejected:
+            t = int(m.t_ns[j])
+            sc.rejected.append((t, float(np.interp(t, tr.t_ns, x[:, 0])), float(np.interp(t, tr.t_ns, x[:, 1])),
+                                f"{names[m.sensor[j]]} {PART_NAMES[m.part[j]]}"))
+        for i, sensor in enumerate(ekf_run.config.sensors):
+            for p, pname in enumerate(PART_NAMES):
+                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & ((r.status == 1) | (r.status == 2)))
+                if rows.size == 0:
+                    continue
+                measured = m.mask[rows].any(axis=0)
+                if m.two_d[rows].any():
+                    measured[list(TWO_D_INDICES)] = False  # two_d_mode's pseudo-measurements are not the sensor's
+                cols = [k for k in range(15) if measured[k] and np.isfinite(r.innovation[rows, k]).any()]
+                label = f"{sensor.display}_{pname}"
+                if cols:
+                    sc.series[f"innovation/{label}"] = Series(m.t_ns[rows], r.innovation[rows][:, cols],
+                                                              tuple(STATE_NAMES[k] for k in cols))
+                sc.series[f"nis/{label}"] = Series(m.t_ns[rows], r.nis[rows])
+    if control is not None:
+        ct = control.trace
+        sc.controller_start_ns = int(ct.t_ns[0] - ct.t_s[0] * 1e9)
+        sc.reference = Path2D(ct.t_ns, ct.reference[:, 0], ct.reference[:, 1])
+        sc.series["errors/pose"] = Series(ct.t_ns, ct.reference[:, :3] - ct.state[:, :3], ("x", "y", "theta"))
+        sc.series["errors/pose"].values[:, 2] = (sc.series["errors/pose"].values[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        sc.series["errors/velocity"] = Series(ct.t_ns, ct.v_tilde, ("v", "omega"))
+        sc.series["velocity/v"] = Series(ct.t_ns, np.column_stack([ct.state[:, 3], ct.v_c[:, 0], ct.cmd[:, 0], ct.logged_cmd[:, 0]]),
+                                         ("measured", "reference", "command", "logged"))
+        sc.series["yaw_rate/omega"] = Series(ct.t_ns, np.column_stack([ct.state[:, 4], ct.v_c[:, 1], ct.cmd[:, 1], ct.logged_cmd[:, 1]]),
+                                             ("measured", "reference", "command", "logged"))
+        sc.series["rbf/d_hat"] = Series(ct.t_ns, ct.d_hat, ("v", "omega"))
+        sc.series["rbf/w_v"] = Series(ct.t_ns, ct.w_v, tuple(f"w{i}" for i in range(ct.w_v.shape[1])))
+        sc.series["rbf/w_omega"] = Series(ct.t_ns, ct.w_omega, tuple(f"w{i}" for i in range(ct.w_omega.shape[1])))
+    return sc
+
+
+def view(path: str | Path, *, save: str | Path | None = None, force: bool = False, **scene_options) -> dict:
+    """Write the Rerun recording of a log (or find a run folder's replay.rrd)."""
+    import tempfile
+
+    from ddr_replay.viz.recording import write_recording
+
+    source = Path(path)
+    if source.is_dir() and (source / "replay.rrd").is_file():
+        existing = source / "replay.rrd"
+        if save is None:
+            return {"path": str(existing), "entities": None, "existing": True}
+        out = check_output(Path(save), inputs=[source], force=force)
+        import shutil
+
+        with atomic_path(out) as tmp:
+            shutil.copyfile(existing, tmp)
+        return {"path": str(out), "entities": None, "existing": True}
+    if save is not None:
+        out = Path(save)
+        if out.suffix != ".rrd":
+            raise UsageError(f"--save {out}: give a .rrd file name")
+        check_output(out, inputs=[source], force=force)
+    else:
+        out = Path(tempfile.mkdtemp(prefix="ddr-replay-view-")) / f"{source.name}.rrd"
+    sc = scene(source, **scene_options)
+    return write_recording(sc, out)
+
+
+def figures(paths: Sequence[str | Path], out_dir: str | Path, *, fmt: str = "png", force: bool = False,
+            **scene_options) -> list[str]:
+    """The paper's figures of one run, or of two runs side by side (FBL, intelligent)."""
+    from ddr_replay.viz.figures import FORMATS, write_figures
+
+    if fmt not in FORMATS:
+        raise UsageError(f"--format {fmt!r}: choose png or pdf")
+    out = Path(out_dir)
+    for p in paths:
+        if Path(p).resolve() == out.resolve():
+            raise UsageError("the output folder is an input")
+    out.mkdir(parents=True, exist_ok=True)
+    targets = [out / f"trajectory.{fmt}", out / f"velocity_errors.{fmt}"]
+    if any(t.exists() for t in targets) and not force:
+        from ddr_replay.errors import OutputError
+
+        raise OutputError("figures exist; pass --force to overwrite them", path=out)
+    scenes = []
+    for p in paths:
+        sc = scene(p, **scene_options)
+        if "controller" in sc.labels:
+            sc.name = f"{sc.name} ({sc.labels['controller']})"
+        scenes.append(sc)
+    return write_figures(scenes, out, fmt)
