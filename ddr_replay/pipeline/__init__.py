@@ -2,15 +2,23 @@
 a notebook or script calls them directly (``from ddr_replay import pipeline``)."""
 
 from ddr_replay.pipeline.common import log_roles, parse_sets, parse_static_tf
-from ddr_replay.pipeline.controlling import ControlResult, control, control_trace, controller_config, parse_reference
+from ddr_replay.pipeline.controlling import (
+    ControlResult,
+    control,
+    control_trace,
+    controller_config,
+    parse_reference,
+    resimulate_log,
+)
 from ddr_replay.pipeline.fusion import STATE_SOURCES, ekf, state_stream
-from ddr_replay.pipeline.measuring import metrics, table
+from ddr_replay.pipeline.measuring import estimation_of, metrics, table, tracking_of
 from ddr_replay.pipeline.reading import EXPORT_FORMATS, export, info, info_many
 from ddr_replay.pipeline.simulating import simulate
-from ddr_replay.pipeline.views import figures, scene, view
+from ddr_replay.pipeline.views import figures, scene, scene_of, view
 
 __all__ = [
     "EXPORT_FORMATS", "STATE_SOURCES", "ControlResult", "control", "control_trace", "controller_config", "ekf",
     "export", "figures", "info", "info_many", "log_roles", "metrics", "parse_reference", "parse_sets",
-    "parse_static_tf", "scene", "simulate", "state_stream", "table", "view",
+    "parse_static_tf", "resimulate_log", "scene", "scene_of", "simulate", "state_stream", "table", "tracking_of",
+    "estimation_of", "view",
 ]

@@ -10,6 +10,7 @@ import numpy as np
 
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.logs.log import Log
 from ddr_replay.outputs import atomic_path
 from ddr_replay.pipeline.common import _check_out_dir, log_roles
 from ddr_replay.pipeline.fusion import state_stream
@@ -115,78 +116,102 @@ def control_trace(
     force: bool = False,
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
-):
-    import dataclasses
+) -> ControlResult:
     import json
-
-    from ddr_replay.control import fit_circle, make_reference
-    from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
-    from ddr_replay.scenario.controller_config import ReferenceConfig
 
     log_path = Path(path)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         _check_out_dir(out, log_path, force)
-    notes: list[str] = []
     with open_log(log_path, options) as log:
-        scenario = log.scenario
         role_map = log_roles(log, roles=roles)
-        cfg = controller_config(scenario, preset=preset, config=config, overrides=overrides)
         states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-        cmd_topic = role_map.get("cmd_vel")
-        logged = None
-        if cmd_topic is not None:
-            cmd = log.read(cmd_topic, time="log")
-            logged = (cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]))
-        ref_cfg = parse_reference(reference) if reference else cfg.reference
-        if ref_cfg == "fit" or (reference is None and not scenario and config is None):
-            fitted = fit_circle((states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y)
-            ref_cfg = ReferenceConfig(kind="circle", cx=fitted.cx, cy=fitted.cy, r=fitted.r, omega=fitted.omega,
-                                      phase=fitted.phase, t0_ns=int(states.t_ns[0]))
-            notes.append(f"reference: a circle fitted to the {states.source} path (centre ({fitted.cx:.3f}, "
-                         f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s); set it with --reference")
-        t0 = ref_cfg.t0_ns
-        if t0 is None:
-            t0 = int((scenario or {}).get("controller_start_ns") or (logged[0][0] if logged and logged[0].size else states.t_ns[0]))
-        cfg = dataclasses.replace(cfg, reference=dataclasses.replace(ref_cfg, t0_ns=t0))
-        ref = make_reference(cfg.reference, log=log, t0_ns=t0)
-        if rate is None and logged is not None and logged[0].size:
-            ticks = logged[0]
-            tick_rule = f"the log times of {cmd_topic}"
-        else:
-            period = 1e9 / (rate or cfg.rate_hz)
-            ticks = np.arange(t0, states.t_ns[-1] + 1, period).astype(np.int64)
-            tick_rule = f"{rate or cfg.rate_hz:g} Hz from the controller start"
-        trace = resimulate(states, ticks, cfg, ref, t0, logged_cmd=logged)
-        summary = {
-            "log": str(log.path),
-            "ticks": len(trace),
-            "tick_rule": tick_rule,
-            "state": states.source,
-            "cmd_error": command_error(trace),
-            "one_step_tracking_error_m": one_step_tracking_error(trace, ref),
-            "final_weights": {"v": trace.w_v[-1].tolist(), "omega": trace.w_omega[-1].tolist()},
-            "parameters": cfg.to_json(),
-            "notes": notes,
-        }
-        if etas:
-            sweep = []
-            for eta in etas:
-                c = dataclasses.replace(cfg, eta_v=float(eta), eta_omega=float(eta))
-                tr = resimulate(states, ticks, c, ref, t0, logged_cmd=logged)
-                sweep.append({"eta": float(eta), "cmd_error": command_error(tr),
-                              "one_step_tracking_error_m": one_step_tracking_error(tr, ref),
-                              "v_tilde_rms": [float(np.sqrt(np.mean(tr.v_tilde[:, i] ** 2))) for i in range(2)]})
-            summary["sweep"] = sweep
-        if out is not None:
-            out.mkdir(parents=True, exist_ok=True)
-            frame = trace.to_dataframe()
-            with atomic_path(out / "control.parquet") as tmp:
-                frame.to_parquet(tmp, index=False)
-            with atomic_path(out / "control.csv") as tmp:
-                frame.to_csv(tmp, index=False)
-            with atomic_path(out / "summary.json") as tmp:
-                tmp.write_text(json.dumps(summary, indent=2))
-            summary["outputs"] = {"control_parquet": str(out / "control.parquet"), "control_csv": str(out / "control.csv"),
-                                  "summary": str(out / "summary.json")}
+        result = resimulate_log(log, role_map, states, ekf_run, preset=preset, config=config, overrides=overrides,
+                                rate=rate, reference=reference, etas=etas)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        frame = result.trace.to_dataframe()
+        with atomic_path(out / "control.parquet") as tmp:
+            frame.to_parquet(tmp, index=False)
+        with atomic_path(out / "control.csv") as tmp:
+            frame.to_csv(tmp, index=False)
+        with atomic_path(out / "summary.json") as tmp:
+            tmp.write_text(json.dumps(result.summary, indent=2))
+        result.summary["outputs"] = {"control_parquet": str(out / "control.parquet"),
+                                     "control_csv": str(out / "control.csv"), "summary": str(out / "summary.json")}
+    return result
+
+
+def resimulate_log(
+    log: Log,
+    role_map,
+    states,
+    ekf_run,
+    *,
+    preset: str | None = None,
+    config: str | Path | None = None,
+    overrides: dict | None = None,
+    rate: float | None = None,
+    reference: str | None = None,
+    etas: Sequence[float] | None = None,
+    fit_when_unknown: bool = True,
+) -> ControlResult | None:
+    """The re-simulation over ``states`` of an opened log. The reference comes from ``reference``, a
+    config file, or the log's scenario; unknown, it is a circle fitted to the path, or with
+    ``fit_when_unknown=False`` there is no re-simulation (None)."""
+    from ddr_replay.control import fit_circle, make_reference
+    from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
+    from ddr_replay.scenario.controller_config import ReferenceConfig
+
+    notes: list[str] = []
+    scenario = log.scenario
+    cfg = controller_config(scenario, preset=preset, config=config, overrides=overrides)
+    cmd_topic = role_map.get("cmd_vel")
+    logged = None
+    if cmd_topic is not None:
+        cmd = log.read(cmd_topic, time="log")
+        logged = (cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]))
+    ref_cfg = parse_reference(reference) if reference else cfg.reference
+    unknown = reference is None and not (scenario and scenario.get("reference")) and config is None
+    if unknown and not fit_when_unknown:
+        return None
+    if ref_cfg == "fit" or unknown:
+        fitted = fit_circle((states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y)
+        ref_cfg = ReferenceConfig(kind="circle", cx=fitted.cx, cy=fitted.cy, r=fitted.r, omega=fitted.omega,
+                                  phase=fitted.phase, t0_ns=int(states.t_ns[0]))
+        notes.append(f"reference: a circle fitted to the {states.source} path (centre ({fitted.cx:.3f}, "
+                     f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s); set it with --reference")
+    t0 = ref_cfg.t0_ns
+    if t0 is None:
+        t0 = int((scenario or {}).get("controller_start_ns") or (logged[0][0] if logged and logged[0].size else states.t_ns[0]))
+    cfg = dataclasses.replace(cfg, reference=dataclasses.replace(ref_cfg, t0_ns=t0))
+    ref = make_reference(cfg.reference, log=log, t0_ns=t0)
+    if rate is None and logged is not None and logged[0].size:
+        ticks = logged[0]
+        tick_rule = f"the log times of {cmd_topic}"
+    else:
+        period = 1e9 / (rate or cfg.rate_hz)
+        ticks = np.arange(t0, states.t_ns[-1] + 1, period).astype(np.int64)
+        tick_rule = f"{rate or cfg.rate_hz:g} Hz from the controller start"
+    trace = resimulate(states, ticks, cfg, ref, t0, logged_cmd=logged)
+    summary = {
+        "log": str(log.path),
+        "ticks": len(trace),
+        "tick_rule": tick_rule,
+        "state": states.source,
+        "cmd_error": command_error(trace),
+        "one_step_tracking_error_m": one_step_tracking_error(trace, ref),
+        "final_weights": {"v": trace.w_v[-1].tolist(), "omega": trace.w_omega[-1].tolist()},
+        "parameters": cfg.to_json(),
+        "notes": notes,
+    }
+    if etas:
+        sweep = []
+        for eta in etas:
+            c = dataclasses.replace(cfg, eta_v=float(eta), eta_omega=float(eta))
+            tr = resimulate(states, ticks, c, ref, t0, logged_cmd=logged)
+            sweep.append({"eta": float(eta), "cmd_error": command_error(tr),
+                          "one_step_tracking_error_m": one_step_tracking_error(tr, ref),
+                          "v_tilde_rms": [float(np.sqrt(np.mean(tr.v_tilde[:, i] ** 2))) for i in range(2)]})
+        summary["sweep"] = sweep
     return ControlResult(summary, trace, states, ekf_run, ref, role_map)

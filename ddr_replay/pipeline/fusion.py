@@ -92,9 +92,9 @@ def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
     import shutil
     import tempfile
 
+    from ddr_replay import geometry
     from ddr_replay.logs.messages import MessageFactory
     from ddr_replay.logs.typesys import writer_typestore
-    from ddr_replay import geometry
     from ddr_replay.logs.writer import copy_with_topics
 
     target = out / f"{log.path.name.removesuffix('.bag').removesuffix('.mcap')}_filtered"

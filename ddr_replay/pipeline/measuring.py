@@ -38,6 +38,7 @@ def metrics(
     association: str = "interpolate",
     tolerance_s: float = 0.02,
     alignment: str = "none",
+    truth: str | None = None,
     preset: str | None = None,
     config: str | Path | None = None,
     overrides: dict | None = None,
@@ -48,14 +49,26 @@ def metrics(
     options: ReadOptions | None = None,
 ) -> dict:
     """Table I's steady-state errors of one run (and estimation errors when it has ground truth)."""
-    from ddr_replay.metrics.estimation import Trajectory, estimation_errors
+    res = control_trace(path, preset=preset, config=config, overrides=overrides, state=state, reference=reference,
+                        ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, options=options)
+    out = tracking_of(res, steady_from=steady_from, steady_to=steady_to, laps=laps, auto_window=auto_window,
+                      velocity_error=velocity_error)
+    with open_log(Path(path), options) as log:
+        est = estimation_of(log, res.roles, res.ekf, truth=truth, association=association, tolerance_s=tolerance_s,
+                            alignment=alignment)
+    if est is not None:
+        out["estimation"] = est
+    return out
+
+
+def tracking_of(res, *, steady_from: float | None = None, steady_to: float | None = None, laps: float | None = None,
+                auto_window: bool = False, velocity_error: str = "inner") -> dict:
+    """The tracking metrics of a re-simulation (``ControlResult``) over its steady-state window."""
     from ddr_replay.metrics.tracking import ROWS, tracking_errors, tracking_metrics
     from ddr_replay.metrics.windows import steady_state_window
 
     if velocity_error not in ("inner", "feedforward"):
         raise UsageError(f"--velocity-error {velocity_error!r}: choose inner or feedforward")
-    res = control_trace(path, preset=preset, config=config, overrides=overrides, state=state, reference=reference,
-                        ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, options=options)
     tr = res.trace
     pose, ref = tr.state[:, :3], tr.reference[:, :3]
     if velocity_error == "inner":
@@ -79,26 +92,34 @@ def metrics(
     out["controller"] = {k: res.summary["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")}
     out["reference"] = res.summary["parameters"]["reference"]
     out["notes"] = res.summary["notes"]
-    gt_topic = res.roles.get("ground_truth")
-    if gt_topic is not None:
-        with open_log(Path(path), options) as log:
-            gt = _trajectory(log.read(gt_topic))
-            sources = {}
-            for role in ("wheel_odom", "lidar_odom", "visual_odom"):
-                topic = res.roles.get(role)
-                if topic is not None:
-                    sources[role] = (topic, _trajectory(log.read(topic)))
-        if res.ekf is not None:
-            et = res.ekf.trace()
-            sources["fused"] = ("EKF", Trajectory(et.t_ns, et.state[:, 0], et.state[:, 1], et.state[:, 5],
-                                                   et.state[:, 6], et.state[:, 11]))
-        out["estimation"] = {
-            "ground_truth": gt_topic, "association": association, "alignment": alignment,
-            "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,
-                                                                  tolerance_s=tolerance_s, alignment=alignment)}
-                        for name, (topic, traj) in sources.items()},
-        }
     return out
+
+
+def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, association: str = "interpolate",
+                  tolerance_s: float = 0.02, alignment: str = "none") -> dict | None:
+    """Every odometry source and the EKF against ground truth (the ground_truth role, or the pose
+    topic ``truth``); None when the log has no such topic."""
+    from ddr_replay.metrics.estimation import Trajectory, estimation_errors
+
+    gt_topic = truth or role_map.get("ground_truth")
+    if gt_topic is None:
+        return None
+    gt = _trajectory(log.read(gt_topic))
+    sources = {}
+    for role in ("wheel_odom", "lidar_odom", "visual_odom"):
+        topic = role_map.get(role)
+        if topic is not None and topic != gt_topic:
+            sources[role] = (topic, _trajectory(log.read(topic)))
+    if ekf_run is not None:
+        et = ekf_run.trace()
+        sources["fused"] = ("EKF", Trajectory(et.t_ns, et.state[:, 0], et.state[:, 1], et.state[:, 5],
+                                               et.state[:, 6], et.state[:, 11]))
+    return {
+        "ground_truth": gt_topic, "association": association, "alignment": alignment,
+        "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,
+                                                              tolerance_s=tolerance_s, alignment=alignment)}
+                    for name, (topic, traj) in sources.items()},
+    }
 
 
 def table(baseline: Sequence[str | Path], candidate: Sequence[str | Path], *, labels=("FBL", "Intelligent"),

@@ -12,7 +12,6 @@ from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.outputs import atomic_path, check_output
 from ddr_replay.pipeline.common import log_roles
 
-
 EXPORT_FORMATS = ("csv", "parquet", "tum")
 
 

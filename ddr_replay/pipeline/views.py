@@ -9,9 +9,11 @@ import numpy as np
 
 from ddr_replay.errors import DdrReplayError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.logs.log import Log
 from ddr_replay.outputs import atomic_path, check_output
 from ddr_replay.pipeline.common import log_roles
-from ddr_replay.pipeline.controlling import control_trace
+from ddr_replay.pipeline.controlling import resimulate_log
+from ddr_replay.pipeline.fusion import state_stream
 
 
 def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, roles: dict[str, str] | None = None,
@@ -19,50 +21,59 @@ def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, r
     """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
     the controller re-simulation where the reference is known, sensor series and dropouts."""
     from ddr_replay.estimation import run_ekf
-    from ddr_replay.estimation.measurement import PART_NAMES
-    from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
     from ddr_replay.scenario.loader import load_ekf_config
-    from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
 
     log_path = Path(path)
     with open_log(log_path, options) as log:
         role_map = log_roles(log, roles=roles)
-        sc = Scene(name=name or log_path.name.removesuffix(".mcap"), start_ns=int(log.start_ns or 0),
-                   labels=dict(role_map.topics))
-        if log.scenario and log.scenario.get("controller"):
-            sc.labels["controller"] = str(log.scenario["controller"])
-        for role in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom"):
-            topic = role_map.get(role)
-            if topic is None:
-                continue
-            series = log.read(topic)
-            if hasattr(series, "position"):
-                sc.paths[role] = Path2D(series.t_ns, series.position[:, 0], series.position[:, 1], series.position[:, 2],
-                                        series.yaw_rad)
-                period = float(np.median(np.diff(series.log_ns))) / 1e9 if len(series) > 2 else 0.0
-                if period > 0:
-                    sc.dropouts[topic] = gaps(series.log_ns, period)
-        imu_topic = role_map.get("imu")
-        if imu_topic is not None:
-            imu = log.read(imu_topic)
-            sc.series["imu/angular_velocity"] = Series(imu.t_ns, imu.angular_velocity, ("x", "y", "z"))
-            sc.series["imu/linear_acceleration"] = Series(imu.t_ns, imu.linear_acceleration, ("x", "y", "z"))
-        cmd_topic = role_map.get("cmd_vel")
-        if cmd_topic is not None:
-            cmd = log.read(cmd_topic)
-            sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]), ("v", "omega"))
-        ekf_run = None
-        control = None
-        can_fuse = role_map.get("wheel_odom") is not None or imu_topic is not None
-        if log.scenario and can_fuse:
-            control = control_trace(log_path, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, options=options)
-            ekf_run = control.ekf
-        elif can_fuse:
+        ekf_run = control = None
+        note = None
+        if role_map.get("wheel_odom") is not None or role_map.get("imu") is not None:
             try:
-                ekf_run = run_ekf(log, load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper")),
-                                  roles=role_map)
+                if log.scenario:
+                    states, ekf_run = state_stream(log, "fused", ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
+                    control = resimulate_log(log, role_map, states, ekf_run, fit_when_unknown=False)
+                else:
+                    cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
+                    ekf_run = run_ekf(log, cfg, roles=role_map)
             except DdrReplayError as err:
-                sc.labels["ekf"] = f"not run: {err.message}"
+                note = f"not run: {err.message}"
+        sc = scene_of(log, role_map, ekf_run, control, name=name)
+        if note:
+            sc.labels["ekf"] = note
+        return sc
+
+
+def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None):
+    """The scene of an opened log from what was computed on it (EKF run, re-simulation; either None)."""
+    from ddr_replay.estimation.measurement import PART_NAMES
+    from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
+    from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
+
+    sc = Scene(name=name or log.path.name.removesuffix(".mcap"), start_ns=int(log.start_ns or 0),
+               labels=dict(role_map.topics))
+    if log.scenario and log.scenario.get("controller"):
+        sc.labels["controller"] = str(log.scenario["controller"])
+    for role in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom"):
+        topic = role_map.get(role)
+        if topic is None:
+            continue
+        series = log.read(topic)
+        if hasattr(series, "position"):
+            sc.paths[role] = Path2D(series.t_ns, series.position[:, 0], series.position[:, 1], series.position[:, 2],
+                                    series.yaw_rad)
+            period = float(np.median(np.diff(series.log_ns))) / 1e9 if len(series) > 2 else 0.0
+            if period > 0:
+                sc.dropouts[topic] = gaps(series.log_ns, period)
+    imu_topic = role_map.get("imu")
+    if imu_topic is not None:
+        imu = log.read(imu_topic)
+        sc.series["imu/angular_velocity"] = Series(imu.t_ns, imu.angular_velocity, ("x", "y", "z"))
+        sc.series["imu/linear_acceleration"] = Series(imu.t_ns, imu.linear_acceleration, ("x", "y", "z"))
+    cmd_topic = role_map.get("cmd_vel")
+    if cmd_topic is not None:
+        cmd = log.read(cmd_topic)
+        sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]), ("v", "omega"))
     if ekf_run is not None:
         tr = ekf_run.trace()
         x = tr.state
