@@ -9,6 +9,7 @@ import numpy as np
 
 from ddr_replay.errors import UsageError
 from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.logs.log import Log
 from ddr_replay.pipeline.controlling import control_trace
 
 
