@@ -31,11 +31,13 @@ MASK_EPS = 1e-6  # a rotated update-vector row counts as "on" from this norm
 
 
 class Frames:
-    """Static transforms the preparation needs, with the node's conventions."""
+    """Static transforms the preparation needs, with the node's conventions. ``dynamic`` gives a
+    buffer with the dynamic transforms too, asked for only when the static ones do not connect."""
 
-    def __init__(self, tf: TransformBuffer, base_link: str) -> None:
+    def __init__(self, tf: TransformBuffer, base_link: str, dynamic=None) -> None:
         self.tf = tf
         self.base_link = base_link
+        self._dynamic = dynamic
 
     def lookup(self, target: str, source: str, why: str) -> tuple[np.ndarray, np.ndarray]:
         """(rotation 3 x 3, translation) of target <- source; identity for equal or empty frames."""
@@ -43,7 +45,13 @@ class Frames:
         if not source or not target or source == target:
             return np.eye(3), np.zeros(3)
         try:
-            t, q = self.tf.lookup(target, source)  # the latest transform, as the node falls back to
+            try:
+                t, q = self.tf.lookup(target, source)  # the latest transform, as the node falls back to
+            except TransformError:
+                if self._dynamic is None:
+                    raise
+                self.tf, self._dynamic = self._dynamic(), None
+                t, q = self.tf.lookup(target, source)
         except TransformError as err:
             raise EstimationError(
                 f"{why}: no transform from {source} to {target} in the log ({err}); "

@@ -40,9 +40,15 @@ class EkfRun:
     elapsed_s: float
     notes: list[str] = field(default_factory=list)
     arrival_offset_ns: int = 0  # stamps minus log times, when the stamps run on another clock
+    _trace: rec.EstimateTrace | None = field(default=None, repr=False)
 
     def trace(self) -> rec.EstimateTrace:
         """The state after every fused measurement (or timer prediction)."""
+        if self._trace is None:
+            self._trace = self._make_trace()
+        return self._trace
+
+    def _make_trace(self) -> rec.EstimateTrace:
         r, s = self.result, self.schedule
         ok = ~np.isnan(r.x[:, 0])
         sensor = np.where(s.kind == 0, self.measurements.sensor[np.maximum(s.index, 0)], -1)
@@ -221,13 +227,17 @@ def run_ekf(
     for _i, s, t in resolved:
         fused.setdefault(t, set()).update(n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on)
     series = faults_mod.apply(
-        faults, series, {s.name: t for _i, s, t in resolved}, roles, log_.start_ns or 0,
+        faults, series, {s.name: t for _i, s, t in resolved}, roles, log_.quick_summary()[1] or 0,
         labels={s.label: s.name for _i, s, _t in resolved if s.label}, fused=fused,
     )
-    tf = TransformBuffer(log_.transforms(time="log"))
-    for parent, child, t, q in static_tfs:
-        tf.set_static(parent, child, t, q)
-    frames = Frames(tf, cfg.base_link_frame)
+    def with_user_tfs(buffer: TransformBuffer) -> TransformBuffer:
+        for parent, child, t, q in static_tfs:
+            buffer.set_static(parent, child, t, q)
+        return buffer
+
+    # Static transforms first; the dynamic /tf is read only if a sensor frame needs it.
+    tf = with_user_tfs(TransformBuffer(log_.transforms(time="log", static_only=True)))
+    frames = Frames(tf, cfg.base_link_frame, dynamic=lambda: with_user_tfs(TransformBuffer(log_.transforms(time="log"))))
     parts: list[Measurements] = []
     for i, sensor, topic in resolved:
         parts += prepare_sensor(series[topic], sensor, i, cfg, frames)

@@ -82,6 +82,8 @@ class Log:
     _folder: FolderInfo | None = field(default=None, repr=False)
     _tmp: object = field(default=None, repr=False)
     _compressed_messages: bool = False
+    _records: dict = field(default_factory=dict, repr=False)
+    _raw: dict = field(default_factory=dict, repr=False)  # prefetched, until read
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def __enter__(self) -> Log:
@@ -97,6 +99,7 @@ class Log:
             except Exception:  # noqa: BLE001 - closing must not hide the real error
                 pass
         self._storages = []
+        self._records.clear()
         if self._tmp is not None:
             self._tmp.cleanup()  # type: ignore[attr-defined]
             self._tmp = None
@@ -108,6 +111,11 @@ class Log:
 
     def msgtype(self, topic: str) -> str:
         return self._require(topic).msgtype
+
+    def topic_types(self) -> dict[str, str]:
+        """name -> type of every topic that is not skipped, from the index alone (no pass over the
+        messages; whether a topic decodes is known after ``topics()`` or when it is read)."""
+        return {name: t.msgtype for name, t in sorted(self._topics.items()) if not t.skipped}
 
     @property
     def message_count(self) -> int:
@@ -157,6 +165,17 @@ class Log:
             self._check_counts(info)
         return self._info
 
+    def quick_summary(self) -> tuple[int, int | None, int | None, float]:
+        """(messages, first and last log time, duration s) from the storages' indexes and statistics:
+        no pass over the messages (``topics()`` makes one, to check each topic decodes)."""
+        if self._info is not None:
+            return self.message_count, self.start_ns, self.end_ns, self.duration_s
+        stats = [self._call(i, lambda s: s.quick_stats()) for i in range(len(self._storages))]
+        firsts = [f for _n, f, _l in stats if f is not None]
+        lasts = [last for _n, _f, last in stats if last is not None]
+        start, end = (min(firsts), max(lasts)) if firsts else (None, None)
+        return sum(n for n, _f, _l in stats), start, end, 0.0 if start is None else (end - start) / 1e9
+
     @property
     def start_ns(self) -> int | None:
         firsts = [t.first_ns for t in self.topics().values() if t.first_ns is not None]
@@ -194,14 +213,40 @@ class Log:
         self._decoders[topic] = decoder
         return decoder
 
+    def prefetch(self, topics: Sequence[str]) -> None:
+        """Read the serialized messages of ``topics`` in one pass over each storage (an MCAP chunk
+        holds every topic: reading them one by one would decompress each chunk once per topic)."""
+        wanted = [name for name in topics if name not in self._raw and not self._require(name).skipped]
+        if len(wanted) < 2:
+            return
+        by_storage: dict[int, dict[int, str]] = {}
+        for name in wanted:
+            for i, c in self._topics[name].channels:
+                by_storage.setdefault(i, {})[c.key] = name
+        parts: dict[str, list[RawMessages]] = {name: [] for name in wanted}
+        for i, key_topic in sorted(by_storage.items()):
+            raw = self._call(i, lambda s, keys=list(key_topic): s.read(keys))
+            if not raw.data:
+                continue
+            names = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
+            for name in set(key_topic.values()):
+                rows = np.flatnonzero(names == name)
+                parts[name].append(RawMessages(raw.keys[rows], raw.log_ns[rows], [raw.data[j] for j in rows]))
+        for name, p in parts.items():
+            self._raw[name] = p
+
     def read_raw(self, topic: str) -> RawMessages:
         """Serialized messages of ``topic`` in log-time order (across split files and channels)."""
         t = self._require(topic)
+        if topic in self._raw:
+            return self._merge_parts(self._raw.pop(topic))
         parts = []
         for i in sorted({i for i, _c in t.channels}):
             keys = [c.key for j, c in t.channels if j == i]
             parts.append(self._call(i, lambda s, keys=keys: s.read(keys)))
-        parts = [p for p in parts if p.data]
+        return self._merge_parts([p for p in parts if p.data])
+
+    def _merge_parts(self, parts: list[RawMessages]) -> RawMessages:
         if not parts:
             return RawMessages.empty()
         if len(parts) == 1:
@@ -227,9 +272,20 @@ class Log:
 
         ``header`` falls back to log time, with a warning, for types without a header and for topics
         whose stamps are zero. ``bulk=False`` decodes every message with rosbags (the reference path).
+        Records are immutable, so a second read of the same topic returns the first one's record.
         """
         if time not in TIME_SOURCES:
             raise UsageError(f"--time {time!r}: choose header or log")
+        key = (topic, time, bulk)
+        if key not in self._records:
+            series = self._read(topic, time=time, bulk=bulk)
+            for value in vars(series).values():
+                if isinstance(value, np.ndarray):
+                    value.flags.writeable = False  # shared between readers: nobody may change it
+            self._records[key] = series
+        return self._records[key]
+
+    def _read(self, topic: str, *, time: str, bulk: bool) -> rec.TimeSeries:
         t = self._require(topic)
         raw = self.read_raw(topic)
         decoder = self._decoder_for(topic, raw.data[0] if raw.data else None)
@@ -263,12 +319,15 @@ class Log:
     def read_many(self, topics: Sequence[str], *, time: str = "header") -> dict[str, rec.TimeSeries]:
         """Several topics on one clock: topics stamped in another clock domain than the majority (or not
         stamped at all) are moved onto it through their log times, so that they can be fused."""
+        self.prefetch([n for n in topics if (n, time, True) not in self._records])
         series = {name: self.read(name, time=time) for name in topics}
         return clock.to_common_clock(series, where=self.path) if time == "header" else series
 
-    def transforms(self, *, time: str = "header") -> rec.TransformSamples | None:
-        """/tf and /tf_static (any namespace) as one record, or None when the log has neither."""
-        names = [n for n, t in self._topics.items() if t.msgtype == TF_TYPE and not t.skipped]
+    def transforms(self, *, time: str = "header", static_only: bool = False) -> rec.TransformSamples | None:
+        """/tf and /tf_static (any namespace) as one record, or None when the log has neither;
+        ``static_only``: the /tf_static topics alone."""
+        names = [n for n, t in self._topics.items() if t.msgtype == TF_TYPE and not t.skipped
+                 and (not static_only or n.rstrip("/").endswith("tf_static"))]
         if not names:
             return None
         parts = [self.read(n, time=time) for n in names]

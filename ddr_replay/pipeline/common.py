@@ -13,8 +13,8 @@ from ddr_replay.logs.log import Log
 
 
 def log_roles(log: Log, *, profile: str | None = "create3", roles: dict[str, str] | None = None):
-    """Roles over the decodable topics of ``log``."""
-    types = {name: t.msgtype for name, t in log.topics().items() if t.decodable}
+    """Roles over the topics of ``log`` (from its index: no pass over the messages)."""
+    types = log.topic_types()
     return detect_roles(types, profile=profile, overrides=roles)
 
 

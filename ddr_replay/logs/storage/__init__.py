@@ -59,6 +59,8 @@ class Storage(Protocol):
 
     def scan(self) -> dict[int, ChannelStats]: ...
 
+    def quick_stats(self) -> tuple[int, int | None, int | None]: ...
+
     def read(self, keys: Collection[int]) -> RawMessages: ...
 
     def close(self) -> None: ...
@@ -102,6 +104,10 @@ class MemoryStorage:
 
     def scan(self) -> dict[int, ChannelStats]:
         return stats_of(self.channels, self.read([c.key for c in self.channels]))
+
+    def quick_stats(self) -> tuple[int, int | None, int | None]:
+        times = [t for _k, t, _d in self._messages]
+        return (len(times), min(times), max(times)) if times else (0, None, None)
 
     def read(self, keys: Collection[int]) -> RawMessages:
         wanted = set(keys)

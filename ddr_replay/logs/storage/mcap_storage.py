@@ -125,6 +125,13 @@ class McapStorage:
     def scan(self) -> dict[int, ChannelStats]:
         return stats_of(self.channels, self.read(list(self._conns)))
 
+    def quick_stats(self) -> tuple[int, int | None, int | None]:
+        """(messages, first and last log time) from the file's statistics record."""
+        st = self._reader.statistics
+        if st is None or not st.message_count:
+            return 0, None, None
+        return int(st.message_count), int(st.start_time), int(st.end_time)
+
     def read(self, keys: Collection[int]) -> RawMessages:
         wanted = {k for k in keys if k in self._conns}
         k: list[int] = []

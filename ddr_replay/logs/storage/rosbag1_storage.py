@@ -65,6 +65,11 @@ class Rosbag1Storage:
     def scan(self) -> dict[int, ChannelStats]:
         return stats_of(self.channels, self.read(list(self._conns)))
 
+    def quick_stats(self) -> tuple[int, int | None, int | None]:
+        """(messages, first and last log time) from the bag's index."""
+        n = int(self._reader.message_count)
+        return (n, int(self._reader.start_time), int(self._reader.end_time) - 1) if n else (0, None, None)
+
     def read(self, keys: Collection[int]) -> RawMessages:
         return collect((conn.id, t, data) for conn, t, data in self._iterate(keys))
 

@@ -98,6 +98,14 @@ class Sqlite3Storage:
             raise _damaged(self.path, err) from None
         return stats
 
+    def quick_stats(self) -> tuple[int, int | None, int | None]:
+        """(messages, first and last log time) by SQL, without reading any message."""
+        try:
+            n, first, last = self._db.execute("SELECT COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages").fetchone()
+        except sqlite3.DatabaseError as err:
+            raise _damaged(self.path, err) from None
+        return int(n), first, last
+
     def read(self, keys: Collection[int]) -> RawMessages:
         ids = sorted(set(keys))
         if not ids:
