@@ -54,8 +54,8 @@ class ControlStep:
 def saturate(v: float, omega: float, cfg: ControllerConfig) -> tuple[float, float]:
     """|v| <= max_speed, |omega| <= max_yaw_rate, each wheel |v +- omega b / 2| <= max_speed (both
     wheels scaled together, keeping the curvature)."""
-    v = float(np.clip(v, -cfg.max_speed, cfg.max_speed))
-    omega = float(np.clip(omega, -cfg.max_yaw_rate, cfg.max_yaw_rate))
+    v = min(max(float(v), -cfg.max_speed), cfg.max_speed)
+    omega = min(max(float(omega), -cfg.max_yaw_rate), cfg.max_yaw_rate)
     half = 0.5 * cfg.wheel_base
     fastest = max(abs(v + omega * half), abs(v - omega * half))
     if fastest > cfg.max_speed:
@@ -97,9 +97,24 @@ class IntelligentController:
         phi_w = self.net_omega.activations(s[1])
         w_v, w_w = self.net_v.weights.copy(), self.net_omega.weights.copy()
         d_hat = np.array([self.net_v.estimate(phi_v), self.net_omega.estimate(phi_w)])
-        C = dynamics.coriolis_matrix(cfg.m, cfg.d, v[1])
-        tau = self.B_inv @ (C @ v) + self.B_inv @ (self.M @ (vr_dot - self.Lambda @ v_tilde - d_hat))
-        accel = self.M_inv @ (self.B @ tau - C @ v)
+        # tau = B^-1 C v + B^-1 M (v_r' - Lambda v~ - d^) and v' = M^-1 (B tau - C v), written out on the
+        # 2 x 2 matrices (the matrix products' arithmetic, equal up to rounding, without numpy's per-call cost)
+        (m00, _), (_, m11) = self.M
+        (b00, b01), (b10, b11) = self.B
+        (i00, i01), (i10, i11) = self.B_inv
+        w = float(v[1])
+        k = 2.0 * cfg.m * cfg.d * w
+        cv0, cv1 = -k * float(v[1]), k * float(v[0])  # C v
+        a0 = float(vr_dot[0]) - cfg.lambda_v * float(v_tilde[0]) - float(d_hat[0])
+        a1 = float(vr_dot[1]) - cfg.lambda_omega * float(v_tilde[1]) - float(d_hat[1])
+        ma0, ma1 = m00 * a0, m11 * a1
+        tau0 = (i00 * cv0 + i01 * cv1) + (i00 * ma0 + i01 * ma1)
+        tau1 = (i10 * cv0 + i11 * cv1) + (i10 * ma0 + i11 * ma1)
+        f0 = (b00 * tau0 + b01 * tau1) - cv0
+        f1 = (b10 * tau0 + b11 * tau1) - cv1
+        tau = np.array([tau0, tau1])
+        (n00, n01), (n10, n11) = self.M_inv
+        accel = np.array([n00 * f0 + n01 * f1, n10 * f0 + n11 * f1])
         self.net_v.adapt(v_tilde[0], phi_v, dt)
         self.net_omega.adapt(v_tilde[1], phi_w, dt)
         return {"v_tilde": v_tilde, "phi_v": phi_v, "phi_omega": phi_w, "w_v": w_v, "w_omega": w_w,
