@@ -19,6 +19,15 @@ def _plt():
     return plt
 
 
+MAX_POINTS = 4000  # per plotted line: more is invisible at figure size and slow to draw
+
+
+def _thin(*arrays):
+    n = len(arrays[0])
+    step = max(1, n // MAX_POINTS)
+    return [a[::step] for a in arrays]
+
+
 def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") -> list[str]:
     """``trajectory.FMT`` and ``velocity_errors.FMT`` in ``out_dir`` (one column per scene)."""
     plt = _plt()
@@ -28,11 +37,11 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
     fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.8), squeeze=False)
     for ax, scene in zip(axes[0], scenes, strict=True):
         if scene.reference is not None:
-            ax.plot(scene.reference.x, scene.reference.y, "--", color="0.6", lw=1.5, label="reference")
+            ax.plot(*_thin(scene.reference.x, scene.reference.y), "--", color="0.6", lw=1.5, label="reference")
         for name, style in (("ground_truth", "k-"), ("fused", "g-"), ("wheel_odom", "-")):
             if name in scene.paths:
                 p = scene.paths[name]
-                ax.plot(p.x, p.y, style, lw=1.0, label=name.replace("_", " "))
+                ax.plot(*_thin(p.x, p.y), style, lw=1.0, label=name.replace("_", " "))
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
@@ -51,8 +60,9 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
         for scene in have:
             s = scene.series["errors/velocity"]
             t = (s.t_ns - (scene.controller_start_ns or scene.start_ns)) / 1e9
-            axes[0].plot(t, s.values[:, 0], lw=0.9, label=scene.name)
-            axes[1].plot(t, s.values[:, 1], lw=0.9, label=scene.name)
+            tt, v0, v1 = _thin(t, s.values[:, 0], s.values[:, 1])
+            axes[0].plot(tt, v0, lw=0.9, label=scene.name)
+            axes[1].plot(tt, v1, lw=0.9, label=scene.name)
         axes[0].set_ylabel("v error (m/s)")
         axes[1].set_ylabel("omega error (rad/s)")
         axes[1].set_xlabel("time since the controller start (s)")
