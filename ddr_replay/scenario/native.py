@@ -220,3 +220,60 @@ def load_native(path: str | Path) -> EkfConfig:
     else:
         doc = load_yaml(text)
     return from_mapping(doc, path)
+
+
+def to_native(cfg: EkfConfig) -> dict:
+    """The native mapping of ``cfg`` (``from_mapping`` reads it back to the same configuration), so a
+    run's resolved EKF configuration can be saved and repeated exactly."""
+    sensors = []
+    for s in cfg.sensors:
+        entry = {
+            "name": s.label or s.name,
+            "type": s.kind,
+            "update_vector": list(s.update_vector),
+            "differential": s.differential,
+            "relative": s.relative,
+            "pose_use_child_frame": s.pose_use_child_frame,
+            "remove_gravity": s.remove_gravitational_acceleration,
+        }
+        if s.topic.startswith("role:"):
+            entry["role"] = s.topic[5:]
+        else:
+            entry["topic"] = s.topic
+        for key in ("pose_rejection_threshold", "twist_rejection_threshold", "linear_acceleration_rejection_threshold"):
+            value = getattr(s, key)
+            if math.isfinite(value):
+                entry[key] = value
+        if s.covariance.mode == "scale":
+            entry["covariance"] = {"scale": s.covariance.scale}
+        elif s.covariance.mode == "fixed":
+            entry["covariance"] = {"fixed": list(s.covariance.diagonal)}
+        sensors.append(entry)
+    ekf = {
+        "frequency": cfg.frequency,
+        "two_d_mode": cfg.two_d_mode,
+        "map_frame": cfg.map_frame, "odom_frame": cfg.odom_frame, "base_link_frame": cfg.base_link_frame,
+        "process_noise": np.asarray(cfg.process_noise_covariance, float).reshape(-1).tolist(),
+        "initial_covariance": np.asarray(cfg.initial_estimate_covariance, float).reshape(-1).tolist(),
+        "initial_state": np.asarray(cfg.initial_state, float).tolist(),
+        "dynamic_process_noise": cfg.dynamic_process_noise_covariance,
+        "predict_to_current_time": cfg.predict_to_current_time,
+        "gravity": cfg.gravitational_acceleration,
+        "emulate_timer": cfg.emulate_timer,
+        "sensor": sensors,
+    }
+    if cfg.sensor_timeout is not None:
+        ekf["sensor_timeout"] = cfg.sensor_timeout
+    if cfg.world_frame is not None:
+        ekf["world_frame"] = cfg.world_frame
+    if cfg.base_link_frame_output is not None:
+        ekf["base_link_frame_output"] = cfg.base_link_frame_output
+    c = cfg.control
+    if c.enabled:
+        names = ("vx", "vy", "vz", "vroll", "vpitch", "vyaw")
+        control = {"enabled": True, "timeout": c.timeout, "axes": [n for n, on in zip(names, c.config, strict=True) if on],
+                   "acceleration_limits": list(c.acceleration_limits), "deceleration_limits": list(c.deceleration_limits),
+                   "acceleration_gains": list(c.acceleration_gains), "deceleration_gains": list(c.deceleration_gains)}
+        control["role" if c.topic.startswith("role:") else "topic"] = c.topic.removeprefix("role:")
+        ekf["control"] = control
+    return {"ekf": ekf}

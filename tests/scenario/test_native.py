@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -83,3 +85,33 @@ def test_paper_preset_is_the_papers_configuration():
     assert cfg.two_d_mode
     np.testing.assert_array_equal(cfg.initial_estimate_covariance, 1e-9 * np.eye(15))
     np.testing.assert_array_equal(cfg.process_noise_covariance, 0.05 * np.eye(15))
+
+
+def test_to_native_reads_back_to_the_same_filter(shared_data):
+    """A run saves its resolved EKF configuration with to_native; read back, it must give the very
+    same replay: robot_localization's own test (differential off, IMU with gravity removal, 2-D off)."""
+    from ddr_replay.estimation import run_ekf
+    from ddr_replay.logs import open_log
+    from ddr_replay.scenario.native import from_mapping, to_native
+    from ddr_replay.scenario.robot_localization import load_robot_localization
+
+    rl = load_robot_localization(shared_data / "robot_localization/test_ekf_localization_node_bag2.yaml")
+    doc = to_native(rl)
+    again = from_mapping(doc, Path("saved.json"))
+    assert to_native(again) == doc
+    with open_log(shared_data / "robot_localization/test2.bag") as log:
+        first, second = run_ekf(log, rl), run_ekf(log, again)
+    np.testing.assert_array_equal(first.result.x, second.result.x)
+    np.testing.assert_array_equal(first.result.p_diag, second.result.p_diag)
+
+
+def test_to_native_of_the_paper_preset():
+    from ddr_replay.scenario.native import from_mapping, to_native
+
+    paper = load_preset("paper")
+    doc = to_native(paper)
+    assert [s["name"] for s in doc["ekf"]["sensor"]] == ["wheel", "lidar", "vo", "imu"]
+    again = from_mapping(doc, Path("saved.json"))
+    assert [s.update_vector for s in again.sensors] == [s.update_vector for s in paper.sensors]
+    assert [s.topic for s in again.sensors] == [s.topic for s in paper.sensors]
+    np.testing.assert_array_equal(again.process_noise_covariance, paper.process_noise_covariance)
