@@ -415,9 +415,91 @@ def figures(
             print(f"wrote {path}", file=sys.stderr)
 
 
+@app.command()
+@handles_errors
+def run(
+    logs: Annotated[list[Path], typer.Argument(metavar="LOG...", help="Logs, or folders of logs (several run in parallel).")],
+    config: Annotated[Path | None, typer.Option("--config", help="Run configuration (TOML/YAML, or a run's config.json).")] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Output folder (default: ./ddr-replay-runs[/LOG]).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite files in a non-empty output folder.")] = False,
+    workers: Annotated[int | None, typer.Option("--workers", help="Parallel processes for several logs (default: the cores).")] = None,
+    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | file:PATH | topic:/x | fit")] = None,
+    truth: Annotated[str | None, typer.Option("--truth", help="Pose topic to take estimation errors against.")] = None,
+    ekf_config: Annotated[Path | None, typer.Option("--ekf-config", help="EKF configuration file (robot_localization or native).")] = None,
+    ekf_preset: Annotated[str | None, typer.Option("--ekf-preset", help="EKF preset (default: the log's, else paper).")] = None,
+    recording: Annotated[bool, typer.Option("--recording/--no-recording", help="Write replay.rrd.")] = True,
+    figures_: Annotated[bool, typer.Option("--figures/--no-figures", help="Write the figures.")] = True,
+    role: RoleOpt = None,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
+) -> None:
+    """The whole way: read, EKF, controller re-simulation, metrics, recording, figures, report.md."""
+    import dataclasses
+
+    from cli.progress import progress
+    from ddr_replay import pipeline
+    from ddr_replay.logs.detect import expand_logs
+    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline.running import check_run_dir
+
+    paths, notes = expand_logs(logs)
+    for note in notes:
+        print(f"ddr-replay: note: {note}", file=sys.stderr)
+    cfg = pipeline.load_run_config(config)
+    changes = {"recording": recording, "figures": figures_}
+    for key, value in (("reference", reference), ("truth", truth), ("ekf_preset", ekf_preset)):
+        if value is not None:
+            changes[key] = value
+    if ekf_config is not None:
+        changes.update(ekf_config=str(ekf_config), ekf_inline=None)
+    cfg = dataclasses.replace(cfg, **changes)
+    options = _read_options(distro, msg_path, salvage)
+    overrides = parse_role_overrides(role or [])
+    root = output or Path("ddr-replay-runs")
+    if len(paths) == 1:
+        out = output or root / paths[0].name.removesuffix(".mcap").removesuffix(".bag")
+        check_run_dir(out, paths, force)
+        stages = ("reading", "EKF", "controller", "metrics", "recording", "figures", "writing")
+        with progress(len(stages), paths[0].name, quiet=State.quiet) as bar:
+            def stage(name: str) -> None:
+                bar.describe(f"{paths[0].name}: {name}")
+                bar.advance()
+
+            summary = pipeline.run_one(paths[0], out, cfg, options=options, roles=overrides, stage=stage)
+        if not State.quiet:
+            for item in summary["skipped"]:
+                print(f"ddr-replay: skipped: {item}", file=sys.stderr)
+            print(f"wrote {out}/report.md (and {', '.join(sorted(summary['files'].values()))})", file=sys.stderr)
+        return
+    check_run_dir(root, paths, force)
+    root.mkdir(parents=True, exist_ok=True)
+    with progress(len(paths), f"{len(paths)} logs", quiet=State.quiet) as bar:
+        result = pipeline.run_many(paths, root, cfg, workers=workers, options=options, roles=overrides,
+                                   done=lambda _r: bar.advance())
+    failed = [r for r in result["runs"] if r["error"]]
+    if not State.quiet:
+        print(f"wrote {root}/summary.md ({len(paths) - len(failed)} of {len(paths)} logs, "
+              f"{result['workers']} processes)", file=sys.stderr)
+    if failed:
+        from cli.errors import fail
+
+        raise fail("; ".join(f"{Path(r['log']).name}: {r['error']}" for r in failed))
+
+
+GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}
+
+
+def global_flags_first(args: list[str]) -> list[str]:
+    """-q / -v are options of the app, but users put them after the command too."""
+    cut = args.index("--") if "--" in args else len(args)
+    head, tail = args[:cut], args[cut:]
+    return [a for a in head if a in GLOBAL_FLAGS] + [a for a in head if a not in GLOBAL_FLAGS] + tail
+
+
 def main() -> None:
     """Console-script entry point."""
-    app()
+    app(args=global_flags_first(sys.argv[1:]), prog_name="ddr-replay")
 
 
 if __name__ == "__main__":

@@ -171,3 +171,11 @@ def test_console_script_exit_code_without_traceback(tmp_path):
 def test_usage_error_exit_2():
     assert run("export").exit_code == 2
     assert run("frobnicate").exit_code == 2
+
+
+def test_quiet_after_the_command(tmp_path):
+    """Users write `ddr-replay run LOG -q`: the console script accepts the global flags anywhere."""
+    garbage = tmp_path / "garbage.db3"
+    garbage.write_bytes(b"not sqlite" * 20)
+    proc = subprocess.run([sys.executable, "-m", "cli.main", "info", str(garbage), "-q"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "not a ROS log" in proc.stderr and "No such option" not in proc.stderr

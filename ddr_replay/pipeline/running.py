@@ -1,0 +1,415 @@
+"""run: the whole way in one command, for one log or many (in parallel processes).
+
+read -> EKF -> controller re-simulation -> metrics -> Rerun recording -> figures -> report.md, with
+the EKF and the re-simulation computed once and shared by the later stages. On a log without a known
+reference (a user's plain recording) it does what the log allows and the report says what it
+skipped and which option would enable it.
+
+A run configuration (``--config run.toml``; TOML, YAML or the ``config.json`` a run writes):
+
+```toml
+[run]
+ekf_preset = "paper"            # or ekf_config = "ekf.yaml" (robot_localization or native); or an [ekf] table
+controller_preset = "create3"   # default: the log's scenario
+reference = "circle:0,0.5,0.5,0.5"   # default: the log's scenario; "fit" fits a circle to the path
+truth = "/ground_truth"         # pose topic the estimation errors are taken against (default: the ground_truth role)
+engine = "fast"
+recording = true
+figures = true
+figure_format = "png"
+
+[controller]                    # parameter overrides (as `ddr-replay control --set`)
+eta = 0.4
+
+[metrics]
+steady_from = 10.0              # steady_to, laps, auto_window, velocity_error, alignment, association
+```
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ddr_replay import __version__
+from ddr_replay.errors import ConfigError, DdrReplayError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.outputs import atomic_path
+from ddr_replay.pipeline.common import log_roles
+
+RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
+            "figure_format"}
+METRIC_KEYS = {"steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
+               "tolerance_s"}
+TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    ekf_config: str | None = None
+    ekf_preset: str | None = None
+    ekf_inline: dict | None = None  # a native [ekf] table
+    controller_preset: str | None = None
+    controller: dict = dataclasses.field(default_factory=dict)
+    reference: str | None = None
+    truth: str | None = None
+    engine: str = "fast"
+    metrics: dict = dataclasses.field(default_factory=dict)
+    recording: bool = True
+    figures: bool = True
+    figure_format: str = "png"
+    source: str = ""
+
+
+def _check(keys, valid: set[str], where: str, path: Path) -> None:
+    for key in keys:
+        if key not in valid:
+            close = difflib.get_close_matches(key, sorted(valid), n=1)
+            raise ConfigError(f"{where}: unknown key {key!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+
+
+def load_run_config(path: str | Path | None) -> RunConfig:
+    if path is None:
+        return RunConfig()
+    from ddr_replay.scenario.yaml_io import load_yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("no such file", path=path)
+    text = path.read_text(encoding="utf-8")
+    if path.suffix.lower() == ".toml":
+        import tomllib
+
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"not valid TOML ({err})", path=path) from None
+    else:
+        doc = load_yaml(text)
+    if not isinstance(doc, dict):
+        raise ConfigError("expected tables [run], [ekf], [controller], [metrics]", path=path)
+    _check(doc, TOP_KEYS, "top level", path)
+    run = doc.get("run") or {}
+    _check(run, RUN_KEYS, "run", path)
+    metrics = doc.get("metrics") or {}
+    _check(metrics, METRIC_KEYS, "metrics", path)
+    ekf_config = run.get("ekf_config")
+    if ekf_config is not None and not Path(ekf_config).is_absolute():
+        ekf_config = str((path.parent / ekf_config).resolve())
+    return RunConfig(
+        ekf_config=ekf_config, ekf_preset=run.get("ekf_preset"),
+        ekf_inline={"ekf": doc["ekf"]} if isinstance(doc.get("ekf"), dict) else None,
+        controller_preset=run.get("controller_preset"), controller=dict(doc.get("controller") or {}),
+        reference=run.get("reference"), truth=run.get("truth"), engine=str(run.get("engine", "fast")),
+        metrics=dict(metrics), recording=bool(run.get("recording", True)), figures=bool(run.get("figures", True)),
+        figure_format=str(run.get("figure_format", "png")), source=str(path),
+    )
+
+
+def _ekf_config(cfg: RunConfig, scenario: dict | None):
+    """Inline [ekf] table, else a file, else a preset, else the log's scenario's, else the paper's."""
+    from ddr_replay.scenario.loader import load_ekf_config
+    from ddr_replay.scenario.native import from_mapping
+
+    if cfg.ekf_inline is not None:
+        return from_mapping(cfg.ekf_inline, Path(cfg.source or "run config"), source=f"{cfg.source} [ekf]")
+    if cfg.ekf_config is not None:
+        return load_ekf_config(cfg.ekf_config)
+    if cfg.ekf_preset is not None:
+        return load_ekf_config(preset=cfg.ekf_preset)
+    named = (scenario or {}).get("ekf", "")
+    if isinstance(named, str) and named.startswith("preset "):
+        return load_ekf_config(preset=named.removeprefix("preset "))
+    return load_ekf_config(preset="paper")
+
+
+def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None, *, options: ReadOptions | None = None,
+            roles: dict[str, str] | None = None, stage: Callable[[str], None] | None = None) -> dict:
+    """The whole way for one log into ``out_dir`` (created; the caller checked it may be written)."""
+    from ddr_replay import records as rec
+    from ddr_replay.estimation import run_ekf
+    from ddr_replay.pipeline.controlling import resimulate_log
+    from ddr_replay.pipeline.measuring import estimation_of, tracking_of
+    from ddr_replay.pipeline.views import scene_of
+    from ddr_replay.scenario.native import to_native
+
+    cfg = cfg or RunConfig()
+    say = stage or (lambda _name: None)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    times: dict[str, float] = {}
+    skipped: list[str] = []
+    files: dict[str, str] = {}
+    clock = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        times[name] = round(now - clock, 4)
+        clock = now
+
+    say("reading")
+    with open_log(Path(path), options) as log:
+        role_map = log_roles(log, roles=roles)
+        scenario = log.scenario
+        messages, _first, _last, duration = log.quick_summary()
+        info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
+                "messages": messages, "roles": dict(role_map.topics)}
+        lap("read")
+        say("EKF")
+        ekf_cfg = _ekf_config(cfg, scenario)
+        ekf_run = None
+        try:
+            ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=role_map)
+        except DdrReplayError as err:
+            skipped.append(f"EKF: {err.message}")
+        lap("ekf")
+        control = None
+        if ekf_run is not None:
+            say("controller")
+            tr = ekf_run.trace()
+            x = tr.state
+            states = rec.StateSamples(source=f"fused ({ekf_cfg.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
+                                      theta=x[:, 5], v=x[:, 6], omega=x[:, 11])
+            try:
+                control = resimulate_log(log, role_map, states, ekf_run, preset=cfg.controller_preset,
+                                         overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False)
+            except DdrReplayError as err:
+                skipped.append(f"controller re-simulation: {err.message}")
+            if control is None and not any(s.startswith("controller") for s in skipped):
+                skipped.append("controller re-simulation and tracking metrics: no reference is known (the log carries "
+                               "no scenario); give one with --reference circle:cx,cy,r,omega, --reference file:PATH "
+                               "(CSV or TUM), --reference topic:/path, or --reference fit")
+        lap("control")
+        say("metrics")
+        metrics: dict = {"log": str(log.path)}
+        if control is not None:
+            metrics.update(tracking_of(control, **{k: v for k, v in cfg.metrics.items()
+                                                   if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
+        est = estimation_of(log, role_map, ekf_run, truth=cfg.truth,
+                            **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment")})
+        if est is not None:
+            metrics["estimation"] = est
+        elif ekf_run is not None:
+            skipped.append("estimation errors: no ground-truth topic; name a pose topic to compare against with "
+                           "--truth TOPIC (motion capture, AMCL, a map-based localizer)")
+        lap("metrics")
+        scene = scene_of(log, role_map, ekf_run, control) if cfg.recording or cfg.figures else None
+        if cfg.recording:
+            say("recording")
+            from ddr_replay.viz.recording import write_recording
+
+            write_recording(scene, out / "replay.rrd")
+            files["recording"] = "replay.rrd"
+        lap("recording")
+    if cfg.figures:
+        say("figures")
+        from ddr_replay.viz.figures import write_figures
+
+        for written in write_figures([scene], out, cfg.figure_format):
+            files[Path(written).stem] = Path(written).name
+    lap("figures")
+    say("writing")
+    if ekf_run is not None:
+        with atomic_path(out / "fused.parquet") as tmp:
+            ekf_run.trace().to_dataframe().to_parquet(tmp, index=False)
+        files["fused"] = "fused.parquet"
+    if control is not None:
+        with atomic_path(out / "control.parquet") as tmp:
+            control.trace.to_dataframe().to_parquet(tmp, index=False)
+        files["control"] = "control.parquet"
+    resolved = {
+        "ddr_replay": __version__,
+        "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
+                "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {})},
+        "ekf": to_native(_with_found_topics(ekf_cfg, ekf_run))["ekf"],
+        "metrics": dict(cfg.metrics),
+    }
+    if control is not None:
+        params = dict(control.summary["parameters"])
+        ref = params.pop("reference")
+        resolved["controller"] = {**params, "reference": ref}
+    with atomic_path(out / "config.json") as tmp:
+        tmp.write_text(json.dumps(resolved, indent=2))
+    files["config"] = "config.json"
+    summary = {
+        "log": info, "scenario": scenario, "ekf": None, "control": None, "metrics": metrics, "skipped": skipped,
+        "files": files, "out_dir": str(out),
+    }
+    if ekf_run is not None:
+        summary["ekf"] = {"config": ekf_cfg.source, "engine": ekf_run.engine, "measurements": len(ekf_run.measurements),
+                          "sensors": ekf_run.sensor_stats(), "final": ekf_run.final(), "notes": ekf_run.notes}
+    if control is not None:
+        s = control.summary
+        summary["control"] = {k: s[k] for k in ("ticks", "tick_rule", "state", "cmd_error", "final_weights", "notes")}
+        summary["control"]["controller"] = {k: s["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")}
+    metrics["skipped"] = skipped
+    with atomic_path(out / "metrics.json") as tmp:
+        tmp.write_text(json.dumps(metrics, indent=2))
+    files["metrics"] = "metrics.json"
+    lap("write")
+    summary["stage_s"] = times
+    summary["elapsed_s"] = round(sum(times.values()), 4)
+    with atomic_path(out / "report.md") as tmp:
+        tmp.write_text(report(summary))
+    files["report"] = "report.md"
+    return summary
+
+
+def _with_found_topics(cfg, ekf_run):
+    """The configuration with each sensor's role replaced by the topic it was found on, so that
+    config.json repeats this run on this log exactly (role overrides included)."""
+    if ekf_run is None:
+        return cfg
+    # The run's own configuration: there "auto" sensors carry the kind their topic's type gave them.
+    sensors = tuple(dataclasses.replace(s, topic=ekf_run.topics[s.name]) if s.name in ekf_run.topics else s
+                    for s in ekf_run.config.sensors)
+    return dataclasses.replace(cfg, sensors=sensors)
+
+
+FILE_WHAT = {
+    "recording": "the Rerun recording (open it with `ddr-replay view` or `rerun`)",
+    "trajectory": "the trajectory against the reference (figure)",
+    "velocity_errors": "the velocity errors over time (figure)",
+    "fused": "the EKF state after every fused measurement",
+    "control": "the re-simulated controller, tick by tick",
+    "config": "the resolved configuration (give it to --config to repeat the run)",
+    "metrics": "the metrics, as JSON",
+}
+
+
+def _fmt(v, digits: int = 4) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def report(s: dict) -> str:
+    """report.md: what was replayed, how, what came out, what was skipped, where the files are."""
+    lines = [f"# ddr-replay run: {Path(s['log']['path']).name}", ""]
+    i = s["log"]
+    lines += [f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages",
+              "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected")]
+    if s["scenario"]:
+        sc = s["scenario"]
+        lines.append(f"- scenario: {sc.get('preset')} robot, {sc.get('controller')} controller (eta {sc.get('eta')}), "
+                     f"{sc.get('floor')} floor, seed {sc.get('seed')}")
+    lines.append("")
+    if s["ekf"]:
+        e = s["ekf"]
+        f = e["final"]
+        lines += ["## State estimation (EKF replay)", "",
+                  f"{e['config']}, {e['engine']} engine, {e['measurements']} measurements; final state x {f['x']:.4f} m, "
+                  f"y {f['y']:.4f} m, yaw {f['yaw']:.4f} rad, vx {f['vx']:.4f} m/s, vyaw {f['vyaw']:.4f} rad/s.", "",
+                  "| input | topic | used | rejected |", "|---|---|---|---|"]
+        lines += [f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} |" for name, st in e["sensors"].items()]
+        lines += [""] + [f"- note: {n}" for n in e["notes"]] + ([""] if e["notes"] else [])
+    m = s["metrics"]
+    if s["control"]:
+        c = s["control"]
+        err = c["cmd_error"]
+        lines += ["## Controller re-simulation", "",
+                  f"{c['controller']['preset']} preset, eta {c['controller']['eta_v']:g}, {c['controller']['conversion']} "
+                  f"conversion, {c['ticks']} ticks at {c['tick_rule']}, on the {c['state']} state.", "",
+                  f"Command reconstruction against the logged commands: v RMSE {_fmt(err['v_rmse'], 6)} m/s (max "
+                  f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max {_fmt(err['omega_max'], 6)}), "
+                  f"lag {_fmt(err['lag_s'], 3)} s.", ""]
+        w = m["window"]
+        lines += ["## Tracking metrics (Table I rows)", "",
+                  f"Steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']}); "
+                  f"E_v, E_omega: {m['velocity_error']}.", "", "| error | RMSE | mean | max | std |", "|---|---|---|---|---|"]
+        for name in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading"):
+            st = m["stats"][name]
+            lines.append(f"| {name} | {st['rmse']:.4f} | {st['mean']:+.4f} | {st['max']:.4f} | {st['std']:.4f} |")
+        lines.append("")
+    if "estimation" in m:
+        est = m["estimation"]
+        lines += [f"## Estimation errors against `{est['ground_truth']}`", "",
+                  f"Association {est['association']}, alignment {est['alignment']}; APE translation RMSE as evo computes it.",
+                  "", "| source | topic | APE RMSE (m) | yaw RMSE (rad) | v RMSE (m/s) | omega RMSE (rad/s) |",
+                  "|---|---|---|---|---|---|"]
+        for name, src in est["sources"].items():
+            lines.append(f"| {name} | `{src['topic']}` | {src['ape_translation_rmse']:.4f} | {src['yaw']['rmse']:.4f} | "
+                         f"{_fmt(src.get('v', {}).get('rmse'))} | {_fmt(src.get('omega', {}).get('rmse'))} |")
+        lines.append("")
+    if s["skipped"]:
+        lines += ["## Skipped", ""] + [f"- {x}" for x in s["skipped"]] + [""]
+    lines += ["## Files", ""] + [f"- `{name}`: {FILE_WHAT.get(what, what)}" for what, name in s["files"].items()] + [
+        "", f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR`",
+        "", "Stage times (s): " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()), ""]
+    return "\n".join(lines)
+
+
+def _worker(args):
+    path, out, cfg, options, roles = args
+    try:
+        return run_one(path, out, cfg, options=options, roles=roles)
+    except DdrReplayError as err:
+        return {"error": str(err), "log": {"path": str(path)}, "out_dir": str(out)}
+
+
+def run_many(paths: Sequence[Path], out_root: Path, cfg: RunConfig, *, workers: int | None = None,
+             options: ReadOptions | None = None, roles: dict[str, str] | None = None,
+             done: Callable[[dict], None] | None = None) -> dict:
+    """Several logs in parallel processes, each into ``out_root/<log name>``, and a summary table."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    names = [Path(p).name.removesuffix(".mcap").removesuffix(".bag") for p in paths]
+    if len(set(names)) != len(names):
+        names = [f"{i:02d}_{n}" for i, n in enumerate(names)]
+    jobs = [(Path(p), out_root / n, cfg, options, roles) for p, n in zip(paths, names, strict=True)]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    results = []
+    if workers == 1:
+        for job in jobs:
+            results.append(_worker(job))
+            if done:
+                done(results[-1])
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for result in pool.map(_worker, jobs):
+                results.append(result)
+                if done:
+                    done(result)
+    rows = []
+    for r in results:
+        m = r.get("metrics", {})
+        rows.append({
+            "log": r["log"]["path"], "out_dir": r.get("out_dir"), "error": r.get("error"),
+            "controller": (r.get("scenario") or {}).get("controller"), "floor": (r.get("scenario") or {}).get("floor"),
+            **{k: m.get(k) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega")},
+            "cmd_v_max": ((r.get("control") or {}).get("cmd_error") or {}).get("v_max"),
+            "fused_ape": (((m.get("estimation") or {}).get("sources") or {}).get("fused") or {}).get("ape_translation_rmse"),
+        })
+    summary = {"runs": rows, "workers": workers}
+    with atomic_path(out_root / "summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2))
+    lines = ["# ddr-replay runs", "", "| log | controller | floor | E_x | E_y | E_theta | E_v | E_omega | fused APE | report |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for row, (_p, out, *_rest) in zip(rows, jobs, strict=True):
+        if row["error"]:
+            lines.append(f"| `{Path(row['log']).name}` | failed: {row['error']} |  |  |  |  |  |  |  |  |")
+            continue
+        lines.append(f"| `{Path(row['log']).name}` | {row['controller'] or '-'} | {row['floor'] or '-'} | "
+                     + " | ".join(_fmt(row[k]) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "fused_ape"))
+                     + f" | [{out.name}/report.md]({out.name}/report.md) |")
+    with atomic_path(out_root / "summary.md") as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return summary
+
+
+def check_run_dir(out: Path, inputs: Sequence[Path], force: bool) -> None:
+    from ddr_replay.errors import OutputError
+
+    resolved = out.resolve()
+    for src in inputs:
+        src = Path(src).resolve()
+        if resolved == src or (src.is_dir() and src in resolved.parents):
+            raise OutputError("output folder would be inside an input log; choose another", path=out)
+    if out.exists() and not out.is_dir():
+        raise OutputError("exists and is not a folder", path=out)
+    if out.exists() and any(out.iterdir()) and not force:
+        raise OutputError("output folder is not empty; pass --force to overwrite its files", path=out)

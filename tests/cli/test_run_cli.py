@@ -1,0 +1,150 @@
+"""ddr-replay run: the whole way, on the sample logs and on plain recordings without a scenario."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app, global_flags_first
+from tests.helpers import tree_digest
+
+runner = CliRunner()
+RUGGED_IC = "sample_logs/create3_intelligent_rugged"
+RUGGED_FBL = "sample_logs/create3_fbl_rugged"
+
+
+def run(*args):
+    return runner.invoke(app, global_flags_first([str(a) for a in args]))
+
+
+@pytest.fixture(scope="module")
+def rugged_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "ic"
+    result = run("run", RUGGED_IC, "-o", out, "-q")
+    assert result.exit_code == 0, result.stderr
+    return out
+
+
+def test_run_writes_every_output(rugged_run):
+    names = {p.name for p in rugged_run.iterdir()}
+    assert names >= {"report.md", "metrics.json", "fused.parquet", "control.parquet", "replay.rrd", "config.json",
+                     "trajectory.png", "velocity_errors.png"}
+    assert not [n for n in names if n.startswith(".")], "no temporary files left behind"
+    metrics = json.loads((rugged_run / "metrics.json").read_text())
+    for key in ("E_x", "E_y", "E_theta", "E_v", "E_omega"):
+        assert isinstance(metrics[key], float) and 0 < metrics[key] < 0.2
+    # The sample log carries motion-capture ground truth: every source is compared with it.
+    est = metrics["estimation"]
+    assert est["ground_truth"] == "/ground_truth"
+    assert set(est["sources"]) == {"wheel_odom", "lidar_odom", "visual_odom", "fused"}
+    # The simulator ran the same controller on the same fused state: the logged commands come back.
+    control = pd.read_parquet(rugged_run / "control.parquet")
+    assert len(control) == 1501
+    assert (control["cmd_v"] - control["logged_v"]).abs().max() < 1e-9
+    assert len(pd.read_parquet(rugged_run / "fused.parquet")) > 10000
+    assert metrics["skipped"] == []
+
+
+def test_report_says_what_was_replayed(rugged_run):
+    report = (rugged_run / "report.md").read_text()
+    for heading in ("## State estimation (EKF replay)", "## Controller re-simulation", "## Tracking metrics",
+                    "## Estimation errors against `/ground_truth`", "## Files"):
+        assert heading in report
+    assert "intelligent controller (eta 0.8), rugged floor" in report
+    assert "v RMSE 0.000000 m/s" in report  # the command reconstruction error
+    metrics = json.loads((rugged_run / "metrics.json").read_text())
+    assert f"| E_theta | {metrics['E_theta']:.4f} |" in report
+    assert "## Skipped" not in report
+
+
+def test_config_json_repeats_the_run(rugged_run, tmp_path):
+    config = json.loads((rugged_run / "config.json").read_text())
+    assert config["controller"]["eta_v"] == 0.8 and config["controller"]["reference"]["kind"] == "circle"
+    assert {s.get("topic") for s in config["ekf"]["sensor"]} == {"/odom", "/imu", "/odom_rf2o", "/visual_odom"}
+    again = tmp_path / "again"
+    result = run("run", RUGGED_IC, "--config", rugged_run / "config.json", "-o", again, "-q", "--no-recording",
+                 "--no-figures")
+    assert result.exit_code == 0, result.stderr
+    first, second = (json.loads((d / "metrics.json").read_text()) for d in (rugged_run, again))
+    for key in ("E_x", "E_y", "E_theta", "E_v", "E_omega"):
+        assert second[key] == first[key]
+    assert second["estimation"] == first["estimation"]
+    assert not (again / "replay.rrd").exists()
+
+
+def test_run_config_overrides_the_learning_rate(rugged_run, tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('[run]\nrecording = false\nfigures = false\n\n[controller]\neta = 0.2\n')
+    result = run("run", RUGGED_IC, "--config", cfg, "-o", tmp_path / "slow", "-q")
+    assert result.exit_code == 0, result.stderr
+    config = json.loads((tmp_path / "slow" / "config.json").read_text())
+    assert config["controller"]["eta_v"] == 0.2
+    # Another learning rate commands something else than what the robot was sent.
+    control = pd.read_parquet(tmp_path / "slow" / "control.parquet")
+    assert (control["cmd_v"] - control["logged_v"]).abs().max() > 1e-4
+
+
+def test_existing_output_needs_force(rugged_run):
+    before = tree_digest(rugged_run)
+    result = run("run", RUGGED_IC, "-o", rugged_run, "--no-recording", "--no-figures")
+    assert result.exit_code == 2
+    assert "not empty" in result.stderr and "--force" in result.stderr and "Traceback" not in result.output
+    assert tree_digest(rugged_run) == before
+
+
+def test_bad_run_config_is_one_line(tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text("[run]\nekf_presett = 'paper'\n")
+    result = run("run", RUGGED_IC, "--config", cfg, "-o", tmp_path / "out")
+    assert result.exit_code == 2
+    line = result.stderr.strip()
+    assert "\n" not in line and str(cfg) in line and "did you mean ekf_preset" in line
+
+
+def test_several_logs_in_parallel_with_a_summary(tmp_path):
+    root = tmp_path / "runs"
+    result = run("run", RUGGED_IC, RUGGED_FBL, "-o", root, "--workers", "2", "--no-recording", "--no-figures", "-q")
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads((root / "summary.json").read_text())
+    assert summary["workers"] == 2
+    rows = {r["controller"]: r for r in summary["runs"]}
+    assert set(rows) == {"intelligent", "fbl"} and not any(r["error"] for r in rows.values())
+    # The paper's claim on the rugged floor: the adaptive controller tracks the heading far better.
+    assert rows["intelligent"]["E_theta"] < 0.5 * rows["fbl"]["E_theta"]
+    table = (root / "summary.md").read_text()
+    assert "create3_intelligent_rugged/report.md" in table and "create3_fbl_rugged/report.md" in table
+    for name in ("create3_intelligent_rugged", "create3_fbl_rugged"):
+        assert (root / name / "report.md").is_file()
+
+
+def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
+    """A real Neato recording (/odom, /cmd_vel, /scan, /tf), no scenario: EKF, recording, and a report
+    that names what it skipped and the options that would enable it; exit 0."""
+    out = tmp_path / "square"
+    result = run("run", shared_data / "comprobo24" / "drive_square", "-o", out)
+    assert result.exit_code == 0, result.stderr
+    report = (out / "report.md").read_text()
+    assert "## Skipped" in report and "--reference circle:cx,cy,r,omega" in report and "--truth TOPIC" in report
+    assert "| wheel | `/odom` | 194 | 0 |" in report  # the log's 194 odometry messages, all fused
+    assert (out / "fused.parquet").is_file() and (out / "replay.rrd").is_file()
+    assert not (out / "control.parquet").exists()
+    assert "skipped: controller re-simulation" in result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert len(metrics["skipped"]) == 2 and "E_x" not in metrics
+
+
+def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_path):
+    out = tmp_path / "square"
+    result = run("run", shared_data / "comprobo24" / "drive_square", "-o", out, "--truth", "/odom",
+                 "--reference", "fit", "--no-recording", "--no-figures", "-q")
+    assert result.exit_code == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["estimation"]["ground_truth"] == "/odom"
+    fused = metrics["estimation"]["sources"]["fused"]
+    # Velocities fused from /odom itself: the fused twist follows the odometry's closely.
+    assert fused["v"]["rmse"] < 0.01
+    assert isinstance(metrics["E_theta"], float) and metrics["skipped"] == []
+    assert (out / "control.parquet").is_file()
