@@ -109,20 +109,28 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
         x[i] = xn[i]
     for i in range(3, 6):
         x[i] = normalize(x[i])
-    # T = J P, then P = T J^T + dt Q (J is sparse: skip its zeros)
+    # T = J P, then P = T J^T + dt Q. J is sparse: its nonzero columns per row, in increasing order,
+    # so the sums take the same terms in the same order as the dense products that skip zeros.
+    nz = np.empty((15, 15), np.int64)
+    nnz = np.zeros(15, np.int64)
+    for i in range(15):
+        for k in range(15):
+            if J[i, k] != 0.0:
+                nz[i, nnz[i]] = k
+                nnz[i] += 1
     for i in range(15):
         for j in range(15):
             s = 0.0
-            for k in range(15):
-                if J[i, k] != 0.0:
-                    s += J[i, k] * P[k, j]
+            for c in range(nnz[i]):
+                k = nz[i, c]
+                s += J[i, k] * P[k, j]
             T[i, j] = s
     for i in range(15):
         for j in range(15):
             s = 0.0
-            for k in range(15):
-                if J[j, k] != 0.0:
-                    s += T[i, k] * J[j, k]
+            for c in range(nnz[j]):
+                k = nz[j, c]
+                s += T[i, k] * J[j, k]
             q = Q[i, j]
             if dynamic and i < 6 and j < 6:
                 q = q * qscale

@@ -177,8 +177,8 @@ def prepare_pose(
             child = child_frame[keep[0]]
             R_src, t_src = frames.lookup(child, cfg.base_link_frame, what)  # base_link in the child frame
             rot_s = _rot6(R_src)
-            C = np.einsum("ji,njk,kl->nil", rot_s, C, rot_s)  # C = Rot6s^T C Rot6s
-            t_msg = t_msg + np.einsum("nij,j->ni", R_msg, t_src)
+            C = rot_s.T @ C @ rot_s  # C = Rot6s^T C Rot6s
+            t_msg = t_msg + R_msg @ t_src
             R_msg = R_msg @ R_src
 
     if sensor.differential:
@@ -191,12 +191,12 @@ def prepare_pose(
     if extra_flags is not None:
         mask[12:15] = extra_flags
     rot6 = _rot6(R_target)
-    C = np.einsum("ij,njk,lk->nil", rot6, C, rot6)
+    C = rot6 @ C @ rot6.T
     if sensor.relative and keep.size:
         R0, t0 = R_msg[0], t_msg[0]
         t_msg = (t_msg - t0) @ R0  # R0^T (t - t0), row vectors
-        R_msg = np.einsum("ji,njk->nik", R0, R_msg)
-    R_world = np.einsum("ij,njk->nik", transform_R, R_msg)
+        R_msg = R0.T @ R_msg
+    R_world = transform_R @ R_msg
     t_world = t_msg @ transform_R.T + transform_t
     parts = _base(keep.size)
     parts["z"][:, 0:3] = t_world
@@ -215,17 +215,17 @@ def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index,
     R_rot = R_target if imu else np.eye(3)
     cur = slice(1, None)
     prev = slice(None, -1)
-    R_delta = np.einsum("nji,njk->nik", R_msg[prev], R_msg[cur])  # R_prev^T R_cur
-    t_delta = np.einsum("nji,nj->ni", R_msg[prev], t_msg[cur] - t_msg[prev])
-    R_delta = np.einsum("ij,njk,lk->nil", R_rot, R_delta, R_rot)
+    R_delta = np.swapaxes(R_msg[prev], 1, 2) @ R_msg[cur]  # R_prev^T R_cur
+    t_delta = (np.swapaxes(R_msg[prev], 1, 2) @ (t_msg[cur] - t_msg[prev])[:, :, None])[:, :, 0]
+    R_delta = R_rot @ R_delta @ R_rot.T
     t_delta = t_delta @ R_rot.T
     dt = (series.t_ns[keep[cur]] - series.t_ns[keep[prev]]) / 1e9
     with np.errstate(divide="ignore", invalid="ignore"):
         v_lin = t_delta / dt[:, None]
         v_ang = rpy_from_matrix(R_delta) / dt[:, None]
     rot6 = _rot6(R_rot)
-    C_cur = np.einsum("ij,njk,lk->nil", rot6, C[cur], rot6)
-    C_prev = np.einsum("ij,njk,lk->nil", rot6, C[prev], rot6)
+    C_cur = rot6 @ C[cur] @ rot6.T
+    C_prev = rot6 @ C[prev] @ rot6.T
     twist_cov = (C_cur + C_prev) * dt[:, None, None]  # times dt, as the node does (issues #356, #881)
     mask6 = np.concatenate([_rotated_mask(R_rot, uv[0:3]), _rotated_mask(R_rot, uv[3:6])])
     idx = keep[cur]
@@ -245,7 +245,7 @@ def _twist_common(series, idx, linear, angular, cov, flags6, R, t, sensor, senso
     if extra_flags is not None:
         parts["mask"][:, 12:15] = extra_flags
     rot6 = _rot6(R)
-    parts["block"] = _apply_two_d_block(np.einsum("ij,njk,lk->nil", rot6, cov, rot6), PART_TWIST, cfg.two_d_mode)
+    parts["block"] = _apply_two_d_block(rot6 @ cov @ rot6.T, PART_TWIST, cfg.two_d_mode)
     parts["lever"][:] = t
     return _finish(series, idx, sensor_index, PART_TWIST, threshold, parts, cfg.two_d_mode)
 
@@ -308,9 +308,9 @@ def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int,
             has_q = ~no_orientation[ok][keep]
             Rq = matrix_from_quaternion(clean_quaternions(part.orientation[keep]))
             if sensor.relative:
-                g_s = np.einsum("ji,njk,k->ni", R_bi, np.transpose(Rq, (0, 2, 1)), g)  # R_t^-1 R(q)^-1 g
+                g_s = (np.swapaxes(Rq, 1, 2) @ g) @ R_bi  # R_t^-1 R(q)^-1 g
             else:
-                g_s = np.einsum("nji,j->ni", Rq, g)  # R(q)^-1 g, in the IMU frame
+                g_s = np.swapaxes(Rq, 1, 2) @ g  # R(q)^-1 g, in the IMU frame
             a[has_q] -= g_s[has_q]  # removed in the IMU frame, before rotating (3.5, humble order)
             gravity_from_state = ~has_q  # no orientation: the engine removes R(state)^T g
         cov = _override(part.linear_acceleration_covariance[keep].copy(), sensor, slice(12, 15))
@@ -318,7 +318,7 @@ def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int,
         parts["z"][:, 12:15] = a @ R_bi.T
         parts["mask"][:, 12:15] = _rotated_mask(R_bi, uv[12:15])
         block = np.zeros((keep.size, 6, 6))
-        block[:, :3, :3] = np.einsum("ij,njk,lk->nil", R_bi, cov, R_bi)
+        block[:, :3, :3] = R_bi @ cov @ R_bi.T
         parts["block"] = _apply_two_d_block(block, PART_ACCEL, cfg.two_d_mode)
         parts["gravity_from_state"] = gravity_from_state
         out.append(_finish(part, keep, sensor_index, PART_ACCEL, sensor.linear_acceleration_rejection_threshold,
