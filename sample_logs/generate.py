@@ -30,6 +30,23 @@ LOGS = {
 }
 
 
+def numerics() -> str:
+    """What the last bits of the simulation depend on besides the code: numpy (and the OpenBLAS it
+    bundles) and the CPU features its kernels dispatch on. Same code and same numerics, same bytes."""
+    import hashlib
+    import platform
+
+    import numpy as np
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    features = ",".join(sorted(k for k, on in __cpu_features__.items() if on))
+    return f"numpy {np.__version__} {platform.machine()} {hashlib.sha256(features.encode()).hexdigest()[:12]}"
+
+
+# The numerics the committed logs were generated with (python sample_logs/generate.py --numerics).
+GENERATED_WITH = "numpy 2.4.6 x86_64 e905ca5f201d"
+
+
 def generate(out: Path, names=None) -> list[Path]:
     written = []
     for name, (cfg, storage) in LOGS.items():
@@ -47,7 +64,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent)
     ap.add_argument("names", nargs="*", help="only these logs")
+    ap.add_argument("--numerics", action="store_true", help="print this machine's numerics and stop")
     args = ap.parse_args()
+    if args.numerics:
+        print(numerics())
+        return
+    if numerics() != GENERATED_WITH:
+        print(f"note: these numerics ({numerics()}) are not the committed logs' ({GENERATED_WITH}); "
+              "update GENERATED_WITH if you commit what this writes")
     for path in generate(args.out, args.names):
         size = sum(p.stat().st_size for p in path.rglob("*")) if path.is_dir() else path.stat().st_size
         print(f"wrote {path} ({size / 1e6:.2f} MB)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ddr_replay import pipeline
@@ -27,8 +28,27 @@ def tree(path: Path) -> dict[str, bytes]:
 
 @pytest.mark.parametrize("name", ["create3_fbl_smooth", "create3_intelligent_rugged", "create3_fbl_soft.mcap"])
 def test_regenerates_bit_for_bit(tmp_path, name):
-    (written,) = generator().generate(tmp_path, [name])
-    assert tree(written) == tree(SAMPLES / name)
+    gen = generator()
+    (written,) = gen.generate(tmp_path, [name])
+    if gen.numerics() == gen.GENERATED_WITH:
+        assert tree(written) == tree(SAMPLES / name)
+    elif tree(written) != tree(SAMPLES / name):
+        # Other numpy kernels round differently in the last bits (they dispatch on the CPU): the
+        # same code must still write the same messages, to far below any sensor's resolution.
+        assert_same_messages(written, SAMPLES / name)
+
+
+def assert_same_messages(a: Path, b: Path) -> None:
+    from ddr_replay.logs import open_log
+
+    with open_log(a) as la, open_log(b) as lb:
+        assert la.topic_types() == lb.topic_types()
+        assert la.scenario == lb.scenario
+        for topic in la.topic_types():
+            ra, rb = la.read(topic, time="log"), lb.read(topic, time="log")
+            for key, value in vars(ra).items():
+                if isinstance(value, np.ndarray) and value.dtype.kind in "fiu":
+                    np.testing.assert_allclose(value, getattr(rb, key), rtol=0, atol=1e-6, err_msg=f"{topic} {key}")
 
 
 def test_every_log_of_the_table_is_there():
