@@ -156,6 +156,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     say("reading")
     with open_log(Path(path), options) as log:
         role_map = log_roles(log, roles=roles)
+        log.prefetch(sorted(set(role_map.topics.values())))  # every stage's topics in one pass over the log
         scenario = log.scenario
         messages, _first, _last, duration = log.quick_summary()
         info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,

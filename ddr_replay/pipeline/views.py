@@ -50,7 +50,7 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None):
     from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
     from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
 
-    sc = Scene(name=name or log.path.name.removesuffix(".mcap"), start_ns=int(log.start_ns or 0),
+    sc = Scene(name=name or log.path.name.removesuffix(".mcap"), start_ns=int(log.quick_summary()[1] or 0),
                labels=dict(role_map.topics))
     if log.scenario and log.scenario.get("controller"):
         sc.labels["controller"] = str(log.scenario["controller"])
