@@ -5,18 +5,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ddr_replay.outputs import atomic_path
 from ddr_replay.viz.scene import Scene
 
 FORMATS = ("png", "pdf")
 
 
-def _plt():
-    import matplotlib
+def _figure(**kwargs):
+    """A figure of matplotlib's object API: no pyplot, so no global backend switched under a user's
+    notebook, and safe to draw in a worker thread."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(**kwargs)
 
 
 MAX_POINTS = 4000  # per plotted line: more is invisible at figure size and slow to draw
@@ -28,13 +28,18 @@ def _thin(*arrays):
     return [a[::step] for a in arrays]
 
 
+def _save(fig, path: Path, fmt: str) -> None:
+    with atomic_path(path) as tmp:  # a reader never sees half a figure
+        fig.savefig(tmp, format=fmt)
+
+
 def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") -> list[str]:
     """``trajectory.FMT`` and ``velocity_errors.FMT`` in ``out_dir`` (one column per scene)."""
-    plt = _plt()
     out = Path(out_dir)
     written = []
     n = len(scenes)
-    fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.8), squeeze=False)
+    fig = _figure(figsize=(5.0 * n, 4.8))
+    axes = fig.subplots(1, n, squeeze=False)
     for ax, scene in zip(axes[0], scenes, strict=True):
         if scene.reference is not None:
             ax.plot(*_thin(scene.reference.x, scene.reference.y), "--", color="0.6", lw=1.5, label="reference")
@@ -50,13 +55,13 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     path = out / f"trajectory.{fmt}"
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, fmt)
     written.append(str(path))
 
     have = [s for s in scenes if "errors/velocity" in s.series]
     if have:
-        fig, axes = plt.subplots(2, 1, figsize=(8.0, 5.5), sharex=True)
+        fig = _figure(figsize=(8.0, 5.5))
+        axes = fig.subplots(2, 1, sharex=True)
         for scene in have:
             s = scene.series["errors/velocity"]
             t = (s.t_ns - (scene.controller_start_ns or scene.start_ns)) / 1e9
@@ -72,7 +77,6 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
             ax.axhline(0.0, color="0.5", lw=0.6)
         fig.tight_layout()
         path = out / f"velocity_errors.{fmt}"
-        fig.savefig(path)
-        plt.close(fig)
+        _save(fig, path, fmt)
         written.append(str(path))
     return written
