@@ -142,7 +142,8 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     say = stage or (lambda _name: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    times: dict[str, float] = {}
+    times: dict[str, float] = {}  # the stages one after the other
+    output_s: dict[str, float] = {}  # the outputs, written side by side within the "outputs" stage
     skipped: list[str] = []
     files: dict[str, str] = {}
     clock = time.perf_counter()
@@ -201,29 +202,51 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
                            "--truth TOPIC (motion capture, AMCL, a map-based localizer)")
         lap("metrics")
         scene = scene_of(log, role_map, ekf_run, control) if cfg.recording or cfg.figures else None
-        if cfg.recording:
-            say("recording")
-            from ddr_replay.viz.recording import write_recording
+    lap("scene")
+    # The outputs do not depend on each other: the figures and the tables are written in threads
+    # (matplotlib's Agg, pyarrow and rerun's encoder spend most of it outside the GIL).
+    from concurrent.futures import ThreadPoolExecutor
 
-            write_recording(scene, out / "replay.rrd")
-            files["recording"] = "replay.rrd"
-        lap("recording")
-    if cfg.figures:
-        say("figures")
+    def timed(job: Callable[[], None]) -> Callable[[], float]:
+        def run() -> float:
+            t0 = time.perf_counter()
+            job()
+            return time.perf_counter() - t0
+        return run
+
+    def figures_job() -> None:
         from ddr_replay.viz.figures import write_figures
 
         for written in write_figures([scene], out, cfg.figure_format):
             files[Path(written).stem] = Path(written).name
-    lap("figures")
-    say("writing")
-    if ekf_run is not None:
-        with atomic_path(out / "fused.parquet") as tmp:
-            ekf_run.trace().to_dataframe().to_parquet(tmp, index=False)
-        files["fused"] = "fused.parquet"
-    if control is not None:
-        with atomic_path(out / "control.parquet") as tmp:
-            control.trace.to_dataframe().to_parquet(tmp, index=False)
-        files["control"] = "control.parquet"
+
+    def tables_job() -> None:
+        if ekf_run is not None:
+            with atomic_path(out / "fused.parquet") as tmp:
+                ekf_run.trace().to_dataframe().to_parquet(tmp, index=False)
+            files["fused"] = "fused.parquet"
+        if control is not None:
+            with atomic_path(out / "control.parquet") as tmp:
+                control.trace.to_dataframe().to_parquet(tmp, index=False)
+            files["control"] = "control.parquet"
+
+    def recording_job() -> None:
+        from ddr_replay.viz.recording import write_recording
+
+        write_recording(scene, out / "replay.rrd")
+        files["recording"] = "replay.rrd"
+
+    jobs = {"recording": recording_job if cfg.recording else None, "figures": figures_job if cfg.figures else None,
+            "tables": tables_job}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(timed(job)) for name, job in jobs.items() if job is not None}
+        for name, future in futures.items():
+            output_s[name] = round(future.result(), 4)  # re-raises a job's error here
+            say({"tables": "writing"}.get(name, name))
+    lap("outputs")
+    order = list(FILE_WHAT)
+    ordered = sorted(files, key=lambda k: order.index(k) if k in order else len(order))
+    files = {k: files[k] for k in ordered}  # the threads finished in any order
     resolved = {
         "ddr_replay": __version__,
         "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
@@ -255,6 +278,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     files["metrics"] = "metrics.json"
     lap("write")
     summary["stage_s"] = times
+    summary["output_s"] = output_s
     summary["elapsed_s"] = round(sum(times.values()), 4)
     with atomic_path(out / "report.md") as tmp:
         tmp.write_text(report(summary))
@@ -340,7 +364,8 @@ def report(s: dict) -> str:
         lines += ["## Skipped", ""] + [f"- {x}" for x in s["skipped"]] + [""]
     lines += ["## Files", ""] + [f"- `{name}`: {FILE_WHAT.get(what, what)}" for what, name in s["files"].items()] + [
         "", f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR`",
-        "", "Stage times (s): " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()), ""]
+        "", "Stage times (s): " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items())
+        + " (outputs side by side: " + ", ".join(f"{k} {v:.3f}" for k, v in s["output_s"].items()) + ")", ""]
     return "\n".join(lines)
 
 
