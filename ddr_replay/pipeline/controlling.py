@@ -48,7 +48,7 @@ def controller_config(scenario: dict | None, *, preset: str | None = None, confi
     """Preset (given, else the log's scenario's, else create3), then the scenario's controller values,
     then a config file's [controller] table, then command-line overrides."""
     from ddr_replay.scenario.controller_config import PRESETS, controller_preset, with_overrides
-    from ddr_replay.scenario.yaml_io import load_yaml
+    from ddr_replay.scenario.yaml_io import load_config_file
 
     scenario = scenario or {}
     name = preset or (scenario.get("preset") if scenario.get("preset") in PRESETS else "create3")
@@ -66,15 +66,7 @@ def controller_config(scenario: dict | None, *, preset: str | None = None, confi
     cfg = with_overrides(cfg, from_scenario, where="the log's scenario")
     if config is not None:
         path = Path(config)
-        if not path.is_file():
-            raise ConfigError("no such file", path=path)
-        text = path.read_text(encoding="utf-8")
-        if path.suffix.lower() == ".toml":
-            import tomllib
-
-            doc = tomllib.loads(text)
-        else:
-            doc = load_yaml(text)
+        doc = load_config_file(path)
         table = doc.get("controller") if isinstance(doc, dict) else None
         if not isinstance(table, dict):
             raise ConfigError("expected a [controller] table", path=path)

@@ -76,21 +76,10 @@ def _check(keys, valid: set[str], where: str, path: Path) -> None:
 def load_run_config(path: str | Path | None) -> RunConfig:
     if path is None:
         return RunConfig()
-    from ddr_replay.scenario.yaml_io import load_yaml
+    from ddr_replay.scenario.yaml_io import load_config_file
 
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError("no such file", path=path)
-    text = path.read_text(encoding="utf-8")
-    if path.suffix.lower() == ".toml":
-        import tomllib
-
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"not valid TOML ({err})", path=path) from None
-    else:
-        doc = load_yaml(text)
+    doc = load_config_file(path)
     if not isinstance(doc, dict):
         raise ConfigError("expected tables [run], [ekf], [controller], [metrics]", path=path)
     _check(doc, TOP_KEYS, "top level", path)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +37,7 @@ from ddr_replay.scenario.ekf_config import (
     EkfConfig,
     SensorConfig,
 )
-from ddr_replay.scenario.yaml_io import load_yaml
+from ddr_replay.scenario.yaml_io import load_config_file
 
 EKF_KEYS = {
     "frequency", "sensor_timeout", "two_d_mode", "map_frame", "odom_frame", "base_link_frame", "world_frame",
@@ -207,19 +206,7 @@ def from_mapping(doc: dict, path: Path, *, source: str | None = None) -> EkfConf
 
 
 def load_native(path: str | Path) -> EkfConfig:
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"cannot read ({err.strerror})", path=path) from None
-    if path.suffix.lower() == ".toml":
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"not valid TOML ({err})", path=path) from None
-    else:
-        doc = load_yaml(text)
-    return from_mapping(doc, path)
+    return from_mapping(load_config_file(path), Path(path))
 
 
 def to_native(cfg: EkfConfig) -> dict:

@@ -16,11 +16,10 @@ import re
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ddr_replay.errors import ConfigError
 from ddr_replay.scenario.ekf_config import ControlConfig, EkfConfig, SensorConfig
-from ddr_replay.scenario.yaml_io import load_yaml
+from ddr_replay.scenario.yaml_io import load_config_file
 
 GLOBAL_KEYS = {
     "frequency", "sensor_timeout", "two_d_mode", "transform_time_offset", "transform_timeout",
@@ -73,12 +72,7 @@ def _err(path: Path, message: str) -> ConfigError:
 
 
 def _load(path: Path) -> dict:
-    try:
-        doc = load_yaml(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise _err(path, f"cannot read ({err.strerror})") from None
-    except yaml.YAMLError as err:
-        raise _err(path, f"not valid YAML ({str(err).splitlines()[0]})") from None
+    doc = load_config_file(path)
     if not isinstance(doc, dict):
         raise _err(path, "expected `<node>: ros__parameters: {...}` at the top level")
     return doc

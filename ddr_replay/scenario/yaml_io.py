@@ -8,6 +8,7 @@ SafeLoader (no object construction, nothing evaluated) with that one float form 
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import yaml
 
@@ -32,3 +33,28 @@ RosSafeLoader.add_implicit_resolver(
 
 def load_yaml(text: str):
     return yaml.load(text, Loader=RosSafeLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def load_config_file(path: str | Path):
+    """The document of a configuration file: TOML for ``.toml``, else safe YAML. A missing or
+    unreadable file and a syntax error are one-line ConfigErrors naming the file."""
+    import tomllib
+
+    from ddr_replay.errors import ConfigError
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("no such file", path=path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"cannot read ({getattr(err, 'strerror', None) or err})", path=path) from None
+    if path.suffix.lower() == ".toml":
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"not valid TOML ({err})", path=path) from None
+    try:
+        return load_yaml(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"not valid YAML ({str(err).splitlines()[0]})", path=path) from None

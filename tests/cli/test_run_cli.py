@@ -148,3 +148,19 @@ def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_pat
     assert fused["v"]["rmse"] < 0.01
     assert isinstance(metrics["E_theta"], float) and metrics["skipped"] == []
     assert (out / "control.parquet").is_file()
+
+
+@pytest.mark.parametrize("command, option, name, text, message", [
+    ("run", "--config", "run.toml", "[run\n", "not valid TOML"),
+    ("run", "--config", "run.yaml", "run: [1, 2\n", "not valid YAML"),
+    ("run", "--ekf-config", "ekf.yaml", "ekf: {sensor: [\n", "not valid YAML"),
+    ("control", "--config", "c.toml", "[controller\n", "not valid TOML"),
+    ("control", "--config", "c.yaml", "controller: {eta: [\n", "not valid YAML"),
+])
+def test_malformed_config_files_are_one_line(tmp_path, command, option, name, text, message):
+    path = tmp_path / name
+    path.write_text(text)
+    result = run(command, RUGGED_IC, option, path, "-o", tmp_path / "out")
+    assert result.exit_code == 2, result.output
+    line = result.stderr.strip()
+    assert "\n" not in line and str(path) in line and message in line and "Traceback" not in result.output
