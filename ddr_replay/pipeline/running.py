@@ -43,7 +43,7 @@ from ddr_replay.outputs import atomic_path
 from ddr_replay.pipeline.common import log_roles
 
 RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
-            "figure_format"}
+            "figure_format", "faults"}
 METRIC_KEYS = {"steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
                "tolerance_s"}
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
@@ -63,6 +63,7 @@ class RunConfig:
     recording: bool = True
     figures: bool = True
     figure_format: str = "png"
+    faults: tuple[str, ...] = ()  # what-if faults before fusion, as `ddr-replay ekf --fault`
     source: str = ""
 
 
@@ -71,6 +72,17 @@ def _check(keys, valid: set[str], where: str, path: Path) -> None:
         if key not in valid:
             close = difflib.get_close_matches(key, sorted(valid), n=1)
             raise ConfigError(f"{where}: unknown key {key!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+
+
+def _faults(value, path: Path) -> tuple[str, ...]:
+    from ddr_replay.estimation.faults import parse_fault
+
+    specs = [value] if isinstance(value, str) else value
+    if not isinstance(specs, list | tuple) or not all(isinstance(f, str) for f in specs):
+        raise ConfigError("run.faults: a list of fault specs such as \"vo:drop:20-35\"", path=path)
+    for spec in specs:
+        parse_fault(spec)  # a bad spec is reported now, not in the middle of a run
+    return tuple(specs)
 
 
 def load_run_config(path: str | Path | None) -> RunConfig:
@@ -96,7 +108,8 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         controller_preset=run.get("controller_preset"), controller=dict(doc.get("controller") or {}),
         reference=run.get("reference"), truth=run.get("truth"), engine=str(run.get("engine", "fast")),
         metrics=dict(metrics), recording=bool(run.get("recording", True)), figures=bool(run.get("figures", True)),
-        figure_format=str(run.get("figure_format", "png")), source=str(path),
+        figure_format=str(run.get("figure_format", "png")), faults=_faults(run.get("faults", ()), path),
+        source=str(path),
     )
 
 
@@ -117,13 +130,88 @@ def _ekf_config(cfg: RunConfig, scenario: dict | None):
     return load_ekf_config(preset="paper")
 
 
+@dataclasses.dataclass
+class Replayed:
+    """What one log's replay computed: the stages' results, before anything is written."""
+
+    info: dict
+    scenario: dict | None
+    role_map: object
+    ekf_cfg: object
+    ekf_run: object | None
+    control: object | None
+    metrics: dict
+    skipped: list[str]
+
+
+def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set: dict | None = None,
+           say: Callable[[str], None] | None = None, lap: Callable[[str], None] | None = None) -> Replayed:
+    """EKF, controller re-simulation and metrics of an opened log, each stage skipped (with the
+    reason and the option that would enable it) where the log does not allow it. ``ekf_set``:
+    parameter changes applied to the resolved EKF configuration (see ``with_ekf_changes``)."""
+    from ddr_replay import records as rec
+    from ddr_replay.estimation import run_ekf
+    from ddr_replay.estimation.faults import parse_fault
+    from ddr_replay.pipeline.controlling import resimulate_log
+    from ddr_replay.pipeline.measuring import estimation_of, tracking_of
+    from ddr_replay.scenario.native import with_ekf_changes
+
+    say = say or (lambda _name: None)
+    lap = lap or (lambda _name: None)
+    skipped: list[str] = []
+    role_map = log_roles(log, roles=roles)
+    log.prefetch(sorted(set(role_map.topics.values())))  # every stage's topics in one pass over the log
+    scenario = log.scenario
+    messages, _first, _last, duration = log.quick_summary()
+    info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
+            "messages": messages, "roles": dict(role_map.topics)}
+    lap("read")
+    say("EKF")
+    ekf_cfg = _ekf_config(cfg, scenario)
+    if ekf_set:
+        ekf_cfg = with_ekf_changes(ekf_cfg, ekf_set)
+    ekf_run = None
+    try:
+        ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=role_map, faults=[parse_fault(f) for f in cfg.faults])
+    except DdrReplayError as err:
+        skipped.append(f"EKF: {err.message}")
+    lap("ekf")
+    control = None
+    if ekf_run is not None:
+        say("controller")
+        tr = ekf_run.trace()
+        x = tr.state
+        states = rec.StateSamples(source=f"fused ({ekf_cfg.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
+                                  theta=x[:, 5], v=x[:, 6], omega=x[:, 11])
+        try:
+            control = resimulate_log(log, role_map, states, ekf_run, preset=cfg.controller_preset,
+                                     overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False)
+        except DdrReplayError as err:
+            skipped.append(f"controller re-simulation: {err.message}")
+        if control is None and not any(s.startswith("controller") for s in skipped):
+            skipped.append("controller re-simulation and tracking metrics: no reference is known (the log carries "
+                           "no scenario); give one with --reference circle:cx,cy,r,omega, --reference file:PATH "
+                           "(CSV or TUM), --reference topic:/path, or --reference fit")
+    lap("control")
+    say("metrics")
+    metrics: dict = {"log": str(log.path)}
+    if control is not None:
+        metrics.update(tracking_of(control, **{k: v for k, v in cfg.metrics.items()
+                                               if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
+    est = estimation_of(log, role_map, ekf_run, truth=cfg.truth,
+                        **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment")})
+    if est is not None:
+        metrics["estimation"] = est
+    elif ekf_run is not None:
+        skipped.append("estimation errors: no ground-truth topic; name a pose topic to compare against with "
+                       "--truth TOPIC (motion capture, AMCL, a map-based localizer)")
+    lap("metrics")
+    return Replayed(info, scenario, role_map, ekf_cfg, ekf_run, control, metrics, skipped)
+
+
 def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None, *, options: ReadOptions | None = None,
             roles: dict[str, str] | None = None, stage: Callable[[str], None] | None = None) -> dict:
     """The whole way for one log into ``out_dir`` (created; the caller checked it may be written)."""
-    from ddr_replay import records as rec
-    from ddr_replay.estimation import run_ekf
-    from ddr_replay.pipeline.controlling import resimulate_log
-    from ddr_replay.pipeline.measuring import estimation_of, tracking_of
     from ddr_replay.pipeline.views import scene_of
     from ddr_replay.scenario.native import to_native
 
@@ -133,7 +221,6 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     out.mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}  # the stages one after the other
     output_s: dict[str, float] = {}  # the outputs, written side by side within the "outputs" stage
-    skipped: list[str] = []
     files: dict[str, str] = {}
     clock = time.perf_counter()
 
@@ -145,52 +232,10 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
 
     say("reading")
     with open_log(Path(path), options) as log:
-        role_map = log_roles(log, roles=roles)
-        log.prefetch(sorted(set(role_map.topics.values())))  # every stage's topics in one pass over the log
-        scenario = log.scenario
-        messages, _first, _last, duration = log.quick_summary()
-        info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
-                "messages": messages, "roles": dict(role_map.topics)}
-        lap("read")
-        say("EKF")
-        ekf_cfg = _ekf_config(cfg, scenario)
-        ekf_run = None
-        try:
-            ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=role_map)
-        except DdrReplayError as err:
-            skipped.append(f"EKF: {err.message}")
-        lap("ekf")
-        control = None
-        if ekf_run is not None:
-            say("controller")
-            tr = ekf_run.trace()
-            x = tr.state
-            states = rec.StateSamples(source=f"fused ({ekf_cfg.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
-                                      theta=x[:, 5], v=x[:, 6], omega=x[:, 11])
-            try:
-                control = resimulate_log(log, role_map, states, ekf_run, preset=cfg.controller_preset,
-                                         overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False)
-            except DdrReplayError as err:
-                skipped.append(f"controller re-simulation: {err.message}")
-            if control is None and not any(s.startswith("controller") for s in skipped):
-                skipped.append("controller re-simulation and tracking metrics: no reference is known (the log carries "
-                               "no scenario); give one with --reference circle:cx,cy,r,omega, --reference file:PATH "
-                               "(CSV or TUM), --reference topic:/path, or --reference fit")
-        lap("control")
-        say("metrics")
-        metrics: dict = {"log": str(log.path)}
-        if control is not None:
-            metrics.update(tracking_of(control, **{k: v for k, v in cfg.metrics.items()
-                                                   if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
-        est = estimation_of(log, role_map, ekf_run, truth=cfg.truth,
-                            **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment")})
-        if est is not None:
-            metrics["estimation"] = est
-        elif ekf_run is not None:
-            skipped.append("estimation errors: no ground-truth topic; name a pose topic to compare against with "
-                           "--truth TOPIC (motion capture, AMCL, a map-based localizer)")
-        lap("metrics")
-        scene = scene_of(log, role_map, ekf_run, control) if cfg.recording or cfg.figures else None
+        r = replay(log, cfg, roles=roles, say=say, lap=lap)
+        info, scenario, ekf_cfg, ekf_run, control, metrics, skipped = (
+            r.info, r.scenario, r.ekf_cfg, r.ekf_run, r.control, r.metrics, r.skipped)
+        scene = scene_of(log, r.role_map, ekf_run, control) if cfg.recording or cfg.figures else None
     lap("scene")
     # The outputs do not depend on each other: the figures and the tables are written in threads
     # (matplotlib's Agg, pyarrow and rerun's encoder spend most of it outside the GIL).
@@ -239,7 +284,8 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     resolved = {
         "ddr_replay": __version__,
         "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
-                "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {})},
+                "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {}),
+                **({"faults": list(cfg.faults)} if cfg.faults else {})},
         "ekf": to_native(_with_found_topics(ekf_cfg, ekf_run))["ekf"],
         "metrics": dict(cfg.metrics),
     }
