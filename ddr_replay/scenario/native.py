@@ -264,3 +264,54 @@ def to_native(cfg: EkfConfig) -> dict:
         control["role" if c.topic.startswith("role:") else "topic"] = c.topic.removeprefix("role:")
         ekf["control"] = control
     return {"ekf": ekf}
+
+
+def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str = "sweep") -> EkfConfig:
+    """``cfg`` with parameters changed by name, through its native mapping (so every change is
+    checked as a native file would be). Names:
+
+    - any [ekf] key: ``frequency``, ``two_d_mode``, ``process_noise`` (a number sets the diagonal), ...
+    - ``process_noise.STATE`` / ``initial_covariance.STATE``: one diagonal entry (``vx``, ``yaw``, ...)
+    - ``sensor.NAME.KEY``: a key of the sensor named NAME (``fuse``, ``update_vector``, ``differential``,
+      ``covariance``, a threshold, ...); ``sensor.NAME.covariance_scale`` scales its message covariance;
+      ``sensor.NAME.enabled = false`` leaves the sensor out.
+    """
+    doc = to_native(cfg)
+    ekf = doc["ekf"]
+    path = Path(where)
+    for name, value in changes.items():
+        parts = name.split(".")
+        if parts[0] in ("process_noise", "initial_covariance") and len(parts) == 2:
+            if parts[1] not in STATE_NAMES:
+                close = difflib.get_close_matches(parts[1], STATE_NAMES, n=1)
+                raise ConfigError(f"ekf.{name}: unknown state {parts[1]!r}" + (f"; did you mean {close[0]}?" if close else ""),
+                                  path=path)
+            i = STATE_NAMES.index(parts[1])
+            matrix = list(ekf[parts[0]])
+            matrix[i * 15 + i] = float(value)
+            ekf[parts[0]] = matrix
+        elif parts[0] == "sensor" and len(parts) == 3:
+            entries = [s for s in ekf["sensor"] if s["name"] == parts[1]]
+            if not entries:
+                names = [s["name"] for s in ekf["sensor"]]
+                raise ConfigError(f"ekf.{name}: no sensor named {parts[1]!r} (sensors: {', '.join(names)})", path=path)
+            entry, key = entries[0], parts[2]
+            if key == "enabled":
+                if not value:
+                    ekf["sensor"] = [s for s in ekf["sensor"] if s is not entry]
+            elif key == "covariance_scale":
+                entry["covariance"] = {"scale": float(value)}
+            else:
+                _unknown([key], SENSOR_KEYS - {"name"}, f"ekf.sensor.{parts[1]}", path)
+                if key == "fuse":
+                    entry.pop("update_vector", None)
+                elif key == "update_vector":
+                    entry.pop("fuse", None)
+                entry[key] = value
+        elif len(parts) == 1:
+            _unknown([name], EKF_KEYS - {"sensor"}, "ekf", path)
+            ekf[name] = value
+        else:
+            raise ConfigError(f"ekf.{name}: write KEY, process_noise.STATE, initial_covariance.STATE or "
+                              "sensor.NAME.KEY", path=path)
+    return from_mapping(doc, path, source=f"{cfg.source} with {', '.join(f'{k}={v}' for k, v in changes.items())}")
