@@ -20,7 +20,7 @@ import numpy as np
 
 from ddr_replay import __version__
 from ddr_replay.control import IntelligentController, make_reference
-from ddr_replay.errors import UsageError
+from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.estimation.prepare import Frames
 from ddr_replay.estimation.streaming import StreamingEkf
 from ddr_replay.logs.messages import MessageFactory
@@ -62,6 +62,31 @@ class SimulationConfig:
             raise UsageError("--duration must be positive")
         if self.controller == "fbl" and self.eta not in (None, 0.0):
             raise UsageError("--eta applies to the intelligent controller; fbl is eta = 0")
+
+
+def config_of_scenario(scenario: dict, **changes) -> SimulationConfig:
+    """The configuration a simulated log's scenario was written with (its controller parameters that
+    differ from the preset's as overrides), with ``changes``: the closed loop run again, what-if."""
+    keys = ("preset", "controller", "eta", "floor", "duration_s", "seed")
+    values = {k: scenario[k] for k in keys if k in scenario}
+    if "preset" not in values or "floor" not in values:
+        raise ConfigError("the log's scenario was not written by the simulator (no preset and floor)")
+    if values.get("controller") == "fbl":
+        values["eta"] = None
+    values.update(changes)
+    if changes.get("controller") == "fbl" and "eta" not in changes:
+        values["eta"] = None  # FBL is eta = 0: a swept controller does not inherit the log's rate
+    import json
+
+    base = json.loads(json.dumps(controller_preset(str(values["preset"])).to_json()))  # lists, as the log has them
+    params = scenario.get("controller_params") or {}
+    overrides = {k: v for k, v in params.items()
+                 if k not in ("preset", "eta_v", "eta_omega", "reference") and k in base and base[k] != v}
+    failures = tuple(VoFailure(**{**f, "jump": tuple(f.get("jump", VoFailure.jump))}) for f in scenario.get("vo_failures", []))
+    try:
+        return SimulationConfig(**values, vo_failures=failures, controller_overrides=overrides)
+    except TypeError as err:
+        raise ConfigError(f"simulate: {err}") from None
 
 
 def controller_for(cfg: SimulationConfig) -> ControllerConfig:
