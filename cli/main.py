@@ -487,6 +487,57 @@ def run(
         raise fail("; ".join(f"{Path(r['log']).name}: {r['error']}" for r in failed))
 
 
+@app.command()
+@handles_errors
+def sweep(
+    logs: Annotated[list[Path], typer.Argument(metavar="LOG...", help="Logs, or folders of logs.")],
+    grid: Annotated[Path, typer.Option("--grid", help="Grid file (YAML or TOML): parameters and their values.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (a rerun resumes it).")] = Path("ddr-replay-sweep"),
+    workers: Annotated[int | None, typer.Option("--workers", help="Local processes (default: the cores).")] = None,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask scheduler, tcp://host:8786 (or $DDR_REPLAY_SCHEDULER).")] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="Base run configuration, as for run.")] = None,
+    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="Run again the tasks recorded as failed.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Write into a non-empty folder that holds no sweep.")] = False,
+    json_: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    role: RoleOpt = None,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+) -> None:
+    """Parameter sweeps: every (log, grid point) is one task; one tidy table of parameters and metrics."""
+    from cli.progress import progress
+    from ddr_replay import pipeline
+    from ddr_replay.logs.roles import parse_role_overrides
+
+    import contextlib
+
+    base = pipeline.load_run_config(config)
+    options = _read_options(distro, msg_path, False)
+    with contextlib.ExitStack() as stack:
+        bars = []  # the bar opens once the sweep knows how many tasks are left
+
+        def planned(total: int, todo: int) -> None:
+            if total > todo and not State.quiet:
+                print(f"ddr-replay: resuming: {total - todo} of {total} tasks already done", file=sys.stderr)
+            bars.append(stack.enter_context(progress(todo, f"sweep ({todo} tasks)", quiet=State.quiet)))
+
+        summary = pipeline.sweep(logs, grid, output, base=base, workers=workers, scheduler=scheduler,
+                                 retry_failed=retry_failed, force=force, options=options,
+                                 roles=parse_role_overrides(role or []), planned=planned,
+                                 done=lambda _row: bars[0].advance())
+    if not State.quiet:
+        for note in summary["notes"]:
+            print(f"ddr-replay: note: {note}", file=sys.stderr)
+    if json_:
+        print(json.dumps(summary, indent=2, default=str))
+    elif not State.quiet:
+        best = summary["ranking"][0] if summary["ranking"] else None
+        print(f"{summary['tasks']} tasks ({summary['ran']} run on {summary['executor']}, {summary['resumed']} resumed, "
+              f"{summary['failed']} failed) in {summary['elapsed_s']:.1f} s; wrote {output}/results.parquet and summary.md",
+              file=sys.stderr)
+        if best and best["mean"] is not None:
+            print(f"best by {summary['rank']}: {json.dumps(best['point'])} ({best['mean']:.4f})", file=sys.stderr)
+
+
 GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}
 
 

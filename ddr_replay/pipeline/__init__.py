@@ -13,13 +13,14 @@ from ddr_replay.pipeline.controlling import (
 from ddr_replay.pipeline.fusion import STATE_SOURCES, ekf, state_stream
 from ddr_replay.pipeline.measuring import estimation_of, metrics, table, tracking_of
 from ddr_replay.pipeline.reading import EXPORT_FORMATS, export, info, info_many
-from ddr_replay.pipeline.running import RunConfig, load_run_config, run_many, run_one
+from ddr_replay.pipeline.running import RunConfig, load_run_config, replay, run_many, run_one
 from ddr_replay.pipeline.simulating import simulate
+from ddr_replay.pipeline.sweeping import sweep
 from ddr_replay.pipeline.views import figures, scene, scene_of, view
 
 __all__ = [
     "EXPORT_FORMATS", "STATE_SOURCES", "ControlResult", "control", "control_trace", "controller_config", "ekf",
     "export", "figures", "info", "info_many", "log_roles", "metrics", "parse_reference", "parse_sets",
     "parse_static_tf", "resimulate_log", "scene", "scene_of", "simulate", "state_stream", "table", "tracking_of",
-    "estimation_of", "view", "RunConfig", "load_run_config", "run_many", "run_one",
+    "estimation_of", "view", "RunConfig", "load_run_config", "replay", "run_many", "run_one", "sweep",
 ]

@@ -80,3 +80,33 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
         _save(fig, path, fmt)
         written.append(str(path))
     return written
+
+
+def write_sweep_figure(results, parameters: list[str], metric: str, path: str | Path) -> str | None:
+    """``metric`` against each numeric swept parameter (one panel each): every task as a dot, the
+    mean over the other parameters and the logs as a line. None when nothing numeric was swept."""
+    import numpy as np
+    import pandas as pd
+
+    if metric not in results:
+        return None
+    ok = results[results["error"].isna()] if "error" in results else results
+    numeric = [p for p in parameters if p in ok and pd.api.types.is_numeric_dtype(ok[p]) and ok[p].nunique() > 1]
+    if not numeric:
+        return None
+    fig = _figure(figsize=(4.2 * len(numeric), 3.6))
+    axes = fig.subplots(1, len(numeric), squeeze=False)[0]
+    for ax, name in zip(axes, numeric, strict=True):
+        x, y = ok[name].to_numpy(float), ok[metric].to_numpy(float)
+        ax.plot(x, y, "o", ms=3, alpha=0.4, color="0.4", label="tasks")
+        mean = ok.groupby(name)[metric].mean()
+        ax.plot(mean.index.to_numpy(float), mean.to_numpy(float), "-o", color="C0", lw=1.5, label="mean")
+        if np.all(x > 0) and x.max() / x.min() >= 100:
+            ax.set_xscale("log")
+        ax.set_xlabel(name)
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    _save(fig, Path(path), Path(path).suffix.lstrip(".") or "png")
+    return str(path)

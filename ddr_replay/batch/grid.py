@@ -1,0 +1,115 @@
+"""A sweep's grid file: which parameters of which stage take which values.
+
+```yaml
+grid:                                   # every combination is one point
+  controller.eta: [0.0, 0.4, 0.8]       # any `ddr-replay control --set` key
+  ekf.sensor.vo.covariance_scale: [1, 10, 100]
+  ekf.process_noise.vx: [0.01, 0.05]    # or any key of scenario.native.with_ekf_changes
+points:                                 # and/or points listed one by one
+  - {fault: "vo:drop:20-35"}
+rank: E_theta                           # the metric the summary ranks points by (lower is better)
+```
+
+Namespaces: ``ekf.*`` (the EKF configuration), ``controller.*`` (the re-simulated controller),
+``metrics.*`` (window and error options), ``fault`` (one spec or a list, as ``ddr-replay ekf --fault``),
+``simulate.*`` (for logs the simulator wrote: ``floor``, ``seed``, ``eta``, ``controller``, ``duration_s``,
+``preset``, or any controller parameter such as ``simulate.k1``; the closed loop is run again with them).
+
+In open loop (``controller.*``) only the re-simulated commands change: the tracking errors are the
+logged run's. To see what a controller parameter does to the tracking, sweep it as ``simulate.*``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import itertools
+from pathlib import Path
+
+from ddr_replay.errors import ConfigError
+
+NAMESPACES = ("ekf", "controller", "metrics", "fault", "simulate")
+SIMULATE_KEYS = ("floor", "seed", "eta", "controller", "duration_s", "preset")
+METRIC_KEYS = ("steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
+               "tolerance_s")
+TOP_KEYS = ("grid", "points", "rank")
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    points: tuple[dict, ...]  # each: parameter name -> value
+    rank: str | None = None
+    source: str = ""
+
+    @property
+    def parameters(self) -> list[str]:
+        names: list[str] = []
+        for point in self.points:
+            names += [n for n in point if n not in names]
+        return names
+
+
+def check_name(name: str, path: Path) -> None:
+    head, _, rest = name.partition(".")
+    if head not in NAMESPACES:
+        close = difflib.get_close_matches(head, NAMESPACES, n=1)
+        raise ConfigError(f"grid: {name!r} names no stage; start it with one of {', '.join(NAMESPACES)}"
+                          + (f" (did you mean {close[0]}?)" if close else ""), path=path)
+    if head == "fault" and rest:
+        raise ConfigError(f"grid: {name!r}: write fault (its values are fault specs)", path=path)
+    if head != "fault" and not rest:
+        raise ConfigError(f"grid: {name!r}: say which parameter, e.g. {head}.{'eta' if head == 'controller' else 'x'}",
+                          path=path)
+    if head == "metrics" and rest not in METRIC_KEYS:
+        raise ConfigError(f"grid: {name!r}: the metrics take {', '.join(METRIC_KEYS)}", path=path)
+
+
+def grid_of(doc, path: Path) -> Grid:
+    if not isinstance(doc, dict):
+        raise ConfigError("a grid file has a `grid:` table of parameter: [values] (and/or `points:`)", path=path)
+    for key in doc:
+        if key not in TOP_KEYS:
+            close = difflib.get_close_matches(str(key), TOP_KEYS, n=1)
+            raise ConfigError(f"unknown key {key!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+    points: list[dict] = []
+    grid = doc.get("grid") or {}
+    if not isinstance(grid, dict):
+        raise ConfigError("grid: a table of parameter: [values]", path=path)
+    for name, values in grid.items():
+        check_name(str(name), path)
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"grid: {name}: give a non-empty list of values", path=path)
+    if grid:
+        names = list(grid)
+        points += [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(grid[n] for n in names))]
+    listed = doc.get("points") or []
+    if not isinstance(listed, list) or not all(isinstance(p, dict) for p in listed):
+        raise ConfigError("points: a list of tables of parameter: value", path=path)
+    for point in listed:
+        for name in point:
+            check_name(str(name), path)
+        points.append(dict(point))
+    if not points:
+        raise ConfigError("no points: give a `grid:` table or a `points:` list", path=path)
+    rank = doc.get("rank")
+    return Grid(points=tuple(points), rank=None if rank is None else str(rank), source=str(path))
+
+
+def load_grid(path: str | Path) -> Grid:
+    from ddr_replay.scenario.yaml_io import load_config_file
+
+    path = Path(path)
+    return grid_of(load_config_file(path), path)
+
+
+def split_point(point: dict) -> dict[str, dict]:
+    """{namespace: {parameter: value}} of a point (``fault`` as {"fault": [specs]})."""
+    parts: dict[str, dict] = {ns: {} for ns in NAMESPACES}
+    for name, value in point.items():
+        head, _, rest = name.partition(".")
+        if head == "fault":
+            specs = [] if value in (None, "", "none") else [value] if isinstance(value, str) else list(value)
+            parts["fault"]["fault"] = specs
+        else:
+            parts[head][rest] = value
+    return parts

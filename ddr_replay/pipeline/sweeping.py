@@ -1,0 +1,243 @@
+"""sweep: every (log, grid point) pair replayed as one independent task, into one tidy table.
+
+A task is ``replay`` of ``ddr-replay run`` (EKF, controller re-simulation, metrics; no recording or
+figures) with the point's parameters applied; for ``simulate.*`` parameters the log's closed loop is
+first run again with them. Tasks run in local processes or on a Dask cluster
+(``ddr_replay.batch.run_tasks``); each finished task is appended to ``tasks.jsonl`` at once, so a rerun
+skips what is done, and a task that fails is recorded with its error without stopping the sweep.
+
+DIR gets ``results.parquet`` (one row per task: log, the parameters, every metric), ``summary.md``
+(points ranked by the mean of the rank metric over the logs), ``sweep.png`` (the rank metric against
+each parameter) and ``tasks.jsonl``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ddr_replay.batch import Grid, TaskStore, load_grid, run_tasks, task_id
+from ddr_replay.batch.grid import SIMULATE_KEYS, split_point
+from ddr_replay.errors import ConfigError, DdrReplayError, OutputError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.outputs import atomic_path
+from ddr_replay.pipeline.running import RunConfig, replay
+
+TRACKING = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepTask:
+    id: str
+    log: str
+    point: dict
+    base: RunConfig
+    options: ReadOptions | None = None
+    roles: dict | None = None
+
+
+def _cell(value):
+    """A parameter value as a table cell: lists and tables as JSON text (the table stays flat)."""
+    return json.dumps(value) if isinstance(value, list | dict | tuple) else value
+
+
+def metric_row(r) -> dict:
+    """The flat metrics of one replay: Table I rows, command reconstruction, estimation, EKF counts."""
+    row: dict = {}
+    m = r.metrics
+    for name in TRACKING:
+        row[name] = m.get(name)
+    if r.control is not None:
+        err = r.control.summary["cmd_error"]
+        row.update(cmd_v_rmse=err["v_rmse"], cmd_omega_rmse=err["omega_rmse"])
+    for source, st in ((m.get("estimation") or {}).get("sources") or {}).items():
+        row[f"ape_{source}"] = st["ape_translation_rmse"]
+        row[f"yaw_rmse_{source}"] = st["yaw"]["rmse"]
+    if r.ekf_run is not None:
+        stats = r.ekf_run.sensor_stats()
+        row["ekf_used"] = sum(s["used"] for s in stats.values())
+        row["ekf_rejected"] = sum(s["rejected"] for s in stats.values())
+    return row
+
+
+def evaluate(task: SweepTask) -> dict:
+    """One (log, point): its row of the results. Never raises: a failure is the row's ``error``."""
+    start = time.perf_counter()
+    row = {"task": task.id, "log": task.log, **{k: _cell(v) for k, v in task.point.items()}, "error": None}
+    try:
+        parts = split_point(task.point)
+        cfg = dataclasses.replace(
+            task.base, controller={**task.base.controller, **parts["controller"]},
+            metrics={**task.base.metrics, **parts["metrics"]},
+            faults=task.base.faults + tuple(parts["fault"].get("fault", ())), recording=False, figures=False)
+        with tempfile.TemporaryDirectory(prefix="ddr-sweep-") as tmp:
+            path = Path(task.log)
+            if parts["simulate"]:
+                path = _resimulated(path, parts["simulate"], Path(tmp), task.options)
+            with open_log(path, task.options) as log:
+                r = replay(log, cfg, roles=task.roles, ekf_set=parts["ekf"])
+        if r.ekf_run is None:
+            row["error"] = r.skipped[0]
+        row.update(metric_row(r))
+    except DdrReplayError as err:
+        row["error"] = str(err)
+    except Exception as err:  # noqa: BLE001 - a diverging filter or a bug in one task must not stop the sweep
+        row["error"] = f"{type(err).__name__}: {err}"
+    row["elapsed_s"] = round(time.perf_counter() - start, 4)
+    return row
+
+
+def _resimulated(path: Path, changes: dict, tmp: Path, options) -> Path:
+    from ddr_replay.simulation import simulate
+    from ddr_replay.simulation.simulator import config_of_scenario
+
+    with open_log(path, options) as log:
+        scenario = log.scenario
+    if not scenario:
+        raise ConfigError("simulate.*: the log carries no scenario; only logs the simulator wrote can be run "
+                          "again in closed loop", path=path)
+    out = tmp / "resimulated"
+    sim = config_of_scenario(scenario, **{k: v for k, v in changes.items() if k in SIMULATE_KEYS})
+    gains = {k: v for k, v in changes.items() if k not in SIMULATE_KEYS}  # controller parameters, closed loop
+    if gains:
+        sim = dataclasses.replace(sim, controller_overrides={**sim.controller_overrides, **gains})
+    simulate(sim, out)
+    return out
+
+
+def plan(logs: Sequence[Path], grid: Grid, base: RunConfig, *, options: ReadOptions | None = None,
+         roles: dict | None = None) -> list[SweepTask]:
+    """Every (log, point) task; ids depend on the log, the point and the base configuration."""
+    base_key = dataclasses.asdict(dataclasses.replace(base, source=""))
+    return [SweepTask(task_id(str(Path(log).resolve()), point, base_key), str(log), point, base, options, roles)
+            for log in logs for point in grid.points]
+
+
+def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None) -> None:
+    """Parameter names that cannot work are errors now, naming the grid file, not one per task later."""
+    from ddr_replay.pipeline.running import _ekf_config
+    from ddr_replay.scenario.controller_config import controller_preset, with_overrides
+    from ddr_replay.scenario.native import with_ekf_changes
+
+    scenario = None
+    for path in logs:  # the first log that opens; a damaged one is its tasks' error, not the sweep's
+        try:
+            with open_log(path, options) as log:
+                scenario = log.scenario
+            break
+        except DdrReplayError:
+            continue
+    ekf_cfg = _ekf_config(base, scenario)
+    preset = base.controller_preset or (scenario or {}).get("preset") or "create3"
+    for point in grid.points:
+        parts = split_point(point)
+        try:
+            if parts["ekf"]:
+                with_ekf_changes(ekf_cfg, parts["ekf"], where=grid.source)
+            if parts["controller"]:
+                with_overrides(controller_preset(preset), parts["controller"], where="grid")
+            gains = {k: v for k, v in parts["simulate"].items() if k not in SIMULATE_KEYS}
+            if gains:
+                with_overrides(controller_preset(preset), gains, where="grid: simulate")
+        except ConfigError as err:
+            raise ConfigError(err.message, path=grid.source) from None
+
+
+def sweep(logs: Sequence[str | Path], grid: str | Path | Grid, out_dir: str | Path, *, base: RunConfig | None = None,
+          workers: int | None = None, scheduler=None, retry_failed: bool = False, force: bool = False,
+          options: ReadOptions | None = None, roles: dict | None = None,
+          done: Callable[[dict], None] | None = None, planned: Callable[[int, int], None] | None = None) -> dict:
+    """Run the sweep into ``out_dir`` (resuming what ``tasks.jsonl`` there records); returns a summary."""
+    from ddr_replay.logs.detect import expand_logs
+
+    base = base or RunConfig()
+    grid = grid if isinstance(grid, Grid) else load_grid(grid)
+    paths, notes = expand_logs([Path(p) for p in logs])
+    out = Path(out_dir)
+    store_path = out / "tasks.jsonl"
+    if out.exists() and any(out.iterdir()) and not store_path.exists() and not force:
+        raise OutputError("output folder holds something else than a sweep; choose another or pass --force", path=out)
+    check_grid(grid, paths, base, options)
+    out.mkdir(parents=True, exist_ok=True)
+    store = TaskStore(store_path)
+    tasks = plan(paths, grid, base, options=options, roles=roles)
+    todo = [t for t in tasks if not store.done(t.id, retry_failed=retry_failed)]
+    if planned:
+        planned(len(tasks), len(todo))
+
+    def finished(row: dict) -> None:
+        store.add(row)
+        if done:
+            done(row)
+
+    start = time.perf_counter()
+    executor = run_tasks(evaluate, todo, finished, workers=workers, scheduler=scheduler) if todo else "nothing to run"
+    elapsed = time.perf_counter() - start
+    pairs = [(t.point, store.rows[t.id]) for t in tasks]
+    rows = [row for _point, row in pairs]
+    rank = grid.rank or default_rank(grid, rows)
+    write_results(out, pairs, grid, rank)
+    return {"tasks": len(tasks), "ran": len(todo), "resumed": len(tasks) - len(todo),
+            "failed": sum(1 for r in rows if r.get("error")), "executor": executor, "elapsed_s": round(elapsed, 3),
+            "rank": rank, "out_dir": str(out), "notes": notes, "ranking": ranked(pairs, rank)}
+
+
+def default_rank(grid: Grid, rows: list[dict]) -> str:
+    """What the user most likely tunes for: the fused estimate's error against ground truth when only
+    the EKF changes (and ground truth is there), else the heading tracking error."""
+    only_ekf = all(n.startswith(("ekf.", "fault")) for n in grid.parameters)
+    if only_ekf and any(r.get("ape_fused") is not None for r in rows):
+        return "ape_fused"
+    return "E_theta"
+
+
+def ranked(pairs: list[tuple[dict, dict]], rank: str) -> list[dict]:
+    """Points by the mean of ``rank`` over their logs (lower first); ``pairs``: (point, row) per task.
+    A failed task, or one without that metric, counts as failed."""
+    by_point: dict[str, dict] = {}
+    for point, row in pairs:
+        entry = by_point.setdefault(json.dumps(point, sort_keys=True, default=str),
+                                    {"point": point, "values": [], "failed": 0})
+        value = row.get(rank)
+        if row.get("error") or value is None or not math.isfinite(value):
+            entry["failed"] += 1
+        else:
+            entry["values"].append(value)
+    out = [{"point": e["point"], "mean": sum(e["values"]) / len(e["values"]) if e["values"] else None,
+            "logs": len(e["values"]), "failed": e["failed"]} for e in by_point.values()]
+    return sorted(out, key=lambda e: (e["mean"] is None, e["mean"] if e["mean"] is not None else 0.0))
+
+
+def write_results(out: Path, pairs: list[tuple[dict, dict]], grid: Grid, rank: str) -> None:
+    import pandas as pd
+
+    rows = [row for _point, row in pairs]
+    frame = pd.DataFrame(rows)
+    with atomic_path(out / "results.parquet") as tmp:
+        frame.to_parquet(tmp, index=False)
+    order = ranked(pairs, rank)
+    names = grid.parameters
+    lines = [f"# ddr-replay sweep: {len(rows)} tasks ({len(order)} points, {len({r['log'] for r in rows})} logs)",
+             "", f"Points ranked by the mean {rank} over the logs (lower is better); grid `{grid.source}`.", "",
+             "| rank | " + " | ".join(f"`{n}`" for n in names) + f" | mean {rank} | logs | failed |",
+             "|---|" + "---|" * len(names) + "---|---|---|"]
+    for i, entry in enumerate(order, 1):
+        cells = [json.dumps(entry["point"][n]) if n in entry["point"] else "-" for n in names]
+        mean = "-" if entry["mean"] is None else f"{entry['mean']:.4f}"
+        lines.append(f"| {i} | " + " | ".join(cells) + f" | {mean} | {entry['logs']} | {entry['failed']} |")
+    if any(n.startswith("controller.") for n in names):
+        lines += ["", "In open loop (`controller.*`) only the re-simulated commands change (`cmd_*` in results.parquet); "
+                  "the tracking errors are the logged run's. Sweep `simulate.*` to see the closed loop."]
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        lines += ["", "## Failed tasks", ""] + [f"- `{Path(r['log']).name}` {r['task']}: {r['error']}" for r in failed]
+    with atomic_path(out / "summary.md") as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    from ddr_replay.viz.figures import write_sweep_figure
+
+    write_sweep_figure(frame, names, rank, out / "sweep.png")

@@ -1,0 +1,52 @@
+"""ddr-replay sweep on the command line."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+from typer.testing import CliRunner
+
+from cli.main import app, global_flags_first
+
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, global_flags_first([str(a) for a in args]))
+
+
+def test_sweep_json_and_files(tmp_path):
+    grid = tmp_path / "grid.toml"
+    grid.write_text('rank = "ape_fused"\n\n[grid]\n"ekf.sensor.lidar.covariance_scale" = [1.0, 1000.0]\n')
+    out = tmp_path / "out"
+    result = run("sweep", "sample_logs/create3_intelligent_rugged", "--grid", grid, "-o", out, "--workers", "1",
+                 "--json")
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert {"tasks", "ran", "resumed", "failed", "executor", "elapsed_s", "rank", "out_dir", "ranking"} <= set(summary)
+    assert summary["tasks"] == 2 and summary["rank"] == "ape_fused"
+    ranking = summary["ranking"]
+    assert [r["logs"] for r in ranking] == [1, 1] and ranking[0]["mean"] <= ranking[1]["mean"]
+    results = pd.read_parquet(out / "results.parquet")
+    assert sorted(results["ekf.sensor.lidar.covariance_scale"]) == [1.0, 1000.0]
+    again = run("sweep", "sample_logs/create3_intelligent_rugged", "--grid", grid, "-o", out)
+    assert again.exit_code == 0 and "resuming: 2 of 2 tasks already done" in again.stderr
+
+
+def test_bad_grid_is_one_line(tmp_path):
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("grid:\n  controller.etaa: [0.1]\n")
+    result = run("sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", tmp_path / "out")
+    assert result.exit_code == 2
+    line = result.stderr.strip()
+    assert "\n" not in line and str(grid) in line and "did you mean eta" in line
+
+
+def test_unreachable_scheduler_is_one_line(tmp_path):
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("grid:\n  controller.eta: [0.1]\n")
+    result = run("sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", tmp_path / "out",
+                 "--scheduler", "tcp://127.0.0.1:1")
+    assert result.exit_code == 2
+    assert "cannot connect" in result.stderr and "Traceback" not in result.output
