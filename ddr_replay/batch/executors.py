@@ -17,10 +17,12 @@ SCHEDULER_ENV = "DDR_REPLAY_SCHEDULER"
 def run_tasks(fn: Callable, tasks: Sequence, done: Callable[[object], None], *, workers: int | None = None,
               scheduler=None) -> str:
     """Returns a description of the executor used. ``scheduler``: a Dask scheduler address
-    (``tcp://host:8786``), a ``distributed.Client``, or None for ``$DDR_REPLAY_SCHEDULER`` or else
-    local processes (``workers``, default the core count; 1 runs in this process)."""
-    scheduler = scheduler if scheduler is not None else os.environ.get(SCHEDULER_ENV) or None
-    if scheduler is not None:
+    (``tcp://host:8786``), a ``distributed.Client``, None for ``$DDR_REPLAY_SCHEDULER`` or else
+    local processes (``workers``, default the core count; 1 runs in this process), False for local
+    processes in any case."""
+    if scheduler is None:
+        scheduler = os.environ.get(SCHEDULER_ENV) or None
+    if scheduler is not None and scheduler is not False:
         return _dask(fn, tasks, done, scheduler)
     workers = max(1, min(workers or os.cpu_count() or 1, len(tasks) or 1))
     if workers == 1:

@@ -113,7 +113,7 @@ def load_run_config(path: str | Path | None) -> RunConfig:
     )
 
 
-def _ekf_config(cfg: RunConfig, scenario: dict | None):
+def ekf_config_of(cfg: RunConfig, scenario: dict | None):
     """Inline [ekf] table, else a file, else a preset, else the log's scenario's, else the paper's."""
     from ddr_replay.scenario.loader import load_ekf_config
     from ddr_replay.scenario.native import from_mapping
@@ -167,7 +167,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
             "messages": messages, "roles": dict(role_map.topics)}
     lap("read")
     say("EKF")
-    ekf_cfg = _ekf_config(cfg, scenario)
+    ekf_cfg = ekf_config_of(cfg, scenario)
     if ekf_set:
         ekf_cfg = with_ekf_changes(ekf_cfg, ekf_set)
     ekf_run = None
@@ -416,25 +416,22 @@ def run_many(paths: Sequence[Path], out_root: Path, cfg: RunConfig, *, workers: 
              options: ReadOptions | None = None, roles: dict[str, str] | None = None,
              done: Callable[[dict], None] | None = None) -> dict:
     """Several logs in parallel processes, each into ``out_root/<log name>``, and a summary table."""
-    from concurrent.futures import ProcessPoolExecutor
+    from ddr_replay.batch import run_tasks
 
     names = [Path(p).name.removesuffix(".mcap").removesuffix(".bag") for p in paths]
     if len(set(names)) != len(names):
         names = [f"{i:02d}_{n}" for i, n in enumerate(names)]
     jobs = [(Path(p), out_root / n, cfg, options, roles) for p, n in zip(paths, names, strict=True)]
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    results = []
-    if workers == 1:
-        for job in jobs:
-            results.append(_worker(job))
-            if done:
-                done(results[-1])
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for result in pool.map(_worker, jobs):
-                results.append(result)
-                if done:
-                    done(result)
+    by_out: dict[str, dict] = {}
+
+    def finished(result: dict) -> None:
+        by_out[result["out_dir"]] = result
+        if done:
+            done(result)
+
+    run_tasks(_worker, jobs, finished, workers=workers, scheduler=False)  # local processes, whatever $DDR_REPLAY_SCHEDULER says
+    results = [by_out[str(out)] for _p, out, *_rest in jobs]  # in the order of the logs, not of completion
     rows = []
     for r in results:
         m = r.get("metrics", {})

@@ -74,7 +74,7 @@ def evaluate(task: SweepTask) -> dict:
         cfg = dataclasses.replace(
             task.base, controller={**task.base.controller, **parts["controller"]},
             metrics={**task.base.metrics, **parts["metrics"]},
-            faults=task.base.faults + tuple(parts["fault"].get("fault", ())), recording=False, figures=False)
+            faults=task.base.faults + tuple(parts["fault"].get("fault", ())))
         with tempfile.TemporaryDirectory(prefix="ddr-sweep-") as tmp:
             path = Path(task.log)
             if parts["simulate"]:
@@ -120,7 +120,7 @@ def plan(logs: Sequence[Path], grid: Grid, base: RunConfig, *, options: ReadOpti
 
 def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None) -> None:
     """Parameter names that cannot work are errors now, naming the grid file, not one per task later."""
-    from ddr_replay.pipeline.running import _ekf_config
+    from ddr_replay.pipeline.running import ekf_config_of
     from ddr_replay.scenario.controller_config import controller_preset, with_overrides
     from ddr_replay.scenario.native import with_ekf_changes
 
@@ -132,7 +132,7 @@ def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadO
             break
         except DdrReplayError:
             continue
-    ekf_cfg = _ekf_config(base, scenario)
+    ekf_cfg = ekf_config_of(base, scenario)
     preset = base.controller_preset or (scenario or {}).get("preset") or "create3"
     for point in grid.points:
         parts = split_point(point)
