@@ -72,6 +72,10 @@ def ekf_summary(summary: dict) -> None:
             nis = "-" if p["nis_mean"] is None else f"{p['nis_mean']:.2f} (dof {p['nis_dof_mean']:.1f})"
             table.add_row(name, s["topic"] or "", part, str(p["used"]), str(p["rejected"]), rms, nis)
     console.print(table)
+    _notes_and_outputs(console, summary)
+
+
+def _notes_and_outputs(console, summary: dict) -> None:
     for note in summary["notes"]:
         console.print(f"  note: {note}")
     for name, path in summary.get("outputs", {}).items():
@@ -104,11 +108,7 @@ def control_summary(summary: dict) -> None:
             table.add_row(f"{row['eta']:g}", _num(c["v_rmse"]), _num(c["omega_rmse"]), _num(c["lag_s"], ".3f"),
                           f"{row['one_step_tracking_error_m']:.4f}", f"{row['v_tilde_rms'][0]:.4f}", f"{row['v_tilde_rms'][1]:.4f}")
         console.print(table)
-    for note in summary["notes"]:
-        console.print(f"  note: {note}")
-    for name, path in summary.get("outputs", {}).items():
-        console.print(f"  {name}: {path}")
-    console.print()
+    _notes_and_outputs(console, summary)
 
 
 def metrics_summary(result: dict) -> None:
