@@ -45,29 +45,19 @@ def resimulate(
     if ticks.size == 0:
         raise DdrReplayError("no controller tick falls after the first state sample")
     ctrl = IntelligentController(cfg, reference)
-    steps = []
-    prev = None
-    for tick, j in zip(ticks.tolist(), idx.tolist(), strict=True):
-        dt = 1.0 / cfg.rate_hz if prev is None else (tick - prev) / 1e9
-        prev = tick
-        steps.append(ctrl.step((tick - t0_ns) / 1e9, float(states.x[j]), float(states.y[j]), float(states.theta[j]),
-                               float(states.v[j]), float(states.omega[j]), dt))
+    dt = np.empty(ticks.size)
+    dt[0] = 1.0 / cfg.rate_hz
+    dt[1:] = np.diff(ticks) / 1e9
+    x, y, theta, v, omega = (np.asarray(a, float)[idx] for a in (states.x, states.y, states.theta, states.v, states.omega))
+    out = ctrl.open_loop((ticks - t0_ns) / 1e9, dt, x, y, theta, v, omega)
     logged = np.full((ticks.size, 2), np.nan)
     if logged_cmd is not None and logged_cmd[0].size:
         t_cmd, values = logged_cmd
         k = np.searchsorted(t_cmd, ticks, side="left")
         hit = (k < t_cmd.size) & (t_cmd[np.minimum(k, t_cmd.size - 1)] == ticks)
         logged[hit] = values[k[hit]]
-    stack = lambda name: np.array([getattr(s, name) for s in steps])  # noqa: E731
-    return rec.ControlTrace(
-        t_ns=ticks, t_s=(ticks - t0_ns) / 1e9,
-        state=np.column_stack([states.x[idx], states.y[idx], states.theta[idx], states.v[idx], states.omega[idx]]),
-        reference=np.column_stack([stack("x_r"), stack("y_r"), stack("theta_r"), stack("v_d"), stack("omega_d")]),
-        errors=np.column_stack([stack("e_x"), stack("e_y"), stack("e_theta")]),
-        v_c=stack("v_c"), vr_dot=stack("vr_dot"), v_tilde=stack("v_tilde"), d_hat=stack("d_hat"), tau=stack("tau"),
-        accel=stack("accel"), cmd_raw=stack("cmd_raw"), cmd=stack("cmd"), phi_v=stack("phi_v"),
-        phi_omega=stack("phi_omega"), w_v=stack("w_v"), w_omega=stack("w_omega"), logged_cmd=logged,
-    )
+    return rec.ControlTrace(t_ns=ticks, t_s=(ticks - t0_ns) / 1e9, state=np.column_stack([x, y, theta, v, omega]),
+                            logged_cmd=logged, **out)
 
 
 def command_error(trace: rec.ControlTrace, *, max_lag_s: float = 1.0) -> dict:

@@ -132,3 +132,28 @@ def test_fit_circle_recovers_the_reference():
     assert fitted.cx == pytest.approx(0.3, abs=0.003) and fitted.cy == pytest.approx(-0.2, abs=0.003)
     assert fitted.r == pytest.approx(0.5, abs=0.003) and fitted.omega == pytest.approx(-0.45, abs=1e-3)
     assert fitted.phase == pytest.approx(1.0, abs=0.02)
+
+
+@pytest.mark.parametrize("options", [{}, {"rbf_input": "v_tilde"}, {"vr_dot": "feedforward"}, {"conversion": "integrate"},
+                                     {"d": 0.05, "conversion": "integrate", "rbf_input": "v_tilde"}])
+def test_open_loop_is_step_tick_by_tick_bit_for_bit(options):
+    """The re-simulation runs every tick at once; the closed-loop simulator steps. Both must give the
+    same numbers, so that a simulated log is reproduced exactly (including a zero and a long dt)."""
+    rng = np.random.default_rng(1)
+    n = 2000
+    t = np.arange(n) * 0.05
+    dt = np.full(n, 0.05)
+    dt[100], dt[200] = 0.0, 0.11
+    x, y = 0.5 * np.cos(0.5 * t) + rng.normal(0, .02, n), 0.5 * np.sin(0.5 * t) + rng.normal(0, .02, n)
+    th = 0.5 * t + np.pi / 2 + rng.normal(0, .05, n)
+    v, w = 0.25 + rng.normal(0, .05, n), 0.5 + rng.normal(0, 1.0, n)
+    cfg = dataclasses.replace(CREATE3, **options)
+    ref = Circle(0.0, 0.0, 0.5, 0.5)
+    stepped, batched = IntelligentController(cfg, ref), IntelligentController(cfg, ref)
+    steps = [stepped.step(t[i], x[i], y[i], th[i], v[i], w[i], dt[i]) for i in range(n)]
+    out = batched.open_loop(t, dt, x, y, th, v, w)
+    for name in ("cmd", "cmd_raw", "d_hat", "w_v", "w_omega", "phi_v", "tau", "accel", "vr_dot", "v_c"):
+        np.testing.assert_array_equal(out[name], np.array([getattr(s, name) for s in steps]), err_msg=name)
+    np.testing.assert_array_equal(out["errors"], [[s.e_x, s.e_y, s.e_theta] for s in steps])
+    assert (out["cmd"] != out["cmd_raw"]).any()  # the saturation was exercised
+    np.testing.assert_array_equal(batched.net_v.weights, stepped.net_v.weights)
