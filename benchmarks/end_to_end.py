@@ -65,10 +65,12 @@ def main() -> None:
     pipeline.run_one(path, args.dir / "warm")  # numba's cache, imports, the page cache
     raw = min(raw_read(path) for _ in range(args.repeat))
     best = None
+    wholes = []
     for _ in range(args.repeat):  # the best of several: a shared machine is noisy
         start = time.perf_counter()
         summary = pipeline.run_one(path, args.dir / "run")
         whole = time.perf_counter() - start
+        wholes.append(whole)
         if best is None or whole < best[0]:
             best = (whole, summary)
     whole, summary = best
@@ -79,7 +81,7 @@ def main() -> None:
         print(f"{name:12} {seconds:8.3f} {seconds / raw:10.2f}")
     for name, seconds in summary["output_s"].items():
         print(f"  {name:10} {seconds:8.3f} {seconds / raw:10.2f}  (side by side within outputs)")
-    print(f"{'whole run':12} {whole:8.3f} {whole / raw:10.2f}")
+    print(f"{'whole run':12} {whole:8.3f} {whole / raw:10.2f}  (best of {len(wholes)}; median {sorted(wholes)[len(wholes) // 2]:.3f} s)")
     rtf = duration / whole
     print(f"real-time factor {rtf:.0f}x (goal >= 300x: {'met' if rtf >= 300 else 'NOT met'})")
     if args.memory_minutes:

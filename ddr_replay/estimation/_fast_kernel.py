@@ -29,8 +29,10 @@ def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
     return min(max(a, -lim), lim)
 
 @njit
-def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T):
-    uacc = np.zeros(6)
+def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T, TT, U, nz, nnz,
+            uacc, xn):
+    for i in range(6):
+        uacc[i] = 0.0
     if use_ctrl:
         for i in range(6):
             if ccfg[i]:
@@ -98,7 +100,6 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
                 x[9 + i] += uacc[3 + i] * dt
             if ccfg[i]:
                 x[12 + i] = uacc[i]
-    xn = np.zeros(15)
     for i in range(15):
         s = 0.0
         for j in range(15):
@@ -110,31 +111,43 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
     for i in range(3, 6):
         x[i] = normalize(x[i])
     # T = J P, then P = T J^T + dt Q. J is sparse: its nonzero columns per row, in increasing order,
-    # so the sums take the same terms in the same order as the dense products that skip zeros.
-    nz = np.empty((15, 15), np.int64)
-    nnz = np.zeros(15, np.int64)
+    # so the sums take the same terms in the same order as the dense products that skip zeros. The
+    # loops run over whole rows (j innermost, contiguous): each element's sum is unchanged, term for
+    # term, and the rows vectorize.
     for i in range(15):
+        n = 0
         for k in range(15):
             if J[i, k] != 0.0:
-                nz[i, nnz[i]] = k
-                nnz[i] += 1
+                nz[i, n] = k
+                n += 1
+        nnz[i] = n
     for i in range(15):
         for j in range(15):
-            s = 0.0
-            for c in range(nnz[i]):
-                k = nz[i, c]
-                s += J[i, k] * P[k, j]
-            T[i, j] = s
+            T[i, j] = 0.0
+        for c in range(nnz[i]):
+            k = nz[i, c]
+            jik = J[i, k]
+            for j in range(15):
+                T[i, j] += jik * P[k, j]
+    # P[i, j] = sum_k T[i, k] J[j, k]: as U = J T^T row by row (U[j, i] = P[i, j])
     for i in range(15):
         for j in range(15):
-            s = 0.0
-            for c in range(nnz[j]):
-                k = nz[j, c]
-                s += T[i, k] * J[j, k]
+            TT[j, i] = T[i, j]
+    for j in range(15):
+        for i in range(15):
+            U[j, i] = 0.0
+        for c in range(nnz[j]):
+            k = nz[j, c]
+            jjk = J[j, k]
+            for i in range(15):
+                U[j, i] += jjk * TT[k, i]
+    for i in range(15):
+        for j in range(15):
             q = Q[i, j]
             if dynamic and i < 6 and j < 6:
                 q = q * qscale
-            P[i, j] = s + dt * q
+            P[i, j] = U[j, i] + dt * q
+
 
 @njit
 def invert(S, m, Sinv):
@@ -173,11 +186,18 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
     F = np.zeros((15, 15))
     J = np.zeros((15, 15))
     T = np.zeros((15, 15))
+    TT = np.zeros((15, 15))
+    U = np.zeros((15, 15))
+    nz = np.zeros((15, 15), np.int64)
+    nnz = np.zeros(15, np.int64)
+    uacc = np.zeros(6)
+    xn = np.zeros(15)
     R = np.zeros((15, 15))
     S = np.zeros((15, 15))
     Sinv = np.zeros((15, 15))
     K = np.zeros((15, 15))
     AP = np.zeros((15, 15))
+    KT = np.zeros((15, 15))
     Rs = np.zeros((15, 15))
     idx = np.zeros(15, np.int64)
     z = np.zeros(15)
@@ -189,7 +209,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
         if kinds[e] == 1:
             if initialized and t > last:
                 predict(x, P, (t - last) * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
-                        dec_lim, dec_gain, F, J, T)
+                        dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn)
                 last = t
         else:
             jm = ev_index[e]
@@ -237,7 +257,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                 delta = t - last
                 if delta > 0:
                     predict(x, P, delta * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
-                            dec_lim, dec_gain, F, J, T)
+                            dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn)
                 m = 0
                 for i in range(15):
                     if mask_all[jm, i] and math.isfinite(z[i]):
@@ -272,13 +292,16 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                     if d2 >= thr2_all[jm]:
                         status[jm] = 2
                     else:
+                        # The products run with j innermost over contiguous rows (they vectorize);
+                        # each element's sum takes the same terms in the same order.
                         # K = P H^T S^-1  (15 x m)
                         for i in range(15):
                             for b in range(m):
-                                s = 0.0
-                                for a in range(m):
-                                    s += P[i, idx[a]] * Sinv[a, b]
-                                K[i, b] = s
+                                K[i, b] = 0.0
+                            for a in range(m):
+                                pia = P[i, idx[a]]
+                                for b in range(m):
+                                    K[i, b] += pia * Sinv[a, b]
                         for i in range(15):
                             s = 0.0
                             for a in range(m):
@@ -287,23 +310,30 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                         # AP = (I - K H) P = P - K P[idx, :]
                         for i in range(15):
                             for j in range(15):
-                                s = P[i, j]
-                                for a in range(m):
-                                    s -= K[i, a] * P[idx[a], j]
-                                AP[i, j] = s
+                                AP[i, j] = P[i, j]
+                            for a in range(m):
+                                kia = K[i, a]
+                                r = idx[a]
+                                for j in range(15):
+                                    AP[i, j] -= kia * P[r, j]
                         # P = AP (I - K H)^T + K R K^T = AP - AP[:, idx] K^T + (K R) K^T
                         for i in range(15):
                             for b in range(m):
-                                s = 0.0
-                                for a in range(m):
-                                    s += K[i, a] * Rs[a, b]
-                                T[i, b] = s  # K R
+                                T[i, b] = 0.0
+                            for a in range(m):
+                                kia = K[i, a]
+                                for b in range(m):
+                                    T[i, b] += kia * Rs[a, b]  # K R
+                        for a in range(m):
+                            for j in range(15):
+                                KT[a, j] = K[j, a]
                         for i in range(15):
                             for j in range(15):
-                                s = AP[i, j]
-                                for a in range(m):
-                                    s += (T[i, a] - AP[i, idx[a]]) * K[j, a]
-                                P[i, j] = s
+                                P[i, j] = AP[i, j]
+                            for a in range(m):
+                                c = T[i, a] - AP[i, idx[a]]
+                                for j in range(15):
+                                    P[i, j] += c * KT[a, j]
                         for i in range(3, 6):
                             x[i] = normalize(x[i])
                         status[jm] = 1

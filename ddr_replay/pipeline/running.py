@@ -237,8 +237,6 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
             r.info, r.scenario, r.ekf_cfg, r.ekf_run, r.control, r.metrics, r.skipped)
         scene = scene_of(log, r.role_map, ekf_run, control) if cfg.recording or cfg.figures else None
     lap("scene")
-    # The outputs do not depend on each other: the figures and the tables are written in threads
-    # (matplotlib's Agg, pyarrow and rerun's encoder spend most of it outside the GIL).
     from concurrent.futures import ThreadPoolExecutor
 
     def timed(job: Callable[[], None]) -> Callable[[], float]:
@@ -270,13 +268,17 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         write_recording(scene, out / "replay.rrd")
         files["recording"] = "replay.rrd"
 
-    jobs = {"recording": recording_job if cfg.recording else None, "figures": figures_job if cfg.figures else None,
-            "tables": tables_job}
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {name: pool.submit(timed(job)) for name, job in jobs.items() if job is not None}
-        for name, future in futures.items():
-            output_s[name] = round(future.result(), 4)  # re-raises a job's error here
-            say({"tables": "writing"}.get(name, name))
+    # The tables are written in a second thread (pyarrow encodes outside the GIL); the recording and
+    # the figures one after the other in this one (in two threads they slowed each other down).
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        tables = pool.submit(timed(tables_job))
+        for name, job in (("recording", recording_job if cfg.recording else None),
+                          ("figures", figures_job if cfg.figures else None)):
+            if job is not None:
+                output_s[name] = round(timed(job)(), 4)
+                say(name)
+        output_s["tables"] = round(tables.result(), 4)  # re-raises its error here
+        say("writing")
     lap("outputs")
     order = list(FILE_WHAT)
     ordered = sorted(files, key=lambda k: order.index(k) if k in order else len(order))
