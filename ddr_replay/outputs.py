@@ -41,3 +41,56 @@ def atomic_path(out: Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+class ParquetRows:
+    """A Parquet file written batch by batch (``write`` a dict of columns), atomically: it appears at
+    ``out`` on ``close`` only, and not at all when nothing was written or ``discard`` is called.
+    The first batch fixes the schema."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+        self._writer = None
+        self._tmp: Path | None = None
+        self.rows = 0
+
+    def write(self, columns: dict) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table(columns)
+        if self._writer is None:
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.out.name}.", suffix=".tmp", dir=self.out.parent)
+            os.close(fd)
+            self._tmp = Path(tmp)
+            self._writer = pq.ParquetWriter(tmp, table.schema)
+        else:
+            table = table.cast(self._writer.schema)
+        self._writer.write_table(table)
+        self.rows += table.num_rows
+
+    def close(self) -> bool:
+        """Moves the file into place; False when nothing was written."""
+        if self._writer is None:
+            return False
+        self._writer.close()
+        os.replace(self._tmp, self.out)
+        self._writer = None
+        return True
+
+    def discard(self) -> None:
+        if self._writer is not None:
+            with contextlib.suppress(Exception):
+                self._writer.close()
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self._tmp)
+            self._writer = None
+
+
+def write_parquet(columns: dict, out: Path) -> None:
+    """One table of columns to ``out``, atomically (pyarrow directly: no pandas frame in between)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    with atomic_path(out) as tmp:
+        pq.write_table(pa.table(columns), tmp)

@@ -324,6 +324,7 @@ class StateSamples:
     theta: np.ndarray  # (n,) rad
     v: np.ndarray  # (n,) m/s forward, body frame
     omega: np.ndarray  # (n,) rad/s
+    z: np.ndarray | None = None  # (n,) m, where the source has it (the 3-D view)
 
     def __len__(self) -> int:
         return int(self.t_ns.shape[0])

@@ -17,7 +17,7 @@ from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, Pro
 from ddr_replay.estimation.measurement import PART_NAMES, Measurements
 from ddr_replay.estimation.prepare import Frames, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
-from ddr_replay.estimation.state import STATE_NAMES
+from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
 from ddr_replay.logs import TransformBuffer, clock
 from ddr_replay.logs.log import Log
 from ddr_replay.logs.roles import RoleMap
@@ -75,46 +75,121 @@ class EkfRun:
                 out[name] = float(x[i])
         return out
 
-    def sensor_stats(self) -> dict[str, dict]:
+    @property
+    def n_measurements(self) -> int:
+        return len(self.measurements)
+
+    def states(self) -> rec.StateSamples:
+        """The planar state after every event: what the controller, the metrics and the views use."""
+        tr = self.trace()
+        x = tr.state
+        return rec.StateSamples(source=f"fused ({self.config.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
+                                theta=x[:, 5], v=x[:, 6], omega=x[:, 11], z=x[:, 2])
+
+    def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t_ns, position (k, 2), its 2 x 2 covariance (k, 2, 2)) at each published row."""
+        tr = self.trace()
+        pub = np.flatnonzero(tr.published)
+        return tr.t_ns[pub], tr.state[pub, :2], tr.pose_covariance[:, :2, :2]
+
+    def rejected(self) -> tuple[np.ndarray, list[str]]:
+        """Stamps and input labels ("wheel odometry twist") of the measurements the gate rejected."""
         m, r = self.measurements, self.result
-        stats = {}
+        rows = np.flatnonzero(r.status == 2)
+        names = [s.display for s in self.config.sensors]
+        return m.t_ns[rows], [f"{names[m.sensor[j]]} {PART_NAMES[m.part[j]]}" for j in rows]
+
+    def residuals(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Per input part ("<sensor>_<part>"): stamps, the columns it measured (15 bools, without
+        two_d_mode's pseudo-measurements), the innovations of those columns and the NIS, at each
+        measurement the gate judged."""
+        m, r = self.measurements, self.result
+        out = {}
+        for i, sensor in enumerate(self.config.sensors):
+            for p, pname in enumerate(PART_NAMES):
+                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & ((r.status == 1) | (r.status == 2)))
+                if rows.size == 0:
+                    continue
+                measured = m.mask[rows].any(axis=0)
+                if m.two_d[rows].any():
+                    measured[list(TWO_D_INDICES)] = False
+                innovation = r.innovation[rows]
+                measured &= np.isfinite(innovation).any(axis=0)
+                out[f"{sensor.display}_{pname}"] = (m.t_ns[rows], measured, innovation[:, measured], r.nis[rows])
+        return out
+
+    def stat_sums(self) -> dict:
+        """The sums behind ``sensor_stats``: they add up over the batches of a windowed replay."""
+        m, r = self.measurements, self.result
+        sums: dict = {}
         for i, sensor in enumerate(self.config.sensors):
             if sensor.name not in self.topics:
                 continue  # the log had no topic for it
             rows = m.sensor == i
             status = r.status[rows]
-            entry = {
-                "label": sensor.display, "topic": self.topics.get(sensor.name), "measurements": int(rows.sum()),
-                "used": int(np.count_nonzero((status == 1) | (status == 3))),
-                "rejected": int(np.count_nonzero(status == 2)),
-                "empty": int(np.count_nonzero(status == 4)),
-                "parts": {},
-            }
+            entry = {"measurements": int(rows.sum()), "used": int(np.count_nonzero((status == 1) | (status == 3))),
+                     "rejected": int(np.count_nonzero(status == 2)), "empty": int(np.count_nonzero(status == 4)),
+                     "parts": {}}
             for p, pname in enumerate(PART_NAMES):
                 sel = rows & (m.part == p)
                 if not sel.any():
                     continue
-                innov = r.innovation[sel]
                 judged = (r.status[sel] == 1) | (r.status[sel] == 2)
-                fused = np.flatnonzero(m.mask[sel].any(axis=0))
-                rms = {}
-                for k in fused:
-                    v = innov[judged, k]
-                    v = v[np.isfinite(v)]
-                    if v.size:
-                        rms[STATE_NAMES[k]] = float(np.sqrt(np.mean(v * v)))
+                innov = r.innovation[sel][judged]
+                finite = np.isfinite(innov)
                 nis = r.nis[sel][judged]
-                dof = m.mask[sel].sum(axis=1)[judged]
                 entry["parts"][pname] = {
                     "measurements": int(sel.sum()),
                     "used": int(np.count_nonzero((r.status[sel] == 1) | (r.status[sel] == 3))),
                     "rejected": int(np.count_nonzero(r.status[sel] == 2)),
-                    "innovation_rms": rms,
-                    "nis_mean": float(np.nanmean(nis)) if nis.size and np.isfinite(nis).any() else None,
-                    "nis_dof_mean": float(dof.mean()) if dof.size else None,
+                    "sq": (np.where(finite, innov, 0.0) ** 2).sum(axis=0), "n": finite.sum(axis=0),
+                    "nis": float(np.nansum(nis)), "nis_n": int(np.isfinite(nis).sum()),
+                    "dof": int(m.mask[sel].sum(axis=1)[judged].sum()), "judged": int(judged.sum()),
                 }
-            stats[sensor.display] = entry
-        return stats
+            sums[i] = entry
+        return sums
+
+    def sensor_stats(self) -> dict[str, dict]:
+        return sensor_stats_of(self.config, self.topics, self.stat_sums())
+
+
+def add_stat_sums(a: dict, b: dict) -> dict:
+    """The sums of two batches together."""
+    out = {i: {**e, "parts": dict(e["parts"])} for i, e in a.items()}
+    for i, e in b.items():
+        if i not in out:
+            out[i] = e
+            continue
+        mine = out[i]
+        for k in ("measurements", "used", "rejected", "empty"):
+            mine[k] += e[k]
+        for pname, part in e["parts"].items():
+            have = mine["parts"].get(pname)
+            mine["parts"][pname] = part if have is None else {k: have[k] + part[k] for k in part}
+    return out
+
+
+def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict) -> dict[str, dict]:
+    """Per sensor: measurements used, rejected and empty; per part the innovation RMS of each fused
+    state, the mean NIS and the mean number of measured states (its expected value)."""
+    stats = {}
+    for i, entry in sums.items():
+        sensor = config.sensors[i]
+        out = {"label": sensor.display, "topic": topics.get(sensor.name),
+               **{k: entry[k] for k in ("measurements", "used", "rejected", "empty")}, "parts": {}}
+        for pname in PART_NAMES:
+            part = entry["parts"].get(pname)
+            if part is None:
+                continue
+            rms = {STATE_NAMES[k]: float(np.sqrt(part["sq"][k] / part["n"][k])) for k in range(15) if part["n"][k]}
+            out["parts"][pname] = {
+                "measurements": part["measurements"], "used": part["used"], "rejected": part["rejected"],
+                "innovation_rms": rms,
+                "nis_mean": part["nis"] / part["nis_n"] if part["nis_n"] else None,
+                "nis_dof_mean": part["dof"] / part["judged"] if part["judged"] else None,
+            }
+        stats[sensor.display] = out
+    return stats
 
 
 KIND_OF_TYPE = {
@@ -195,6 +270,31 @@ def control_inputs(cfg: EkfConfig, log_: Log, roles: RoleMap, schedule: Schedule
                          np.asarray(c.deceleration_gains))
 
 
+def resolved_config(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[EkfConfig, list[tuple[int, SensorConfig, str]], list[str]]:
+    """The configuration with each sensor's kind taken from its topic, the (index, sensor, topic) the
+    log can feed, and notes on the sensors it cannot."""
+    resolved, notes = resolve_topics(cfg, log_, roles)
+    for note in list(cfg.notes) + notes:
+        log.info("%s", note)
+    if not resolved:
+        raise ConfigError("no configured sensor has a topic in this log", path=log_.path)
+    sensors = list(cfg.sensors)
+    for i, sensor, _t in resolved:
+        sensors[i] = sensor
+    return dataclasses.replace(cfg, sensors=tuple(sensors)), resolved, notes
+
+
+def frames_of(log_: Log, cfg: EkfConfig, static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()) -> Frames:
+    """Static transforms first; the dynamic /tf is read only if a sensor frame needs it."""
+    def with_user_tfs(buffer: TransformBuffer) -> TransformBuffer:
+        for parent, child, t, q in static_tfs:
+            buffer.set_static(parent, child, t, q)
+        return buffer
+
+    tf = with_user_tfs(TransformBuffer(log_.transforms(time="log", static_only=True)))
+    return Frames(tf, cfg.base_link_frame, dynamic=lambda: with_user_tfs(TransformBuffer(log_.transforms(time="log"))))
+
+
 def run_ekf(
     log_: Log,
     cfg: EkfConfig,
@@ -212,15 +312,7 @@ def run_ekf(
         from ddr_replay.pipeline import log_roles
 
         roles = log_roles(log_)
-    resolved, notes = resolve_topics(cfg, log_, roles)
-    for note in list(cfg.notes) + notes:
-        log.info("%s", note)
-    if not resolved:
-        raise ConfigError("no configured sensor has a topic in this log", path=log_.path)
-    sensors = list(cfg.sensors)
-    for i, sensor, _t in resolved:
-        sensors[i] = sensor
-    cfg = dataclasses.replace(cfg, sensors=tuple(sensors))
+    cfg, resolved, notes = resolved_config(cfg, log_, roles)
     topics = sorted({t for _i, _s, t in resolved})
     series = log_.read_many(topics, time=time_source)
     fused: dict[str, set[str]] = {}
@@ -230,14 +322,7 @@ def run_ekf(
         faults, series, {s.name: t for _i, s, t in resolved}, roles, log_.quick_summary()[1] or 0,
         labels={s.label: s.name for _i, s, _t in resolved if s.label}, fused=fused,
     )
-    def with_user_tfs(buffer: TransformBuffer) -> TransformBuffer:
-        for parent, child, t, q in static_tfs:
-            buffer.set_static(parent, child, t, q)
-        return buffer
-
-    # Static transforms first; the dynamic /tf is read only if a sensor frame needs it.
-    tf = with_user_tfs(TransformBuffer(log_.transforms(time="log", static_only=True)))
-    frames = Frames(tf, cfg.base_link_frame, dynamic=lambda: with_user_tfs(TransformBuffer(log_.transforms(time="log"))))
+    frames = frames_of(log_, cfg, static_tfs)
     parts: list[Measurements] = []
     for i, sensor, topic in resolved:
         parts += prepare_sensor(series[topic], sensor, i, cfg, frames)

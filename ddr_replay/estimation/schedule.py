@@ -41,13 +41,16 @@ def fusion_order(meas: Measurements) -> np.ndarray:
     return np.lexsort((meas.seq, meas.part, meas.sensor, meas.t_ns))
 
 
-def stamp_order(meas: Measurements, cfg: EkfConfig) -> Schedule:
+def stamp_order(meas: Measurements, cfg: EkfConfig, origin_ns: int | None = None) -> Schedule:
+    """Fusion order; a row is published when the next one falls in a later period of ``frequency``
+    (periods counted from ``origin_ns``, the first measurement's stamp unless given: a windowed
+    replay gives the whole log's)."""
     order = fusion_order(meas)
     t = meas.t_ns[order]
     output = np.zeros(t.size, bool)
     if t.size:
         period = 1e9 / cfg.frequency
-        tick = np.floor((t - t[0]) / period).astype(np.int64)
+        tick = np.floor((t - (t[0] if origin_ns is None else origin_ns)) / period).astype(np.int64)
         output[:-1] = tick[1:] > tick[:-1]
         output[-1] = True
     return Schedule(np.zeros(t.size, np.int64), order.astype(np.int64), t.astype(np.int64), output)

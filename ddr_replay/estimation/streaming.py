@@ -39,6 +39,9 @@ class StreamingEkf:
         self._pending: dict[str, list[rec.TimeSeries]] = {t: [] for t in topics}
         self._context: dict[str, rec.TimeSeries | None] = {t: None for t in topics}
         self._seen: dict[str, int] = dict.fromkeys(topics, 0)
+        self.batch: tuple | None = None  # (measurements, schedule, result) of the last advance
+        self._carry: Measurements | None = None  # prepared rows that wait for the next advance
+        self._origin: int | None = None  # the first stamp: where the publication periods start
 
     def add(self, topic: str, samples: rec.TimeSeries) -> None:
         if topic in self._pending and len(samples):
@@ -52,14 +55,23 @@ class StreamingEkf:
     def initialized(self) -> bool:
         return self.state.initialized
 
-    def advance(self) -> np.ndarray:
-        """Fuse the samples added so far; the state after the last of them."""
+    def advance(self, before_ns: int | None = None) -> np.ndarray:
+        """Fuse the samples added so far (only those stamped before ``before_ns`` when given: the
+        rest waits); the state after the last of them. ``batch`` holds what this call fused."""
         parts: list[Measurements] = []
         batches = {}
         for topic, pending in self._pending.items():
             if pending:
-                batches[topic] = type(pending[0]).concat(pending)
+                whole = type(pending[0]).concat(pending) if len(pending) > 1 else pending[0]
                 pending.clear()
+                if before_ns is not None:  # a topic's samples come in stamp order: a prefix is ready
+                    ready = int(np.searchsorted(whole.t_ns, before_ns, side="left"))
+                    if ready < len(whole):
+                        pending.append(whole.select(np.arange(ready, len(whole))))
+                    if ready == 0:
+                        continue
+                    whole = whole.select(np.arange(ready)) if ready < len(whole) else whole
+                batches[topic] = whole
         for index, sensor, topic in self.inputs:
             if topic not in batches:
                 continue
@@ -80,9 +92,24 @@ class StreamingEkf:
             last = chunk.select(kept[-1:]) if kept.size else first
             self._context[topic] = type(new).concat([first, last])
             self._seen[topic] += len(new)
-        meas = Measurements.concat(parts)
+        meas = Measurements.concat(([self._carry] if self._carry is not None else []) + parts)
+        self._carry = None
+        self.batch = None
+        if before_ns is not None and len(meas):
+            # Publication goes by periods of ``frequency``: the rows of the period that ``before_ns``
+            # falls in wait for the next call, so that whether a row is published (the next row is in
+            # a later period) is known when it is fused.
+            if self._origin is None:
+                self._origin = int(meas.t_ns.min())  # nothing later can be stamped before it
+            period = 1e9 / self.cfg.frequency
+            late = np.floor((meas.t_ns - self._origin) / period) >= np.floor((np.int64(before_ns) - self._origin) / period)
+            if late.any():
+                self._carry = meas.take(np.flatnonzero(late))
+                meas = meas.take(np.flatnonzero(~late))
         if len(meas):
-            result = self._engine.run(meas, stamp_order(meas, self.cfg), self.state)
+            schedule = stamp_order(meas, self.cfg, self._origin)
+            result = self._engine.run(meas, schedule, self.state)
+            self.batch = (meas, schedule, result)
             self.state = ProcessInputs(
                 x0=result.final_x, P0=result.final_P, Q=self.state.Q, dynamic_q=self.state.dynamic_q,
                 gravity=self.state.gravity, initialized=result.initialized, last_t_ns=result.last_t_ns,

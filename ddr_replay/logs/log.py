@@ -121,6 +121,14 @@ class Log:
     def message_count(self) -> int:
         return sum(t.count for t in self.topics().values())
 
+    def message_counts(self) -> dict[str, int | None]:
+        """Messages per topic from the storages' indexes, without a pass (None where not indexed)."""
+        out: dict[str, int | None] = {}
+        for name, t in self._topics.items():
+            counts = [c.count for _i, c in t.channels]
+            out[name] = None if any(c is None for c in counts) else sum(counts)
+        return out
+
     @property
     def salvage_notes(self) -> list[str]:
         return [f"{s.path.name}: {s.salvage_note}" for s in self._storages if s.salvage_note]
@@ -286,8 +294,10 @@ class Log:
         return self._records[key]
 
     def _read(self, topic: str, *, time: str, bulk: bool) -> rec.TimeSeries:
+        return self._decode(topic, self.read_raw(topic), time=time, bulk=bulk)
+
+    def _decode(self, topic: str, raw: RawMessages, *, time: str, bulk: bool) -> rec.TimeSeries:
         t = self._require(topic)
-        raw = self.read_raw(topic)
         decoder = self._decoder_for(topic, raw.data[0] if raw.data else None)
         n = len(raw.data)
         try:
@@ -315,6 +325,40 @@ class Log:
                 log_ns=raw.log_ns, frame_id=frame_id, **fields,
             )
         return clock.order_by(series, time, has_header=entry[1] if entry else "header.stamp.sec" in cols, where=self.path)
+
+    @property
+    def can_read_windows(self) -> bool:
+        """Whether ``windows`` reads only each window's messages (MCAP chunks, an indexed sqlite3
+        table); a ROS 1 bag or a salvaged log would be read whole for every window."""
+        return bool(self._storages) and all(s.can_read_ranges for s in self._storages)
+
+    def windows(self, topics: Sequence[str], *, seconds: float = 30.0, time: str = "header") -> Iterator[dict[str, rec.TimeSeries]]:
+        """The messages of ``topics`` window by window of log time (``seconds`` each, from the first
+        message), decoded as ``read`` decodes them but not kept: one pass over a long log in bounded
+        memory. Each window's series is ordered by ``time`` within the window."""
+        if time not in TIME_SOURCES:
+            raise UsageError(f"--time {time!r}: choose header or log")
+        _n, first, last, _d = self.quick_summary()
+        names = [name for name in dict.fromkeys(topics) if not self._require(name).skipped]
+        if first is None or last is None or not names:
+            return
+        by_storage: dict[int, dict[int, str]] = {}
+        for name in names:
+            for i, c in self._topics[name].channels:
+                by_storage.setdefault(i, {})[c.key] = name
+        step = max(1, int(seconds * 1e9))
+        for start in range(first, last + 1, step):
+            parts: dict[str, list[RawMessages]] = {name: [] for name in names}
+            for i, key_topic in sorted(by_storage.items()):
+                raw = self._call(i, lambda s, keys=list(key_topic), a=start: s.read_range(keys, a, a + step))
+                if not raw.data:
+                    continue
+                topic_of = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
+                for name in set(key_topic.values()):
+                    rows = np.flatnonzero(topic_of == name)
+                    if rows.size:
+                        parts[name].append(RawMessages(raw.keys[rows], raw.log_ns[rows], [raw.data[j] for j in rows]))
+            yield {name: self._decode(name, self._merge_parts(p), time=time, bulk=True) for name, p in parts.items()}
 
     def read_many(self, topics: Sequence[str], *, time: str = "header") -> dict[str, rec.TimeSeries]:
         """Several topics on one clock: topics stamped in another clock domain than the majority (or not

@@ -135,10 +135,7 @@ def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | No
     if source == "fused":
         cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
         run = run_ekf(log, cfg, roles=roles)
-        trace = run.trace()
-        x = trace.state
-        return rec.StateSamples(source=f"fused ({cfg.source})", t_ns=trace.t_ns, x=x[:, 0], y=x[:, 1], theta=x[:, 5],
-                                v=x[:, 6], omega=x[:, 11]), run
+        return run.states(), run
     topic = roles.get(source) if source in STATE_SOURCES else source
     if topic is None:
         raise UsageError(f"--state {source}: the log has no {source} topic (set it with --role {source}=TOPIC)")

@@ -13,18 +13,18 @@ from ddr_replay.logs.log import Log
 from ddr_replay.pipeline.controlling import control_trace
 
 
-def _trajectory(series):
-    from ddr_replay import records as rec
+def _trajectory(track):
     from ddr_replay.metrics.estimation import Trajectory
+    from ddr_replay.pipeline.tracks import PoseTrack
 
-    if isinstance(series, rec.OdometrySamples):
+    if not isinstance(track, PoseTrack):
+        raise UsageError(f"{track.topic} has no poses to compare")
+    v = omega = None
+    if track.twist_variance is not None and len(track):
         # A twist whose covariance says "not measured" (REP 105's huge variances) is not compared.
-        big = lambda k: len(series) and float(np.median(series.twist_covariance[:, k, k])) >= 1e3  # noqa: E731
-        return Trajectory(series.t_ns, series.position[:, 0], series.position[:, 1], series.yaw_rad,
-                          None if big(0) else series.linear_velocity[:, 0], None if big(5) else series.angular_velocity[:, 2])
-    if isinstance(series, rec.PoseSamples):
-        return Trajectory(series.t_ns, series.position[:, 0], series.position[:, 1], series.yaw_rad)
-    raise UsageError(f"{series.topic} is {series.msgtype}: no poses to compare")
+        big = lambda k: float(np.median(track.twist_variance[:, k])) >= 1e3  # noqa: E731
+        v, omega = (None if big(0) else track.v), (None if big(1) else track.omega)
+    return Trajectory(track.t_ns, track.x, track.y, track.yaw, v, omega)
 
 
 def metrics(
@@ -97,24 +97,28 @@ def tracking_of(res, *, steady_from: float | None = None, steady_to: float | Non
 
 
 def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, association: str = "interpolate",
-                  tolerance_s: float = 0.02, alignment: str = "none") -> dict | None:
+                  tolerance_s: float = 0.02, alignment: str = "none", tracks=None) -> dict | None:
     """Every odometry source and the EKF against ground truth (the ground_truth role, or the pose
     topic ``truth``); None when the log has no such topic."""
     from ddr_replay.metrics.estimation import Trajectory, estimation_errors
+    from ddr_replay.pipeline.tracks import Tracks
 
     gt_topic = truth or role_map.get("ground_truth")
     if gt_topic is None:
         return None
-    gt = _trajectory(log.read(gt_topic))
+    tracks = tracks or Tracks(log, [])
+    gt_track = tracks.get(gt_topic)
+    if gt_track is None:
+        raise UsageError(f"{gt_topic} is {log.msgtype(gt_topic)}: no poses to compare")
+    gt = _trajectory(gt_track)
     sources = {}
     for role in ("wheel_odom", "lidar_odom", "visual_odom"):
         topic = role_map.get(role)
         if topic is not None and topic != gt_topic:
-            sources[role] = (topic, _trajectory(log.read(topic)))
+            sources[role] = (topic, _trajectory(tracks.get(topic)))
     if ekf_run is not None:
-        et = ekf_run.trace()
-        sources["fused"] = ("EKF", Trajectory(et.t_ns, et.state[:, 0], et.state[:, 1], et.state[:, 5],
-                                               et.state[:, 6], et.state[:, 11]))
+        s = ekf_run.states()
+        sources["fused"] = ("EKF", Trajectory(s.t_ns, s.x, s.y, s.theta, s.v, s.omega))
     return {
         "ground_truth": gt_topic, "association": association, "alignment": alignment,
         "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,

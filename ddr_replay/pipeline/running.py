@@ -39,7 +39,7 @@ from pathlib import Path
 from ddr_replay import __version__
 from ddr_replay.errors import ConfigError, DdrReplayError
 from ddr_replay.logs import ReadOptions, open_log
-from ddr_replay.outputs import atomic_path
+from ddr_replay.outputs import ParquetRows, atomic_path, write_parquet
 from ddr_replay.pipeline.common import log_roles
 
 RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
@@ -142,49 +142,76 @@ class Replayed:
     control: object | None
     metrics: dict
     skipped: list[str]
+    tracks: object = None  # the sensor tracks the views use (pipeline.tracks.Tracks)
+    windowed: bool = False  # read window by window (bounded memory), not whole
+
+
+WINDOW_S = 30.0  # the windowed pass reads this much log time at once
 
 
 def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set: dict | None = None,
-           say: Callable[[str], None] | None = None, lap: Callable[[str], None] | None = None) -> Replayed:
+           say: Callable[[str], None] | None = None, lap: Callable[[str], None] | None = None,
+           on_trace: Callable | None = None) -> Replayed:
     """EKF, controller re-simulation and metrics of an opened log, each stage skipped (with the
     reason and the option that would enable it) where the log does not allow it. ``ekf_set``:
-    parameter changes applied to the resolved EKF configuration (see ``with_ekf_changes``)."""
-    from ddr_replay import records as rec
+    parameter changes applied to the resolved EKF configuration (see ``with_ekf_changes``);
+    ``on_trace``: called with the EKF's full trace (batch by batch in a windowed pass).
+
+    Where the log and the EKF configuration allow it (MCAP or indexed sqlite3 storage, stamp order,
+    no use_control, no faults), the log is read once, window by window, and only what the later
+    stages use is kept: memory stays bounded on long logs, and the results are those of the whole
+    log (``estimation.windowed``)."""
     from ddr_replay.estimation import run_ekf
     from ddr_replay.estimation.faults import parse_fault
+    from ddr_replay.estimation.windowed import WholeLogNeeded, windowed_reason
     from ddr_replay.pipeline.controlling import resimulate_log
     from ddr_replay.pipeline.measuring import estimation_of, tracking_of
+    from ddr_replay.pipeline.tracks import Tracks
     from ddr_replay.scenario.native import with_ekf_changes
 
     say = say or (lambda _name: None)
     lap = lap or (lambda _name: None)
     skipped: list[str] = []
     role_map = log_roles(log, roles=roles)
-    log.prefetch(sorted(set(role_map.topics.values())))  # every stage's topics in one pass over the log
     scenario = log.scenario
     messages, _first, _last, duration = log.quick_summary()
     info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
             "messages": messages, "roles": dict(role_map.topics)}
-    lap("read")
-    say("EKF")
     ekf_cfg = ekf_config_of(cfg, scenario)
     if ekf_set:
         ekf_cfg = with_ekf_changes(ekf_cfg, ekf_set)
+    faults = [parse_fault(f) for f in cfg.faults]
+    track_topics = [role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu")]
+    tracks = Tracks(log, track_topics + [cfg.truth])
     ekf_run = None
-    try:
-        ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=role_map, faults=[parse_fault(f) for f in cfg.faults])
-    except DdrReplayError as err:
-        skipped.append(f"EKF: {err.message}")
+    windowed = log.can_read_windows and windowed_reason(ekf_cfg, faults=faults) is None
+    if windowed:
+        try:
+            ekf_run = _fuse_in_windows(log, ekf_cfg, cfg.engine, role_map, tracks, on_trace)
+        except WholeLogNeeded:
+            windowed, tracks = False, Tracks(log, tracks.topics)
+        except DdrReplayError as err:
+            skipped.append(f"EKF: {err.message}")
+            tracks = Tracks(log, tracks.topics)
+    if windowed:
+        lap("read")
+        say("EKF")
+    else:
+        log.prefetch(sorted(set(role_map.topics.values())))  # every stage's topics in one pass over the log
+        lap("read")
+        say("EKF")
+        try:
+            ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=role_map, faults=faults)
+            if on_trace is not None:
+                on_trace(ekf_run.trace())
+        except DdrReplayError as err:
+            skipped.append(f"EKF: {err.message}")
     lap("ekf")
     control = None
     if ekf_run is not None:
         say("controller")
-        tr = ekf_run.trace()
-        x = tr.state
-        states = rec.StateSamples(source=f"fused ({ekf_cfg.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
-                                  theta=x[:, 5], v=x[:, 6], omega=x[:, 11])
         try:
-            control = resimulate_log(log, role_map, states, ekf_run, preset=cfg.controller_preset,
+            control = resimulate_log(log, role_map, ekf_run.states(), ekf_run, preset=cfg.controller_preset,
                                      overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False)
         except DdrReplayError as err:
             skipped.append(f"controller re-simulation: {err.message}")
@@ -198,7 +225,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     if control is not None:
         metrics.update(tracking_of(control, **{k: v for k, v in cfg.metrics.items()
                                                if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
-    est = estimation_of(log, role_map, ekf_run, truth=cfg.truth,
+    est = estimation_of(log, role_map, ekf_run, truth=cfg.truth, tracks=tracks,
                         **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment")})
     if est is not None:
         metrics["estimation"] = est
@@ -206,7 +233,21 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
         skipped.append("estimation errors: no ground-truth topic; name a pose topic to compare against with "
                        "--truth TOPIC (motion capture, AMCL, a map-based localizer)")
     lap("metrics")
-    return Replayed(info, scenario, role_map, ekf_cfg, ekf_run, control, metrics, skipped)
+    return Replayed(info, scenario, role_map, ekf_cfg, ekf_run, control, metrics, skipped, tracks, windowed)
+
+
+def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
+    """One pass over the log window by window: the EKF fuses each batch as it becomes final and the
+    tracks keep their few columns; nothing else of a window is kept."""
+    from ddr_replay.estimation.windowed import FusedRun, WindowedEkf
+
+    ekf = WindowedEkf(log, ekf_cfg, roles=role_map, engine=engine)
+    run = FusedRun(ekf, on_trace)
+    for window in log.windows(sorted(set(ekf.sensor_topics) | set(tracks.topics)), seconds=WINDOW_S):
+        tracks.add(window)
+        run.add(ekf.feed(window))
+    run.add(ekf.finish())
+    return run
 
 
 def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None, *, options: ReadOptions | None = None,
@@ -231,11 +272,19 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         clock = now
 
     say("reading")
-    with open_log(Path(path), options) as log:
-        r = replay(log, cfg, roles=roles, say=say, lap=lap)
-        info, scenario, ekf_cfg, ekf_run, control, metrics, skipped = (
-            r.info, r.scenario, r.ekf_cfg, r.ekf_run, r.control, r.metrics, r.skipped)
-        scene = scene_of(log, r.role_map, ekf_run, control) if cfg.recording or cfg.figures else None
+    fused = ParquetRows(out / "fused.parquet")  # written as the EKF goes (batch by batch when windowed)
+    try:
+        with open_log(Path(path), options) as log:
+            r = replay(log, cfg, roles=roles, say=say, lap=lap, on_trace=lambda trace: fused.write(trace.columns()))
+            info, scenario, ekf_cfg, ekf_run, control, metrics, skipped = (
+                r.info, r.scenario, r.ekf_cfg, r.ekf_run, r.control, r.metrics, r.skipped)
+            scene = scene_of(log, r.role_map, ekf_run, control, tracks=r.tracks) if cfg.recording or cfg.figures else None
+    except BaseException:
+        fused.discard()
+        raise
+    if fused.close():
+        files["fused"] = "fused.parquet"
+    info["windowed"] = r.windowed
     lap("scene")
     from concurrent.futures import ThreadPoolExecutor
 
@@ -253,13 +302,8 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
             files[Path(written).stem] = Path(written).name
 
     def tables_job() -> None:
-        if ekf_run is not None:
-            with atomic_path(out / "fused.parquet") as tmp:
-                ekf_run.trace().to_dataframe().to_parquet(tmp, index=False)
-            files["fused"] = "fused.parquet"
         if control is not None:
-            with atomic_path(out / "control.parquet") as tmp:
-                control.trace.to_dataframe().to_parquet(tmp, index=False)
+            write_parquet(control.trace.columns(), out / "control.parquet")
             files["control"] = "control.parquet"
 
     def recording_job() -> None:
@@ -303,7 +347,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         "files": files, "out_dir": str(out),
     }
     if ekf_run is not None:
-        summary["ekf"] = {"config": ekf_cfg.source, "engine": ekf_run.engine, "measurements": len(ekf_run.measurements),
+        summary["ekf"] = {"config": ekf_cfg.source, "engine": ekf_run.engine, "measurements": ekf_run.n_measurements,
                           "sensors": ekf_run.sensor_stats(), "final": ekf_run.final(), "notes": ekf_run.notes}
     if control is not None:
         s = control.summary

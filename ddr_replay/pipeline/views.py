@@ -44,12 +44,14 @@ def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, r
         return sc
 
 
-def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None):
-    """The scene of an opened log from what was computed on it (EKF run, re-simulation; either None)."""
-    from ddr_replay.estimation.measurement import PART_NAMES
-    from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
+def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, tracks=None):
+    """The scene of an opened log from what was computed on it (EKF run, re-simulation; either None).
+    ``tracks``: the sensor tracks a windowed run gathered (else they are read from the log)."""
+    from ddr_replay.estimation.state import STATE_NAMES
+    from ddr_replay.pipeline.tracks import ImuTrack, PoseTrack, Tracks
     from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
 
+    tracks = tracks or Tracks(log, [])
     sc = Scene(name=name or log.path.name.removesuffix(".mcap"), start_ns=int(log.quick_summary()[1] or 0),
                labels=dict(role_map.topics))
     if log.scenario and log.scenario.get("controller"):
@@ -58,51 +60,36 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None):
         topic = role_map.get(role)
         if topic is None:
             continue
-        series = log.read(topic)
-        if hasattr(series, "position"):
-            sc.paths[role] = Path2D(series.t_ns, series.position[:, 0], series.position[:, 1], series.position[:, 2],
-                                    series.yaw_rad)
-            period = float(np.median(np.diff(series.log_ns))) / 1e9 if len(series) > 2 else 0.0
+        track = tracks.get(topic)
+        if isinstance(track, PoseTrack):
+            sc.paths[role] = Path2D(track.t_ns, track.x, track.y, track.z, track.yaw)
+            period = float(np.median(np.diff(track.log_ns))) / 1e9 if len(track) > 2 else 0.0
             if period > 0:
-                sc.dropouts[topic] = gaps(series.log_ns, period)
+                sc.dropouts[topic] = gaps(track.log_ns, period)
     imu_topic = role_map.get("imu")
     if imu_topic is not None:
-        imu = log.read(imu_topic)
-        sc.series["imu/angular_velocity"] = Series(imu.t_ns, imu.angular_velocity, ("x", "y", "z"))
-        sc.series["imu/linear_acceleration"] = Series(imu.t_ns, imu.linear_acceleration, ("x", "y", "z"))
+        imu = tracks.get(imu_topic)
+        if isinstance(imu, ImuTrack):
+            sc.series["imu/angular_velocity"] = Series(imu.t_ns, imu.angular_velocity, ("x", "y", "z"))
+            sc.series["imu/linear_acceleration"] = Series(imu.t_ns, imu.linear_acceleration, ("x", "y", "z"))
     cmd_topic = role_map.get("cmd_vel")
     if cmd_topic is not None:
         cmd = log.read(cmd_topic)
         sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]), ("v", "omega"))
     if ekf_run is not None:
-        tr = ekf_run.trace()
-        x = tr.state
-        sc.paths["fused"] = Path2D(tr.t_ns, x[:, 0], x[:, 1], x[:, 2], x[:, 5])
-        pub = np.flatnonzero(tr.published)
-        keep = pub[:: max(1, pub.size // 600)]  # covariance ellipses: a few hundred are plenty
-        k = np.searchsorted(pub, keep)
-        sc.covariance = (tr.t_ns[keep], x[keep][:, :2], tr.pose_covariance[k][:, :2, :2])
-        m, r = ekf_run.measurements, ekf_run.result
-        rejected = np.flatnonzero(r.status == 2)
-        names = [s.display for s in ekf_run.config.sensors]
-        for j in rejected:
-            t = int(m.t_ns[j])
-            sc.rejected.append((t, float(np.interp(t, tr.t_ns, x[:, 0])), float(np.interp(t, tr.t_ns, x[:, 1])),
-                                f"{names[m.sensor[j]]} {PART_NAMES[m.part[j]]}"))
-        for i, sensor in enumerate(ekf_run.config.sensors):
-            for p, pname in enumerate(PART_NAMES):
-                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & ((r.status == 1) | (r.status == 2)))
-                if rows.size == 0:
-                    continue
-                measured = m.mask[rows].any(axis=0)
-                if m.two_d[rows].any():
-                    measured[list(TWO_D_INDICES)] = False  # two_d_mode's pseudo-measurements are not the sensor's
-                cols = [k for k in range(15) if measured[k] and np.isfinite(r.innovation[rows, k]).any()]
-                label = f"{sensor.display}_{pname}"
-                if cols:
-                    sc.series[f"innovation/{label}"] = Series(m.t_ns[rows], r.innovation[rows][:, cols],
-                                                              tuple(STATE_NAMES[k] for k in cols))
-                sc.series[f"nis/{label}"] = Series(m.t_ns[rows], r.nis[rows])
+        st = ekf_run.states()
+        sc.paths["fused"] = Path2D(st.t_ns, st.x, st.y, st.z, st.theta)
+        t_pub, xy, cov = ekf_run.covariance_xy()
+        keep = np.arange(0, t_pub.size, max(1, t_pub.size // 600))  # covariance ellipses: a few hundred are plenty
+        sc.covariance = (t_pub[keep], xy[keep], cov[keep])
+        t_rej, labels = ekf_run.rejected()
+        if t_rej.size:
+            rx, ry = np.interp(t_rej, st.t_ns, st.x), np.interp(t_rej, st.t_ns, st.y)
+            sc.rejected = [(int(t), float(a), float(b), label) for t, a, b, label in zip(t_rej, rx, ry, labels, strict=True)]
+        for label, (t, measured, innovation, nis) in ekf_run.residuals().items():
+            if innovation.shape[1]:
+                sc.series[f"innovation/{label}"] = Series(t, innovation, tuple(STATE_NAMES[k] for k in np.flatnonzero(measured)))
+            sc.series[f"nis/{label}"] = Series(t, nis)
     if control is not None:
         ct = control.trace
         sc.controller_start_ns = int(ct.t_ns[0] - ct.t_s[0] * 1e9)

@@ -24,6 +24,20 @@ def _times(rr, t_ns: np.ndarray, start_ns: int):
             rr.TimeColumn("time", duration=(t - start_ns).astype("timedelta64[ns]"))]
 
 
+BATCH_ROWS = 20_000  # rows per send: rerun copies what it is sent, so a long log goes in slices
+
+
+def _send(rec, rr, path: str, t_ns: np.ndarray, start_ns: int, columns) -> None:
+    """``columns(rows)`` of ``path`` sent slice by slice, each flushed to the file before the next:
+    the recording of an hour costs the memory of a slice, not of the hour."""
+    n = len(t_ns)
+    for a in range(0, max(n, 1), BATCH_ROWS):
+        rows = slice(a, min(n, a + BATCH_ROWS))
+        rec.send_columns(path, indexes=_times(rr, t_ns[rows], start_ns), columns=columns(rows))
+    if n > BATCH_ROWS:
+        rec.flush()
+
+
 def _ellipse(center: np.ndarray, cov: np.ndarray, k: float = 2.0, n: int = 24) -> np.ndarray:
     w, v = np.linalg.eigh(0.5 * (cov + cov.T))
     w = np.sqrt(np.maximum(w, 0.0)) * k
@@ -71,13 +85,14 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
             xy = np.column_stack([p.x - ox, p.y - oy])
             color = COLORS.get(name, (120, 120, 120))
             rec.log(f"/world/{name}/path", rr.LineStrips2D([xy], colors=[color], radii=0.003), static=True)
-            rec.send_columns(f"/world/{name}/pose", indexes=_times(rr, p.t_ns, scene.start_ns),
-                             columns=rr.Points2D.columns(positions=xy).partition(np.ones(len(xy), int)))
+            _send(rec, rr, f"/world/{name}/pose", p.t_ns, scene.start_ns,
+                  lambda rows, xy=xy: rr.Points2D.columns(positions=xy[rows]).partition(np.ones(len(xy[rows]), int)))
             entities += [f"/world/{name}/path", f"/world/{name}/pose"]
             if p.yaw is not None and name == "fused":
                 vec = 0.1 * np.column_stack([np.cos(p.yaw), np.sin(p.yaw)])
-                rec.send_columns("/world/fused/heading", indexes=_times(rr, p.t_ns, scene.start_ns),
-                                 columns=rr.Arrows2D.columns(origins=xy, vectors=vec).partition(np.ones(len(xy), int)))
+                _send(rec, rr, "/world/fused/heading", p.t_ns, scene.start_ns,
+                      lambda rows, xy=xy, vec=vec: rr.Arrows2D.columns(origins=xy[rows], vectors=vec[rows]).partition(
+                          np.ones(len(xy[rows]), int)))
                 entities.append("/world/fused/heading")
             if three_d and p.z is not None:
                 rec.log(f"/world3d/{name}", rr.LineStrips3D([np.column_stack([xy, p.z])], colors=[color]), static=True)
@@ -95,14 +110,13 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
         for path, s in scene.series.items():
             values = np.asarray(s.values, float)
             if values.ndim == 1:
-                rec.send_columns(f"/{path}", indexes=_times(rr, s.t_ns, scene.start_ns),
-                                 columns=rr.Scalars.columns(scalars=values))
+                _send(rec, rr, f"/{path}", s.t_ns, scene.start_ns, lambda rows, v=values: rr.Scalars.columns(scalars=v[rows]))
                 entities.append(f"/{path}")
             else:
                 for k in range(values.shape[1]):
                     name = s.names[k] if k < len(s.names) else str(k)
-                    rec.send_columns(f"/{path}/{name}", indexes=_times(rr, s.t_ns, scene.start_ns),
-                                     columns=rr.Scalars.columns(scalars=values[:, k]))
+                    _send(rec, rr, f"/{path}/{name}", s.t_ns, scene.start_ns,
+                          lambda rows, v=values[:, k]: rr.Scalars.columns(scalars=v[rows]))
                     entities.append(f"/{path}/{name}")
         for topic, intervals in scene.dropouts.items():
             if not intervals:

@@ -63,7 +63,19 @@ class Storage(Protocol):
 
     def read(self, keys: Collection[int]) -> RawMessages: ...
 
+    # Reads by log-time range, for a pass over a long log in bounded memory. ``can_read_ranges`` is
+    # False where a range would cost a scan of the whole file (no chunk or timestamp index).
+    can_read_ranges: bool
+
+    def read_range(self, keys: Collection[int], start_ns: int, end_ns: int) -> RawMessages: ...
+
     def close(self) -> None: ...
+
+
+def range_of(raw: RawMessages, start_ns: int, end_ns: int) -> RawMessages:
+    """The messages of ``raw`` with ``start_ns <= log time < end_ns``."""
+    sel = np.flatnonzero((raw.log_ns >= start_ns) & (raw.log_ns < end_ns))
+    return RawMessages(raw.keys[sel], raw.log_ns[sel], [raw.data[j] for j in sel])
 
 
 def sort_by_time(keys: list[int], log_ns: list[int], data: list[bytes]) -> RawMessages:
@@ -113,6 +125,11 @@ class MemoryStorage:
         wanted = set(keys)
         rows = [m for m in self._messages if m[0] in wanted]
         return sort_by_time([r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows])
+
+    can_read_ranges = False  # everything is in memory already
+
+    def read_range(self, keys: Collection[int], start_ns: int, end_ns: int) -> RawMessages:
+        return range_of(self.read(keys), start_ns, end_ns)
 
     def close(self) -> None:
         self._messages = []

@@ -11,6 +11,7 @@ import struct
 from collections.abc import Collection
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from ddr_replay.errors import LogDamagedError
@@ -20,6 +21,7 @@ from ddr_replay.logs.storage import (
     MemoryStorage,
     RawMessages,
     collect,
+    range_of,
     sort_by_time,
     stats_of,
 )
@@ -146,6 +148,43 @@ class McapStorage:
                     self._read_chunk(chunk, wanted, k, t, d)
         else:
             return collect((conn.id, ts, data) for conn, ts, data in self._iterate(wanted))
+        return sort_by_time(k, t, d)
+
+    @property
+    def can_read_ranges(self) -> bool:
+        return bool(self._reader.chunks)
+
+    def read_range(self, keys: Collection[int], start_ns: int, end_ns: int) -> RawMessages:
+        """Messages with ``start_ns <= log time < end_ns``: only the chunks that overlap the range are
+        read, and the last chunks read are kept parsed (a chunk across two ranges is read once)."""
+        wanted = frozenset(k for k in keys if k in self._conns)
+        if not wanted:
+            return RawMessages.empty()
+        if not self._reader.chunks:
+            return range_of(self.read(wanted), start_ns, end_ns)
+        cache = self.__dict__.setdefault("_parsed", {})
+        k: list[int] = []
+        t: list[int] = []
+        d: list[bytes] = []
+        for chunk in self._reader.chunks:
+            if chunk.message_end_time < start_ns or chunk.message_start_time >= end_ns:
+                continue
+            if chunk.channel_count and not any(chunk.channel_count.get(c, 0) for c in wanted):
+                continue
+            key = (chunk.chunk_start_offset, wanted)
+            if key not in cache:
+                ck: list[int] = []
+                ct: list[int] = []
+                cd: list[bytes] = []
+                self._read_chunk(chunk, set(wanted), ck, ct, cd)
+                if len(cache) >= 4:
+                    cache.pop(next(iter(cache)))
+                cache[key] = (ck, np.asarray(ct, np.int64), cd)
+            ck, ct, cd = cache[key]
+            for j in np.flatnonzero((ct >= start_ns) & (ct < end_ns)).tolist():
+                k.append(ck[j])
+                t.append(int(ct[j]))
+                d.append(cd[j])
         return sort_by_time(k, t, d)
 
     def _read_chunk(self, chunk, wanted: set[int], keys: list[int], times: list[int], data: list[bytes]) -> None:

@@ -13,7 +13,7 @@ from collections.abc import Collection
 from pathlib import Path
 
 from ddr_replay.errors import LogDamagedError
-from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, collect, stats_of
+from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, collect, range_of, stats_of
 from ddr_replay.logs.typesys import normalize_msgtype
 
 MAGIC = b"#ROSBAG V2.0\n"
@@ -72,6 +72,11 @@ class Rosbag1Storage:
 
     def read(self, keys: Collection[int]) -> RawMessages:
         return collect((conn.id, t, data) for conn, t, data in self._iterate(keys))
+
+    can_read_ranges = False  # (rosbags' reader has no range reads; each would scan the bag)
+
+    def read_range(self, keys: Collection[int], start_ns: int, end_ns: int) -> RawMessages:
+        return range_of(self.read(keys), start_ns, end_ns)
 
     def close(self) -> None:
         self._reader.close()

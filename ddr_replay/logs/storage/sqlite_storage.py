@@ -11,7 +11,7 @@ from __future__ import annotations
 import shutil
 import sqlite3
 import tempfile
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from urllib.parse import quote
 
@@ -107,6 +107,27 @@ class Sqlite3Storage:
         return int(n), first, last
 
     def read(self, keys: Collection[int]) -> RawMessages:
+        return self._select(keys)
+
+    @property
+    def can_read_ranges(self) -> bool:
+        """Only with an index that starts with the timestamp (rosbag2 creates one): without it each
+        range would scan the whole table."""
+        if not hasattr(self, "_ranges"):
+            try:
+                (n,) = self._db.execute(
+                    "SELECT COUNT(*) FROM pragma_index_list('messages') AS l, pragma_index_info(l.name) AS i "
+                    "WHERE i.seqno = 0 AND i.name = 'timestamp'"
+                ).fetchone()
+                self._ranges = n > 0
+            except sqlite3.DatabaseError:
+                self._ranges = False
+        return self._ranges
+
+    def read_range(self, keys: Collection[int], start_ns: int, end_ns: int) -> RawMessages:
+        return self._select(keys, "timestamp >= ? AND timestamp < ? AND ", [start_ns, end_ns])
+
+    def _select(self, keys: Collection[int], where: str = "", params: Sequence[int] = ()) -> RawMessages:
         ids = sorted(set(keys))
         if not ids:
             return RawMessages.empty()
@@ -115,8 +136,8 @@ class Sqlite3Storage:
             # Storage order, then a stable sort by time in numpy: 6x faster than ORDER BY timestamp,
             # which makes SQLite sort the blobs in a temporary b-tree. Ties keep storage (id) order.
             rows = self._db.execute(
-                f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({marks}) ORDER BY id",  # noqa: S608
-                ids,
+                f"SELECT topic_id, timestamp, data FROM messages WHERE {where}topic_id IN ({marks}) ORDER BY id",  # noqa: S608
+                [*params, *ids],
             ).fetchall()
         except sqlite3.DatabaseError as err:
             raise _damaged(self.path, err) from None

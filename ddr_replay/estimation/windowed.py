@@ -1,0 +1,223 @@
+"""The EKF over a long log in bounded memory: fed window by window of log time, it fuses each batch
+as soon as no later message can be stamped before it, and keeps only what the later stages use.
+
+It gives ``run_ekf``'s result on the whole log (the same measurements in the same order through the
+same kernel: a test holds the states to it bit for bit) for the replays that need no view of the
+whole log at once: stamp order (no timer emulation), no use_control, no faults. ``windowed_reason``
+says why a configuration needs the whole log.
+
+The release rule: a topic's later messages cannot be stamped before the newest stamp it delivered
+(robot_localization drops a message older than the previous one on its topic, and so is that
+message dropped here, on arrival), so everything stamped before the oldest of those newest stamps,
+over the topics that still have messages to come, is final.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ddr_replay import records as rec
+from ddr_replay.estimation.replay import EkfRun, add_stat_sums, frames_of, resolved_config, sensor_stats_of
+from ddr_replay.estimation.streaming import StreamingEkf
+from ddr_replay.logs import clock
+from ddr_replay.logs.log import Log
+from ddr_replay.logs.roles import RoleMap
+from ddr_replay.scenario.ekf_config import EkfConfig
+
+
+class WholeLogNeeded(Exception):
+    """Raised before the first batch when the log turns out to need the whole-log replay (its sensor
+    topics stamp in different clocks, which ``Log.read_many`` reconciles over the whole log)."""
+
+
+def windowed_reason(cfg: EkfConfig, *, faults: Sequence = (), time_source: str = "header") -> str | None:
+    """Why this replay needs the whole log at once (None: it can run window by window)."""
+    if cfg.emulate_timer:
+        return "the timer emulation orders by arrival over the whole log"
+    if cfg.control.enabled:
+        return "use_control times the commands against the whole log's clock offset"
+    if faults:
+        return "faults are applied to whole topics"
+    if time_source != "header":
+        return "log-time replays are read whole"
+    return None
+
+
+class WindowedEkf:
+    """Feed it each window of the log (``feed``), then ``finish``; each returns the batch it fused as
+    an ``EkfRun`` of that batch (None when nothing was final yet)."""
+
+    def __init__(self, log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast") -> None:
+        cfg, resolved, notes = resolved_config(cfg, log_, roles)
+        self.config = cfg
+        self.notes = list(cfg.notes) + notes
+        self.topics = {s.name: t for _i, s, t in resolved}
+        self.engine = engine
+        self.stream = StreamingEkf(cfg, resolved, frames_of(log_, cfg), engine=engine)
+        counts = log_.message_counts()  # a topic without an index count is waited for until the end
+        self._left = {t: float("inf") if counts.get(t) is None else counts[t] for t in set(self.topics.values())}
+        self._newest: dict[str, int | None] = dict.fromkeys(self._left)  # newest stamp delivered
+        self._offsets: dict[str, int | None] = {}
+        self._clocks_checked = False
+
+    @property
+    def sensor_topics(self) -> list[str]:
+        return sorted(self._left)
+
+    def feed(self, window: dict[str, rec.TimeSeries]) -> EkfRun | None:
+        for topic in self._left:
+            series = window.get(topic)
+            if series is None or not len(series):
+                continue
+            self._left[topic] -= len(series)
+            if topic not in self._offsets:
+                self._offsets[topic] = clock.offset_ns(series)  # the first window's stamp - log time
+            kept = self._arrivals(topic, series)
+            if kept is not None and len(kept):
+                self.stream.add(topic, kept)
+        waiting = [self._newest[t] for t, left in self._left.items() if left > 0]
+        if any(n is None for n in waiting):
+            return None  # a topic that has not started yet may still stamp anything
+        self._check_clocks()
+        return self._advance(min(waiting) if waiting else None)
+
+    def finish(self) -> EkfRun | None:
+        self._check_clocks()
+        return self._advance(None)
+
+    def _check_clocks(self) -> None:
+        """Once, before the first batch: the sensor topics stamp in one clock (as the whole-log read
+        would find: stamps further apart than half its tolerance send the replay to the whole log)."""
+        if self._clocks_checked:
+            return
+        self._clocks_checked = True
+        if any(off is None for off in self._offsets.values()):
+            raise WholeLogNeeded("a sensor topic is not ordered by its header stamps")
+        offsets = sorted(self._offsets.values())
+        if any(b - a > clock.DOMAIN_TOLERANCE_NS // 2 for a, b in zip(offsets, offsets[1:], strict=False)):
+            raise WholeLogNeeded("the sensor topics stamp in different clocks")
+
+    def _arrivals(self, topic: str, series: rec.TimeSeries) -> rec.TimeSeries | None:
+        """The window's messages of ``topic`` without those stamped older than an earlier arrival."""
+        order = np.argsort(series.log_ns, kind="stable")
+        t = series.t_ns[order]
+        newest = self._newest[topic]
+        before = np.maximum.accumulate(t)
+        prev = np.empty_like(before)
+        prev[0] = np.iinfo(np.int64).min if newest is None else newest
+        prev[1:] = np.maximum(before[:-1], prev[0])
+        keep = np.sort(order[t >= prev])
+        self._newest[topic] = int(max(before[-1], prev[0]))
+        return series if keep.size == len(series) else series.select(keep)
+
+    def _advance(self, before_ns: int | None) -> EkfRun | None:
+        start = time.perf_counter()
+        self.stream.advance(before_ns)
+        if self.stream.batch is None:
+            return None
+        meas, schedule, result = self.stream.batch
+        return EkfRun(self.config, self.topics, meas, schedule, result, self.engine, time.perf_counter() - start,
+                      self.notes)
+
+
+STATE_FIELDS = ("t_ns", "x", "y", "theta", "v", "omega", "z")
+
+
+class FusedRun:
+    """What the stages after the EKF use of a windowed replay, gathered batch by batch: the planar
+    states, the published position covariances, the rejections, the residuals and the sensor
+    statistics. It answers as ``EkfRun`` does (``states``, ``sensor_stats``, ...), without the
+    per-measurement arrays (the full trace goes to ``on_trace`` batch by batch)."""
+
+    def __init__(self, ekf: WindowedEkf, on_trace: Callable[[rec.EstimateTrace], None] | None = None) -> None:
+        self.config, self.topics, self.engine, self.notes = ekf.config, ekf.topics, ekf.engine, ekf.notes
+        self.elapsed_s = 0.0
+        self.n_measurements = 0
+        self._on_trace = on_trace
+        self._states: list[rec.StateSamples] = []
+        self._cov: list[tuple] = []
+        self._rejected: list[tuple] = []
+        self._residuals: dict[str, list[tuple]] = {}
+        self._sums: dict = {}
+        self._final: dict = {}
+        self._merged: dict = {}
+
+    def add(self, batch: EkfRun | None) -> None:
+        if batch is None:
+            return
+        self.elapsed_s += batch.elapsed_s
+        self.n_measurements += batch.n_measurements
+        if self._on_trace is not None:
+            self._on_trace(batch.trace())
+        # copies of the few columns kept: views would keep each batch's whole trace alive
+        s = batch.states()
+        self._states.append(dataclasses.replace(s, **{f: getattr(s, f).copy() for f in STATE_FIELDS}))
+        self._cov.append(tuple(a.copy() for a in batch.covariance_xy()))
+        self._rejected.append(batch.rejected())
+        for label, value in batch.residuals().items():
+            self._residuals.setdefault(label, []).append(value)
+        self._sums = add_stat_sums(self._sums, batch.stat_sums())
+        self._final = batch.final()
+        if self._merged:
+            raise RuntimeError("FusedRun: a batch added after the results were read")
+
+    def _cached(self, name: str, make):
+        """``make()`` once; its batches are then dropped (the merged arrays replace them)."""
+        if name not in self._merged:
+            self._merged[name] = make()
+            {"states": self._states, "cov": self._cov, "residuals": self._residuals}[name].clear()
+        return self._merged[name]
+
+    def states(self) -> rec.StateSamples:
+        def make():
+            parts = self._states
+            cat = (lambda f: np.concatenate([getattr(p, f) for p in parts])) if parts else (lambda f: np.zeros(0))  # noqa: E731
+            return rec.StateSamples(source=f"fused ({self.config.source})", t_ns=cat("t_ns").astype(np.int64),
+                                    x=cat("x"), y=cat("y"), theta=cat("theta"), v=cat("v"), omega=cat("omega"), z=cat("z"))
+        return self._cached("states", make)
+
+    def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._cached("cov", lambda: tuple(np.concatenate([c[k] for c in self._cov]) if self._cov
+                                                 else np.zeros((0,) + ((), (2,), (2, 2))[k]) for k in range(3)))
+
+    def rejected(self) -> tuple[np.ndarray, list[str]]:
+        t = np.concatenate([r[0] for r in self._rejected]) if self._rejected else np.zeros(0, np.int64)
+        return t, [label for r in self._rejected for label in r[1]]
+
+    def residuals(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        def make():
+            out = {}
+            for label, parts in self._residuals.items():
+                measured = np.logical_or.reduce([p[1] for p in parts])
+                cols = np.flatnonzero(measured)
+                values = []
+                for t, m, v, _nis in parts:  # a batch that measured fewer columns: NaN in the others
+                    full = np.full((t.size, cols.size), np.nan)
+                    full[:, np.searchsorted(cols, np.flatnonzero(m))] = v
+                    values.append(full)
+                out[label] = (np.concatenate([p[0] for p in parts]), measured, np.concatenate(values),
+                              np.concatenate([p[3] for p in parts]))
+            return out
+        return self._cached("residuals", make)
+
+    def sensor_stats(self) -> dict[str, dict]:
+        return sensor_stats_of(self.config, self.topics, self._sums)
+
+    def final(self) -> dict:
+        return self._final
+
+
+def run_ekf_windowed(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast", seconds: float = 30.0,
+                     on_trace: Callable[[rec.EstimateTrace], None] | None = None) -> FusedRun:
+    """The windowed replay of ``log_`` on its own (the run pipeline feeds its windows itself, so that
+    one pass serves every stage)."""
+    ekf = WindowedEkf(log_, cfg, roles=roles, engine=engine)
+    run = FusedRun(ekf, on_trace)
+    for window in log_.windows(ekf.sensor_topics, seconds=seconds):
+        run.add(ekf.feed(window))
+    run.add(ekf.finish())
+    return run
