@@ -12,6 +12,24 @@ njit = nb.njit(cache=True, fastmath=False, nogil=True)
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 
+def _table(rows):
+    out = np.full((15, max(len(r) for r in rows)), -1, np.int64)
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+    return out, np.array([len(r) for r in rows], np.int64)
+
+
+# The entries of F and J that can be nonzero, row by row in increasing column order (the diagonal
+# included). predict writes these and only these (F and J start as the identity), and its sums skip
+# the ones that are exactly zero, as the dense loops over all 225 entries did.
+_F_ROWS = [[0, 6, 7, 8, 12, 13, 14], [1, 6, 7, 8, 12, 13, 14], [2, 6, 7, 8, 12, 13, 14], [3, 9, 10, 11], [4, 10, 11],
+           [5, 10, 11], [6, 12], [7, 13], [8, 14]] + [[i] for i in range(9, 15)]
+_J_ROWS = [[0, 3, 4, 5, 6, 7, 8, 12, 13, 14], [1, 3, 4, 5, 6, 7, 8, 12, 13, 14], [2, 3, 4, 6, 7, 8, 12, 13, 14],
+           [3, 4, 9, 10, 11], [3, 4, 10, 11], [3, 4, 5, 10, 11]] + _F_ROWS[6:]
+F_COLS, F_N = _table(_F_ROWS)
+J_COLS, J_N = _table(_J_ROWS)
+
+
 @njit
 def normalize(a):
     r = np.fmod(a + PI, TWO_PI)  # C fmod: the sign of the dividend
@@ -43,10 +61,6 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
     cpi = 1.0 / cp
     tp = sp * cpi
     h = 0.5 * dt * dt
-    for i in range(15):
-        for j in range(15):
-            F[i, j] = 0.0
-        F[i, i] = 1.0
     r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
     r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
     r20, r21, r22 = -sp, cp * sr, cp * cr
@@ -69,7 +83,8 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
     vx, vy, vz, vpitch, vyaw = x[6], x[7], x[8], x[10], x[11]
     ax, ay, az = x[12], x[13], x[14]
     for i in range(15):
-        for j in range(15):
+        for c in range(F_N[i]):
+            j = F_COLS[i, c]
             J[i, j] = F[i, j]
 
     def d(a, b, c):
@@ -102,7 +117,8 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
                 x[12 + i] = uacc[i]
     for i in range(15):
         s = 0.0
-        for j in range(15):
+        for c in range(F_N[i]):
+            j = F_COLS[i, c]
             if F[i, j] != 0.0:
                 s += F[i, j] * x[j]
         xn[i] = s
@@ -116,7 +132,8 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
     # term, and the rows vectorize.
     for i in range(15):
         n = 0
-        for k in range(15):
+        for c in range(J_N[i]):
+            k = J_COLS[i, c]
             if J[i, k] != 0.0:
                 nz[i, n] = k
                 n += 1
@@ -183,8 +200,8 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
            lever_all, grav_all, x, P, Q, dynamic, gravity, use_ctrl, ccfg, acc_lim, acc_gain, dec_lim, dec_gain,
            initialized, last, out_t, out_x, out_pd, out_ev, out_pose, out_twist, status, nis, innov, two_d_idx,
            two_d_var):
-    F = np.zeros((15, 15))
-    J = np.zeros((15, 15))
+    F = np.eye(15)
+    J = np.eye(15)
     T = np.zeros((15, 15))
     TT = np.zeros((15, 15))
     U = np.zeros((15, 15))
