@@ -86,6 +86,10 @@ class EkfRun:
         return rec.StateSamples(source=f"fused ({self.config.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
                                 theta=x[:, 5], v=x[:, 6], omega=x[:, 11], z=x[:, 2])
 
+    def published_rows(self) -> np.ndarray:
+        """Rows of ``states`` the live node would have published (once per period of ``frequency``)."""
+        return np.flatnonzero(self.trace().published)
+
     def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t_ns, position (k, 2), its 2 x 2 covariance (k, 2, 2)) at each published row."""
         tr = self.trace()
@@ -102,7 +106,7 @@ class EkfRun:
     def residuals(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """Per input part ("<sensor>_<part>"): stamps, the columns it measured (15 bools, without
         two_d_mode's pseudo-measurements), the innovations of those columns and the NIS, at each
-        measurement the gate judged."""
+        measurement the gate judged; in float32, for the views (the statistics use ``stat_sums``)."""
         m, r = self.measurements, self.result
         out = {}
         for i, sensor in enumerate(self.config.sensors):
@@ -115,7 +119,8 @@ class EkfRun:
                     measured[list(TWO_D_INDICES)] = False
                 innovation = r.innovation[rows]
                 measured &= np.isfinite(innovation).any(axis=0)
-                out[f"{sensor.display}_{pname}"] = (m.t_ns[rows], measured, innovation[:, measured], r.nis[rows])
+                out[f"{sensor.display}_{pname}"] = (m.t_ns[rows], measured, innovation[:, measured].astype(np.float32),
+                                                     r.nis[rows].astype(np.float32))
         return out
 
     def stat_sums(self) -> dict:

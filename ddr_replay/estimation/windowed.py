@@ -145,6 +145,8 @@ class FusedRun:
         self._sums: dict = {}
         self._final: dict = {}
         self._merged: dict = {}
+        self._published: list[np.ndarray] = []
+        self._rows = 0
 
     def add(self, batch: EkfRun | None) -> None:
         if batch is None:
@@ -155,6 +157,8 @@ class FusedRun:
             self._on_trace(batch.trace())
         # copies of the few columns kept: views would keep each batch's whole trace alive
         s = batch.states()
+        self._published.append(batch.published_rows() + self._rows)
+        self._rows += len(s)
         self._states.append(dataclasses.replace(s, **{f: getattr(s, f).copy() for f in STATE_FIELDS}))
         self._cov.append(tuple(a.copy() for a in batch.covariance_xy()))
         self._rejected.append(batch.rejected())
@@ -180,6 +184,9 @@ class FusedRun:
                                     x=cat("x"), y=cat("y"), theta=cat("theta"), v=cat("v"), omega=cat("omega"), z=cat("z"))
         return self._cached("states", make)
 
+    def published_rows(self) -> np.ndarray:
+        return np.concatenate(self._published) if self._published else np.zeros(0, np.int64)
+
     def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self._cached("cov", lambda: tuple(np.concatenate([c[k] for c in self._cov]) if self._cov
                                                  else np.zeros((0,) + ((), (2,), (2, 2))[k]) for k in range(3)))
@@ -196,7 +203,7 @@ class FusedRun:
                 cols = np.flatnonzero(measured)
                 values = []
                 for t, m, v, _nis in parts:  # a batch that measured fewer columns: NaN in the others
-                    full = np.full((t.size, cols.size), np.nan)
+                    full = np.full((t.size, cols.size), np.nan, np.float32)
                     full[:, np.searchsorted(cols, np.flatnonzero(m))] = v
                     values.append(full)
                 out[label] = (np.concatenate([p[0] for p in parts]), measured, np.concatenate(values),

@@ -35,7 +35,9 @@ def _cov(cols: Columns, p: str, k: int) -> np.ndarray:
 
 
 def _nan_cov(n: int) -> np.ndarray:
-    return np.full((n, 6, 6), np.nan)
+    """No covariance in the message: NaN, as a read-only view of one matrix (records are read-only;
+    an hour of /cmd_vel would otherwise hold 20 MB of NaN)."""
+    return np.broadcast_to(np.full((1, 6, 6), np.nan), (n, 6, 6))
 
 
 def _odometry(c: Columns, n: int) -> dict:

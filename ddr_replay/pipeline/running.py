@@ -39,6 +39,7 @@ from pathlib import Path
 from ddr_replay import __version__
 from ddr_replay.errors import ConfigError, DdrReplayError
 from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, write_parquet
 from ddr_replay.pipeline.common import log_roles
 
@@ -194,8 +195,8 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
             skipped.append(f"EKF: {err.message}")
             tracks = Tracks(log, tracks.topics)
     if windowed:
-        lap("read")
-        say("EKF")
+        lap("read+ekf")  # one pass: each window is read, then fused
+        say("EKF")  # (done with the reading: the progress display counts it as a stage)
     else:
         log.prefetch(sorted(set(role_map.topics.values())))  # every stage's topics in one pass over the log
         lap("read")
@@ -206,7 +207,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
                 on_trace(ekf_run.trace())
         except DdrReplayError as err:
             skipped.append(f"EKF: {err.message}")
-    lap("ekf")
+        lap("ekf")
     control = None
     if ekf_run is not None:
         say("controller")
@@ -243,10 +244,13 @@ def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
 
     ekf = WindowedEkf(log, ekf_cfg, roles=role_map, engine=engine)
     run = FusedRun(ekf, on_trace)
-    for window in log.windows(sorted(set(ekf.sensor_topics) | set(tracks.topics)), seconds=WINDOW_S):
+    for k, window in enumerate(log.windows(sorted(set(ekf.sensor_topics) | set(tracks.topics)), seconds=WINDOW_S)):
         tracks.add(window)
         run.add(ekf.feed(window))
+        if k % 10 == 9:
+            release_freed()
     run.add(ekf.finish())
+    release_freed()
     return run
 
 
@@ -267,6 +271,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
 
     def lap(name: str) -> None:
         nonlocal clock
+        release_freed()  # what the stage freed goes back before the next one allocates
         now = time.perf_counter()
         times[name] = round(now - clock, 4)
         clock = now
@@ -276,18 +281,21 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     try:
         with open_log(Path(path), options) as log:
             r = replay(log, cfg, roles=roles, say=say, lap=lap, on_trace=lambda trace: fused.write(trace.columns()))
-            info, scenario, ekf_cfg, ekf_run, control, metrics, skipped = (
-                r.info, r.scenario, r.ekf_cfg, r.ekf_run, r.control, r.metrics, r.skipped)
-            scene = scene_of(log, r.role_map, ekf_run, control, tracks=r.tracks) if cfg.recording or cfg.figures else None
+            scene = scene_of(log, r.role_map, r.ekf_run, r.control, tracks=r.tracks) if cfg.recording or cfg.figures else None
     except BaseException:
         fused.discard()
         raise
     if fused.close():
         files["fused"] = "fused.parquet"
+    info, scenario, ekf_cfg, control, metrics, skipped = r.info, r.scenario, r.ekf_cfg, r.control, r.metrics, r.skipped
     info["windowed"] = r.windowed
+    # What the summary needs of the EKF, now: its arrays can go before the outputs (long logs).
+    ekf_native = to_native(_with_found_topics(ekf_cfg, r.ekf_run))["ekf"]
+    ekf_summary = None if r.ekf_run is None else {
+        "config": ekf_cfg.source, "engine": r.ekf_run.engine, "measurements": r.ekf_run.n_measurements,
+        "sensors": r.ekf_run.sensor_stats(), "final": r.ekf_run.final(), "notes": r.ekf_run.notes}
+    del r
     lap("scene")
-    from concurrent.futures import ThreadPoolExecutor
-
     def timed(job: Callable[[], None]) -> Callable[[], float]:
         def run() -> float:
             t0 = time.perf_counter()
@@ -301,42 +309,45 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         for written in write_figures([scene], out, cfg.figure_format):
             files[Path(written).stem] = Path(written).name
 
+    control_summary = None if control is None else control.summary
+
     def tables_job() -> None:
+        nonlocal control
         if control is not None:
             write_parquet(control.trace.columns(), out / "control.parquet")
             files["control"] = "control.parquet"
+        control = None  # its trace has been written: what the views still show, the scene holds
 
     def recording_job() -> None:
+        nonlocal scene
         from ddr_replay.viz.recording import write_recording
 
         write_recording(scene, out / "replay.rrd")
         files["recording"] = "replay.rrd"
+        scene = scene.for_figures()  # the rest of it can go
 
-    # The tables are written in a second thread (pyarrow encodes outside the GIL); the recording and
-    # the figures one after the other in this one (in two threads they slowed each other down).
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        tables = pool.submit(timed(tables_job))
-        for name, job in (("recording", recording_job if cfg.recording else None),
-                          ("figures", figures_job if cfg.figures else None)):
-            if job is not None:
-                output_s[name] = round(timed(job)(), 4)
-                say(name)
-        output_s["tables"] = round(tables.result(), 4)  # re-raises its error here
-        say("writing")
+    # One after the other: in threads they slowed each other down, and their peaks of memory added
+    # up. What each one freed goes back before the next (``release_freed``).
+    for name, job in (("tables", tables_job), ("recording", recording_job if cfg.recording else None),
+                      ("figures", figures_job if cfg.figures else None)):
+        if job is not None:
+            output_s[name] = round(timed(job)(), 4)
+            release_freed()
+            say({"tables": "writing"}.get(name, name))
     lap("outputs")
     order = list(FILE_WHAT)
     ordered = sorted(files, key=lambda k: order.index(k) if k in order else len(order))
-    files = {k: files[k] for k in ordered}  # the threads finished in any order
+    files = {k: files[k] for k in ordered}
     resolved = {
         "ddr_replay": __version__,
         "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
                 "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {}),
                 **({"faults": list(cfg.faults)} if cfg.faults else {})},
-        "ekf": to_native(_with_found_topics(ekf_cfg, ekf_run))["ekf"],
+        "ekf": ekf_native,
         "metrics": dict(cfg.metrics),
     }
-    if control is not None:
-        params = dict(control.summary["parameters"])
+    if control_summary is not None:
+        params = dict(control_summary["parameters"])
         ref = params.pop("reference")
         resolved["controller"] = {**params, "reference": ref}
     with atomic_path(out / "config.json") as tmp:
@@ -346,11 +357,9 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         "log": info, "scenario": scenario, "ekf": None, "control": None, "metrics": metrics, "skipped": skipped,
         "files": files, "out_dir": str(out),
     }
-    if ekf_run is not None:
-        summary["ekf"] = {"config": ekf_cfg.source, "engine": ekf_run.engine, "measurements": ekf_run.n_measurements,
-                          "sensors": ekf_run.sensor_stats(), "final": ekf_run.final(), "notes": ekf_run.notes}
-    if control is not None:
-        s = control.summary
+    summary["ekf"] = ekf_summary
+    if control_summary is not None:
+        s = control_summary
         summary["control"] = {k: s[k] for k in ("ticks", "tick_rule", "state", "cmd_error", "final_weights", "notes")}
         summary["control"]["controller"] = {k: s["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")}
     metrics["skipped"] = skipped

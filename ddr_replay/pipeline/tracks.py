@@ -34,8 +34,8 @@ class PoseTrack:
 class ImuTrack:
     topic: str
     t_ns: np.ndarray
-    angular_velocity: np.ndarray  # (n, 3)
-    linear_acceleration: np.ndarray  # (n, 3)
+    angular_velocity: np.ndarray  # (n, 3) float32
+    linear_acceleration: np.ndarray  # (n, 3) float32
 
 
 def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | None:
@@ -48,8 +48,9 @@ def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | None:
             return PoseTrack(**common, v=series.linear_velocity[:, 0].copy(), omega=series.angular_velocity[:, 2].copy(),
                              twist_variance=series.twist_covariance[:, [0, 5], [0, 5]])
         return PoseTrack(**common)
-    if isinstance(series, rec.ImuSamples):
-        return ImuTrack(series.topic, series.t_ns, series.angular_velocity, series.linear_acceleration)
+    if isinstance(series, rec.ImuSamples):  # for the views only: float32 is plenty
+        return ImuTrack(series.topic, series.t_ns, series.angular_velocity.astype(np.float32),
+                        series.linear_acceleration.astype(np.float32))
     return None
 
 

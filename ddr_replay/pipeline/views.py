@@ -78,7 +78,8 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
         sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]), ("v", "omega"))
     if ekf_run is not None:
         st = ekf_run.states()
-        sc.paths["fused"] = Path2D(st.t_ns, st.x, st.y, st.z, st.theta)
+        pub = ekf_run.published_rows()  # the path as /odometry/filtered shows it: at the node's rate
+        sc.paths["fused"] = Path2D(st.t_ns[pub], st.x[pub], st.y[pub], st.z[pub], st.theta[pub])
         t_pub, xy, cov = ekf_run.covariance_xy()
         keep = np.arange(0, t_pub.size, max(1, t_pub.size // 600))  # covariance ellipses: a few hundred are plenty
         sc.covariance = (t_pub[keep], xy[keep], cov[keep])

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ddr_replay.memory import release_freed
 from ddr_replay.viz.scene import Scene
 
 COLORS = {"reference": (160, 160, 160), "ground_truth": (40, 40, 40), "wheel_odom": (230, 140, 30),
@@ -36,6 +37,7 @@ def _send(rec, rr, path: str, t_ns: np.ndarray, start_ns: int, columns) -> None:
         rec.send_columns(path, indexes=_times(rr, t_ns[rows], start_ns), columns=columns(rows))
     if n > BATCH_ROWS:
         rec.flush()
+        release_freed()
 
 
 def _ellipse(center: np.ndarray, cov: np.ndarray, k: float = 2.0, n: int = 24) -> np.ndarray:
@@ -82,20 +84,24 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
                                                          colors=[COLORS["reference"]], radii=0.004), static=True)
             entities.append("/world/reference")
         for name, p in scene.paths.items():
-            xy = np.column_stack([p.x - ox, p.y - oy])
+            # positions are formed slice by slice: a long log's path is not copied whole
+            xy = lambda rows, p=p: np.column_stack([p.x[rows] - ox, p.y[rows] - oy])  # noqa: E731
             color = COLORS.get(name, (120, 120, 120))
-            rec.log(f"/world/{name}/path", rr.LineStrips2D([xy], colors=[color], radii=0.003), static=True)
+            rec.log(f"/world/{name}/path", rr.LineStrips2D([xy(slice(None)).astype(np.float32)], colors=[color], radii=0.003),
+                    static=True)
             _send(rec, rr, f"/world/{name}/pose", p.t_ns, scene.start_ns,
-                  lambda rows, xy=xy: rr.Points2D.columns(positions=xy[rows]).partition(np.ones(len(xy[rows]), int)))
+                  lambda rows, xy=xy: rr.Points2D.columns(positions=xy(rows)).partition(np.ones(len(xy(rows)), int)))
             entities += [f"/world/{name}/path", f"/world/{name}/pose"]
             if p.yaw is not None and name == "fused":
-                vec = 0.1 * np.column_stack([np.cos(p.yaw), np.sin(p.yaw)])
-                _send(rec, rr, "/world/fused/heading", p.t_ns, scene.start_ns,
-                      lambda rows, xy=xy, vec=vec: rr.Arrows2D.columns(origins=xy[rows], vectors=vec[rows]).partition(
-                          np.ones(len(xy[rows]), int)))
+                def heading(rows, p=p, xy=xy):
+                    origins = xy(rows)
+                    vectors = 0.1 * np.column_stack([np.cos(p.yaw[rows]), np.sin(p.yaw[rows])])
+                    return rr.Arrows2D.columns(origins=origins, vectors=vectors).partition(np.ones(len(origins), int))
+                _send(rec, rr, "/world/fused/heading", p.t_ns, scene.start_ns, heading)
                 entities.append("/world/fused/heading")
             if three_d and p.z is not None:
-                rec.log(f"/world3d/{name}", rr.LineStrips3D([np.column_stack([xy, p.z])], colors=[color]), static=True)
+                rec.log(f"/world3d/{name}", rr.LineStrips3D([np.column_stack([xy(slice(None)), p.z]).astype(np.float32)],
+                                                             colors=[color]), static=True)
         if scene.covariance is not None:
             t, centers, covs = scene.covariance
             strips = [_ellipse(c - (ox, oy), P) for c, P in zip(centers, covs, strict=True)]
@@ -108,7 +114,7 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
                                                    labels=[s for *_r, s in scene.rejected]), static=True)
             entities.append("/world/rejected")
         for path, s in scene.series.items():
-            values = np.asarray(s.values, float)
+            values = np.asarray(s.values)
             if values.ndim == 1:
                 _send(rec, rr, f"/{path}", s.t_ns, scene.start_ns, lambda rows, v=values: rr.Scalars.columns(scalars=v[rows]))
                 entities.append(f"/{path}")

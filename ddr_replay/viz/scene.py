@@ -36,6 +36,13 @@ class Scene:
     dropouts: dict[str, list[tuple[int, int]]] = field(default_factory=dict)  # topic -> gaps (start, end)
     labels: dict[str, str] = field(default_factory=dict)  # role -> topic, for the view's names
 
+    def for_figures(self) -> Scene:
+        """The part the static figures draw (the reference, three paths, the velocity errors)."""
+        return Scene(self.name, self.start_ns, self.controller_start_ns,
+                     paths={k: v for k, v in self.paths.items() if k in ("ground_truth", "fused", "wheel_odom")},
+                     reference=self.reference,
+                     series={k: v for k, v in self.series.items() if k == "errors/velocity"}, labels=dict(self.labels))
+
     def origin(self) -> tuple[float, float]:
         """A local origin: positions are stored as float32, so large coordinates are shifted."""
         for p in [self.reference, *self.paths.values()]:

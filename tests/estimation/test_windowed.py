@@ -42,6 +42,7 @@ def _same_run(path: Path, seconds: float) -> None:
     for label in ra:
         for x, y in zip(ra[label], rb[label], strict=True):
             np.testing.assert_array_equal(y, x, err_msg=label)
+    np.testing.assert_array_equal(windowed.published_rows(), whole.published_rows())
     pa_, pb = whole.covariance_xy(), windowed.covariance_xy()
     for x, y in zip(pa_, pb, strict=True):
         np.testing.assert_array_equal(y, x)

@@ -181,6 +181,12 @@ class McapStorage:
                     cache.pop(next(iter(cache)))
                 cache[key] = (ck, np.asarray(ct, np.int64), cd)
             ck, ct, cd = cache[key]
+            if chunk.message_start_time >= start_ns and chunk.message_end_time < end_ns:  # all of it
+                k += ck
+                t += ct.tolist()
+                d += cd
+                del cache[key]  # no other range wants it
+                continue
             for j in np.flatnonzero((ct >= start_ns) & (ct < end_ns)).tolist():
                 k.append(ck[j])
                 t.append(int(ct[j]))
