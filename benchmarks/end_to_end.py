@@ -39,6 +39,21 @@ def raw_read(path: Path) -> float:
     return time.perf_counter() - start
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory. Linux: VmHWM, which starts afresh with the program;
+    getrusage's ru_maxrss survives exec, so a child forked from a big parent would report the
+    parent's size."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / (1024 * 1024 if sys.platform == "darwin" else 1024)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -48,12 +63,10 @@ def main() -> None:
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:  # the memory probe: one run in this process, then report its peak RSS
-        import resource
-
         from ddr_replay import pipeline
 
         pipeline.run_one(args.child, args.child.parent / "mem_out")
-        print(json.dumps({"peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+        print(json.dumps({"peak_mb": peak_rss_mb()}))
         return
     tmp = None
     if args.dir is None:
@@ -80,7 +93,7 @@ def main() -> None:
     for name, seconds in summary["stage_s"].items():
         print(f"{name:12} {seconds:8.3f} {seconds / raw:10.2f}")
     for name, seconds in summary["output_s"].items():
-        print(f"  {name:10} {seconds:8.3f} {seconds / raw:10.2f}  (side by side within outputs)")
+        print(f"  {name:10} {seconds:8.3f} {seconds / raw:10.2f}  (within outputs)")
     print(f"{'whole run':12} {whole:8.3f} {whole / raw:10.2f}  (best of {len(wholes)}; median {sorted(wholes)[len(wholes) // 2]:.3f} s)")
     rtf = duration / whole
     print(f"real-time factor {rtf:.0f}x (goal >= 300x: {'met' if rtf >= 300 else 'NOT met'})")

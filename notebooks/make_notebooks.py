@@ -43,7 +43,7 @@ assert all(row["candidate"] < row["baseline"] for row in rugged.values())
                      "Drop the visual odometry of a run for 15 s (`vo:drop`) and compare the fused estimate with "
                      "ground truth and the tracking metrics on it, with and without the failure. The paper's "
                      "configuration fuses visual odometry as differential data, so losing it costs little."),
-        ("code", setup("from ddr_replay import records as rec", "from ddr_replay.estimation import run_ekf",
+        ("code", setup("from ddr_replay.estimation import run_ekf",
                        "from ddr_replay.estimation.faults import parse_fault", "from ddr_replay.logs import open_log",
                        "from ddr_replay.scenario.presets import load_preset",
                        then='LOG = SAMPLES / "create3_intelligent_rugged"')),
@@ -51,10 +51,7 @@ assert all(row["candidate"] < row["baseline"] for row in rugged.values())
     with open_log(LOG) as log:
         roles = pipeline.log_roles(log)
         run = run_ekf(log, load_preset("paper"), roles=roles, faults=[parse_fault(f) for f in faults])
-        tr = run.trace()
-        x = tr.state
-        states = rec.StateSamples(source="fused", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1], theta=x[:, 5], v=x[:, 6], omega=x[:, 11])
-        control = pipeline.resimulate_log(log, roles, states, run)
+        control = pipeline.resimulate_log(log, roles, run.states(), run)
         tracking = pipeline.tracking_of(control)
         estimation = pipeline.estimation_of(log, roles, run)
     return run, tracking, estimation

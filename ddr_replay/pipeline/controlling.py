@@ -147,10 +147,12 @@ def resimulate_log(
     reference: str | None = None,
     etas: Sequence[float] | None = None,
     fit_when_unknown: bool = True,
+    commands=None,
 ) -> ControlResult | None:
     """The re-simulation over ``states`` of an opened log. The reference comes from ``reference``, a
     config file, or the log's scenario; unknown, it is a circle fitted to the path, or with
-    ``fit_when_unknown=False`` there is no re-simulation (None)."""
+    ``fit_when_unknown=False`` there is no re-simulation (None). ``commands``: the logged commands
+    as a ``pipeline.tracks.CommandTrack`` (else they are read from the log)."""
     from ddr_replay.control import fit_circle, make_reference
     from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
     from ddr_replay.scenario.controller_config import ReferenceConfig
@@ -160,7 +162,9 @@ def resimulate_log(
     cfg = controller_config(scenario, preset=preset, config=config, overrides=overrides)
     cmd_topic = role_map.get("cmd_vel")
     logged = None
-    if cmd_topic is not None:
+    if commands is not None:
+        logged = commands.by_arrival()
+    elif cmd_topic is not None:
         cmd = log.read(cmd_topic, time="log")
         logged = (cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]))
     ref_cfg = parse_reference(reference) if reference else cfg.reference

@@ -182,7 +182,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     if ekf_set:
         ekf_cfg = with_ekf_changes(ekf_cfg, ekf_set)
     faults = [parse_fault(f) for f in cfg.faults]
-    track_topics = [role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu")]
+    track_topics = [role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu", "cmd_vel")]
     tracks = Tracks(log, track_topics + [cfg.truth])
     ekf_run = None
     windowed = log.can_read_windows and windowed_reason(ekf_cfg, faults=faults) is None
@@ -212,8 +212,10 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     if ekf_run is not None:
         say("controller")
         try:
+            cmd_topic = role_map.get("cmd_vel")
             control = resimulate_log(log, role_map, ekf_run.states(), ekf_run, preset=cfg.controller_preset,
-                                     overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False)
+                                     overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False,
+                                     commands=tracks.get(cmd_topic) if cmd_topic else None)
         except DdrReplayError as err:
             skipped.append(f"controller re-simulation: {err.message}")
         if control is None and not any(s.startswith("controller") for s in skipped):
@@ -406,7 +408,8 @@ def report(s: dict) -> str:
     """report.md: what was replayed, how, what came out, what was skipped, where the files are."""
     lines = [f"# ddr-replay run: {Path(s['log']['path']).name}", ""]
     i = s["log"]
-    lines += [f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages",
+    lines += [f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages, "
+              + ("read once in windows (bounded memory)" if i.get("windowed") else "read whole"),
               "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected")]
     if s["scenario"]:
         sc = s["scenario"]

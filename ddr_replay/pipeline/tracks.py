@@ -1,6 +1,7 @@
-"""What the views and the estimation metrics use of each sensor topic, in a few columns: the poses and
-velocities of odometry and pose topics, the rates of an IMU. Gathered window by window in a windowed
-run (``add``), or taken from whole reads of the log on first use."""
+"""What the views, the metrics and the controller re-simulation use of each sensor topic, in a few
+columns: the poses and velocities of odometry and pose topics, the rates of an IMU, the velocity
+commands. Gathered window by window in a windowed run (``add``), or taken from whole reads of the
+log on first use."""
 
 from __future__ import annotations
 
@@ -38,8 +39,27 @@ class ImuTrack:
     linear_acceleration: np.ndarray  # (n, 3) float32
 
 
-def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | None:
-    """The track of a decoded series (None for types without poses or rates)."""
+@dataclass(frozen=True)
+class CommandTrack:
+    """Velocity commands (/cmd_vel): forward speed and yaw rate, ordered by ``t_ns`` (the header
+    stamp where there is one, else the log time)."""
+
+    topic: str
+    t_ns: np.ndarray
+    log_ns: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+
+    def by_arrival(self) -> tuple[np.ndarray, np.ndarray]:
+        """(log times, (n, 2) v and omega) in arrival order: what the controller re-simulation ticks on."""
+        order = np.argsort(self.log_ns, kind="stable")
+        return self.log_ns[order], np.column_stack([self.v, self.omega])[order]
+
+
+def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | CommandTrack | None:
+    """The track of a decoded series (None for types without poses, rates or commands)."""
+    if isinstance(series, rec.TwistSamples):
+        return CommandTrack(series.topic, series.t_ns, series.log_ns, series.linear[:, 0].copy(), series.angular[:, 2].copy())
     if isinstance(series, rec.OdometrySamples | rec.PoseSamples):
         p = series.position
         common = dict(topic=series.topic, msgtype=series.msgtype, t_ns=series.t_ns, log_ns=series.log_ns,
@@ -70,7 +90,7 @@ class Tracks:
         self.log = log
         self._parts: dict[str, list] = {t: [] for t in dict.fromkeys(topics) if t is not None}
         self._windowed = False
-        self._done: dict[str, PoseTrack | ImuTrack | None] = {}
+        self._done: dict[str, PoseTrack | ImuTrack | CommandTrack | None] = {}
 
     @property
     def topics(self) -> list[str]:
@@ -85,7 +105,7 @@ class Tracks:
                 if track is not None:
                     parts.append(track)
 
-    def get(self, topic: str) -> PoseTrack | ImuTrack | None:
+    def get(self, topic: str) -> PoseTrack | ImuTrack | CommandTrack | None:
         if topic not in self._done:
             if self._windowed and topic in self._parts:
                 parts = self._parts[topic]

@@ -48,7 +48,7 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
     """The scene of an opened log from what was computed on it (EKF run, re-simulation; either None).
     ``tracks``: the sensor tracks a windowed run gathered (else they are read from the log)."""
     from ddr_replay.estimation.state import STATE_NAMES
-    from ddr_replay.pipeline.tracks import ImuTrack, PoseTrack, Tracks
+    from ddr_replay.pipeline.tracks import CommandTrack, ImuTrack, PoseTrack, Tracks
     from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
 
     tracks = tracks or Tracks(log, [])
@@ -73,9 +73,9 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
             sc.series["imu/angular_velocity"] = Series(imu.t_ns, imu.angular_velocity, ("x", "y", "z"))
             sc.series["imu/linear_acceleration"] = Series(imu.t_ns, imu.linear_acceleration, ("x", "y", "z"))
     cmd_topic = role_map.get("cmd_vel")
-    if cmd_topic is not None:
-        cmd = log.read(cmd_topic)
-        sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]), ("v", "omega"))
+    cmd = tracks.get(cmd_topic) if cmd_topic is not None else None
+    if isinstance(cmd, CommandTrack):
+        sc.series["commands/cmd_vel"] = Series(cmd.t_ns, np.column_stack([cmd.v, cmd.omega]), ("v", "omega"))
     if ekf_run is not None:
         st = ekf_run.states()
         pub = ekf_run.published_rows()  # the path as /odometry/filtered shows it: at the node's rate

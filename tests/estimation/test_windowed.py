@@ -157,3 +157,16 @@ def test_sqlite_without_a_timestamp_index_is_read_whole(tmp_path):
     np.testing.assert_array_equal(plain.control.trace.cmd, indexed.control.trace.cmd)
     assert plain.metrics["E_theta"] == indexed.metrics["E_theta"]
     assert plain.metrics["estimation"] == indexed.metrics["estimation"]
+
+
+def test_a_windowed_run_reproduces_the_simulated_commands_exactly():
+    """The sample log's /cmd_vel came from the closed loop on the streaming EKF; the windowed run's
+    fused states and the open-loop re-simulation over them give back the very same commands."""
+    from ddr_replay.pipeline.running import RunConfig, replay
+
+    with open_log(SAMPLES / "create3_intelligent_vo_failure") as log:
+        r = replay(log, RunConfig())
+    assert r.windowed
+    err = r.control.summary["cmd_error"]
+    assert err["compared"] == len(r.control.trace) > 1000
+    assert err["v_max"] == 0.0 and err["omega_max"] == 0.0
