@@ -60,3 +60,28 @@ def test_bag2_parameter_notes(bag2):
     notes = " ".join(cfg.notes)
     for key in ("use_sim_time", "clear_params", "filter_type", "odom0_queue_size"):
         assert key in notes
+
+
+def test_bag2_in_windows_is_the_whole_replay(bag2, tmp_path):
+    """The regression bag, copied to MCAP storage (which reads by time range), replayed window by
+    window with its unmodified YAML: the states of the whole-log replay, bit for bit, and so the
+    same final position inside robot_localization's tolerance."""
+    from ddr_replay.estimation.windowed import run_ekf_windowed
+    from ddr_replay.logs.writer import copy_with_topics
+    from ddr_replay.pipeline import log_roles
+
+    log_path, yaml_path = bag2
+    cfg = load_robot_localization(yaml_path)
+    with open_log(log_path) as log:
+        copy_with_topics(log, tmp_path / "bag2", {})
+    with open_log(tmp_path / "bag2") as log:
+        assert log.can_read_windows
+        roles = log_roles(log)
+        whole = run_ekf(log, cfg, roles=roles)
+        windowed = run_ekf_windowed(log, cfg, roles=roles, seconds=2.0)
+    a, b = whole.states(), windowed.states()
+    for name in ("t_ns", "x", "y", "theta", "v", "omega", "z"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    np.testing.assert_array_equal(windowed.published_rows(), whole.published_rows())
+    final = np.array([windowed.final()[k] for k in ("x", "y", "z")])
+    assert np.linalg.norm(final - EXPECTED) < TOLERANCE
