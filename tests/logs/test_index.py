@@ -46,3 +46,19 @@ def test_prefetch_and_cache_give_what_a_plain_read_gives():
         assert again is fetched["/odom"]  # cached: read once, shared
         with pytest.raises(ValueError):
             again.t_ns[0] = 0  # shared records are read-only
+
+
+def test_message_frames_with_and_without_their_content_size():
+    """Per-message compressed bags: rosbag2 writes each frame with its size; a streaming writer does
+    not, and such a frame still decompresses (through the general reader)."""
+    import zstandard
+
+    from ddr_replay.logs.log import _decompress_message
+
+    payload = bytes(range(256)) * 7
+    sized = zstandard.ZstdCompressor().compress(payload)
+    stream = zstandard.ZstdCompressor(write_content_size=False).compressobj()
+    unsized = stream.compress(payload) + stream.flush()
+    assert zstandard.get_frame_parameters(unsized).content_size == zstandard.CONTENTSIZE_UNKNOWN
+    assert _decompress_message(sized) == payload
+    assert _decompress_message(unsized) == payload
