@@ -77,7 +77,7 @@ class WindowedEkf:
             if topic not in self._offsets:
                 self._offsets[topic] = clock.offset_ns(series)  # the first window's stamp - log time
             kept = self._arrivals(topic, series)
-            if kept is not None and len(kept):
+            if len(kept):
                 self.stream.add(topic, kept)
         waiting = [self._newest[t] for t, left in self._left.items() if left > 0]
         if any(n is None for n in waiting):
@@ -101,7 +101,7 @@ class WindowedEkf:
         if any(b - a > clock.DOMAIN_TOLERANCE_NS // 2 for a, b in zip(offsets, offsets[1:], strict=False)):
             raise WholeLogNeeded("the sensor topics stamp in different clocks")
 
-    def _arrivals(self, topic: str, series: rec.TimeSeries) -> rec.TimeSeries | None:
+    def _arrivals(self, topic: str, series: rec.TimeSeries) -> rec.TimeSeries:
         """The window's messages of ``topic`` without those stamped older than an earlier arrival."""
         order = np.argsort(series.log_ns, kind="stable")
         t = series.t_ns[order]
@@ -151,6 +151,8 @@ class FusedRun:
     def add(self, batch: EkfRun | None) -> None:
         if batch is None:
             return
+        if self._merged:
+            raise RuntimeError("FusedRun: a batch added after the results were read")
         self.elapsed_s += batch.elapsed_s
         self.n_measurements += batch.n_measurements
         if self._on_trace is not None:
@@ -166,8 +168,6 @@ class FusedRun:
             self._residuals.setdefault(label, []).append(value)
         self._sums = add_stat_sums(self._sums, batch.stat_sums())
         self._final = batch.final()
-        if self._merged:
-            raise RuntimeError("FusedRun: a batch added after the results were read")
 
     def _cached(self, name: str, make):
         """``make()`` once; its batches are then dropped (the merged arrays replace them)."""

@@ -191,9 +191,6 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
             ekf_run = _fuse_in_windows(log, ekf_cfg, cfg.engine, role_map, tracks, on_trace)
         except WholeLogNeeded:
             windowed, tracks = False, Tracks(log, tracks.topics)
-        except DdrReplayError as err:
-            skipped.append(f"EKF: {err.message}")
-            tracks = Tracks(log, tracks.topics)
     if windowed:
         lap("read+ekf")  # one pass: each window is read, then fused
         say("EKF")  # (done with the reading: the progress display counts it as a stage)
@@ -242,16 +239,24 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
 def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
     """One pass over the log window by window: the EKF fuses each batch as it becomes final and the
     tracks keep their few columns; nothing else of a window is kept."""
-    from ddr_replay.estimation.windowed import FusedRun, WindowedEkf
+    from ddr_replay.estimation.windowed import FusedRun, WholeLogNeeded, WindowedEkf
 
-    ekf = WindowedEkf(log, ekf_cfg, roles=role_map, engine=engine)
+    try:
+        ekf = WindowedEkf(log, ekf_cfg, roles=role_map, engine=engine)
+    except DdrReplayError as err:  # the whole-log replay reports it (and skips the EKF) as it always did
+        raise WholeLogNeeded(err.message) from None
     run = FusedRun(ekf, on_trace)
-    for k, window in enumerate(log.windows(sorted(set(ekf.sensor_topics) | set(tracks.topics)), seconds=WINDOW_S)):
-        tracks.add(window)
-        run.add(ekf.feed(window))
-        if k % 10 == 9:
-            release_freed()
-    run.add(ekf.finish())
+    try:
+        for k, window in enumerate(log.windows(sorted(set(ekf.sensor_topics) | set(tracks.topics)), seconds=WINDOW_S)):
+            tracks.add(window)
+            run.add(ekf.feed(window))
+            if k % 10 == 9:
+                release_freed()
+        run.add(ekf.finish())
+    except DdrReplayError as err:
+        if run.n_measurements == 0:  # nothing went out yet (an undecodable topic): as the whole log would
+            raise WholeLogNeeded(err.message) from None
+        raise  # a log damaged half-way: the run fails, naming it
     release_freed()
     return run
 
