@@ -170,3 +170,28 @@ def test_a_windowed_run_reproduces_the_simulated_commands_exactly():
     err = r.control.summary["cmd_error"]
     assert err["compared"] == len(r.control.trace) > 1000
     assert err["v_max"] == 0.0 and err["omega_max"] == 0.0
+
+
+def test_a_log_damaged_half_way_fails_the_run_without_a_partial_table(tmp_path):
+    import shutil
+
+    from ddr_replay.errors import DdrReplayError
+    from ddr_replay.pipeline.running import run_one
+
+    copy = tmp_path / "log"
+    shutil.copytree(SAMPLES / "create3_intelligent_vo_failure", copy)
+    (mcap,) = copy.glob("*.mcap")
+    with open_log(copy) as log:
+        chunks = list(log._storages[0]._reader.chunks)
+    assert len(chunks) >= 5
+    middle = chunks[len(chunks) // 2]
+    data = bytearray(mcap.read_bytes())
+    at = middle.chunk_start_offset + 9 + 60  # inside the chunk's compressed records
+    data[at: at + 64] = bytes(64)
+    mcap.write_bytes(bytes(data))
+    out = tmp_path / "run"
+    with pytest.raises(DdrReplayError) as err:
+        run_one(copy, out)
+    assert mcap.name in str(err.value) or str(copy) in str(err.value)
+    assert not (out / "fused.parquet").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left either

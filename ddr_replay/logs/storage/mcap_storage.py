@@ -208,6 +208,9 @@ class McapStorage:
             raw = decompress(compressed, chunk.compression, chunk.uncompressed_size, crc)
         except (ReaderError, OSError, ValueError, struct.error) as err:
             raise _damaged(self.path, str(err).rstrip(".")) from None
+        except Exception as err:  # noqa: BLE001 - the codecs' own errors (zstd, lz4): damaged data
+            raise _damaged(self.path, f"a chunk at byte {chunk.chunk_start_offset} does not decompress "
+                                      f"({str(err).rstrip('.')})") from None
         unpack_len, unpack_msg = struct.Struct("<Q").unpack_from, struct.Struct("<HIQ").unpack_from
         pos, end = 0, len(raw)
         try:
