@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -228,21 +228,26 @@ class Log:
         wanted = [name for name in topics if name not in self._raw and not self._require(name).skipped]
         if len(wanted) < 2:
             return
+        self._raw.update(self._read_topics(wanted, lambda s, keys: s.read(keys)))
+
+    def _read_topics(self, names: Sequence[str], read: Callable[[Storage, list[int]], RawMessages]) -> dict[str, list[RawMessages]]:
+        """``read(storage, channel keys)`` once per storage for all of ``names``, split by topic (one
+        part per storage that holds the topic)."""
         by_storage: dict[int, dict[int, str]] = {}
-        for name in wanted:
+        for name in names:
             for i, c in self._topics[name].channels:
                 by_storage.setdefault(i, {})[c.key] = name
-        parts: dict[str, list[RawMessages]] = {name: [] for name in wanted}
+        parts: dict[str, list[RawMessages]] = {name: [] for name in names}
         for i, key_topic in sorted(by_storage.items()):
-            raw = self._call(i, lambda s, keys=list(key_topic): s.read(keys))
+            raw = self._call(i, lambda s, keys=list(key_topic): read(s, keys))
             if not raw.data:
                 continue
-            names = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
+            topic_of = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
             for name in set(key_topic.values()):
-                rows = np.flatnonzero(names == name)
-                parts[name].append(RawMessages(raw.keys[rows], raw.log_ns[rows], [raw.data[j] for j in rows]))
-        for name, p in parts.items():
-            self._raw[name] = p
+                rows = np.flatnonzero(topic_of == name)
+                if rows.size:
+                    parts[name].append(raw.take(rows))
+        return parts
 
     def read_raw(self, topic: str) -> RawMessages:
         """Serialized messages of ``topic`` in log-time order (across split files and channels)."""
@@ -343,22 +348,9 @@ class Log:
         names = [name for name in dict.fromkeys(topics) if not self._require(name).skipped]
         if first is None or last is None or not names:
             return
-        by_storage: dict[int, dict[int, str]] = {}
-        for name in names:
-            for i, c in self._topics[name].channels:
-                by_storage.setdefault(i, {})[c.key] = name
         step = max(1, int(seconds * 1e9))
         for start in range(first, last + 1, step):
-            parts: dict[str, list[RawMessages]] = {name: [] for name in names}
-            for i, key_topic in sorted(by_storage.items()):
-                raw = self._call(i, lambda s, keys=list(key_topic), a=start: s.read_range(keys, a, a + step))
-                if not raw.data:
-                    continue
-                topic_of = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
-                for name in set(key_topic.values()):
-                    rows = np.flatnonzero(topic_of == name)
-                    if rows.size:
-                        parts[name].append(RawMessages(raw.keys[rows], raw.log_ns[rows], [raw.data[j] for j in rows]))
+            parts = self._read_topics(names, lambda s, keys, a=start: s.read_range(keys, a, a + step))
             yield {name: self._decode(name, self._merge_parts(p), time=time, bulk=True) for name, p in parts.items()}
 
     def read_many(self, topics: Sequence[str], *, time: str = "header") -> dict[str, rec.TimeSeries]:

@@ -49,6 +49,10 @@ class RawMessages:
     def empty() -> RawMessages:
         return RawMessages(np.zeros(0, np.int64), np.zeros(0, np.int64), [])
 
+    def take(self, rows: np.ndarray) -> RawMessages:
+        """The messages at ``rows`` (integer indices, in that order)."""
+        return RawMessages(self.keys[rows], self.log_ns[rows], [self.data[j] for j in rows])
+
 
 class Storage(Protocol):
     path: Path
@@ -74,8 +78,7 @@ class Storage(Protocol):
 
 def range_of(raw: RawMessages, start_ns: int, end_ns: int) -> RawMessages:
     """The messages of ``raw`` with ``start_ns <= log time < end_ns``."""
-    sel = np.flatnonzero((raw.log_ns >= start_ns) & (raw.log_ns < end_ns))
-    return RawMessages(raw.keys[sel], raw.log_ns[sel], [raw.data[j] for j in sel])
+    return raw.take(np.flatnonzero((raw.log_ns >= start_ns) & (raw.log_ns < end_ns)))
 
 
 def sort_by_time(keys: list[int], log_ns: list[int], data: list[bytes]) -> RawMessages:

@@ -107,6 +107,7 @@ class McapStorage:
                     c.ext.serialization_format, c.msgcount,
                 )
             )
+        self._parsed: dict = {}  # read_range's last chunks, parsed: (offset, channels) -> (keys, times, data)
         records = _read_metadata_records(path)
         self.metadata_records = set(records)
         self.custom_data = _custom_from_metadata(records)
@@ -162,7 +163,7 @@ class McapStorage:
             return RawMessages.empty()
         if not self._reader.chunks:
             return range_of(self.read(wanted), start_ns, end_ns)
-        cache = self.__dict__.setdefault("_parsed", {})
+        cache = self._parsed
         k: list[int] = []
         t: list[int] = []
         d: list[bytes] = []
