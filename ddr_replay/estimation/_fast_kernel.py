@@ -47,6 +47,20 @@ def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
     return min(max(a, -lim), lim)
 
 @njit
+def sparse_times(J, nz, nnz, B, out):
+    """out = J B, with row i of J given by its nonzero columns nz[i, :nnz[i]] (increasing): each row
+    of out sums whole rows of B, in that order."""
+    for i in range(15):
+        for j in range(15):
+            out[i, j] = 0.0
+        for c in range(nnz[i]):
+            k = nz[i, c]
+            jik = J[i, k]
+            for j in range(15):
+                out[i, j] += jik * B[k, j]
+
+
+@njit
 def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T, TT, U, nz, nnz,
             uacc, xn):
     for i in range(6):
@@ -138,26 +152,12 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
                 nz[i, n] = k
                 n += 1
         nnz[i] = n
-    for i in range(15):
-        for j in range(15):
-            T[i, j] = 0.0
-        for c in range(nnz[i]):
-            k = nz[i, c]
-            jik = J[i, k]
-            for j in range(15):
-                T[i, j] += jik * P[k, j]
+    sparse_times(J, nz, nnz, P, T)
     # P[i, j] = sum_k T[i, k] J[j, k]: as U = J T^T row by row (U[j, i] = P[i, j])
     for i in range(15):
         for j in range(15):
             TT[j, i] = T[i, j]
-    for j in range(15):
-        for i in range(15):
-            U[j, i] = 0.0
-        for c in range(nnz[j]):
-            k = nz[j, c]
-            jjk = J[j, k]
-            for i in range(15):
-                U[j, i] += jjk * TT[k, i]
+    sparse_times(J, nz, nnz, TT, U)
     for i in range(15):
         for j in range(15):
             q = Q[i, j]

@@ -91,15 +91,18 @@ def _check_covariance(cov: np.ndarray, sensor: SensorConfig, topic: str) -> None
         )
 
 
-def _arrival_keep(series: rec.TimeSeries) -> np.ndarray:
+def _arrival_keep(series: rec.TimeSeries, newest_ns: int | None = None) -> np.ndarray:
     """Rows in arrival (log-time) order, without those stamped older than an earlier arrival: the
-    node's callbacks drop a message older than the previous one on its topic (equal stamps pass)."""
+    node's callbacks drop a message older than the previous one on its topic (equal stamps pass).
+    ``newest_ns``: the newest stamp that arrived before ``series`` (a windowed replay's history)."""
     order = np.argsort(series.log_ns, kind="stable")
     t = series.t_ns[order]
     if t.size == 0:
         return order
     keep = np.ones(t.size, bool)
     keep[1:] = t[1:] >= np.maximum.accumulate(t)[:-1]
+    if newest_ns is not None:
+        keep &= t >= newest_ns
     return order[keep]
 
 

@@ -93,7 +93,7 @@ class EkfRun:
     def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t_ns, position (k, 2), its 2 x 2 covariance (k, 2, 2)) at each published row."""
         tr = self.trace()
-        pub = np.flatnonzero(tr.published)
+        pub = self.published_rows()
         return tr.t_ns[pub], tr.state[pub, :2], tr.pose_covariance[:, :2, :2]
 
     def rejected(self) -> tuple[np.ndarray, list[str]]:

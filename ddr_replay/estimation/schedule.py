@@ -41,6 +41,12 @@ def fusion_order(meas: Measurements) -> np.ndarray:
     return np.lexsort((meas.seq, meas.part, meas.sensor, meas.t_ns))
 
 
+def publication_period(t_ns, origin_ns: int, cfg: EkfConfig):
+    """The period of ``frequency`` (counted from ``origin_ns``) each stamp falls in: the node publishes
+    once per period. One formula for the whole-log schedule and the windowed release."""
+    return np.floor((t_ns - origin_ns) / (1e9 / cfg.frequency))
+
+
 def stamp_order(meas: Measurements, cfg: EkfConfig, origin_ns: int | None = None) -> Schedule:
     """Fusion order; a row is published when the next one falls in a later period of ``frequency``
     (periods counted from ``origin_ns``, the first measurement's stamp unless given: a windowed
@@ -49,8 +55,7 @@ def stamp_order(meas: Measurements, cfg: EkfConfig, origin_ns: int | None = None
     t = meas.t_ns[order]
     output = np.zeros(t.size, bool)
     if t.size:
-        period = 1e9 / cfg.frequency
-        tick = np.floor((t - (t[0] if origin_ns is None else origin_ns)) / period).astype(np.int64)
+        tick = publication_period(t, t[0] if origin_ns is None else origin_ns, cfg).astype(np.int64)
         output[:-1] = tick[1:] > tick[:-1]
         output[-1] = True
     return Schedule(np.zeros(t.size, np.int64), order.astype(np.int64), t.astype(np.int64), output)

@@ -15,7 +15,7 @@ from ddr_replay import records as rec
 from ddr_replay.estimation.engine_common import ProcessInputs
 from ddr_replay.estimation.measurement import Measurements
 from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
-from ddr_replay.estimation.schedule import stamp_order
+from ddr_replay.estimation.schedule import publication_period, stamp_order
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 
 
@@ -101,8 +101,8 @@ class StreamingEkf:
             # a later period) is known when it is fused.
             if self._origin is None:
                 self._origin = int(meas.t_ns.min())  # nothing later can be stamped before it
-            period = 1e9 / self.cfg.frequency
-            late = np.floor((meas.t_ns - self._origin) / period) >= np.floor((np.int64(before_ns) - self._origin) / period)
+            late = (publication_period(meas.t_ns, self._origin, self.cfg)
+                    >= publication_period(np.int64(before_ns), self._origin, self.cfg))
             if late.any():
                 self._carry = meas.take(np.flatnonzero(late))
                 meas = meas.take(np.flatnonzero(~late))

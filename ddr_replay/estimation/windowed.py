@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ddr_replay import records as rec
+from ddr_replay.estimation.prepare import _arrival_keep
 from ddr_replay.estimation.replay import EkfRun, add_stat_sums, frames_of, resolved_config, sensor_stats_of
 from ddr_replay.estimation.streaming import StreamingEkf
 from ddr_replay.logs import clock
@@ -103,15 +104,10 @@ class WindowedEkf:
 
     def _arrivals(self, topic: str, series: rec.TimeSeries) -> rec.TimeSeries:
         """The window's messages of ``topic`` without those stamped older than an earlier arrival."""
-        order = np.argsort(series.log_ns, kind="stable")
-        t = series.t_ns[order]
         newest = self._newest[topic]
-        before = np.maximum.accumulate(t)
-        prev = np.empty_like(before)
-        prev[0] = np.iinfo(np.int64).min if newest is None else newest
-        prev[1:] = np.maximum(before[:-1], prev[0])
-        keep = np.sort(order[t >= prev])
-        self._newest[topic] = int(max(before[-1], prev[0]))
+        keep = np.sort(_arrival_keep(series, newest))
+        latest = int(series.t_ns.max())
+        self._newest[topic] = latest if newest is None else max(newest, latest)
         return series if keep.size == len(series) else series.select(keep)
 
     def _advance(self, before_ns: int | None) -> EkfRun | None:
