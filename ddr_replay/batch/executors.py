@@ -6,7 +6,9 @@ Every executor calls ``fn(task)`` once per task and hands each result to ``done`
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
 from collections.abc import Callable, Sequence
 
 from ddr_replay.errors import UsageError
@@ -31,10 +33,51 @@ def run_tasks(fn: Callable, tasks: Sequence, done: Callable[[object], None], *, 
         return "this process"
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for future in as_completed([pool.submit(fn, task) for task in tasks]):
-            done(future.result())
+    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+        try:
+            for future in as_completed([pool.submit(fn, task) for task in tasks]):
+                done(future.result())
+        except BaseException:  # Ctrl-C, SIGTERM, a failed task: the workers end now, not after their tasks
+            _end_workers(pool)
+            raise
     return f"{workers} local processes"
+
+
+def _worker_init() -> None:
+    import signal
+
+    def _exit(_signum, _frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # once: the unwinding must not be cut short
+        raise SystemExit(143)  # unwinds a task (its temporaries go); an idle worker exits quietly
+
+    signal.signal(signal.SIGTERM, _exit)
+
+
+def _end_workers(pool) -> None:
+    """SIGTERM to each worker (they unwind as the parent does: temporaries removed), then SIGKILL."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in procs:
+        proc.join(5)
+        if proc.is_alive():
+            proc.kill()
+
+
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>[A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:.]+\])(?::(?P<port>\d{1,5}))?/?$")
+SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
+
+
+def check_scheduler(address: str) -> None:
+    """A UsageError unless ``address`` has the form of a Dask scheduler address, tcp://HOST:PORT."""
+    m = _ADDRESS.match(address.strip())
+    bad = m is None or (m.group("scheme") or "tcp") not in SCHEMES or (
+        m.group("port") is not None and not 1 <= int(m.group("port")) <= 65535)
+    if bad:
+        raise UsageError(f"--scheduler {address!r}: not a scheduler address; write tcp://HOST:PORT "
+                         f"(schemes: {', '.join(SCHEMES)}; ports 1-65535)")
 
 
 def _dask(fn: Callable, tasks: Sequence, done: Callable[[object], None], scheduler) -> str:
@@ -44,9 +87,10 @@ def _dask(fn: Callable, tasks: Sequence, done: Callable[[object], None], schedul
         raise UsageError("--scheduler needs Dask: pip install 'ddr-replay[dask]'") from None
     client, own = (scheduler, False) if isinstance(scheduler, Client) else (None, True)
     if own:
+        check_scheduler(str(scheduler))
         try:
             client = Client(str(scheduler), timeout=10)
-        except (OSError, TimeoutError) as err:
+        except (OSError, TimeoutError, ValueError, TypeError) as err:
             raise UsageError(f"--scheduler {scheduler}: cannot connect ({err})") from None
     try:
         futures = client.map(fn, list(tasks), pure=False)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import itertools
+import math
 from pathlib import Path
 
 from ddr_replay.errors import ConfigError
@@ -33,6 +34,12 @@ SIMULATE_KEYS = ("floor", "seed", "eta", "controller", "duration_s", "preset")
 METRIC_KEYS = ("steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
                "tolerance_s")
 TOP_KEYS = ("grid", "points", "rank")
+MAX_POINTS = 100_000  # a grid's points are built in memory (and each is a task): bound them before building
+# The metrics a sweep's rows carry (pipeline.sweeping.metric_row), which `rank` may name.
+_SOURCES = ("fused", "wheel_odom", "lidar_odom", "visual_odom", "ground_truth", "imu")
+RANKABLE = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading", "cmd_v_rmse",
+            "cmd_omega_rmse", *(f"ape_{s}" for s in _SOURCES), *(f"yaw_rmse_{s}" for s in _SOURCES), "ekf_used",
+            "ekf_rejected")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,10 +88,17 @@ def grid_of(doc, path: Path) -> Grid:
             raise ConfigError(f"grid: {name}: give a non-empty list of values", path=path)
     if grid:
         names = list(grid)
+        count = math.prod(len(grid[n]) for n in names)
+        if count > MAX_POINTS:
+            raise ConfigError(f"grid: {' x '.join(str(len(grid[n])) for n in names)} values make {count} points, "
+                              f"more than the {MAX_POINTS} a sweep may have; split it", path=path)
         points += [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(grid[n] for n in names))]
     listed = doc.get("points") or []
     if not isinstance(listed, list) or not all(isinstance(p, dict) for p in listed):
         raise ConfigError("points: a list of tables of parameter: value", path=path)
+    if len(points) + len(listed) > MAX_POINTS:
+        raise ConfigError(f"{len(points) + len(listed)} points, more than the {MAX_POINTS} a sweep may have; split it",
+                          path=path)
     for point in listed:
         for name in point:
             check_name(str(name), path)
@@ -92,6 +106,11 @@ def grid_of(doc, path: Path) -> Grid:
     if not points:
         raise ConfigError("no points: give a `grid:` table or a `points:` list", path=path)
     rank = doc.get("rank")
+    if rank is not None and not (isinstance(rank, str) and rank in RANKABLE):
+        close = difflib.get_close_matches(str(rank), RANKABLE, n=1)
+        raise ConfigError(f"rank: {rank!r} is not a metric of a sweep's rows"
+                          + (f"; did you mean {close[0]}?" if close else f" (metrics: {', '.join(RANKABLE)})"),
+                          path=path)
     return Grid(points=tuple(points), rank=None if rank is None else str(rank), source=str(path))
 
 

@@ -18,24 +18,37 @@ class TaskStore:
         self.path = Path(path)
         self.rows: dict[str, dict] = {}
         self._cut = False  # the file ends inside a line: the next row starts on a line of its own
+        self.garbled = 0  # lines that are no task's row (their tasks run again)
         if self.path.exists():
-            text = self.path.read_text(encoding="utf-8")
+            from ddr_replay.errors import ConfigError
+            from ddr_replay.jsonio import loads
+
+            try:
+                text = self.path.read_bytes().decode("utf-8", errors="replace")
+            except OSError as err:
+                raise ConfigError(f"cannot read ({err.strerror or err})", path=self.path) from None
             self._cut = bool(text) and not text.endswith("\n")
             for line in text.splitlines():
+                if not line.strip():
+                    continue
                 try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
-                    continue  # the line being written when the batch was stopped
-                if isinstance(row, dict) and "task" in row:
+                    row = loads(line, "tasks.jsonl line")
+                except ConfigError:
+                    row = None  # e.g. the line being written when the batch was stopped
+                if isinstance(row, dict) and isinstance(row.get("task"), str):
                     self.rows[row["task"]] = row
+                else:
+                    self.garbled += 1
 
     def done(self, task: str, *, retry_failed: bool = False) -> bool:
         row = self.rows.get(task)
         return row is not None and not (retry_failed and row.get("error"))
 
     def add(self, row: dict) -> None:
+        from ddr_replay.jsonio import dumps
+
         self.rows[row["task"]] = row
         with self.path.open("a", encoding="utf-8") as f:
-            f.write(("\n" if self._cut else "") + json.dumps(row, default=str) + "\n")
+            f.write(("\n" if self._cut else "") + dumps(row, default=str) + "\n")
             self._cut = False
             f.flush()

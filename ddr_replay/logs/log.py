@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -140,10 +139,13 @@ class Log:
         text = self.custom_data.get(SCENARIO_KEY)
         if not text:
             return None
+        from ddr_replay.errors import ConfigError
+        from ddr_replay.jsonio import loads
+
         try:
-            value = json.loads(text)
-        except json.JSONDecodeError as err:
-            self._note(f"scenario in the log is not valid JSON ({err.msg})")
+            value = loads(text, "scenario in the log")
+        except ConfigError as err:
+            self._note(f"{err.message}; ignored")
             return None
         return value if isinstance(value, dict) else None
 

@@ -12,9 +12,9 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
 
-import yaml
-
+from ddr_replay.errors import ConfigError
 from ddr_replay.logs.detect import sniff, storage_files_in
+from ddr_replay.scenario.yaml_io import load_yaml, read_text
 
 SUPPORTED_VERSIONS = range(1, 10)
 
@@ -32,20 +32,28 @@ class FolderInfo:
     problems: list[str] = field(default_factory=list)
 
 
+def custom_data_of(value) -> dict[str, str]:
+    """rosbag2's custom_data (a map of string to string): scalar entries as strings; anything else
+    (a list or map, which rosbag2 never writes) is left out rather than expanded into text."""
+    if not isinstance(value, dict):
+        return {}
+    return {str(k): str(v) for k, v in value.items() if isinstance(v, str | int | float | bool)}
+
+
 def read_folder(folder: Path) -> FolderInfo:
     meta_path = folder / "metadata.yaml"
     info = FolderInfo(folder=folder, files=[])
     meta: dict = {}
     if meta_path.is_file():
         try:
-            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8", errors="replace"))
+            doc = load_yaml(read_text(meta_path), where="metadata.yaml", path=meta_path)
             meta = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
             if not isinstance(meta, dict) or not meta:
                 info.problems.append("metadata.yaml has no rosbag2_bagfile_information; reading the storage files directly")
                 meta = {}
-        except yaml.YAMLError as err:
-            first = str(err).splitlines()[0]
-            info.problems.append(f"metadata.yaml is not valid YAML ({first}); reading the storage files directly")
+        except ConfigError as err:  # not YAML, or beyond the loader's bounds (an alias bomb, deep nesting)
+            what = f"is {err.message}" if err.message.startswith("not valid") else f"unusable ({err.message})"
+            info.problems.append(f"metadata.yaml {what}; reading the storage files directly")
     else:
         info.problems.append("no metadata.yaml; reading the storage files directly")
 
@@ -64,9 +72,7 @@ def read_folder(folder: Path) -> FolderInfo:
         if fmt and fmt != "zstd":
             info.problems.append(f"compression format {fmt!r} is not supported (only zstd)")
         info.compression_mode = mode
-    custom = meta.get("custom_data")
-    if isinstance(custom, dict):
-        info.custom_data = {str(k): str(v) for k, v in custom.items()}
+    info.custom_data = custom_data_of(meta.get("custom_data"))
     for entry in meta.get("topics_with_message_count") or []:
         try:
             info.topic_counts[entry["topic_metadata"]["name"]] = int(entry["message_count"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import operator
 import re
 from dataclasses import dataclass
@@ -24,6 +25,9 @@ class Gate:
         if self.metric not in values:
             raise UsageError(f"--fail-if {self.text!r}: no metric {self.metric} (metrics: {', '.join(values)})")
         actual = values[self.metric]
+        if actual is None or not isinstance(actual, int | float) or not math.isfinite(actual):
+            # NaN compares false with everything: a gate on it would always pass
+            return f"{self.metric} is {_name(actual)}, not a number to compare ({self.text})"
         if _OPS[self.op](actual, self.value):
             return f"{self.metric} = {actual:.6g} {self.op} {self.value:g}"
         return None
@@ -34,6 +38,17 @@ def parse_gate(text: str) -> Gate:
     if not m:
         raise UsageError(f"--fail-if {text!r}: write METRIC OP NUMBER, e.g. \"E_x>0.05\" (OP: > >= < <= ==)")
     try:
-        return Gate(m.group(1), m.group(2), float(m.group(3)), text)
+        bound = float(m.group(3))
     except ValueError:
         raise UsageError(f"--fail-if {text!r}: {m.group(3)!r} is not a number") from None
+    if not math.isfinite(bound):
+        raise UsageError(f"--fail-if {text!r}: the bound {m.group(3)!r} must be a finite number")
+    return Gate(m.group(1), m.group(2), bound, text)
+
+
+def _name(value) -> str:
+    if value is None:
+        return "missing (null)"
+    if isinstance(value, float) and math.isnan(value):
+        return "NaN"
+    return repr(value)

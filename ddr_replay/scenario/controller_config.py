@@ -10,6 +10,7 @@ import dataclasses
 import difflib
 from dataclasses import dataclass, field
 
+from ddr_replay.checks import choice, number, numbers, text
 from ddr_replay.errors import ConfigError
 
 PAPER_CENTRES = (-1.0, -0.5, -0.25, 0.25, 0.5, 1.0)
@@ -110,14 +111,20 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
     ref_names = {f.name for f in dataclasses.fields(ReferenceConfig)}
     changes: dict = {}
     ref_changes: dict = {}
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}: a table of parameter = value, not {values!r}")
     for key, value in values.items():
+        key = str(key)
         if key == "eta":
-            changes["eta_v"] = changes["eta_omega"] = float(value)
+            changes["eta_v"] = changes["eta_omega"] = number(value, f"{where}: eta")
         elif key == "lambda":
-            changes["lambda_v"] = changes["lambda_omega"] = float(value)
+            changes["lambda_v"] = changes["lambda_omega"] = number(value, f"{where}: lambda")
         elif key == "reference" and isinstance(value, dict):
             for k, v in value.items():
-                ref_changes[k] = v
+                ref_changes[str(k)] = v
+        elif key == "reference":
+            raise ConfigError(f"{where}: reference {value!r}: must be a table of reference parameters "
+                              f"(kind, cx, cy, r, omega, ...)")
         elif key.startswith("reference."):
             ref_changes[key.split(".", 1)[1]] = value
         elif key in names and key != "reference":
@@ -131,25 +138,77 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
             close = difflib.get_close_matches(key, sorted(ref_names), n=1)
             raise ConfigError(f"{where}: unknown reference parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))
     for key, allowed in CHOICES.items():
-        if key in changes and changes[key] not in allowed:
-            raise ConfigError(f"{where}: {key} must be one of {', '.join(allowed)}, not {changes[key]!r}")
-    if "kind" in ref_changes and ref_changes["kind"] not in REFERENCE_KINDS:
-        raise ConfigError(f"{where}: reference kind must be one of {', '.join(REFERENCE_KINDS)}")
+        if key in changes:
+            choice(changes[key], f"{where}: {key}", allowed)
     for key, value in list(changes.items()):
         current = getattr(cfg, key)
         if isinstance(current, tuple):
-            changes[key] = tuple(float(v) for v in value)
+            changes[key] = numbers(value, f"{where}: {key}")
         elif isinstance(current, float):
-            changes[key] = float(value)
+            changes[key] = number(value, f"{where}: {key}")
+        elif key == "preset":
+            changes[key] = choice(value, f"{where}: preset", tuple(PRESETS))
     ref = cfg.reference
     if ref_changes:
         typed = {}
         for k, v in ref_changes.items():
-            if k in ("kind", "path"):
-                typed[k] = str(v)
+            name = f"{where}: reference.{k}"
+            if k == "kind":
+                typed[k] = choice(v, name, REFERENCE_KINDS)
+            elif k == "path":
+                typed[k] = text(v, name)
             elif k == "t0_ns":
-                typed[k] = None if v is None else int(v)
+                typed[k] = None if v is None else number(v, name, low=0, high=2**63 - 1, integer=True)
             else:
-                typed[k] = float(v)
+                typed[k] = number(v, name)
         ref = dataclasses.replace(ref, **typed)
-    return dataclasses.replace(cfg, **changes, reference=ref)
+    out = dataclasses.replace(cfg, **changes, reference=ref)
+    check_controller(out, where)
+    return out
+
+
+# (low, low_open): the range of each number of a controller configuration; every one is finite.
+POSITIVE = ("m", "I_z", "R", "L", "max_speed", "max_yaw_rate", "wheel_base")
+NON_NEGATIVE = ("lambda_v", "lambda_omega", "eta_v", "eta_omega", "k1", "k2", "k3")
+MAX_RATE_HZ = 1000.0
+
+
+def check_controller(cfg: ControllerConfig, where: str = "controller") -> None:
+    """A ConfigError naming ``where`` and the parameter unless every value has a meaning: masses,
+    lengths and limits positive, gains and rates not negative, RBF widths positive and the RBF lists
+    of one length, the reference a real circle / line / figure eight."""
+    for name in POSITIVE:
+        number(getattr(cfg, name), f"{where}: {name}", low=0, low_open=True)
+    for name in NON_NEGATIVE:
+        number(getattr(cfg, name), f"{where}: {name}", low=0)
+    number(cfg.d, f"{where}: d")
+    number(cfg.rate_hz, f"{where}: rate_hz", low=0, low_open=True, high=MAX_RATE_HZ)
+    for axis in ("v", "omega"):
+        centres, widths, w0 = (getattr(cfg, f"{n}_{axis}") for n in ("centres", "widths", "w0"))
+        if not centres or len(centres) != len(widths) or len(centres) != len(w0):
+            raise ConfigError(f"{where}: centres_{axis}, widths_{axis} and w0_{axis} must be lists of one length "
+                              f"(not {len(centres)}, {len(widths)}, {len(w0)})")
+        numbers(list(centres), f"{where}: centres_{axis}")
+        numbers(list(widths), f"{where}: widths_{axis}", low=0, low_open=True)
+        numbers(list(w0), f"{where}: w0_{axis}")
+    check_reference(cfg.reference, f"{where}: reference")
+
+
+def check_reference(ref: ReferenceConfig, where: str = "reference") -> None:
+    for name in ("cx", "cy", "phase", "x0", "y0", "heading"):
+        number(getattr(ref, name), f"{where}.{name}")
+    if ref.kind == "circle":
+        number(ref.r, f"{where}.r", low=0, low_open=True)
+    if ref.kind == "figure8":
+        number(ref.a, f"{where}.a", low=0, low_open=True)
+    if ref.kind in ("circle", "figure8"):
+        number(ref.omega, f"{where}.omega")
+        if ref.omega == 0:
+            raise ConfigError(f"{where}.omega 0.0: must be a finite number other than 0 (rad/s)")
+    else:
+        number(ref.omega, f"{where}.omega")
+    number(ref.speed, f"{where}.speed", low=0, low_open=ref.kind == "line")
+    if ref.kind == "path" and not ref.path:
+        raise ConfigError(f"{where}.path: a path reference needs a file or topic:/name")
+
+

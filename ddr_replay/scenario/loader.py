@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ddr_replay.errors import ConfigError, UsageError
+from ddr_replay.errors import UsageError
 from ddr_replay.scenario.ekf_config import EkfConfig
 
 
@@ -18,12 +18,12 @@ def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None
         raise UsageError("give either --config FILE or --preset NAME")
     if preset is not None:
         return load_preset(preset)
+    from ddr_replay.scenario.yaml_io import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError("no such file", path=path)
     if path.suffix.lower() == ".toml":
         return load_native(path)
-    text = path.read_text(encoding="utf-8", errors="replace")
+    text = read_text(path)
     if "ros__parameters" in text:
         return load_robot_localization(path, node=node)
     return load_native(path)

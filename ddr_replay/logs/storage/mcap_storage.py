@@ -12,7 +12,6 @@ from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ddr_replay.errors import LogDamagedError
 from ddr_replay.logs.storage import (
@@ -51,13 +50,15 @@ def _custom_from_metadata(records: dict[str, dict[str, str]]) -> dict[str, str]:
     custom: dict[str, str] = {}
     serialized = records.get("rosbag2", {}).get("serialized_metadata")
     if serialized:
+        from ddr_replay.errors import ConfigError
+        from ddr_replay.logs.rosbag2 import custom_data_of
+        from ddr_replay.scenario.yaml_io import load_yaml
+
         try:
-            meta = yaml.safe_load(serialized)
+            meta = load_yaml(serialized, where="the MCAP's rosbag2 metadata")
             info = meta.get("rosbag2_bagfile_information", meta) if isinstance(meta, dict) else {}
-            data = info.get("custom_data") if isinstance(info, dict) else None
-            if isinstance(data, dict):
-                custom.update({str(k): str(v) for k, v in data.items()})
-        except yaml.YAMLError:
+            custom.update(custom_data_of(info.get("custom_data") if isinstance(info, dict) else None))
+        except ConfigError:
             pass
     if SCENARIO_RECORD in records and "json" in records[SCENARIO_RECORD]:
         custom[SCENARIO_RECORD] = records[SCENARIO_RECORD]["json"]

@@ -15,7 +15,6 @@ from collections.abc import Collection, Sequence
 from pathlib import Path
 from urllib.parse import quote
 
-import yaml
 
 from ddr_replay.errors import LogDamagedError, LogError
 from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, sort_by_time
@@ -184,13 +183,16 @@ def _read_custom_data(db: sqlite3.Connection) -> dict[str, str]:
     row = db.execute("SELECT metadata FROM metadata ORDER BY id DESC LIMIT 1").fetchone()
     if not row or not row[0]:
         return {}
+    from ddr_replay.errors import ConfigError
+    from ddr_replay.logs.rosbag2 import custom_data_of
+    from ddr_replay.scenario.yaml_io import load_yaml
+
     try:
-        meta = yaml.safe_load(row[0])
-    except yaml.YAMLError:
+        meta = load_yaml(str(row[0]), where="the metadata inside the database")
+    except ConfigError:
         return {}
     info = meta.get("rosbag2_bagfile_information", meta) if isinstance(meta, dict) else {}
-    custom = info.get("custom_data") if isinstance(info, dict) else None
-    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
+    return custom_data_of(info.get("custom_data") if isinstance(info, dict) else None)
 
 
 def _repaired_copy(path: Path, tmpdir: Path) -> Path:
