@@ -538,6 +538,11 @@ def sweep(
             print(f"best by {summary['rank']}: {json.dumps(best['point'])} ({best['mean']:.4f})", file=sys.stderr)
 
 
+from cli import evaluate as _evaluate  # noqa: E402  (their own module: evo's many options)
+
+app.command(name="ape")(_evaluate.ape)
+app.command(name="rpe")(_evaluate.rpe)
+
 GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}
 
 

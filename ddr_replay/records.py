@@ -96,6 +96,12 @@ class TimeSeries:
         return pd.DataFrame(self.columns())
 
 
+def stamps_s(t_ns: np.ndarray) -> np.ndarray:
+    """Integer nanoseconds as float seconds the way ROS messages convert: ``sec + nanosec * 1e-9``."""
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    return (t_ns // 1_000_000_000).astype(float) + (t_ns % 1_000_000_000).astype(float) * 1e-9
+
+
 _XYZ = ("x", "y", "z")
 _QUAT = ("qx", "qy", "qz", "qw")
 

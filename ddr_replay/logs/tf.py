@@ -139,6 +139,34 @@ class TransformBuffer:
             trans = geometry.rotate(q_tc, t_cs - t_ct)
         return (trans[0], rot[0]) if scalar else (trans, rot)
 
+    def trajectory(self, parent: str, child: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stamps ns, translations, quaternions) of ``child`` in ``parent`` through the TF tree.
+
+        Sampled at the recorded stamps of the chain's densest dynamic transform, inside the span where
+        every dynamic transform of the chain is known (the others interpolated, never extrapolated)."""
+        parent, child = parent.lstrip("/"), child.lstrip("/")
+        for frame in (parent, child):
+            if frame not in self.frames:
+                known = ", ".join(sorted(self.frames)) or "none"
+                raise TransformError(f"frame {frame!r} is not in the TF tree (frames: {known})")
+        up_c, up_p = self._chain(child), self._chain(parent)
+        if up_c[-1] != up_p[-1]:
+            raise TransformError(f"no transform between {parent} and {child}: they are in separate TF trees")
+        common = next(f for f in up_c if f in up_p)
+        edges = [self._edges[f] for f in up_c[: up_c.index(common)] + up_p[: up_p.index(common)]]
+        dynamic = [e for e in edges if not e.static and e.t_ns.size]
+        if not dynamic:
+            raise TransformError(f"the chain {parent} -> {child} is static: one pose, no trajectory")
+        lo = max(int(e.t_ns[0]) for e in dynamic)
+        hi = min(int(e.t_ns[-1]) for e in dynamic)
+        densest = max(dynamic, key=lambda e: e.t_ns.size)
+        stamps = densest.t_ns[(densest.t_ns >= lo) & (densest.t_ns <= hi)]
+        stamps = stamps[np.concatenate([[True], np.diff(stamps) > 0])] if stamps.size else stamps
+        if stamps.size == 0:
+            raise TransformError(f"the transforms of the chain {parent} -> {child} never overlap in time")
+        trans, rot = self.lookup(parent, child, stamps)
+        return stamps, trans, rot
+
     def _latest(self) -> int:
         ends = [int(e.t_ns[-1]) for e in self._edges.values() if not e.static and e.t_ns.size]
         return min(ends) if ends else 0

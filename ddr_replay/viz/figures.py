@@ -110,3 +110,48 @@ def write_sweep_figure(results, parameters: list[str], metric: str, path: str | 
     fig.tight_layout()
     _save(fig, Path(path), Path(path).suffix.lstrip(".") or "png")
     return str(path)
+
+
+def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
+    """An APE / RPE figure: the error over time, and both trajectories from above (in the plane of the
+    projection, else x-y) with the estimate coloured by its error. ``ev``: a metrics ``Evaluation``."""
+    import numpy as np
+
+    path = Path(path)
+    fmt = fmt or (path.suffix.lstrip(".").lower() or "png")
+    if fmt not in FORMATS + ("svg",):
+        from ddr_replay.errors import UsageError
+
+        raise UsageError(f"--plot {path}: the suffix picks the format; use .png, .pdf or .svg")
+    err = ev.errors
+    unit = f" ({err.unit})" if err.unit else ""
+    label = f"{err.metric.upper()} {err.relation}{unit}"
+    fig = _figure(figsize=(11.0, 4.6), layout="constrained")
+    ax_t, ax_xy = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.4, 1.0]})
+    t0 = ev.est.t_s[0] if len(ev.est) else 0.0
+    t = err.t_s - t0
+    ax_t.plot(*_thin(t, err.errors), lw=0.9, color="tab:blue", label=label)
+    s = err.stats
+    for value, name, style in ((s.rmse, "rmse", "-"), (s.median, "median", "--"), (s.mean, "mean", ":")):
+        ax_t.axhline(value, color="tab:red", ls=style, lw=1.0, label=f"{name} {value:.4g}")
+    ax_t.set_xlabel("time since the first associated estimate (s)")
+    ax_t.set_ylabel(label)
+    ax_t.legend(loc="upper right", fontsize=8)
+    ax_t.grid(alpha=0.3)
+    plane = ev.settings.project_to_plane or "xy"
+    i, j = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}[plane]
+    ax_xy.plot(*_thin(ev.ref.position[:, i], ev.ref.position[:, j]), "--", color="0.5", lw=1.0, label="reference")
+    if err.metric == "ape":
+        pos = ev.est.position
+    else:  # an RPE value belongs to the second pose of its pair
+        pos = ev.est.position[err.pair_index[:, 1]]
+    px, py, c = _thin(pos[:, i], pos[:, j], err.errors)
+    sc = ax_xy.scatter(px, py, c=c, s=4, cmap="viridis", label="estimate")
+    fig.colorbar(sc, ax=ax_xy, label=label)
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_xy.set_xlabel(f"{'xyz'[i]} (m)")
+    ax_xy.set_ylabel(f"{'xyz'[j]} (m)")
+    ax_xy.legend(loc="best", fontsize=8)
+    ax_xy.set_title(f"{ev.dimension}; alignment {ev.alignment.method}", fontsize=9)
+    _save(fig, path, fmt)
+    return str(path)
