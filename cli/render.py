@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from datetime import UTC, datetime
 
+from ddr_replay.estimation.replay import describe_drops
+
 
 def _console():
     from rich.console import Console
@@ -60,19 +62,29 @@ def ekf_summary(summary: dict) -> None:
     f = summary["final"]
     console.print(f"[bold]{summary['log']}[/bold]  EKF ({summary['engine']} engine), {summary['config']}")
     console.print(
-        f"  {summary['measurements']} measurements fused in {summary['elapsed_s']:.3f} s; final at t = {f['t']:.3f} s: "
+        f"  {summary['measurements']} measurements fused in {summary['elapsed_s']:.3f} s; final at "
+        f"{_since_start(f)} (stamp {_time(f['t_ns'])}): "
         f"x {f['x']:.4f}  y {f['y']:.4f}  z {f['z']:.4f}  yaw {f['yaw']:.4f}  vx {f['vx']:.4f}  vyaw {f['vyaw']:.4f}"
     )
     table = Table(show_edge=False, pad_edge=False)
-    for col in ("input", "topic", "part", "used", "rejected", "innovation RMS", "NIS mean"):
+    for col in ("input", "topic", "part", "used", "rejected", "dropped", "innovation RMS", "NIS mean"):
         table.add_column(col, overflow="fold")
     for name, s in summary["sensors"].items():
+        dropped = describe_drops(s)
         for part, p in s["parts"].items():
             rms = ", ".join(f"{k} {v:.3g}" for k, v in p["innovation_rms"].items())
             nis = "-" if p["nis_mean"] is None else f"{p['nis_mean']:.2f} (dof {p['nis_dof_mean']:.1f})"
-            table.add_row(name, s["topic"] or "", part, str(p["used"]), str(p["rejected"]), rms, nis)
+            table.add_row(name, s["topic"] or "", part, str(p["used"]), str(p["rejected"]), dropped, rms, nis)
+            dropped = ""  # once per input
+        if not s["parts"]:
+            table.add_row(name, s["topic"] or "", "-", "0", "0", dropped, "", "-")
     console.print(table)
     _notes_and_outputs(console, summary)
+
+
+def _since_start(final: dict) -> str:
+    t = final.get("t_from_start_s")
+    return "-" if t is None else f"{t:.3f} s from the log start"
 
 
 def _notes_and_outputs(console, summary: dict) -> None:

@@ -16,6 +16,8 @@ from ddr_replay.estimation.state import MIN_VARIANCE, TWO_D_INDICES, TWO_D_VARIA
 
 PART_POSE, PART_TWIST, PART_ACCEL = 0, 1, 2
 PART_NAMES = ("pose", "twist", "acceleration")
+# Why a row is never fused (``Measurements.drop``): the row stays so that the drop is counted.
+DROP_NONE, DROP_NON_FINITE = 0, 1
 BLOCK_OFFSET = (0, 6, 12)  # where each part's covariance block sits in the state
 
 
@@ -33,6 +35,8 @@ class Measurements:
     threshold2: np.ndarray  # (m,) squared Mahalanobis threshold (inf: never reject)
     lever: np.ndarray  # (m, 3) sensor position in base_link: v += lever x w_state (twist parts)
     gravity_from_state: np.ndarray  # (m,) bool: subtract R(state)^T g from the acceleration
+    drop: np.ndarray  # (m,) int8: DROP_NONE, or why the row is left out of the schedule
+    nonfinite: np.ndarray  # (m,) int64: measured elements left out because they (or their covariance) are NaN/inf
 
     def __len__(self) -> int:
         return int(self.t_ns.shape[0])
@@ -49,14 +53,15 @@ class Measurements:
 
 
 FIELDS = ("t_ns", "log_ns", "sensor", "part", "seq", "z", "mask", "block", "two_d", "threshold2", "lever",
-          "gravity_from_state")
+          "gravity_from_state", "drop", "nonfinite")
 
 
 def empty() -> Measurements:
     return Measurements(
         np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
         np.zeros(0, np.int64), np.zeros((0, 15)), np.zeros((0, 15), bool), np.zeros((0, 6, 6)),
-        np.zeros(0, bool), np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool),
+        np.zeros(0, bool), np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(0, np.int8),
+        np.zeros(0, np.int64),
     )
 
 

@@ -13,7 +13,14 @@ import numpy as np
 
 from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError, EstimationError, TransformError
-from ddr_replay.estimation.measurement import PART_ACCEL, PART_POSE, PART_TWIST, Measurements
+from ddr_replay.estimation.measurement import (
+    DROP_NON_FINITE,
+    DROP_NONE,
+    PART_ACCEL,
+    PART_POSE,
+    PART_TWIST,
+    Measurements,
+)
 from ddr_replay.estimation.state import (
     TWO_D_INDICES,
     TWO_D_VARIANCE,
@@ -72,6 +79,28 @@ def _rot6(R: np.ndarray) -> np.ndarray:
     return out
 
 
+def _rot_vec(v: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Row vectors ``v`` rotated by ``R`` (v R^T), a non-finite component spoiling only the outputs it
+    enters with a non-zero coefficient (0 * NaN would spoil them all): per element."""
+    bad = ~np.isfinite(v)
+    if not bad.any():
+        return v @ R.T
+    out = np.where(bad, 0.0, v) @ R.T
+    out[(bad.astype(float) @ (R != 0).T.astype(float)) > 0] = np.nan
+    return out
+
+
+def _rot_cov(R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """R C R^T of each covariance in ``C``, per element as ``_rot_vec``."""
+    bad = ~np.isfinite(C)
+    if not bad.any():
+        return R @ C @ R.T
+    A = (R != 0).astype(float)
+    out = R @ np.where(bad, 0.0, C) @ R.T
+    out[(A @ bad.astype(float) @ A.T) > 0] = np.nan
+    return out
+
+
 def _override(cov: np.ndarray, sensor: SensorConfig, block: slice) -> np.ndarray:
     """The sensor's covariance policy applied to a (n, k, k) block of the message covariance."""
     o = sensor.covariance
@@ -113,18 +142,45 @@ def _base(n: int) -> dict:
     }
 
 
+def _drop_nonfinite(parts: dict, part: int, two_d: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per element, as robot_localization leaves out a NaN/inf measurement element: a measured
+    element whose value, or an entry of its covariance row or column between measured elements, is
+    not finite is unmasked. Returns (elements dropped per row, rows with no measured element left);
+    the non-finite entries are then zeroed so that no engine ever sees them."""
+    z, mask, block = parts["z"], parts["mask"], parts["block"]
+    o, k = (0, 6, 12)[part], 3 if part == PART_ACCEL else 6
+    pseudo = np.zeros(15, bool)
+    if two_d:
+        pseudo[list(TWO_D_INDICES)] = True  # forceTwoD's pseudo-measurements: never dropped
+    used = mask | pseudo
+    bad = mask & ~pseudo & ~np.isfinite(z)
+    sub = block[:, :k, :k]
+    bad_entry = ~np.isfinite(sub) & used[:, o:o + k, None] & used[:, None, o:o + k]
+    if bad_entry.any():
+        bad[:, o:o + k] |= (bad_entry.any(axis=2) | bad_entry.any(axis=1)) & ~pseudo[o:o + k]
+    bad &= mask
+    dropped = bad.sum(axis=1)
+    mask &= ~bad
+    void = (dropped > 0) & ~(mask & ~pseudo).any(axis=1)
+    np.copyto(z, 0.0, where=~np.isfinite(z))
+    np.copyto(sub, 0.0, where=~np.isfinite(sub))
+    return dropped.astype(np.int64), void
+
+
 def _finish(series: rec.TimeSeries, idx: np.ndarray, sensor_index: int, part: int, threshold: float,
             parts: dict, two_d: bool) -> Measurements:
     n = idx.size
+    nonfinite, void = _drop_nonfinite(parts, part, two_d)
     if two_d:
         for i in TWO_D_INDICES:
             parts["z"][:, i] = 0.0
             parts["mask"][:, i] = True
+    drop = np.where(void, DROP_NON_FINITE, DROP_NONE).astype(np.int8)  # counted, never fused
     return Measurements(
         t_ns=series.t_ns[idx], log_ns=series.log_ns[idx], sensor=np.full(n, sensor_index, np.int64),
         part=np.full(n, part, np.int64), seq=idx.astype(np.int64), z=parts["z"], mask=parts["mask"],
         block=parts["block"], two_d=np.full(n, two_d), threshold2=np.full(n, threshold * threshold),
-        lever=parts["lever"], gravity_from_state=parts["gravity_from_state"],
+        lever=parts["lever"], gravity_from_state=parts["gravity_from_state"], drop=drop, nonfinite=nonfinite,
     )
 
 
@@ -154,7 +210,7 @@ def prepare_pose(
     uv = np.asarray(sensor.update_vector, bool)
     keep = _arrival_keep(series)
     R_msg, t_msg = _pose_matrices(position[keep], orientation[keep])
-    C = _override(np.nan_to_num(covariance[keep], nan=0.0), sensor, slice(0, 6))
+    C = _override(np.asarray(covariance[keep], float), sensor, slice(0, 6))  # NaN/inf: dropped in _finish
     frame = series.frame_id[keep[0]] if keep.size else ""
     threshold = sensor.pose_rejection_threshold
     what = f"{sensor.display} ({series.topic})"
@@ -194,13 +250,13 @@ def prepare_pose(
     if extra_flags is not None:
         mask[12:15] = extra_flags
     rot6 = _rot6(R_target)
-    C = rot6 @ C @ rot6.T
+    C = _rot_cov(rot6, C)
     if sensor.relative and keep.size:
         R0, t0 = R_msg[0], t_msg[0]
         t_msg = (t_msg - t0) @ R0  # R0^T (t - t0), row vectors
         R_msg = R0.T @ R_msg
     R_world = transform_R @ R_msg
-    t_world = t_msg @ transform_R.T + transform_t
+    t_world = _rot_vec(t_msg, transform_R) + transform_t
     parts = _base(keep.size)
     parts["z"][:, 0:3] = t_world
     parts["z"][:, 3:6] = rpy_from_matrix(R_world) if keep.size else np.zeros((0, 3))
@@ -241,14 +297,14 @@ def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index,
 def _twist_common(series, idx, linear, angular, cov, flags6, R, t, sensor, sensor_index, cfg, threshold,
                   *, extra_flags):
     parts = _base(idx.size)
-    parts["z"][:, 6:9] = linear @ R.T
-    parts["z"][:, 9:12] = angular @ R.T
+    parts["z"][:, 6:9] = _rot_vec(linear, R)
+    parts["z"][:, 9:12] = _rot_vec(angular, R)
     parts["mask"][:, 6:9] = _rotated_mask(R, flags6[0:3])
     parts["mask"][:, 9:12] = _rotated_mask(R, flags6[3:6])
     if extra_flags is not None:
         parts["mask"][:, 12:15] = extra_flags
     rot6 = _rot6(R)
-    parts["block"] = _apply_two_d_block(rot6 @ cov @ rot6.T, PART_TWIST, cfg.two_d_mode)
+    parts["block"] = _apply_two_d_block(_rot_cov(rot6, cov), PART_TWIST, cfg.two_d_mode)
     parts["lever"][:] = t
     return _finish(series, idx, sensor_index, PART_TWIST, threshold, parts, cfg.two_d_mode)
 
@@ -262,7 +318,7 @@ def prepare_twist(
     keep = _arrival_keep(series)
     frame = (frame_ids[keep[0]] if keep.size else "") or cfg.base_link_frame
     R, t = frames.lookup(cfg.base_link_frame, frame, f"{sensor.display} ({series.topic})")
-    cov = _override(np.nan_to_num(covariance[keep], nan=0.0), sensor, slice(6, 12))
+    cov = _override(np.asarray(covariance[keep], float), sensor, slice(6, 12))
     return _twist_common(series, keep, linear[keep], angular[keep], cov, flags6, R, t, sensor, sensor_index,
                          cfg, threshold, extra_flags=extra_flags)
 
@@ -318,10 +374,10 @@ def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int,
             gravity_from_state = ~has_q  # no orientation: the engine removes R(state)^T g
         cov = _override(part.linear_acceleration_covariance[keep].copy(), sensor, slice(12, 15))
         parts = _base(keep.size)
-        parts["z"][:, 12:15] = a @ R_bi.T
+        parts["z"][:, 12:15] = _rot_vec(a, R_bi)
         parts["mask"][:, 12:15] = _rotated_mask(R_bi, uv[12:15])
         block = np.zeros((keep.size, 6, 6))
-        block[:, :3, :3] = R_bi @ cov @ R_bi.T
+        block[:, :3, :3] = _rot_cov(R_bi, cov)
         parts["block"] = _apply_two_d_block(block, PART_ACCEL, cfg.two_d_mode)
         parts["gravity_from_state"] = gravity_from_state
         out.append(_finish(part, keep, sensor_index, PART_ACCEL, sensor.linear_acceleration_rejection_threshold,

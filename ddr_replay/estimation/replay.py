@@ -14,8 +14,8 @@ from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
-from ddr_replay.estimation.measurement import PART_NAMES, Measurements
-from ddr_replay.estimation.prepare import Frames, prepare_sensor
+from ddr_replay.estimation.measurement import DROP_NON_FINITE, DROP_NONE, PART_NAMES, Measurements
+from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
 from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
 from ddr_replay.logs import TransformBuffer, clock
@@ -40,6 +40,7 @@ class EkfRun:
     elapsed_s: float
     notes: list[str] = field(default_factory=list)
     arrival_offset_ns: int = 0  # stamps minus log times, when the stamps run on another clock
+    out_of_order: dict[int, int] = field(default_factory=dict)  # sensor index -> messages dropped for their stamp
     _trace: rec.EstimateTrace | None = field(default=None, repr=False)
 
     def trace(self) -> rec.EstimateTrace:
@@ -66,10 +67,14 @@ class EkfRun:
             world_frame=self.config.world, child_frame=self.config.base_link_frame_output or self.config.base_link_frame,
         )
 
-    def final(self) -> dict:
-        """The last published state (what robot_localization's bag tests compare)."""
+    def final(self, start_ns: int | None = None) -> dict:
+        """The last published state (what robot_localization's bag tests compare): ``t_ns`` / ``t`` the
+        header stamp of the last fused measurement (ns / s on the stamps' clock, epoch time for a
+        recording), ``t_from_start_s`` seconds since ``start_ns`` (the log's first message) when given."""
         x = self.result.final_x
         out = {"t": self.result.last_t_ns / 1e9, "t_ns": int(self.result.last_t_ns)}
+        if start_ns is not None:
+            out["t_from_start_s"] = (int(self.result.last_t_ns) - self.arrival_offset_ns - start_ns) / 1e9
         for i, name in enumerate(STATE_NAMES):
             if name in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw"):
                 out[name] = float(x[i])
@@ -77,7 +82,8 @@ class EkfRun:
 
     @property
     def n_measurements(self) -> int:
-        return len(self.measurements)
+        """Measurements that went to the filter (not those dropped in preparation)."""
+        return int(np.count_nonzero(self.measurements.drop == DROP_NONE))
 
     def states(self) -> rec.StateSamples:
         """The planar state after every event: what the controller, the metrics and the views use."""
@@ -130,14 +136,18 @@ class EkfRun:
         for i, sensor in enumerate(self.config.sensors):
             if sensor.name not in self.topics:
                 continue  # the log had no topic for it
-            rows = m.sensor == i
+            mine = m.sensor == i
+            rows = mine & (m.drop == DROP_NONE)
             status = r.status[rows]
             entry = {"measurements": int(rows.sum()), "used": int(np.count_nonzero((status == 1) | (status == 3))),
                      "rejected": int(np.count_nonzero(status == 2)), "empty": int(np.count_nonzero(status == 4)),
-                     "parts": {}}
+                     "dropped": {"out_of_order": int(self.out_of_order.get(i, 0)),
+                                 "non_finite": int(np.count_nonzero(mine & (m.drop == DROP_NON_FINITE))),
+                                 "not_fused": int(np.count_nonzero(status == 0))},
+                     "non_finite_elements": int(m.nonfinite[mine].sum()), "parts": {}}
             for p, pname in enumerate(PART_NAMES):
                 sel = rows & (m.part == p)
-                if not sel.any():
+                if not sel.any() and not (mine & (m.part == p)).any():
                     continue
                 judged = (r.status[sel] == 1) | (r.status[sel] == 2)
                 innov = r.innovation[sel][judged]
@@ -160,14 +170,15 @@ class EkfRun:
 
 def add_stat_sums(a: dict, b: dict) -> dict:
     """The sums of two batches together."""
-    out = {i: {**e, "parts": dict(e["parts"])} for i, e in a.items()}
+    out = {i: {**e, "dropped": dict(e["dropped"]), "parts": dict(e["parts"])} for i, e in a.items()}
     for i, e in b.items():
         if i not in out:
             out[i] = e
             continue
         mine = out[i]
-        for k in ("measurements", "used", "rejected", "empty"):
+        for k in ("measurements", "used", "rejected", "empty", "non_finite_elements"):
             mine[k] += e[k]
+        mine["dropped"] = {k: mine["dropped"][k] + e["dropped"][k] for k in mine["dropped"]}
         for pname, part in e["parts"].items():
             have = mine["parts"].get(pname)
             mine["parts"][pname] = part if have is None else {k: have[k] + part[k] for k in part}
@@ -175,13 +186,17 @@ def add_stat_sums(a: dict, b: dict) -> dict:
 
 
 def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict) -> dict[str, dict]:
-    """Per sensor: measurements used, rejected and empty; per part the innovation RMS of each fused
+    """Per sensor: measurements used, rejected and empty, those dropped before the filter by reason
+    (``out_of_order``: messages stamped older than an earlier one of the topic, as the node's callbacks
+    drop them; ``non_finite``: measurements with no finite element left; ``not_fused``: the timer
+    emulation never reached their stamp) and the NaN/inf elements left out; per part the innovation RMS of each fused
     state, the mean NIS and the mean number of measured states (its expected value)."""
     stats = {}
     for i, entry in sums.items():
         sensor = config.sensors[i]
         out = {"label": sensor.display, "topic": topics.get(sensor.name),
-               **{k: entry[k] for k in ("measurements", "used", "rejected", "empty")}, "parts": {}}
+               **{k: entry[k] for k in ("measurements", "used", "rejected", "empty")},
+               "dropped": dict(entry["dropped"]), "non_finite_elements": entry["non_finite_elements"], "parts": {}}
         for pname in PART_NAMES:
             part = entry["parts"].get(pname)
             if part is None:
@@ -195,6 +210,42 @@ def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict) -> di
             }
         stats[sensor.display] = out
     return stats
+
+
+def describe_drops(sensor: dict) -> str:
+    """One input's ``sensor_stats`` entry: what preparation left out of it, by reason ("0": nothing)."""
+    d = sensor.get("dropped") or {}
+    words = {"out_of_order": "stamped older than an earlier message", "non_finite": "with nothing finite",
+             "not_fused": "never fused"}
+    parts = [f"{n} {words.get(k, k)}" for k, n in d.items() if n]
+    if sensor.get("non_finite_elements"):
+        parts.append(f"{sensor['non_finite_elements']} NaN/inf elements left out")
+    return ", ".join(parts) or "0"
+
+
+def drop_notes(config: EkfConfig, topics: dict[str, str], messages: dict[int, int], sums: dict) -> list[str]:
+    """Notes on what preparation dropped (``messages``: sensor index -> messages its topic delivered):
+    one per sensor, and a loud one where most of a topic's stamps go backwards."""
+    notes = []
+    for i, entry in sorted(sums.items()):
+        sensor = config.sensors[i]
+        what = f"{sensor.display} ({topics.get(sensor.name)})"
+        late, total = entry["dropped"]["out_of_order"], messages.get(i, 0)
+        if late and total and late * 2 > total:
+            notes.append(f"WARNING: {what}: {late} of {total} messages dropped because their header stamps go "
+                         "backwards (each older than an earlier message of the topic, which robot_localization "
+                         "drops); the fusion used the rest only (--time log orders by arrival instead)")
+        elif late:
+            notes.append(f"{what}: {late} of {total} messages dropped, stamped older than an earlier message of "
+                         "the topic (as robot_localization drops them)")
+        void, elements = entry["dropped"]["non_finite"], entry["non_finite_elements"]
+        if elements:
+            notes.append(f"{what}: {elements} NaN/inf measurement elements left out"
+                         + (f"; {void} measurements had nothing finite and were dropped" if void else ""))
+        if entry["dropped"]["not_fused"]:
+            notes.append(f"{what}: {entry['dropped']['not_fused']} measurements never fused (the timer emulation "
+                         "ended before their stamps)")
+    return notes
 
 
 KIND_OF_TYPE = {
@@ -332,6 +383,7 @@ def run_ekf(
     for i, sensor, topic in resolved:
         parts += prepare_sensor(series[topic], sensor, i, cfg, frames)
     meas = Measurements.concat(parts)
+    out_of_order = {i: len(series[t]) - len(_arrival_keep(series[t])) for i, _s, t in resolved}
     # Arrival (log) times on the stamps' clock, for the timer: only shifted when the stamps are another
     # clock (sim or boot time), so that the recorded latencies stay.
     gap = clock.median_ns(meas.t_ns - meas.log_ns) if len(meas) else 0
@@ -352,5 +404,7 @@ def run_ekf(
     else:
         from ddr_replay.estimation import engine_filterpy as eng
     result = eng.run(meas, schedule, inputs)
-    return EkfRun(cfg, {s.name: t for _i, s, t in resolved}, meas, schedule, result, engine,
-                  time.perf_counter() - start, list(cfg.notes) + notes, arrival_offset)
+    run = EkfRun(cfg, {s.name: t for _i, s, t in resolved}, meas, schedule, result, engine,
+                 time.perf_counter() - start, list(cfg.notes) + notes, arrival_offset, out_of_order=out_of_order)
+    run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
+    return run

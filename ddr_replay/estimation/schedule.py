@@ -37,8 +37,10 @@ class Schedule:
 
 
 def fusion_order(meas: Measurements) -> np.ndarray:
-    """Row order: stamp, then configuration order of the input, then part, then message order."""
-    return np.lexsort((meas.seq, meas.part, meas.sensor, meas.t_ns))
+    """Row order: stamp, then configuration order of the input, then part, then message order; without
+    the rows dropped in preparation (``meas.drop``: out of order, nothing finite), which are only counted."""
+    order = np.lexsort((meas.seq, meas.part, meas.sensor, meas.t_ns))
+    return order[meas.drop[order] == 0]
 
 
 def publication_period(t_ns, origin_ns: int, cfg: EkfConfig):
@@ -66,7 +68,8 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
     order = fusion_order(meas)
     arrival = meas.log_ns + arrival_offset_ns
     by_arrival = np.argsort(arrival, kind="stable")
-    rank = np.empty(order.size, np.int64)
+    by_arrival = by_arrival[meas.drop[by_arrival] == 0]
+    rank = np.empty(len(meas), np.int64)
     rank[order] = np.arange(order.size)
     kinds: list[int] = []
     index: list[int] = []
@@ -77,7 +80,7 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
     period = 1e9 / cfg.frequency
     timeout = int(round(cfg.timeout_s * 1e9))
     start = int(arrival[by_arrival[0]])
-    end = int(max(arrival.max(), meas.t_ns.max())) + int(period)
+    end = int(max(arrival[order].max(), meas.t_ns[order].max())) + int(period)
     queue: list[tuple[int, int]] = []  # (fusion rank, row)
     arrived = 0
     initialized = False

@@ -22,7 +22,14 @@ import numpy as np
 
 from ddr_replay import records as rec
 from ddr_replay.estimation.prepare import _arrival_keep
-from ddr_replay.estimation.replay import EkfRun, add_stat_sums, frames_of, resolved_config, sensor_stats_of
+from ddr_replay.estimation.replay import (
+    EkfRun,
+    add_stat_sums,
+    drop_notes,
+    frames_of,
+    resolved_config,
+    sensor_stats_of,
+)
 from ddr_replay.estimation.streaming import StreamingEkf
 from ddr_replay.logs import clock
 from ddr_replay.logs.log import Log
@@ -62,6 +69,8 @@ class WindowedEkf:
         counts = log_.message_counts()  # a topic without an index count is waited for until the end
         self._left = {t: float("inf") if counts.get(t) is None else counts[t] for t in set(self.topics.values())}
         self._newest: dict[str, int | None] = dict.fromkeys(self._left)  # newest stamp delivered
+        self.delivered = dict.fromkeys(self._left, 0)  # messages per topic, and those dropped on arrival:
+        self.out_of_order = dict.fromkeys(self._left, 0)  # stamped older than an earlier one of the topic
         self._offsets: dict[str, int | None] = {}
         self._clocks_checked = False
 
@@ -75,6 +84,7 @@ class WindowedEkf:
             if series is None or not len(series):
                 continue
             self._left[topic] -= len(series)
+            self.delivered[topic] += len(series)
             if topic not in self._offsets:
                 self._offsets[topic] = clock.offset_ns(series)  # the first window's stamp - log time
             kept = self._arrivals(topic, series)
@@ -106,6 +116,7 @@ class WindowedEkf:
         """The window's messages of ``topic`` without those stamped older than an earlier arrival."""
         newest = self._newest[topic]
         keep = np.sort(_arrival_keep(series, newest))
+        self.out_of_order[topic] += len(series) - keep.size
         latest = int(series.t_ns.max())
         self._newest[topic] = latest if newest is None else max(newest, latest)
         return series if keep.size == len(series) else series.select(keep)
@@ -130,7 +141,8 @@ class FusedRun:
     per-measurement arrays (the full trace goes to ``on_trace`` batch by batch)."""
 
     def __init__(self, ekf: WindowedEkf, on_trace: Callable[[rec.EstimateTrace], None] | None = None) -> None:
-        self.config, self.topics, self.engine, self.notes = ekf.config, ekf.topics, ekf.engine, ekf.notes
+        self.config, self.topics, self.engine = ekf.config, ekf.topics, ekf.engine
+        self._ekf = ekf
         self.elapsed_s = 0.0
         self.n_measurements = 0
         self._on_trace = on_trace
@@ -207,11 +219,27 @@ class FusedRun:
             return out
         return self._cached("residuals", make)
 
-    def sensor_stats(self) -> dict[str, dict]:
-        return sensor_stats_of(self.config, self.topics, self._sums)
+    def _sums_with_drops(self) -> dict:
+        """The batches' sums with the messages dropped on arrival (before any batch saw them)."""
+        sums = {i: {**e, "dropped": dict(e["dropped"])} for i, e in self._sums.items()}
+        for i, sensor in enumerate(self.config.sensors):
+            if i in sums and sensor.name in self.topics:
+                sums[i]["dropped"]["out_of_order"] = self._ekf.out_of_order[self.topics[sensor.name]]
+        return sums
 
-    def final(self) -> dict:
-        return self._final
+    @property
+    def notes(self) -> list[str]:
+        messages = {i: self._ekf.delivered[self.topics[s.name]] for i, s in enumerate(self.config.sensors)
+                    if s.name in self.topics}
+        return self._ekf.notes + drop_notes(self.config, self.topics, messages, self._sums_with_drops())
+
+    def sensor_stats(self) -> dict[str, dict]:
+        return sensor_stats_of(self.config, self.topics, self._sums_with_drops())
+
+    def final(self, start_ns: int | None = None) -> dict:
+        if start_ns is None or "t_ns" not in self._final:
+            return dict(self._final)
+        return {**self._final, "t_from_start_s": (self._final["t_ns"] - start_ns) / 1e9}
 
 
 def run_ekf_windowed(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast", seconds: float = 30.0,

@@ -177,7 +177,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     scenario = log.scenario
     messages, _first, _last, duration = log.quick_summary()
     info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
-            "messages": messages, "roles": dict(role_map.topics)}
+            "messages": messages, "roles": dict(role_map.topics), "start_ns": _first}
     ekf_cfg = ekf_config_of(cfg, scenario)
     if ekf_set:
         ekf_cfg = with_ekf_changes(ekf_cfg, ekf_set)
@@ -300,7 +300,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     ekf_native = to_native(_with_found_topics(ekf_cfg, r.ekf_run))["ekf"]
     ekf_summary = None if r.ekf_run is None else {
         "config": ekf_cfg.source, "engine": r.ekf_run.engine, "measurements": r.ekf_run.n_measurements,
-        "sensors": r.ekf_run.sensor_stats(), "final": r.ekf_run.final(), "notes": r.ekf_run.notes}
+        "sensors": r.ekf_run.sensor_stats(), "final": r.ekf_run.final(info["start_ns"]), "notes": r.ekf_run.notes}
     del r
     lap("scene")
     def timed(job: Callable[[], None]) -> Callable[[], float]:
@@ -411,6 +411,8 @@ def _fmt(v, digits: int = 4) -> str:
 
 def report(s: dict) -> str:
     """report.md: what was replayed, how, what came out, what was skipped, where the files are."""
+    from ddr_replay.estimation.replay import describe_drops
+
     lines = [f"# ddr-replay run: {Path(s['log']['path']).name}", ""]
     i = s["log"]
     lines += [f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages, "
@@ -427,8 +429,9 @@ def report(s: dict) -> str:
         lines += ["## State estimation (EKF replay)", "",
                   f"{e['config']}, {e['engine']} engine, {e['measurements']} measurements; final state x {f['x']:.4f} m, "
                   f"y {f['y']:.4f} m, yaw {f['yaw']:.4f} rad, vx {f['vx']:.4f} m/s, vyaw {f['vyaw']:.4f} rad/s.", "",
-                  "| input | topic | used | rejected |", "|---|---|---|---|"]
-        lines += [f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} |" for name, st in e["sensors"].items()]
+                  "| input | topic | used | rejected | dropped before the filter |", "|---|---|---|---|---|"]
+        lines += [f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} | {describe_drops(st)} |"
+                  for name, st in e["sensors"].items()]
         lines += [""] + [f"- note: {n}" for n in e["notes"]] + ([""] if e["notes"] else [])
     m = s["metrics"]
     if s["control"]:

@@ -20,7 +20,7 @@ from tests.estimation import synth
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
 
-def _same_run(path: Path, seconds: float) -> None:
+def _same_run(path: Path, seconds: float) -> dict:
     cfg = load_preset("paper")
     with open_log(path) as log:
         roles = log_roles(log)
@@ -50,7 +50,7 @@ def _same_run(path: Path, seconds: float) -> None:
     sa, sb = whole.sensor_stats(), windowed.sensor_stats()
     assert json.dumps(sa, sort_keys=True, default=str).count(":") == json.dumps(sb, sort_keys=True, default=str).count(":")
     for sensor, entry in sa.items():
-        for key in ("measurements", "used", "rejected", "empty"):
+        for key in ("measurements", "used", "rejected", "empty", "dropped", "non_finite_elements"):
             assert sb[sensor][key] == entry[key]
         for part, stats in entry["parts"].items():
             other = sb[sensor]["parts"][part]
@@ -58,6 +58,8 @@ def _same_run(path: Path, seconds: float) -> None:
             for k, v in stats["innovation_rms"].items():
                 assert other["innovation_rms"][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
             assert other["nis_mean"] == pytest.approx(stats["nis_mean"], rel=1e-12)
+    assert windowed.notes == whole.notes
+    return sb
 
 
 @pytest.mark.parametrize("name", ["create3_intelligent_vo_failure", "create3_intelligent_smooth", "create3_fbl_soft.mcap"])
@@ -83,7 +85,8 @@ def test_late_stamps_out_of_order_arrivals_and_gaps(tmp_path):
     late = [(vo[k][0] + 450_000_000, vo[k - 3][1], "nav_msgs/msg/Odometry") for k in (10, 40)]
     log = synth.write(tmp_path / "late.mcap", {"/odom": odom, "/imu": imu, "/visual_odom": vo + late},
                       static_tf=[("base_link", "imu_link", (0, 0, 0), (0, 0, 0))])
-    _same_run(log, 1.0)
+    stats = _same_run(log, 1.0)
+    assert [s["dropped"]["out_of_order"] for s in stats.values() if s["topic"] == "/visual_odom"] == [2]
 
 
 def test_what_needs_the_whole_log():

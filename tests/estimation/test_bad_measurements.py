@@ -1,0 +1,162 @@
+"""NaN and inf in the inputs: both engines leave out each non-finite measurement element (a value, or
+one whose covariance row holds a NaN/inf), identically, and count what they left out; header stamps
+that go backwards are dropped as robot_localization drops them, counted and said."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ddr_replay.estimation import run_ekf
+from ddr_replay.estimation.engine_common import ProcessInputs
+from ddr_replay.estimation.measurement import DROP_NON_FINITE, Measurements
+from ddr_replay.estimation.prepare import prepare_sensor
+from ddr_replay.estimation.replay import frames_of, resolved_config
+from ddr_replay.estimation.schedule import stamp_order
+from ddr_replay.logs import open_log
+from ddr_replay.pipeline import log_roles
+from ddr_replay.scenario.robot_localization import load_robot_localization
+from tests.estimation.synth import COV6, T0, config, factory, imu_stream, odom_stream, rl_yaml, write
+
+pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+NAN, INF = float("nan"), float("inf")
+T_ODOM = np.arange(0.0, 8.0, 0.05)
+T_IMU = np.arange(0.0, 8.0, 0.02)
+BODY = "\n".join([
+    "frequency: 20.0", "two_d_mode: true",
+    "odom0: /odom", f"odom0_config: {config(['x', 'y', 'yaw', 'vx', 'vyaw'])}",
+    "imu0: /imu", f"imu0_config: {config(['vyaw', 'ax'])}", "imu0_remove_gravitational_acceleration: true",
+])
+
+
+def _truth():
+    x, yaw = 0.2 * T_ODOM, 0.1 * T_ODOM
+    return dict(x=x, y=0.01 * T_ODOM, yaw=yaw, vx=np.full(T_ODOM.size, 0.2), vyaw=np.full(T_ODOM.size, 0.1))
+
+
+def _log(path, odom_edits=None, imu_edits=None, inf_cov_at=None, skip_odom=(), skip_imu=()):
+    """odom_edits: {field: {index: value}}; imu_edits: {"wz"|"ax": {index: value}}."""
+    v = {k: a.copy() for k, a in _truth().items()}
+    for name, changes in (odom_edits or {}).items():
+        for i, value in changes.items():
+            v[name][i] = value
+    odom = odom_stream(T_ODOM, **v)
+    if inf_cov_at is not None:  # one message whose x variance is inf
+        cov = COV6.copy()
+        cov[0] = INF
+        stamp = T0 + int(round(T_ODOM[inf_cov_at] * 1e9))
+        odom[inf_cov_at] = (odom[inf_cov_at][0], factory().odometry_2d(
+            stamp, v["x"][inf_cov_at], v["y"][inf_cov_at], v["yaw"][inf_cov_at], v["vx"][inf_cov_at],
+            v["vyaw"][inf_cov_at], pose_covariance=cov, twist_covariance=COV6), "nav_msgs/msg/Odometry")
+    wz = np.full(T_IMU.size, 0.1)
+    accel = np.tile([0.02, 0.0, 9.80665], (T_IMU.size, 1))
+    for i, value in (imu_edits or {}).get("wz", {}).items():
+        wz[i] = value
+    for i, value in (imu_edits or {}).get("ax", {}).items():
+        accel[i, 0] = value
+    imu = imu_stream(T_IMU, wz=wz, accel=accel)
+    odom = [m for i, m in enumerate(odom) if i not in skip_odom]
+    imu = [m for i, m in enumerate(imu) if i not in skip_imu]
+    return write(path, {"/odom": odom, "/imu": imu}, static_tf=[("base_link", "imu_link", (0.0, 0.0, 0.0), (0, 0, 0))])
+
+
+@pytest.fixture(scope="module")
+def cfg(tmp_path_factory):
+    return load_robot_localization(rl_yaml(tmp_path_factory.mktemp("cfg") / "ekf.yaml", BODY))
+
+
+# (sensor 0 = odom0, 1 = imu0; part 0 pose, 1 twist, 2 acceleration; message; elements left out or None: all)
+DIRTY = {
+    "odom_edits": {"x": {20: NAN, 60: NAN}, "y": {60: NAN}, "yaw": {40: INF, 60: NAN}, "vx": {80: INF, 100: NAN},
+                   "vyaw": {100: NAN}},
+    "imu_edits": {"wz": {30: NAN}, "ax": {50: INF}},
+    "inf_cov_at": 120,
+}
+ABSENT = [(0, 0, 20, [0]), (0, 0, 40, [5]), (0, 0, 60, None), (0, 1, 80, [6]), (0, 1, 100, None), (0, 0, 120, [0]),
+          (1, 1, 30, None), (1, 2, 50, None)]
+
+
+def _reference(path, cfg, engine):
+    """The clean log's measurements with the dirty elements taken out by hand, through the engine."""
+    from ddr_replay.estimation import engine_fast, engine_filterpy
+
+    with open_log(path) as log:
+        c, resolved, _ = resolved_config(cfg, log, log_roles(log))
+        series = log.read_many(sorted({t for _i, _s, t in resolved}))
+        frames = frames_of(log, c)
+        meas = Measurements.concat([m for i, s, t in resolved for m in prepare_sensor(series[t], s, i, c, frames)])
+    for sensor, part, seq, elements in ABSENT:
+        (row,) = np.flatnonzero((meas.sensor == sensor) & (meas.part == part) & (meas.seq == seq))
+        if elements is None:
+            meas.drop[row] = DROP_NON_FINITE
+        else:
+            meas.mask[row, elements] = False
+    schedule = stamp_order(meas, c)
+    inputs = ProcessInputs(x0=np.asarray(c.initial_state, float), P0=np.asarray(c.initial_estimate_covariance, float),
+                           Q=np.asarray(c.process_noise_covariance, float), dynamic_q=c.dynamic_process_noise_covariance,
+                           gravity=c.gravitational_acceleration)
+    return (engine_fast if engine == "fast" else engine_filterpy).run(meas, schedule, inputs)
+
+
+def test_non_finite_elements_are_left_out_identically(tmp_path, cfg):
+    dirty = _log(tmp_path / "dirty", **DIRTY)
+    clean = _log(tmp_path / "clean")
+    runs = {}
+    with open_log(dirty) as log:
+        for engine in ("fast", "filterpy"):
+            runs[engine] = run_ekf(log, cfg, engine=engine)
+    for engine, run in runs.items():
+        ref = _reference(clean, cfg, engine)
+        assert np.isfinite(run.result.x).all() and np.isfinite(run.result.final_x).all(), engine
+        np.testing.assert_allclose(run.result.x, ref.x, rtol=0, atol=1e-9, err_msg=engine)
+        np.testing.assert_allclose(run.result.p_diag, ref.p_diag, rtol=1e-9, atol=1e-15, err_msg=engine)
+    np.testing.assert_allclose(runs["fast"].result.x, runs["filterpy"].result.x, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(runs["fast"].result.status, runs["filterpy"].result.status)
+    stats = runs["fast"].sensor_stats()
+    odom, imu = stats["odom0"], stats["imu0"]
+    assert odom["non_finite_elements"] == 1 + 1 + 3 + 1 + 2 + 1
+    assert odom["dropped"] == {"out_of_order": 0, "non_finite": 2, "not_fused": 0}
+    assert imu["non_finite_elements"] == 2
+    assert imu["dropped"] == {"out_of_order": 0, "non_finite": 2, "not_fused": 0}
+    assert odom["measurements"] == 2 * T_ODOM.size - 2 and imu["measurements"] == 2 * T_IMU.size - 2
+    assert runs["fast"].n_measurements == odom["measurements"] + imu["measurements"]
+    assert any("9 NaN/inf measurement elements left out; 2 measurements" in n for n in runs["fast"].notes)
+
+
+def test_a_message_with_nothing_finite_is_as_if_absent(tmp_path, cfg):
+    dirty = _log(tmp_path / "dirty", odom_edits={k: {70: NAN} for k in ("x", "y", "yaw", "vx", "vyaw")},
+                 imu_edits={"wz": {90: NAN}, "ax": {90: NAN}})
+    absent = _log(tmp_path / "absent", skip_odom={70}, skip_imu={90})
+    for engine in ("fast", "filterpy"):
+        with open_log(dirty) as log:
+            a = run_ekf(log, cfg, engine=engine)
+        with open_log(absent) as log:
+            b = run_ekf(log, cfg, engine=engine)
+        sa, sb = a.states(), b.states()
+        for name in ("t_ns", "x", "y", "theta", "v", "omega"):
+            np.testing.assert_allclose(getattr(sa, name), getattr(sb, name), rtol=0, atol=1e-9, err_msg=name)
+        assert np.isfinite(sa.x).all()
+        assert a.sensor_stats()["odom0"]["dropped"]["non_finite"] == 2
+        assert a.sensor_stats()["imu0"]["dropped"]["non_finite"] == 2
+
+
+def test_stamps_going_backwards_are_counted_and_said(tmp_path, cfg):
+    """Every /odom stamp older than the one before (a clock running backwards): robot_localization
+    keeps the first only; the count and a warning say so instead of a quiet "rejected 0"."""
+    f = factory()
+    odom = []
+    for i, t in enumerate(T_ODOM):
+        stamp = T0 + int(round((10.0 - t) * 1e9))
+        odom.append((T0 + int(round(t * 1e9)), f.odometry_2d(stamp, 0.0, 0.0, 0.0, 0.2, 0.0,
+                                                             pose_covariance=COV6, twist_covariance=COV6),
+                     "nav_msgs/msg/Odometry"))
+    path = write(tmp_path / "backwards", {"/odom": odom})
+    body = "\n".join(["frequency: 20.0", "two_d_mode: true", "odom0: /odom", f"odom0_config: {config(['vx'])}"])
+    c = load_robot_localization(rl_yaml(tmp_path / "ekf.yaml", body))
+    with open_log(path) as log:
+        run = run_ekf(log, c)
+    stats = run.sensor_stats()["odom0"]
+    assert stats["dropped"]["out_of_order"] == T_ODOM.size - 1
+    assert stats["measurements"] == 1
+    warning = [n for n in run.notes if n.startswith("WARNING")]
+    assert len(warning) == 1 and "/odom" in warning[0] and f"{T_ODOM.size - 1} of {T_ODOM.size}" in warning[0]
