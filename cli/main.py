@@ -178,6 +178,11 @@ def ekf(
         render.ekf_summary(summary)
 
 
+FIT_HELP = ("fit: a circle fitted to the path, refused unless its RMS radial residual is at most 15% of r, it sweeps at "
+            "least half a revolution and the heading stays within 0.35 rad RMS of its tangent. Default: the log's "
+            "scenario's reference; without one, none is guessed")
+
+
 @app.command()
 @handles_errors
 def control(
@@ -188,7 +193,7 @@ def control(
     eta: Annotated[str | None, typer.Option("--eta", help="Sweep the learning rate: 0,0.4,0.8.")] = None,
     state: Annotated[str, typer.Option("--state", help="fused (EKF), wheel_odom, ground_truth, or a topic.")] = "fused",
     rate: Annotated[float | None, typer.Option("--rate", help="Tick at this rate (Hz) instead of at the logged /cmd_vel times.")] = None,
-    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | line:... | figure8:... | file:PATH | topic:/x | fit")] = None,
+    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | line:... | figure8:... | file:PATH | topic:/x | fit. " + FIT_HELP + " (an error).")] = None,
     ekf_config: Annotated[Path | None, typer.Option("--ekf-config", help="EKF configuration for --state fused.")] = None,
     ekf_preset: Annotated[str | None, typer.Option("--ekf-preset", help="EKF preset for --state fused (default paper).")] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Folder for control.parquet/.csv and summary.json.")] = None,
@@ -290,7 +295,8 @@ def metrics(
     alignment: Annotated[str, typer.Option("--align", help="Estimation errors: none, origin or se2 alignment.")] = "none",
     association: Annotated[str, typer.Option("--associate", help="interpolate ground truth, or nearest within --tolerance.")] = "interpolate",
     tolerance: Annotated[float, typer.Option("--tolerance", help="Nearest association tolerance (s).")] = 0.02,
-    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | file:PATH | topic:/x | fit")] = None,
+    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | file:PATH | topic:/x | fit. " + FIT_HELP + " (the tracking metrics are skipped).")] = None,
+    truth: Annotated[str | None, typer.Option("--truth", help="Pose topic to take estimation errors against (default: the ground_truth role).")] = None,
     preset: Annotated[str | None, typer.Option("--preset", help="Controller preset (default: the log's scenario).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the metrics as JSON.")] = False,
     fail_if: FailIf = None,
@@ -307,13 +313,18 @@ def metrics(
     result = pipeline.metrics(
         log, state=state, steady_from=steady_from, steady_to=steady_to, laps=laps, auto_window=auto_window,
         velocity_error=velocity_error, association=association, tolerance_s=tolerance, alignment=alignment,
-        reference=reference, preset=preset, roles=parse_role_overrides(role or []),
+        reference=reference, truth=truth, preset=preset, roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage),
     )
     if as_json:
         print(json.dumps(result, indent=2))
     else:
         render.metrics_summary(result)
+    untracked = [s for s in result.get("skipped", []) if s.startswith("tracking metrics")]
+    if fail_if and untracked:
+        from cli.errors import fail
+
+        raise fail(f"--fail-if: no tracking metric to check: {untracked[0]}")
     _gates(fail_if, {k: v for k, v in result.items() if isinstance(v, float)})
 
 
@@ -423,7 +434,7 @@ def run(
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Output folder (default: ./ddr-replay-runs[/LOG]).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite files in a non-empty output folder.")] = False,
     workers: Annotated[int | None, typer.Option("--workers", help="Parallel processes for several logs (default: the cores).")] = None,
-    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | file:PATH | topic:/x | fit")] = None,
+    reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | file:PATH | topic:/x | fit. " + FIT_HELP + " (the re-simulation and tracking metrics are skipped).")] = None,
     truth: Annotated[str | None, typer.Option("--truth", help="Pose topic to take estimation errors against.")] = None,
     ekf_config: Annotated[Path | None, typer.Option("--ekf-config", help="EKF configuration file (robot_localization or native).")] = None,
     ekf_preset: Annotated[str | None, typer.Option("--ekf-preset", help="EKF preset (default: the log's, else paper).")] = None,

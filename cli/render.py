@@ -127,18 +127,21 @@ def metrics_summary(result: dict) -> None:
     from rich.table import Table
 
     console = _console()
-    w = result["window"]
-    console.print(f"[bold]{result['log']}[/bold]  state {result['state']}; controller {result['controller']['preset']} "
-                  f"(eta {result['controller']['eta_v']:g})")
-    console.print(f"  steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']})")
-    table = Table(show_edge=False, pad_edge=False)
-    for col in ("error", "RMSE", "mean", "max", "std"):
-        table.add_column(col, justify="right" if col != "error" else "left")
-    for name in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading"):
-        st = result["stats"][name]
-        table.add_row(name, f"{st['rmse']:.4f}", f"{st['mean']:+.4f}", f"{st['max']:.4f}", f"{st['std']:.4f}")
-    console.print(table)
-    console.print(f"  E_v, E_omega: {result['velocity_error']}")
+    head = f"[bold]{result['log']}[/bold]  state {result['state']}"
+    if "controller" in result:
+        head += f"; controller {result['controller']['preset']} (eta {result['controller']['eta_v']:g})"
+    console.print(head)
+    if "window" in result:
+        w = result["window"]
+        console.print(f"  steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']})")
+        table = Table(show_edge=False, pad_edge=False)
+        for col in ("error", "RMSE", "mean", "max", "std"):
+            table.add_column(col, justify="right" if col != "error" else "left")
+        for name in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading"):
+            st = result["stats"][name]
+            table.add_row(name, f"{st['rmse']:.4f}", f"{st['mean']:+.4f}", f"{st['max']:.4f}", f"{st['std']:.4f}")
+        console.print(table)
+        console.print(f"  E_v, E_omega: {result['velocity_error']}")
     est = result.get("estimation")
     if est:
         t2 = Table(show_edge=False, pad_edge=False, title=f"against {est['ground_truth']} (alignment {est['alignment']})")
@@ -151,4 +154,6 @@ def metrics_summary(result: dict) -> None:
         console.print(t2)
     for note in result.get("notes", []):
         console.print(f"  note: {note}")
+    for item in result.get("skipped", []):
+        console.print(f"  skipped: {item}")
     console.print()

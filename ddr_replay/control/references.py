@@ -162,6 +162,57 @@ def fit_circle(t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> Circle:
     return Circle(float(cx), float(cy), r, float(omega), float(_wrap(phase)))
 
 
+# ``--reference fit`` is refused unless the path is a circle driven along it (thresholds chosen so that
+# every sample log passes, with margin, and a driven square or a straight line fails):
+FIT_MAX_RADIAL_REL = 0.15  # RMS radial distance of the path from the circle, relative to r
+FIT_MIN_REVOLUTIONS = 0.5  # angle the path sweeps about the centre, in revolutions
+FIT_MAX_HEADING_RMS = 0.35  # rad (20 deg): RMS of the heading against the circle's tangent
+FIT_RULE = (f"RMS radial residual at most {FIT_MAX_RADIAL_REL:.0%} of r, at least {FIT_MIN_REVOLUTIONS:g} revolution "
+            f"swept, heading within {FIT_MAX_HEADING_RMS:g} rad RMS of the circle's tangent")
+
+
+class ReferenceFitError(ConfigError):
+    """``--reference fit`` on a path that is not a circle."""
+
+
+def circle_fit(t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray | None = None,
+               *, source: str = "path") -> tuple[Circle, dict]:
+    """``fit_circle`` and how well the path matches it: ``rms_residual_m`` (RMS radial distance of the
+    path from the circle), ``rms_residual_rel`` (that over r), ``revolutions`` (the angle swept about the
+    centre) and ``heading_rms_rad`` (the heading against the circle's tangent, where ``theta`` is given).
+    Raises ``ReferenceFitError``, with these numbers, when the path is not a circle (``FIT_RULE``)."""
+    t_s, x, y = (np.asarray(v, float) for v in (t_s, x, y))
+    with np.errstate(all="ignore"):
+        fitted = fit_circle(t_s, x, y)
+        radial = np.hypot(x - fitted.cx, y - fitted.cy) - fitted.r
+        rms = float(np.sqrt(np.mean(radial * radial)))
+        angle = np.unwrap(np.arctan2(y - fitted.cy, x - fitted.cx))
+        revolutions = float((angle.max() - angle.min()) / (2 * np.pi))
+        heading = None
+        if theta is not None:
+            tangent = angle + np.sign(fitted.omega) * np.pi / 2
+            heading = float(np.sqrt(np.mean(_wrap(np.asarray(theta, float) - tangent) ** 2)))
+        rel = rms / fitted.r if fitted.r > 0 else float("inf")
+    quality = {"cx": fitted.cx, "cy": fitted.cy, "r": fitted.r, "omega": fitted.omega, "phase": fitted.phase,
+               "rms_residual_m": rms, "rms_residual_rel": rel, "revolutions": revolutions, "heading_rms_rad": heading,
+               "source": source, "rule": FIT_RULE}
+    finite = all(np.isfinite(v) for v in (fitted.cx, fitted.cy, fitted.r, fitted.omega, rms, revolutions))
+    failed = [name for name, bad in (
+        ("no finite circle", not finite or fitted.omega == 0),
+        ("radial residual", not rel <= FIT_MAX_RADIAL_REL),
+        ("revolutions", not revolutions >= FIT_MIN_REVOLUTIONS),
+        ("heading", heading is not None and not heading <= FIT_MAX_HEADING_RMS)) if bad]
+    if failed:
+        raise ReferenceFitError(
+            f"--reference fit: the {source} is not a circle ({', '.join(failed)}): the fitted circle (centre "
+            f"({fitted.cx:.3f}, {fitted.cy:.3f}), "
+            f"r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s) leaves an RMS radial residual of {rms:.3f} m "
+            f"({rel:.1%} of r), sweeps {revolutions:.2f} revolution"
+            + (f", heading {heading:.3f} rad RMS off its tangent" if heading is not None else "")
+            + f"; a fit needs {FIT_RULE}. Give the reference with --reference circle:cx,cy,r,omega, file:PATH or topic:/name")
+    return fitted, quality
+
+
 def make_reference(cfg, *, log=None, t0_ns: int = 0):
     """The reference object of a ReferenceConfig (``path`` may name a pose topic of ``log``)."""
     if cfg.kind == "circle":

@@ -29,6 +29,8 @@ class Association:
     method: str
     candidates: int  # poses of the driving trajectory that could have been paired
     dropped_in_gaps: int = 0  # interpolate: estimate stamps inside a reference gap longer than max_gap
+    est_index: np.ndarray | None = None  # the estimate's row of each pair
+    ref_index: np.ndarray | None = None  # nearest: the reference's row of each pair
 
     @property
     def pairs(self) -> int:
@@ -82,7 +84,8 @@ def associate_nearest(ref: PoseTrajectory, est: PoseTrajectory, *, max_diff: flo
             f"no poses of {est.name} ({_time_range(est)}) within {max_diff:g} s of {ref.name} "
             f"({_time_range(ref)}) with time offset {offset:g} s; check --t-max-diff, --t-offset and --time"
         )
-    return Association(ref.select(i_ref), est.select(i_est), "nearest", min(len(ref), len(est)))
+    return Association(ref.select(i_ref), est.select(i_est), "nearest", min(len(ref), len(est)),
+                       est_index=i_est, ref_index=i_ref)
 
 
 def associate_interpolated(ref: PoseTrajectory, est: PoseTrajectory, *, max_gap: float,
@@ -119,7 +122,7 @@ def associate_interpolated(ref: PoseTrajectory, est: PoseTrajectory, *, max_gap:
         pos = p[k] + s[:, None] * (p[k + 1] - p[k])
         quat = geometry.slerp(q[k], q[k + 1], s)
     ref_at = PoseTrajectory(ref.name, est.t_s[rows], pos, quat)
-    return Association(ref_at, est.select(rows), "interpolate", int(inside.sum()), int(bridged.sum()))
+    return Association(ref_at, est.select(rows), "interpolate", int(inside.sum()), int(bridged.sum()), est_index=rows)
 
 
 def default_max_gap(ref: PoseTrajectory, est: PoseTrajectory, periods: float = 3.0) -> float:

@@ -1,11 +1,14 @@
-"""Estimation errors of pose sources (wheel, lidar, visual odometry, the EKF) against ground truth.
+"""Estimation errors of pose sources (wheel, lidar, visual odometry, the EKF) against ground truth,
+computed by the APE code (``evaluation``), in 3-D.
 
-Time association: ground truth interpolated at each estimate's time (``interpolate``, default), or
-the nearest ground-truth sample within ``tolerance_s`` (``nearest``; estimates with none are left
-out). Alignment: ``none``, ``origin`` (the first associated poses made to coincide), or ``se2``
-(least-squares rotation and translation, Umeyama without scale, in the plane). APE translation RMSE
-is evo's: ``sqrt(mean |p_est - p_ref|^2)`` over the associated (and aligned) positions; ``evo_ape tum
-gt.tum est.tum`` (with ``-a`` for se2) gives the same number.
+Time association: ground truth interpolated at each estimate's stamp (``interpolate``, default),
+never across a ground-truth gap longer than ``max_gap_s`` (default three sample periods of the
+sparser source; the estimates in longer gaps are counted, not compared), or evo's ``nearest``
+within ``tolerance_s`` (the shorter trajectory drives, each of its poses used once). Alignment:
+``none``, ``origin`` (the first associated poses made to coincide), ``se3`` (Umeyama), or ``se2``
+(both projected onto the xy plane first, then Umeyama: a fit in the plane). APE translation RMSE is
+``sqrt(mean |p_est - p_gt|^2)`` over the associated positions in 3-D; ``dimension`` says whether the
+data were planar or projected. Yaw and velocity errors are the planar heading and body-frame ones.
 """
 
 from __future__ import annotations
@@ -14,11 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ddr_replay import geometry
 from ddr_replay.errors import UsageError
+from ddr_replay.metrics.evaluation import Settings, evaluate_ape
+from ddr_replay.metrics.trajectory import PoseTrajectory
 from ddr_replay.metrics.tracking import Stats, wrap
+from ddr_replay.records import stamps_s
 
 ASSOCIATIONS = ("interpolate", "nearest")
-ALIGNMENTS = ("none", "origin", "se2")
+ALIGNMENTS = ("none", "origin", "se2", "se3")
 
 
 @dataclass(frozen=True)
@@ -29,66 +36,81 @@ class Trajectory:
     yaw: np.ndarray
     v: np.ndarray | None = None  # body forward speed, where the source gives one
     omega: np.ndarray | None = None
+    z: np.ndarray | None = None  # height, where the source gives one (else 0)
+
+    def poses(self, name: str) -> PoseTrajectory:
+        z = np.zeros_like(self.x, dtype=float) if self.z is None else self.z
+        zero = np.zeros_like(self.yaw, dtype=float)
+        return PoseTrajectory(name, stamps_s(self.t_ns), np.column_stack([self.x, self.y, z]).astype(float),
+                              geometry.from_rpy(zero, zero, np.asarray(self.yaw, float)).reshape(-1, 4))
 
 
-def associate(est: Trajectory, gt: Trajectory, how: str = "interpolate", tolerance_s: float = 0.02):
-    """(estimate rows, ground truth at those rows as a Trajectory)."""
-    if how not in ASSOCIATIONS:
-        raise UsageError(f"association {how!r}: choose interpolate or nearest")
-    inside = (est.t_ns >= gt.t_ns[0]) & (est.t_ns <= gt.t_ns[-1])
-    if how == "nearest":
-        j = np.clip(np.searchsorted(gt.t_ns, est.t_ns), 1, gt.t_ns.size - 1)
-        left_closer = (est.t_ns - gt.t_ns[j - 1]) < (gt.t_ns[j] - est.t_ns)
-        k = np.where(left_closer, j - 1, j)
-        close = np.abs(gt.t_ns[k] - est.t_ns) <= tolerance_s * 1e9
-        rows = np.flatnonzero(close)
-        k = k[rows]
-        pick = lambda a: None if a is None else a[k]  # noqa: E731
-        return rows, Trajectory(gt.t_ns[k], gt.x[k], gt.y[k], gt.yaw[k], pick(gt.v), pick(gt.omega))
-    rows = np.flatnonzero(inside)
-    t = est.t_ns[rows].astype(float)
-    tg = gt.t_ns.astype(float)
-    interp = lambda a: None if a is None else np.interp(t, tg, a)  # noqa: E731
-    yaw = wrap(np.interp(t, tg, np.unwrap(gt.yaw)))
-    return rows, Trajectory(est.t_ns[rows], np.interp(t, tg, gt.x), np.interp(t, tg, gt.y), yaw, interp(gt.v), interp(gt.omega))
+def _finite_rows(traj: Trajectory) -> np.ndarray:
+    ok = np.isfinite(traj.x) & np.isfinite(traj.y) & np.isfinite(traj.yaw)
+    if traj.z is not None:
+        ok &= np.isfinite(traj.z)
+    return np.flatnonzero(ok)
 
 
-def align(est_xy: np.ndarray, gt_xy: np.ndarray, est_yaw: np.ndarray, gt_yaw: np.ndarray, how: str):
-    """Rotation angle and translation mapping the estimate onto ground truth."""
-    if how not in ALIGNMENTS:
-        raise UsageError(f"alignment {how!r}: choose none, origin or se2")
-    if how == "none" or est_xy.shape[0] == 0:
-        return 0.0, np.zeros(2)
-    if how == "origin":
-        angle = float(wrap(gt_yaw[0] - est_yaw[0]))
-        R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-        return angle, gt_xy[0] - R @ est_xy[0]
-    mu_e, mu_g = est_xy.mean(axis=0), gt_xy.mean(axis=0)
-    H = (est_xy - mu_e).T @ (gt_xy - mu_g)
-    U, _S, Vt = np.linalg.svd(H)
-    D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return float(np.arctan2(R[1, 0], R[0, 0])), mu_g - R @ mu_e
+def _take(traj: Trajectory, rows: np.ndarray) -> Trajectory:
+    pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
+    return Trajectory(traj.t_ns[rows], traj.x[rows], traj.y[rows], traj.yaw[rows], pick(traj.v), pick(traj.omega),
+                      pick(traj.z))
 
 
 def estimation_errors(est: Trajectory, gt: Trajectory, *, association: str = "interpolate",
-                      tolerance_s: float = 0.02, alignment: str = "none") -> dict:
-    rows, ref = associate(est, gt, association, tolerance_s)
-    xy = np.column_stack([est.x[rows], est.y[rows]])
-    gxy = np.column_stack([ref.x, ref.y])
-    angle, t = align(xy, gxy, est.yaw[rows], ref.yaw, alignment)
-    R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-    xy_aligned = xy @ R.T + t
-    d = xy_aligned - gxy
+                      tolerance_s: float = 0.02, alignment: str = "none", max_gap_s: float | None = None) -> dict:
+    if association not in ASSOCIATIONS:
+        raise UsageError(f"association {association!r}: choose interpolate or nearest")
+    if alignment not in ALIGNMENTS:
+        raise UsageError(f"alignment {alignment!r}: choose none, origin, se2 or se3")
+    est, gt = _take(est, _finite_rows(est)), _take(gt, _finite_rows(gt))
+    ref_p, est_p = gt.poses("ground truth"), est.poses("estimate")
+    if alignment == "se2":
+        ref_p, est_p = ref_p.projected("xy"), est_p.projected("xy")
+    settings = Settings(association=association, t_max_diff=tolerance_s, max_gap=max_gap_s,
+                        align=alignment in ("se2", "se3"), align_origin=alignment == "origin")
+    try:
+        ev = evaluate_ape(ref_p, est_p, settings)
+    except UsageError as err:
+        if "no poses" not in err.message and "no stamps" not in err.message:
+            raise
+        return {"associated": 0, "alignment": alignment, "dimension": "none associated", "note": err.message,
+                "ape_translation_rmse": float("nan"), "position": Stats.of(np.zeros(0)).to_json(),
+                "yaw": Stats.of(np.zeros(0)).to_json()}
+    a = ev.association
+    rows = a.est_index
+    angle = float(np.arctan2(ev.alignment.rotation[1, 0], ev.alignment.rotation[0, 0]))
+    gt_yaw = np.unwrap(gt.yaw)
+    t_gt = gt.t_ns.astype(float)
+    t_pair = est.t_ns[rows].astype(float)  # interpolate: the reference sampled at these
+    if a.method == "nearest":
+        ref_rows = a.ref_index
+        at = lambda arr: None if arr is None else np.asarray(arr)[ref_rows]  # noqa: E731
+        ref_yaw = gt.yaw[ref_rows]
+    else:
+        at = lambda arr: None if arr is None else np.interp(t_pair, t_gt, arr)  # noqa: E731
+        ref_yaw = wrap(np.interp(t_pair, t_gt, gt_yaw))
     out = {
-        "associated": int(rows.size),
+        "associated": int(a.pairs),
         "alignment": alignment,
-        "ape_translation_rmse": float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if rows.size else float("nan"),
-        "position": Stats.of(np.hypot(d[:, 0], d[:, 1])).to_json(),
-        "yaw": Stats.of(wrap(est.yaw[rows] + angle - ref.yaw)).to_json(),
+        "dimension": ev.dimension,
+        "association": {"method": a.method, "dropped_in_gaps": a.dropped_in_gaps,
+                        **({"max_gap_s": settings.max_gap if settings.max_gap is not None else _gap(ref_p, est_p)}
+                           if a.method == "interpolate" else {"t_max_diff_s": tolerance_s})},
+        "ape_translation_rmse": ev.errors.stats.rmse,
+        "position": Stats.of(ev.errors.errors).to_json(),
+        "yaw": Stats.of(wrap(est.yaw[rows] + angle - ref_yaw)).to_json(),
     }
-    if est.v is not None and ref.v is not None:
-        out["v"] = Stats.of(est.v[rows] - ref.v).to_json()
-    if est.omega is not None and ref.omega is not None:
-        out["omega"] = Stats.of(est.omega[rows] - ref.omega).to_json()
+    ref_v, ref_w = at(gt.v), at(gt.omega)
+    if est.v is not None and ref_v is not None:
+        out["v"] = Stats.of(est.v[rows] - ref_v).to_json()
+    if est.omega is not None and ref_w is not None:
+        out["omega"] = Stats.of(est.omega[rows] - ref_w).to_json()
     return out
+
+
+def _gap(ref: PoseTrajectory, est: PoseTrajectory) -> float:
+    from ddr_replay.metrics.association import default_max_gap
+
+    return default_max_gap(ref, est)

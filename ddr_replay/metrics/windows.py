@@ -23,6 +23,11 @@ from ddr_replay.errors import UsageError
 RULES = ("revolution", "explicit", "laps", "auto")
 
 
+class EmptyWindowError(UsageError):
+    """A steady-state window, from valid numbers, that holds no sample of the run (a short log): the
+    tracking metrics are skipped with this reason, what else was computed is kept."""
+
+
 @dataclass(frozen=True)
 class Window:
     start_s: float
@@ -78,7 +83,10 @@ def steady_state_window(
         else:
             start = last  # never settles: an empty window, reported below
         window = Window(start, last, f"auto: error within {band:.4g} from here on")
-    if window.end_s <= window.start_s:
-        raise UsageError(f"steady-state window [{window.start_s:.3f}, {window.end_s:.3f}] s is empty "
-                         f"(the run lasts {last:.3f} s after the controller start)")
+    finite = math.isfinite(window.start_s) and math.isfinite(window.end_s)  # NaN bounds: validated elsewhere
+    if window.end_s <= window.start_s or (finite and not np.any(window.mask(t_s))):
+        raise EmptyWindowError(
+            f"steady-state window [{window.start_s:.3f}, {window.end_s:.3f}] s ({window.rule}) is empty: the run "
+            f"covers [{float(t_s[0]):.3f}, {last:.3f}] s after the controller start; choose a window inside it "
+            "with --steady-from/--steady-to")
     return window

@@ -15,6 +15,10 @@ from ddr_replay.outputs import atomic_path
 from ddr_replay.pipeline.common import _check_out_dir, log_roles
 from ddr_replay.pipeline.fusion import state_stream
 
+NO_REFERENCE = ("no reference is known (the log carries no scenario with one); give one with --reference "
+                "circle:cx,cy,r,omega, --reference file:PATH (CSV or TUM), --reference topic:/path, or --reference fit "
+                "(a circle fitted to the driven path, refused when the path is not one)")
+
 
 def parse_reference(text: str):
     """``circle:cx,cy,r,omega[,phase]``, ``line:x0,y0,heading,speed``, ``figure8:cx,cy,a,omega``,
@@ -146,14 +150,17 @@ def resimulate_log(
     rate: float | None = None,
     reference: str | None = None,
     etas: Sequence[float] | None = None,
-    fit_when_unknown: bool = True,
+    required: bool = True,
     commands=None,
 ) -> ControlResult | None:
     """The re-simulation over ``states`` of an opened log. The reference comes from ``reference``, a
-    config file, or the log's scenario; unknown, it is a circle fitted to the path, or with
-    ``fit_when_unknown=False`` there is no re-simulation (None). ``commands``: the logged commands
-    as a ``pipeline.tracks.CommandTrack`` (else they are read from the log)."""
-    from ddr_replay.control import fit_circle, make_reference
+    config file, ``reference`` overrides, or the log's scenario; it is never guessed: unknown, it is a
+    ``UsageError`` naming ``--reference``, or with ``required=False`` there is no re-simulation (None).
+    ``reference="fit"`` fits a circle to the path (``summary["reference_fit"]`` says how well), and
+    refuses a path that is not a circle (``control.references.circle_fit``). ``commands``: the logged
+    commands as a ``pipeline.tracks.CommandTrack`` (else they are read from the log)."""
+    from ddr_replay.control import make_reference
+    from ddr_replay.control.references import circle_fit
     from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
     from ddr_replay.scenario.controller_config import ReferenceConfig
 
@@ -168,15 +175,21 @@ def resimulate_log(
         cmd = log.read(cmd_topic, time="log")
         logged = (cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]))
     ref_cfg = parse_reference(reference) if reference else cfg.reference
-    unknown = reference is None and not (scenario and scenario.get("reference")) and config is None
-    if unknown and not fit_when_unknown:
+    overridden = any(k == "reference" or str(k).startswith("reference.") for k in (overrides or {}))
+    unknown = reference is None and not (scenario and scenario.get("reference")) and config is None and not overridden
+    if unknown:
+        if required:
+            raise UsageError(NO_REFERENCE)
         return None
-    if ref_cfg == "fit" or unknown:
-        fitted = fit_circle((states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y)
+    fit = None
+    if ref_cfg == "fit":
+        fitted, fit = circle_fit((states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y, states.theta,
+                                 source=f"{states.source} path")
         ref_cfg = ReferenceConfig(kind="circle", cx=fitted.cx, cy=fitted.cy, r=fitted.r, omega=fitted.omega,
                                   phase=fitted.phase, t0_ns=int(states.t_ns[0]))
         notes.append(f"reference: a circle fitted to the {states.source} path (centre ({fitted.cx:.3f}, "
-                     f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s); set it with --reference")
+                     f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s; RMS radial residual "
+                     f"{fit['rms_residual_m']:.3f} m, {fit['rms_residual_rel']:.1%} of r)")
     t0 = ref_cfg.t0_ns
     if t0 is None:
         t0 = int((scenario or {}).get("controller_start_ns") or (logged[0][0] if logged and logged[0].size else states.t_ns[0]))
@@ -201,6 +214,8 @@ def resimulate_log(
         "parameters": cfg.to_json(),
         "notes": notes,
     }
+    if fit is not None:
+        summary["reference_fit"] = fit
     if etas:
         sweep = []
         for eta in etas:

@@ -39,16 +39,23 @@ def parse_tf_source(spec: str) -> tuple[str, str, str] | None:
     return topic, parent, child
 
 
-def _tf_trajectory(log: Log, spec: str, topic: str, parent: str, child: str, time: str) -> PoseTrajectory:
+def tf_chain(log: Log, topic: str, parent: str, child: str, *, time: str = "header") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stamps ns, translations, quaternions) of ``child`` in ``parent`` from the TF topic ``topic``
+    and every static TF topic of the log."""
     from ddr_replay.logs.tf import TransformBuffer
 
     if log.msgtype(topic) != "tf2_msgs/msg/TFMessage":
-        raise TopicError(f"{spec}: {topic} is {log.msgtype(topic)}, not tf2_msgs/msg/TFMessage", path=log.path)
+        raise TopicError(f"{topic}:{parent}.{child}: {topic} is {log.msgtype(topic)}, not tf2_msgs/msg/TFMessage",
+                         path=log.path)
     tf = log.read(topic, time=time)
     static = log.transforms(time=time, static_only=True)
     if static is not None and static.topic != topic:
         tf = rec.TransformSamples.concat([tf, static])
-    t_ns, trans, rot = TransformBuffer(tf).trajectory(parent, child)
+    return TransformBuffer(tf).trajectory(parent, child)
+
+
+def _tf_trajectory(log: Log, spec: str, topic: str, parent: str, child: str, time: str) -> PoseTrajectory:
+    t_ns, trans, rot = tf_chain(log, topic, parent, child, time=time)
     return PoseTrajectory.of(spec, rec.stamps_s(t_ns), trans, rot)
 
 
@@ -104,6 +111,9 @@ def load_pair(inputs: Sequence[str | Path], *, time: str = "header", ekf_config=
             est = pose_source(log, str(inputs[2]), time=time, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles)
         return ref, est
     if len(inputs) == 2:
+        first = Path(inputs[0])
+        if first.is_dir() or first.suffix.lower() in (".mcap", ".db3", ".bag", ".yaml"):
+            raise UsageError(f"{first} is a log: give LOG REF EST (two pose sources of it), or REF_FILE EST_FILE")
         return trajectory_file(inputs[0]), trajectory_file(inputs[1])
     raise UsageError(f"give LOG REF EST (two pose sources of one log) or REF_FILE EST_FILE; got {len(inputs)} "
                      "argument(s)")

@@ -24,7 +24,7 @@ def _trajectory(track):
         # A twist whose covariance says "not measured" (REP 105's huge variances) is not compared.
         big = lambda k: float(np.median(track.twist_variance[:, k])) >= 1e3  # noqa: E731
         v, omega = (None if big(0) else track.v), (None if big(1) else track.omega)
-    return Trajectory(track.t_ns, track.x, track.y, track.yaw, v, omega)
+    return Trajectory(track.t_ns, track.x, track.y, track.yaw, v, omega, track.z)
 
 
 def metrics(
@@ -118,7 +118,7 @@ def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, asso
             sources[role] = (topic, _trajectory(tracks.get(topic)))
     if ekf_run is not None:
         s = ekf_run.states()
-        sources["fused"] = ("EKF", Trajectory(s.t_ns, s.x, s.y, s.theta, s.v, s.omega))
+        sources["fused"] = ("EKF", Trajectory(s.t_ns, s.x, s.y, s.theta, s.v, s.omega, s.z))
     return {
         "ground_truth": gt_topic, "association": association, "alignment": alignment,
         "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,

@@ -11,7 +11,7 @@ A run configuration (``--config run.toml``; TOML, YAML or the ``config.json`` a 
 [run]
 ekf_preset = "paper"            # or ekf_config = "ekf.yaml" (robot_localization or native); or an [ekf] table
 controller_preset = "create3"   # default: the log's scenario
-reference = "circle:0,0.5,0.5,0.5"   # default: the log's scenario; "fit" fits a circle to the path
+reference = "circle:0,0.5,0.5,0.5"   # default: the log's scenario (none: no tracking metrics); "fit": a circle fitted to the path
 truth = "/ground_truth"         # pose topic the estimation errors are taken against (default: the ground_truth role)
 engine = "fast"
 recording = true
@@ -165,8 +165,9 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     from ddr_replay.estimation import run_ekf
     from ddr_replay.estimation.faults import parse_fault
     from ddr_replay.estimation.windowed import WholeLogNeeded, windowed_reason
-    from ddr_replay.pipeline.controlling import resimulate_log
-    from ddr_replay.pipeline.measuring import estimation_of, tracking_of
+    from ddr_replay.control.references import ReferenceFitError
+    from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_log
+    from ddr_replay.pipeline.measuring import NO_TRUTH, estimation_of, tracking_or_skipped
     from ddr_replay.pipeline.tracks import Tracks
     from ddr_replay.scenario.native import with_ekf_changes
 
@@ -211,27 +212,26 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
         try:
             cmd_topic = role_map.get("cmd_vel")
             control = resimulate_log(log, role_map, ekf_run.states(), ekf_run, preset=cfg.controller_preset,
-                                     overrides=cfg.controller, reference=cfg.reference, fit_when_unknown=False,
+                                     overrides=cfg.controller, reference=cfg.reference, required=False,
                                      commands=tracks.get(cmd_topic) if cmd_topic else None)
+        except ReferenceFitError:
+            raise  # --reference fit on a path that is not a circle: refused, as the option was asked for
         except DdrReplayError as err:
             skipped.append(f"controller re-simulation: {err.message}")
         if control is None and not any(s.startswith("controller") for s in skipped):
-            skipped.append("controller re-simulation and tracking metrics: no reference is known (the log carries "
-                           "no scenario); give one with --reference circle:cx,cy,r,omega, --reference file:PATH "
-                           "(CSV or TUM), --reference topic:/path, or --reference fit")
+            skipped.append(f"controller re-simulation and tracking metrics: {NO_REFERENCE}")
     lap("control")
     say("metrics")
     metrics: dict = {"log": str(log.path)}
     if control is not None:
-        metrics.update(tracking_of(control, **{k: v for k, v in cfg.metrics.items()
-                                               if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
+        metrics.update(tracking_or_skipped(control, skipped, **{k: v for k, v in cfg.metrics.items() if k in
+                                                                ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
     est = estimation_of(log, role_map, ekf_run, truth=cfg.truth, tracks=tracks,
                         **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment")})
     if est is not None:
         metrics["estimation"] = est
     elif ekf_run is not None:
-        skipped.append("estimation errors: no ground-truth topic; name a pose topic to compare against with "
-                       "--truth TOPIC (motion capture, AMCL, a map-based localizer)")
+        skipped.append(NO_TRUTH)
     lap("metrics")
     return Replayed(info, scenario, role_map, ekf_cfg, ekf_run, control, metrics, skipped, tracks, windowed)
 
@@ -443,6 +443,12 @@ def report(s: dict) -> str:
                   f"Command reconstruction against the logged commands: v RMSE {_fmt(err['v_rmse'], 6)} m/s (max "
                   f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max {_fmt(err['omega_max'], 6)}), "
                   f"lag {_fmt(err['lag_s'], 3)} s.", ""]
+        if m.get("reference_fit"):
+            f = m["reference_fit"]
+            lines += [f"Reference: a circle fitted to the {f['source']}: centre ({f['cx']:.3f}, {f['cy']:.3f}) m, r "
+                      f"{f['r']:.3f} m, omega {f['omega']:.4f} rad/s; RMS radial residual {f['rms_residual_m']:.4f} m "
+                      f"({f['rms_residual_rel']:.1%} of r), {f['revolutions']:.2f} revolutions swept.", ""]
+    if s["control"] and "window" in m:
         w = m["window"]
         lines += ["## Tracking metrics (Table I rows)", "",
                   f"Steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']}); "

@@ -32,7 +32,7 @@ def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, r
             try:
                 if log.scenario:
                     states, ekf_run = state_stream(log, "fused", ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-                    control = resimulate_log(log, role_map, states, ekf_run, fit_when_unknown=False)
+                    control = resimulate_log(log, role_map, states, ekf_run, required=False)
                 else:
                     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
                     ekf_run = run_ekf(log, cfg, roles=role_map)

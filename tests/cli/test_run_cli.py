@@ -139,7 +139,7 @@ def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
 def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_path):
     out = tmp_path / "square"
     result = run("run", shared_data / "comprobo24" / "drive_square", "-o", out, "--truth", "/odom",
-                 "--reference", "fit", "--no-recording", "--no-figures", "-q")
+                 "--reference", "circle:0.382,0.420,0.594,0.176", "--no-recording", "--no-figures", "-q")
     assert result.exit_code == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["estimation"]["ground_truth"] == "/odom"
@@ -148,6 +148,15 @@ def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_pat
     assert fused["v"]["rmse"] < 0.01
     assert isinstance(metrics["E_theta"], float) and metrics["skipped"] == []
     assert (out / "control.parquet").is_file()
+
+
+def test_plain_recording_of_a_square_refuses_a_fitted_circle(shared_data, tmp_path):
+    """The square is no circle: ``--reference fit`` is refused with the fit's numbers, exit 2."""
+    result = run("run", shared_data / "comprobo24" / "drive_square", "-o", tmp_path / "square", "--reference", "fit",
+                 "--no-recording", "--no-figures", "-q")
+    assert result.exit_code == 2
+    line = result.stderr.strip()
+    assert "\n" not in line and "is not a circle" in line and "RMS radial residual" in line and "Traceback" not in result.output
 
 
 @pytest.mark.parametrize("command, option, name, text, message", [
