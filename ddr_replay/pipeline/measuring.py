@@ -10,7 +10,12 @@ import numpy as np
 from ddr_replay.errors import UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.pipeline.controlling import control_trace
+from ddr_replay.pipeline.common import log_roles
+from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_log
+from ddr_replay.pipeline.fusion import state_stream
+
+NO_TRUTH = ("estimation errors: no ground-truth topic; name a pose topic to compare against with --truth TOPIC "
+            "(motion capture, AMCL, a map-based localizer)")
 
 
 def _trajectory(track):
@@ -49,16 +54,48 @@ def metrics(
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
 ) -> dict:
-    """Table I's steady-state errors of one run (and estimation errors when it has ground truth)."""
-    res = control_trace(path, preset=preset, config=config, overrides=overrides, state=state, reference=reference,
-                        ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, options=options)
-    out = tracking_of(res, steady_from=steady_from, steady_to=steady_to, laps=laps, auto_window=auto_window,
-                      velocity_error=velocity_error)
+    """Table I's steady-state errors of one run (and estimation errors when it has ground truth).
+
+    What cannot be computed is listed in ``skipped`` with the reason and the option that enables it:
+    the tracking metrics without a reference (the log's scenario or ``reference``; none is guessed) or
+    with an empty steady-state window (a short log), the estimation errors without ground truth."""
+    skipped: list[str] = []
     with open_log(Path(path), options) as log:
-        est = estimation_of(log, res.roles, res.ekf, truth=truth, association=association, tolerance_s=tolerance_s,
+        role_map = log_roles(log, roles=roles)
+        states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
+        res = resimulate_log(log, role_map, states, ekf_run, preset=preset, config=config, overrides=overrides,
+                             reference=reference, required=False)
+        if res is None:
+            skipped.append(f"tracking metrics: {NO_REFERENCE}")
+            out: dict = {"log": str(log.path), "state": states.source}
+        else:
+            out = tracking_or_skipped(res, skipped, steady_from=steady_from, steady_to=steady_to, laps=laps,
+                                      auto_window=auto_window, velocity_error=velocity_error)
+        est = estimation_of(log, role_map, ekf_run, truth=truth, association=association, tolerance_s=tolerance_s,
                             alignment=alignment)
     if est is not None:
         out["estimation"] = est
+    else:
+        skipped.append(NO_TRUTH)
+    out["skipped"] = skipped
+    return out
+
+
+def tracking_or_skipped(res, skipped: list[str], **options) -> dict:
+    """``tracking_of``; where the steady-state window is empty (a log shorter than it), what describes
+    the re-simulation without the metrics, and the reason appended to ``skipped``."""
+    from ddr_replay.metrics.windows import EmptyWindowError
+
+    try:
+        return tracking_of(res, **options)
+    except EmptyWindowError as err:
+        skipped.append(f"tracking metrics: {err.message}")
+    p = res.summary["parameters"]
+    out = {"log": res.summary["log"], "state": res.states.source,
+           "controller": {k: p[k] for k in ("preset", "eta_v", "eta_omega", "conversion")}, "reference": p["reference"]}
+    if "reference_fit" in res.summary:
+        out["reference_fit"] = res.summary["reference_fit"]
+    out["notes"] = res.summary["notes"]
     return out
 
 
@@ -92,6 +129,8 @@ def tracking_of(res, *, steady_from: float | None = None, steady_to: float | Non
     out["velocity_error"] = "v - v_c (inner loop)" if velocity_error == "inner" else "v - v_d (feed-forward)"
     out["controller"] = {k: res.summary["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")}
     out["reference"] = res.summary["parameters"]["reference"]
+    if "reference_fit" in res.summary:
+        out["reference_fit"] = res.summary["reference_fit"]
     out["notes"] = res.summary["notes"]
     return out
 
@@ -134,6 +173,10 @@ def table(baseline: Sequence[str | Path], candidate: Sequence[str | Path], *, la
 
     base = [metrics(p, **metric_options) for p in baseline]
     cand = [metrics(p, **metric_options) for p in candidate]
+    for run in base + cand:
+        if "E_x" not in run:
+            reason = next(s for s in run["skipped"] if s.startswith("tracking metrics"))
+            raise UsageError(f"{run['log']}: no Table I row: {reason}")
     out = build_table(base, cand, labels=labels)
     out["baseline_logs"] = [str(p) for p in baseline]
     out["candidate_logs"] = [str(p) for p in candidate]
