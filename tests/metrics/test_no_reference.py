@@ -269,3 +269,14 @@ def test_a_short_log_skips_the_tracking_metrics_with_the_window(short, tmp_path)
     report = (out / "report.md").read_text()
     assert "## Skipped" in report and "steady-state window [12.566, 5.000] s" in report
     assert "## Controller re-simulation" in report and "## Tracking metrics" not in report
+
+
+@pytest.mark.parametrize("log", sorted(p.name for p in Path("sample_logs").iterdir() if p.name.startswith(("create3", "bumperbot"))))
+def test_every_sample_log_passes_the_fit(log):
+    """The thresholds leave room on every bundled circle run (README: at most 11 % of r, 0.17 rad)."""
+    from ddr_replay import pipeline
+
+    data = pipeline.metrics(Path("sample_logs") / log, reference="fit")
+    fit = data["reference_fit"]
+    assert fit["rms_residual_rel"] < 0.115 and fit["heading_rms_rad"] < 0.18 and fit["revolutions"] > 3
+    assert isinstance(data["E_x"], float)
