@@ -184,17 +184,27 @@ class TypeResolver:
         is missing and how to supply it.
         """
         notes: list[str] = []
-        candidates: list[Decoder] = []
-        if definition and definition_format in ("msg", "idl"):
-            store = self._stored_store(msgtype, definition, definition_format)
-            if isinstance(store, Exception):
-                notes.append(f"stored definition of {msgtype} is incomplete or does not parse ({_short(store)})")
-            else:
-                candidates.append(Decoder(msgtype, store, self.ros1, "log"))
-        fallback = self._fallback_store()
-        if msgtype in fallback.fielddefs:
-            candidates.append(Decoder(msgtype, fallback, self.ros1, self._sources.get(msgtype, "")))
-        for decoder in candidates:
+        tried = 0
+
+        def candidates():
+            # The stored definition first; the distro typestore (0.1 s to import) only when it is needed.
+            nonlocal tried
+            # An empty stored definition is a type without fields (test_msgs/msg/Empty): taken at its
+            # word only for messages that small (the CDR header, a dummy byte, padding).
+            empty_ok = definition_format == "msg" and (sample is None or len(sample) <= 8)
+            if (definition or empty_ok) and definition_format in ("msg", "idl"):
+                store = self._stored_store(msgtype, definition, definition_format)
+                if isinstance(store, Exception):
+                    notes.append(f"stored definition of {msgtype} is incomplete or does not parse ({_short(store)})")
+                else:
+                    tried += 1
+                    yield Decoder(msgtype, store, self.ros1, "log")
+            fallback = self._fallback_store()
+            if msgtype in fallback.fielddefs:
+                tried += 1
+                yield Decoder(msgtype, fallback, self.ros1, self._sources.get(msgtype, ""))
+
+        for decoder in candidates():
             if sample is None:
                 return decoder, "; ".join(notes) or None
             try:
@@ -208,7 +218,7 @@ class TypeResolver:
             if notes:
                 notes.append(f"decoded with the {decoder.source} definition")
             return decoder, "; ".join(notes) or None
-        if not candidates:
+        if not tried:
             hint = f"; pass --msg-path DIR with DIR/{msgtype}.msg" if "/msg/" in msgtype else ""
             notes.append(
                 f"no definition of {msgtype}: not stored in the log and not in the {self.distro} typestore{hint}"
