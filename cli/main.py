@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
-from ddr_replay import __version__
+from ddr_replay import __version__, jsonio
 
 app = typer.Typer(
     name="ddr-replay",
@@ -19,6 +19,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help texts are plain text: "[/LOG]" or "[x]" in one must not be read as markup
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
@@ -111,7 +112,7 @@ def info(
             results.append(pipeline.info(path, options, profile=profile, roles=overrides))
             bar.advance()
     if as_json:
-        print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+        print(jsonio.dumps(results[0] if len(results) == 1 else results, indent=2))
     else:
         for result in results:
             render.info_table(result)
@@ -173,7 +174,7 @@ def ekf(
         time=time, force=force, options=_read_options(distro, msg_path, salvage),
     )
     if as_json:
-        print(json.dumps(summary, indent=2))
+        print(jsonio.dumps(summary, indent=2))
     else:
         render.ekf_summary(summary)
 
@@ -222,7 +223,7 @@ def control(
         roles=parse_role_overrides(role or []), options=_read_options(distro, msg_path, salvage),
     )
     if as_json:
-        print(json.dumps(summary, indent=2))
+        print(jsonio.dumps(summary, indent=2))
     else:
         render.control_summary(summary)
 
@@ -245,7 +246,13 @@ def simulate(
     """Simulate a closed-loop run (plant, sensors, EKF, controller) and write it as an ordinary ROS 2 log."""
     from cli.progress import progress
     from ddr_replay import pipeline
+    from ddr_replay.checks import option
+    from ddr_replay.simulation.simulator import MAX_DURATION_S
 
+    option(duration, "--duration", low=0, low_open=True, high=MAX_DURATION_S)
+    option(seed, "--seed", low=0, high=2**63 - 1, integer=True)
+    if eta is not None:
+        option(eta, "--eta", low=0)
     with progress(1000, f"simulating {duration:g} s", quiet=State.quiet) as bar:
         done = [0]
 
@@ -263,6 +270,8 @@ def simulate(
         print(f"wrote {summary['messages']} messages to {summary['path']} ({storage}); "
               f"replay it with: ddr-replay control {summary['path']}", file=sys.stderr)
 
+
+MAX_WORKERS = 1024  # processes of `run` / `sweep --workers`
 
 SteadyFrom = Annotated[float | None, typer.Option("--steady-from", help="Window start, s from the controller start.")]
 SteadyTo = Annotated[float | None, typer.Option("--steady-to", help="Window end, s from the controller start.")]
@@ -310,6 +319,10 @@ def metrics(
     from ddr_replay import pipeline
     from ddr_replay.logs.roles import parse_role_overrides
 
+    from ddr_replay.checks import metric_options
+
+    metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error,
+                        alignment=alignment, association=association, tolerance_s=tolerance))
     result = pipeline.metrics(
         log, state=state, steady_from=steady_from, steady_to=steady_to, laps=laps, auto_window=auto_window,
         velocity_error=velocity_error, association=association, tolerance_s=tolerance, alignment=alignment,
@@ -317,7 +330,7 @@ def metrics(
         options=_read_options(distro, msg_path, salvage),
     )
     if as_json:
-        print(json.dumps(result, indent=2))
+        print(jsonio.dumps(result, indent=2))
     else:
         render.metrics_summary(result)
     untracked = [s for s in result.get("skipped", []) if s.startswith("tracking metrics")]
@@ -325,7 +338,7 @@ def metrics(
         from cli.errors import fail
 
         raise fail(f"--fail-if: no tracking metric to check: {untracked[0]}")
-    _gates(fail_if, {k: v for k, v in result.items() if isinstance(v, float)})
+    _gates(fail_if, {k: v for k, v in result.items() if v is None or isinstance(v, float)})
 
 
 @app.command()
@@ -350,8 +363,11 @@ def table(
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.metrics.table import FORMATS, render
 
+    from ddr_replay.checks import metric_options
+
     if fmt not in FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error))
     sides = []
     for arg in (baseline, candidate):
         runs, notes = expand_logs([Path(p) for p in arg.split(",") if p])
@@ -389,6 +405,9 @@ def view(
     from ddr_replay.errors import UsageError
     from ddr_replay.logs.roles import parse_role_overrides
 
+    from ddr_replay.checks import option
+
+    option(port, "--port", low=0, high=65535, integer=True)
     if not (save or spawn or serve):
         if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
             spawn = True
@@ -405,8 +424,27 @@ def view(
     if spawn:
         subprocess.Popen([viewer, rrd])  # noqa: S603 - the viewer of the installed rerun-sdk
     if serve:
-        print(f"serving the web viewer on http://127.0.0.1:{port} (Ctrl-C to stop)", file=sys.stderr)
-        subprocess.run([viewer, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(port), rrd], check=False)  # noqa: S603
+        web_port, grpc_port = port or _free_port(), _free_port()
+        # The web viewer's own address shows Rerun's welcome screen; ?url= names the gRPC proxy that
+        # serves the recording, so this address opens it.
+        print(f"serving the recording on {serve_url(web_port, grpc_port)} (Ctrl-C to stop)", file=sys.stderr)
+        subprocess.run([viewer, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),  # noqa: S603
+                        "--port", str(grpc_port), rrd], check=False)
+
+
+def serve_url(web_port: int, grpc_port: int) -> str:
+    """The address that opens the served recording in the web viewer (rerun-sdk 0.41's form)."""
+    from urllib.parse import quote
+
+    return f"http://127.0.0.1:{web_port}/?url={quote(f'rerun+http://127.0.0.1:{grpc_port}/proxy', safe='')}"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 
 @app.command()
@@ -453,7 +491,12 @@ def run(
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.pipeline.running import check_run_dir
+    from ddr_replay.checks import option
 
+    if workers is not None:
+        option(workers, "--workers", low=1, high=MAX_WORKERS, integer=True)
+    if reference is not None:
+        pipeline.parse_reference(reference)
     paths, notes = expand_logs(logs)
     for note in notes:
         print(f"ddr-replay: note: {note}", file=sys.stderr)
@@ -521,6 +564,13 @@ def sweep(
 
     import contextlib
 
+    from ddr_replay.batch.executors import SCHEDULER_ENV, check_scheduler
+    from ddr_replay.checks import option
+
+    if workers is not None:
+        option(workers, "--workers", low=1, high=MAX_WORKERS, integer=True)
+    if scheduler or os.environ.get(SCHEDULER_ENV):
+        check_scheduler(scheduler or os.environ[SCHEDULER_ENV])
     base = pipeline.load_run_config(config)
     options = _read_options(distro, msg_path, False)
     with contextlib.ExitStack() as stack:
@@ -539,14 +589,14 @@ def sweep(
         for note in summary["notes"]:
             print(f"ddr-replay: note: {note}", file=sys.stderr)
     if json_:
-        print(json.dumps(summary, indent=2, default=str))
+        print(jsonio.dumps(summary, indent=2, default=str))
     elif not State.quiet:
         best = summary["ranking"][0] if summary["ranking"] else None
         print(f"{summary['tasks']} tasks ({summary['ran']} run on {summary['executor']}, {summary['resumed']} resumed, "
               f"{summary['failed']} failed) in {summary['elapsed_s']:.1f} s; wrote {output}/results.parquet and summary.md",
               file=sys.stderr)
         if best and best["mean"] is not None:
-            print(f"best by {summary['rank']}: {json.dumps(best['point'])} ({best['mean']:.4f})", file=sys.stderr)
+            print(f"best by {summary['rank']}: {jsonio.dumps(best['point'])} ({best['mean']:.4f})", file=sys.stderr)
 
 
 from cli import evaluate as _evaluate  # noqa: E402  (their own module: evo's many options)

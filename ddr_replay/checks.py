@@ -12,12 +12,13 @@ from ddr_replay.errors import ConfigError, UsageError
 
 def _describe(low, high, low_open: bool, high_open: bool, integer: bool) -> str:
     kind = "an integer" if integer else "a finite number"
+    lo, hi = (None if v is None else str(int(v)) if integer else f"{v:g}" for v in (low, high))
     if low is not None and high is not None:
-        return f"{kind} in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        return f"{kind} in {'(' if low_open else '['}{lo}, {hi}{')' if high_open else ']'}"
     if low is not None:
-        return f"{kind} {'>' if low_open else '>='} {low:g}"
+        return f"{kind} {'>' if low_open else '>='} {lo}"
     if high is not None:
-        return f"{kind} {'<' if high_open else '<='} {high:g}"
+        return f"{kind} {'<' if high_open else '<='} {hi}"
     return kind
 
 
@@ -72,3 +73,45 @@ def numbers(value, name: str, *, length: int | None = None, path: str | Path | N
         what = f"a list of {length} numbers" if length is not None else "a list of numbers"
         raise ConfigError(f"{name} {value!r}: must be {what}", path=path)
     return tuple(number(v, f"{name}[{i}]", path=path, **kwargs) for i, v in enumerate(value))
+
+
+# The window and error options of the metrics: CLI option name, and the check of a value.
+METRIC_OPTIONS = {"steady_from": "--steady-from", "steady_to": "--steady-to", "laps": "--laps",
+                  "auto_window": "--auto-window", "velocity_error": "--velocity-error", "alignment": "--align",
+                  "association": "--associate", "tolerance_s": "--tolerance"}
+METRIC_CHOICES = {"velocity_error": ("inner", "feedforward"), "alignment": ("none", "origin", "se2"),
+                  "association": ("interpolate", "nearest")}
+
+
+def metric_options(values: dict, *, where: str | None = None, path: str | Path | None = None) -> dict:
+    """``values`` (steady_from, ..., as ``pipeline.metrics`` takes them) checked: the window bounds
+    finite (and steady_to after steady_from), laps >= 0, the tolerance > 0, the choices known. Named as
+    the command-line options, or as ``where.KEY`` (a run configuration's [metrics] table)."""
+    error = UsageError if where is None else ConfigError
+
+    def name(key: str) -> str:
+        return METRIC_OPTIONS.get(key, key) if where is None else f"{where}.{key}"
+
+    for key in ("steady_from", "steady_to"):
+        if values.get(key) is not None:
+            number(values[key], name(key), path=path, error=error)
+    if values.get("laps") is not None:
+        number(values["laps"], name("laps"), low=0, path=path, error=error)
+    if values.get("tolerance_s") is not None:
+        number(values["tolerance_s"], name("tolerance_s"), low=0, low_open=True, path=path, error=error)
+    a, b = values.get("steady_from"), values.get("steady_to")
+    if a is not None and b is not None and float(b) <= float(a):
+        raise error(f"{name('steady_to')} {b!r}: must be after {name('steady_from')} {a!r}", path=path)
+    if values.get("auto_window") is not None and not isinstance(values["auto_window"], bool):
+        raise error(f"{name('auto_window')} {values['auto_window']!r}: must be true or false", path=path)
+    for key, allowed in METRIC_CHOICES.items():
+        if values.get(key) is not None:
+            choice(values[key], name(key), allowed, path=path, error=error)
+    return values
+
+
+def threshold(value, name: str, *, path: str | Path | None = None) -> float:
+    """A rejection threshold (Mahalanobis sigmas): a number > 0, infinity allowed (no rejection)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value) or value <= 0:
+        raise ConfigError(f"{name} {value!r}: must be a number > 0 (sigmas; .inf for none)", path=path)
+    return float(value)

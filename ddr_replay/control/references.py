@@ -128,6 +128,20 @@ def path_from_file(path: str | Path) -> Path2D:
     if not path.is_file():
         raise ConfigError("reference path file does not exist", path=path)
     text = path.read_text(encoding="utf-8", errors="replace")
+    try:
+        path2d = _read_path(path, text)
+    except (ValueError, KeyError, IndexError) as err:  # pandas' / numpy's parse errors
+        raise ConfigError(f"reference file does not parse ({str(err).splitlines()[0] if str(err) else err})",
+                          path=path) from None
+    t, px, py = path2d.t, path2d.px, path2d.py
+    if t.size < 2 or not (np.isfinite(t).all() and np.isfinite(px).all() and np.isfinite(py).all()):
+        raise ConfigError("reference file: needs at least 2 poses, every t, x, y a finite number", path=path)
+    if not (np.diff(t) > 0).all():
+        raise ConfigError("reference file: times must increase from row to row", path=path)
+    return path2d
+
+
+def _read_path(path: Path, text: str) -> Path2D:
     first = next((ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")), "")
     if "," in first:
         import pandas as pd

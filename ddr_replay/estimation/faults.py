@@ -55,7 +55,11 @@ def _windows(text: str, spec: str) -> tuple[tuple[float, float], ...]:
     out = []
     for part in text.split(","):
         m = _WINDOW.match(part)
-        if not m or float(m.group(1)) >= float(m.group(2)):
+        try:
+            ok = m is not None and float(m.group(1)) < float(m.group(2))
+        except ValueError:  # "1.2.3"
+            ok = False
+        if not ok:
             raise UsageError(f"--fault {spec!r}: window {part!r} is not START-END in seconds")
         out.append((float(m.group(1)), float(m.group(2))))
     return tuple(out)
@@ -78,6 +82,20 @@ def _values(text: str, spec: str) -> tuple[tuple[str, float], ...]:
 
 
 def parse_fault(spec: str) -> Fault:
+    """The fault of ``spec``, every number checked: finite, a noise sigma >= 0, an inflation factor > 0."""
+    fault = _parse_fault(spec)
+    numbers = [v for _n, v in fault.values] + [fault.factor, fault.at_s, *fault.jump]
+    numbers += [t for w in fault.windows for t in w]
+    if not all(np.isfinite(numbers)):
+        raise UsageError(f"--fault {spec!r}: every number must be finite")
+    if fault.kind == "noise" and any(v < 0 for _n, v in fault.values):
+        raise UsageError(f"--fault {spec!r}: a noise standard deviation must be >= 0")
+    if fault.kind == "inflate" and not fault.factor > 0:
+        raise UsageError(f"--fault {spec!r}: the inflation factor must be > 0")
+    return fault
+
+
+def _parse_fault(spec: str) -> Fault:
     parts = spec.split(":")
     if len(parts) < 3 or parts[1] not in KINDS:
         raise UsageError(f"--fault {spec!r}: write SENSOR:KIND:ARGS with KIND one of {', '.join(KINDS)} "

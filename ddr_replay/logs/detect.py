@@ -95,6 +95,9 @@ def expand_logs(paths: list[Path]) -> tuple[list[Path], list[str]]:
     error, as is a list with no log at all."""
     logs: list[Path] = []
     notes: list[str] = []
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if missing and len(paths) > 1:  # a name given that is not there is a mistake, not a glob's stray file
+        raise LogError("no such file or folder: " + ", ".join(missing))
     for path in paths:
         path = Path(path)
         try:

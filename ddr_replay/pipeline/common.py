@@ -29,6 +29,10 @@ def parse_static_tf(text: str) -> tuple[str, str, np.ndarray, np.ndarray]:
         x, y, z, roll, pitch, yaw = (float(v) for v in parts[2:])
     except ValueError:
         raise UsageError(f"--static-tf {text!r}: X Y Z ROLL PITCH YAW must be numbers") from None
+    if not all(np.isfinite(v) for v in (x, y, z, roll, pitch, yaw)):
+        raise UsageError(f"--static-tf {text!r}: X Y Z ROLL PITCH YAW must be finite numbers")
+    if parts[0] == parts[1]:
+        raise UsageError(f"--static-tf {text!r}: PARENT and CHILD must be two frames")
     return parts[0], parts[1], np.array([x, y, z]), geometry.from_rpy(roll, pitch, yaw)
 
 
@@ -43,7 +47,10 @@ def parse_sets(items: Sequence[str]) -> dict:
         try:
             parsed: object = float(value)
         except ValueError:
-            parsed = [float(v) for v in value.split(",")] if "," in value else value
+            try:
+                parsed = [float(v) for v in value.split(",")] if "," in value else value
+            except ValueError:
+                parsed = value  # text: the parameter's own check names it (a choice, or not a number)
         out[key.strip()] = parsed
     return out
 

@@ -15,6 +15,8 @@ from ddr_replay.outputs import atomic_path
 from ddr_replay.pipeline.common import _check_out_dir, log_roles
 from ddr_replay.pipeline.fusion import state_stream
 
+
+MAX_TICKS = 1_000_000  # controller ticks of one re-simulation (each keeps its state, command and weights)
 NO_REFERENCE = ("no reference is known (the log carries no scenario with one); give one with --reference "
                 "circle:cx,cy,r,omega, --reference file:PATH (CSV or TUM), --reference topic:/path, or --reference fit "
                 "(a circle fitted to the driven path, refused when the path is not one)")
@@ -22,7 +24,20 @@ NO_REFERENCE = ("no reference is known (the log carries no scenario with one); g
 
 def parse_reference(text: str):
     """``circle:cx,cy,r,omega[,phase]``, ``line:x0,y0,heading,speed``, ``figure8:cx,cy,a,omega``,
-    ``file:PATH`` (CSV or TUM), ``topic:/name``, or ``fit`` (a circle fitted to the driven path)."""
+    ``file:PATH`` (CSV or TUM), ``topic:/name``, or ``fit`` (a circle fitted to the driven path).
+    Values are checked: finite, a radius / half-width > 0, a rate other than 0, a line's speed > 0."""
+    from ddr_replay.scenario.controller_config import check_reference
+
+    ref = _parse_reference(text)
+    if ref != "fit":
+        try:
+            check_reference(ref, "reference")
+        except ConfigError as err:
+            raise UsageError(f"--reference {text!r}: {err.message}") from None
+    return ref
+
+
+def _parse_reference(text: str):
     from ddr_replay.scenario.controller_config import ReferenceConfig
 
     kind, _, args = text.partition(":")
@@ -55,15 +70,22 @@ def controller_config(scenario: dict | None, *, preset: str | None = None, confi
     from ddr_replay.scenario.yaml_io import load_config_file
 
     scenario = scenario or {}
-    name = preset or (scenario.get("preset") if scenario.get("preset") in PRESETS else "create3")
+    if preset is None and "preset" in scenario and scenario["preset"] not in PRESETS:
+        raise ConfigError(f"the log's scenario: preset {scenario['preset']!r} is unknown (presets: {', '.join(PRESETS)}); "
+                          "choose one with --preset")
+    if "controller" in scenario and scenario["controller"] not in ("fbl", "intelligent"):
+        raise ConfigError(f"the log's scenario: controller {scenario['controller']!r} is unknown (controllers: fbl, "
+                          "intelligent)")
+    name = preset or scenario.get("preset") or "create3"
     cfg = controller_preset(name)
     from_scenario: dict = {}
     if scenario.get("controller") in ("fbl", "intelligent"):
         from_scenario["eta"] = 0.0 if scenario["controller"] == "fbl" else scenario.get("eta", cfg.eta_v)
     for key in ("eta_v", "eta_omega", "lambda_v", "lambda_omega", "k1", "k2", "k3", "conversion", "rbf_input",
                 "vr_dot", "rate_hz", "d", "max_speed"):
-        if key in scenario.get("controller_params", {}):
-            from_scenario[key] = scenario["controller_params"][key]
+        params = scenario.get("controller_params")
+        if isinstance(params, dict) and key in params:
+            from_scenario[key] = params[key]
     ref = scenario.get("reference")
     if isinstance(ref, dict):
         from_scenario["reference"] = {k: v for k, v in ref.items() if k in ("kind", "cx", "cy", "r", "omega", "phase", "t0_ns")}
@@ -164,6 +186,12 @@ def resimulate_log(
     from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
     from ddr_replay.scenario.controller_config import ReferenceConfig
 
+    from ddr_replay.checks import option
+
+    if rate is not None:
+        option(rate, "--rate", low=0, low_open=True)
+    for eta in etas or ():
+        option(eta, "--eta", low=0)
     notes: list[str] = []
     scenario = log.scenario
     cfg = controller_config(scenario, preset=preset, config=config, overrides=overrides)
@@ -199,7 +227,14 @@ def resimulate_log(
         ticks = logged[0]
         tick_rule = f"the log times of {cmd_topic}"
     else:
-        period = 1e9 / (rate or cfg.rate_hz)
+        hz = rate or cfg.rate_hz
+        count = max(0.0, (float(states.t_ns[-1]) - t0) / 1e9) * hz
+        if count > MAX_TICKS:  # bound the trace before allocating it
+            name = "--rate" if rate else "rate_hz"
+            span = max(0.0, (float(states.t_ns[-1]) - t0) / 1e9)
+            raise UsageError(f"{name} {hz:g}: {count:.3g} ticks over the {span:.1f} s from the controller start, more "
+                             f"than the {MAX_TICKS} allowed (at most {MAX_TICKS / max(span, 1e-9):.4g} Hz for this log)")
+        period = 1e9 / hz
         ticks = np.arange(t0, states.t_ns[-1] + 1, period).astype(np.int64)
         tick_rule = f"{rate or cfg.rate_hz:g} Hz from the controller start"
     trace = resimulate(states, ticks, cfg, ref, t0, logged_cmd=logged)

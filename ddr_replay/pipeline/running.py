@@ -86,6 +86,41 @@ def _faults(value, path: Path) -> tuple[str, ...]:
     return tuple(specs)
 
 
+def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
+    """Every value of a run configuration of the right type and meaning, or a ConfigError naming it."""
+    from ddr_replay.checks import choice, flag, metric_options, text
+    from ddr_replay.pipeline.controlling import parse_reference
+    from ddr_replay.scenario.controller_config import PRESETS, controller_preset, with_overrides
+
+    for table in ("run", "ekf", "controller", "metrics"):
+        if doc.get(table) is not None and not isinstance(doc[table], dict):
+            raise ConfigError(f"[{table}] {doc[table]!r}: must be a table", path=path)
+    for key in ("ekf_preset", "ekf_config", "truth", "reference"):
+        if run.get(key) is not None:
+            text(run[key], f"run.{key}", path=path)
+    for key in ("recording", "figures", "salvage"):
+        if key in run:
+            flag(run[key], f"run.{key}", path=path)
+    if "engine" in run:
+        choice(run["engine"], "run.engine", ("fast", "filterpy"), path=path)
+    if "figure_format" in run:
+        choice(run["figure_format"], "run.figure_format", ("png", "pdf"), path=path)
+    if run.get("controller_preset") is not None:
+        choice(run["controller_preset"], "run.controller_preset", tuple(PRESETS), path=path)
+    if run.get("reference") is not None:
+        try:
+            parse_reference(run["reference"])
+        except DdrReplayError as err:
+            raise ConfigError(f"run.{err.message.lstrip('-')}", path=path) from None
+    if doc.get("controller"):
+        try:
+            with_overrides(controller_preset(run.get("controller_preset") or "create3"), doc["controller"],
+                           where="controller")
+        except ConfigError as err:
+            raise ConfigError(err.message, path=path) from None
+    metric_options(metrics, where="metrics", path=path)
+
+
 def load_run_config(path: str | Path | None) -> RunConfig:
     if path is None:
         return RunConfig()
@@ -100,6 +135,7 @@ def load_run_config(path: str | Path | None) -> RunConfig:
     _check(run, RUN_KEYS, "run", path)
     metrics = doc.get("metrics") or {}
     _check(metrics, METRIC_KEYS, "metrics", path)
+    _typed(doc, run, metrics, path)
     ekf_config = run.get("ekf_config")
     if ekf_config is not None and not Path(ekf_config).is_absolute():
         ekf_config = str((path.parent / ekf_config).resolve())

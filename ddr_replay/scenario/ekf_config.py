@@ -16,6 +16,20 @@ SENSOR_KINDS = ("odom", "pose", "twist", "imu")
 # robot_localization's built-in Q diagonal (filter_base.cpp), used when process_noise_covariance is absent.
 DEFAULT_PROCESS_NOISE = (0.05, 0.05, 0.06, 0.03, 0.03, 0.06, 0.025, 0.025, 0.04, 0.01, 0.01, 0.02, 0.01, 0.01, 0.015)
 COVARIANCE_MODES = ("message", "fixed", "scale")
+MAX_FREQUENCY = 10_000.0  # Hz of the filter's timer (the emulated timer ticks at it over the whole log)
+
+
+def check_covariance(matrix: np.ndarray, key: str, path=None) -> np.ndarray:
+    """A process noise / initial covariance matrix: finite, with a diagonal of variances (>= 0)."""
+    from ddr_replay.errors import ConfigError
+
+    if not np.isfinite(matrix).all():
+        raise ConfigError(f"{key}: every value must be a finite number", path=path)
+    if (np.diag(matrix) < 0).any():
+        bad = int(np.flatnonzero(np.diag(matrix) < 0)[0])
+        raise ConfigError(f"{key}: the variance of {STATE_NAMES[bad]} is {np.diag(matrix)[bad]:g}; variances must be "
+                          ">= 0", path=path)
+    return matrix
 
 
 @dataclass(frozen=True)

@@ -27,15 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ddr_replay.checks import flag, number, numbers, text, threshold
 from ddr_replay.errors import ConfigError
 from ddr_replay.logs.roles import ROLES
 from ddr_replay.scenario.ekf_config import (
+    MAX_FREQUENCY,
     SENSOR_KINDS,
     STATE_NAMES,
     ControlConfig,
     CovarianceOverride,
     EkfConfig,
     SensorConfig,
+    check_covariance,
 )
 from ddr_replay.scenario.yaml_io import load_config_file
 
@@ -56,21 +59,24 @@ ROLE_KINDS = {"wheel_odom": "odom", "lidar_odom": "auto", "visual_odom": "auto",
 
 
 def _unknown(keys, valid: set[str], where: str, path: Path) -> None:
+    if not isinstance(keys, dict | list | tuple | set):
+        raise ConfigError(f"{where} {keys!r}: must be a table" if isinstance(valid, set) else where, path=path)
     for key in keys:
-        if key not in valid:
-            close = difflib.get_close_matches(key, sorted(valid), n=1, cutoff=0.6)
+        if not isinstance(key, str) or key not in valid:
+            close = difflib.get_close_matches(str(key), sorted(valid), n=1, cutoff=0.6)
             hint = f"; did you mean {close[0]}?" if close else f" (keys: {', '.join(sorted(valid))})"
             raise ConfigError(f"{where}: unknown key {key!r}{hint}", path=path)
 
 
 def _matrix(value, key: str, path: Path) -> np.ndarray:
     if isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value) * np.eye(15)
+        return number(value, f"ekf.{key}", low=0, path=path) * np.eye(15)
     if isinstance(value, list) and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
         if len(value) == 15:
-            return np.diag(np.asarray(value, float))
+            return np.diag(np.asarray(numbers(value, f"ekf.{key}", low=0, path=path), float))
         if len(value) == 225:
-            return np.asarray(value, float).reshape(15, 15)
+            return check_covariance(np.asarray(numbers(value, f"ekf.{key}", path=path), float).reshape(15, 15),
+                                    f"ekf.{key}", path)
     raise ConfigError(f"ekf.{key}: give a number (the diagonal), 15 values or 225", path=path)
 
 
@@ -95,23 +101,24 @@ def _covariance(value, where: str, path: Path) -> CovarianceOverride:
     if value is None or value == "message":
         return CovarianceOverride()
     if isinstance(value, dict) and set(value) == {"scale"}:
-        return CovarianceOverride(mode="scale", scale=float(value["scale"]))
+        return CovarianceOverride(mode="scale", scale=number(value["scale"], f"{where}.covariance.scale", low=0,
+                                                             low_open=True, path=path))
     if isinstance(value, dict) and set(value) == {"fixed"}:
         fixed = value["fixed"]
         if isinstance(fixed, dict):
             _unknown(fixed, set(STATE_NAMES), f"{where}.covariance.fixed", path)
-            diag = tuple(float(fixed.get(n, 0.0)) for n in STATE_NAMES)
+            diag = tuple(number(fixed.get(n, 0.0), f"{where}.covariance.fixed.{n}", low=0, path=path) for n in STATE_NAMES)
         elif isinstance(fixed, list) and len(fixed) == 15:
-            diag = tuple(float(v) for v in fixed)
+            diag = numbers(fixed, f"{where}.covariance.fixed", low=0, path=path)
         else:
             raise ConfigError(f"{where}.covariance.fixed: a table of state = variance, or 15 values", path=path)
         return CovarianceOverride(mode="fixed", diagonal=diag)
     raise ConfigError(f"{where}.covariance: \"message\", {{ fixed = ... }} or {{ scale = ... }}", path=path)
 
 
-def _threshold(entry: dict, key: str) -> float:
+def _threshold(entry: dict, key: str, where: str = "ekf.sensor", path: Path | None = None) -> float:
     value = entry.get(key, entry.get("rejection_threshold"))
-    return math.inf if value is None else float(value)
+    return math.inf if value is None else threshold(value, f"{where}.{key}", path=path)
 
 
 def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
@@ -130,14 +137,15 @@ def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
         raise ConfigError(f"{where}.type: one of {', '.join(SENSOR_KINDS)}", path=path)
     return SensorConfig(
         kind=kind, index=i, topic=f"role:{role}" if role else str(topic), update_vector=_fuse(entry, where, path),
-        differential=bool(entry.get("differential", False)), relative=bool(entry.get("relative", False)),
-        pose_use_child_frame=bool(entry.get("pose_use_child_frame", False)),
-        pose_rejection_threshold=_threshold(entry, "pose_rejection_threshold"),
-        twist_rejection_threshold=_threshold(entry, "twist_rejection_threshold"),
-        linear_acceleration_rejection_threshold=_threshold(entry, "linear_acceleration_rejection_threshold"),
-        remove_gravitational_acceleration=bool(entry.get("remove_gravity", False)),
+        differential=flag(entry.get("differential", False), f"{where}.differential", path=path),
+        relative=flag(entry.get("relative", False), f"{where}.relative", path=path),
+        pose_use_child_frame=flag(entry.get("pose_use_child_frame", False), f"{where}.pose_use_child_frame", path=path),
+        pose_rejection_threshold=_threshold(entry, "pose_rejection_threshold", where, path),
+        twist_rejection_threshold=_threshold(entry, "twist_rejection_threshold", where, path),
+        linear_acceleration_rejection_threshold=_threshold(entry, "linear_acceleration_rejection_threshold", where, path),
+        remove_gravitational_acceleration=flag(entry.get("remove_gravity", False), f"{where}.remove_gravity", path=path),
         covariance=_covariance(entry.get("covariance"), where, path),
-        label=str(entry.get("name", "")),
+        label=text(entry.get("name", ""), f"{where}.name", path=path),
     )
 
 
@@ -151,14 +159,16 @@ def _control(value, path: Path) -> ControlConfig:
 
     def six(key, default):
         v = value.get(key, default)
-        return tuple(float(x) for x in v) if isinstance(v, list) and len(v) == 6 else default
+        return numbers(v, f"ekf.control.{key}", length=6, path=path) if key in value else default
 
     acc_lim = six("acceleration_limits", (1.0,) * 6)
     acc_gain = six("acceleration_gains", (1.0,) * 6)
     topic = value.get("topic")
     return ControlConfig(
-        enabled=bool(value.get("enabled", True)), topic=str(topic) if topic else f"role:{value.get('role', 'cmd_vel')}",
-        timeout=float(value.get("timeout", 0.2)), config=tuple(n in axes for n in names),
+        enabled=flag(value.get("enabled", True), "ekf.control.enabled", path=path),
+        topic=text(topic, "ekf.control.topic", path=path) if topic else f"role:{value.get('role', 'cmd_vel')}",
+        timeout=number(value.get("timeout", 0.2), "ekf.control.timeout", low=0, path=path),
+        config=tuple(n in axes for n in names),
         acceleration_limits=acc_lim, deceleration_limits=six("deceleration_limits", acc_lim),
         acceleration_gains=acc_gain, deceleration_gains=six("deceleration_gains", acc_gain),
     )
@@ -182,22 +192,27 @@ def from_mapping(doc: dict, path: Path, *, source: str | None = None) -> EkfConf
         x0 = ekf["initial_state"]
         if not isinstance(x0, list) or len(x0) != 15:
             raise ConfigError("ekf.initial_state: 15 values", path=path)
-        kwargs["initial_state"] = np.asarray(x0, float)
-    frequency = float(ekf.get("frequency", 30.0))
-    if frequency <= 0:
-        raise ConfigError("ekf.frequency must be positive", path=path)
+        kwargs["initial_state"] = np.asarray(numbers(x0, "ekf.initial_state", length=15, path=path), float)
+    frequency = number(ekf.get("frequency", 30.0), "ekf.frequency", low=0, low_open=True, high=MAX_FREQUENCY, path=path)
     timeout = ekf.get("sensor_timeout")
+    if timeout is not None:
+        timeout = number(timeout, "ekf.sensor_timeout", low=0, low_open=True, path=path)
+    for key in ("two_d_mode", "dynamic_process_noise", "predict_to_current_time", "emulate_timer"):
+        flag(ekf.get(key, False), f"ekf.{key}", path=path)
+    for key in ("map_frame", "odom_frame", "base_link_frame", "world_frame", "base_link_frame_output"):
+        if ekf.get(key) is not None:
+            text(ekf[key], f"ekf.{key}", path=path)
     return EkfConfig(
         sensors=tuple(_sensor(e, i, path) for i, e in enumerate(sensors)),
         frequency=frequency,
-        sensor_timeout=None if timeout is None else float(timeout),
+        sensor_timeout=timeout,
         two_d_mode=bool(ekf.get("two_d_mode", False)),
         map_frame=str(ekf.get("map_frame", "map")), odom_frame=str(ekf.get("odom_frame", "odom")),
         base_link_frame=str(ekf.get("base_link_frame", "base_link")),
         world_frame=ekf.get("world_frame"), base_link_frame_output=ekf.get("base_link_frame_output"),
         dynamic_process_noise_covariance=bool(ekf.get("dynamic_process_noise", False)),
         predict_to_current_time=bool(ekf.get("predict_to_current_time", False)),
-        gravitational_acceleration=float(ekf.get("gravity", 9.80665)),
+        gravitational_acceleration=number(ekf.get("gravity", 9.80665), "ekf.gravity", path=path),
         emulate_timer=bool(ekf.get("emulate_timer", False)),
         control=_control(ekf.get("control"), path),
         source=source or str(path),
@@ -288,7 +303,7 @@ def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str =
                                   path=path)
             i = STATE_NAMES.index(parts[1])
             matrix = list(ekf[parts[0]])
-            matrix[i * 15 + i] = float(value)
+            matrix[i * 15 + i] = number(value, f"ekf.{name}", low=0, path=path)
             ekf[parts[0]] = matrix
         elif parts[0] == "sensor" and len(parts) == 3:
             entries = [s for s in ekf["sensor"] if s["name"] == parts[1]]
@@ -300,7 +315,7 @@ def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str =
                 if not value:
                     ekf["sensor"] = [s for s in ekf["sensor"] if s is not entry]
             elif key == "covariance_scale":
-                entry["covariance"] = {"scale": float(value)}
+                entry["covariance"] = {"scale": number(value, f"ekf.{name}", low=0, low_open=True, path=path)}
             else:
                 _unknown([key], SENSOR_KEYS - {"name"}, f"ekf.sensor.{parts[1]}", path)
                 if key == "fuse":

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ddr_replay.errors import ConfigError
-from ddr_replay.scenario.ekf_config import ControlConfig, EkfConfig, SensorConfig
+from ddr_replay.scenario.ekf_config import MAX_FREQUENCY, ControlConfig, EkfConfig, SensorConfig, check_covariance
 from ddr_replay.scenario.yaml_io import load_config_file
 
 GLOBAL_KEYS = {
@@ -112,6 +112,10 @@ def _float(params: dict, key: str, default: float, path: Path) -> float:
     value = params.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _err(path, f"{key} must be a number, not {value!r}")
+    if math.isnan(value) or (math.isinf(value) and not key.endswith("rejection_threshold")):
+        raise _err(path, f"{key} must be a finite number, not {value!r}")
+    if key.endswith(("rejection_threshold", "timeout")) and value < 0 or key.endswith("rejection_threshold") and value == 0:
+        raise _err(path, f"{key} must be > 0, not {value!r}")
     return float(value)
 
 
@@ -137,6 +141,8 @@ def _floats(params: dict, key: str, n: int, path: Path, default=None) -> tuple[f
     value = params[key]
     if not isinstance(value, list) or len(value) != n or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
         raise _err(path, f"{key} must be a list of {n} numbers")
+    if not all(math.isfinite(v) for v in value):
+        raise _err(path, f"{key} must be a list of {n} finite numbers")
     return tuple(float(v) for v in value)
 
 
@@ -145,9 +151,9 @@ def covariance_matrix(value, key: str, path: Path) -> np.ndarray:
     if not isinstance(value, list) or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
         raise _err(path, f"{key} must be a list of 15 or 225 numbers")
     if len(value) == 15:
-        return np.diag(np.asarray(value, dtype=float))
+        return check_covariance(np.diag(np.asarray(value, dtype=float)), key, path)
     if len(value) == 225:
-        return np.asarray(value, dtype=float).reshape(15, 15).T
+        return check_covariance(np.asarray(value, dtype=float).reshape(15, 15).T, key, path)
     raise _err(path, f"{key} has {len(value)} values; give 15 (diagonal) or 225 (15 x 15)")
 
 
@@ -160,6 +166,9 @@ def _topic(value, key: str, path: Path) -> str:
 def _check_keys(params: dict, path: Path) -> list[str]:
     """Raise on an unknown key (naming the closest valid one); return the notes to report."""
     valid = set(GLOBAL_KEYS)
+    for key in params:
+        if not isinstance(key, str):
+            raise _err(path, f"parameter name {key!r}: must be a string")
     for key in params:
         m = _SENSOR_KEY.match(key)
         if m:
@@ -238,8 +247,8 @@ def load_robot_localization(path: str | Path, node: str | None = None) -> EkfCon
     if not sensors:
         raise _err(path, f"node {name} configures no input (odom0, pose0, twist0 or imu0)")
     frequency = _float(params, "frequency", 30.0, path)
-    if frequency <= 0:
-        raise _err(path, "frequency must be positive")
+    if not 0 < frequency <= MAX_FREQUENCY:
+        raise _err(path, f"frequency {frequency!r}: must be in (0, {MAX_FREQUENCY:g}] Hz")
     control = ControlConfig()
     if _bool(params, "use_control", False, path):
         acc_lim = _floats(params, "acceleration_limits", 6, path, default=(1.0,) * 6)

@@ -35,6 +35,7 @@ from ddr_replay.simulation.sensors import Sensors, VoFailure, message_of, record
 
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01 00:00:00 UTC: every simulated log starts here
 PHYSICS_DT_MS = 1.0
+MAX_DURATION_S = 3600.0  # an hour of closed loop: 3.6 M physics steps and its sensor records in memory
 CONTROLLERS = ("fbl", "intelligent")
 EKF_TOPICS = {"wheel_odom": "/odom", "imu": "/imu", "lidar_odom": "/odom_rf2o", "visual_odom": "/visual_odom"}
 
@@ -52,14 +53,18 @@ class SimulationConfig:
     controller_overrides: dict = field(default_factory=dict)
 
     def check(self) -> None:
-        if self.preset not in ROBOTS:
+        if not isinstance(self.preset, str) or self.preset not in ROBOTS:
             raise UsageError(f"--preset {self.preset!r}: choose one of {', '.join(ROBOTS)}")
-        if self.controller not in CONTROLLERS:
+        if not isinstance(self.controller, str) or self.controller not in CONTROLLERS:
             raise UsageError(f"--controller {self.controller!r}: choose fbl or intelligent")
-        if self.floor not in FLOORS:
+        if not isinstance(self.floor, str) or self.floor not in FLOORS:
             raise UsageError(f"--floor {self.floor!r}: choose one of {', '.join(FLOORS)}")
-        if not self.duration_s > 0:
-            raise UsageError("--duration must be positive")
+        from ddr_replay.checks import option
+
+        option(self.duration_s, "--duration", low=0, low_open=True, high=MAX_DURATION_S)
+        option(self.seed, "--seed", low=0, high=2**63 - 1, integer=True)
+        if self.eta is not None:
+            option(self.eta, "--eta", low=0)
         if self.controller == "fbl" and self.eta not in (None, 0.0):
             raise UsageError("--eta applies to the intelligent controller; fbl is eta = 0")
 

@@ -58,7 +58,7 @@ def test_control_config_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[controller]\nconversion = \"magic\"\n")
     result = run("control", SAMPLE, "--config", bad)
-    assert result.exit_code == 2 and "conversion must be one of measured, integrate" in result.stderr
+    assert result.exit_code == 2 and "conversion 'magic': must be one of measured, integrate" in result.stderr
 
 
 def test_lag_of_a_delayed_command():
