@@ -145,10 +145,13 @@ def metrics_summary(result: dict) -> None:
     est = result.get("estimation")
     if est:
         t2 = Table(show_edge=False, pad_edge=False, title=f"against {est['ground_truth']} (alignment {est['alignment']})")
-        for col in ("source", "topic", "APE RMSE m", "yaw RMSE rad", "v RMSE m/s", "omega RMSE rad/s"):
+        for col in ("source", "topic", "pairs", "dropped", "dimension", "APE RMSE m", "yaw RMSE rad", "v RMSE m/s",
+                    "omega RMSE rad/s"):
             t2.add_column(col)
         for name, src in est["sources"].items():
-            t2.add_row(name, src["topic"], f"{src['ape_translation_rmse']:.4f}", f"{src['yaw']['rmse']:.4f}",
+            dropped = (src.get("association") or {}).get("dropped_in_gaps", 0)
+            t2.add_row(name, src["topic"], str(src["associated"]), str(dropped), src.get("dimension", ""),
+                       f"{src['ape_translation_rmse']:.4f}", f"{src['yaw']['rmse']:.4f}",
                        f"{src['v']['rmse']:.4f}" if "v" in src else "-",
                        f"{src['omega']['rmse']:.4f}" if "omega" in src else "-")
         console.print(t2)

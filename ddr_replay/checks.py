@@ -78,8 +78,8 @@ def numbers(value, name: str, *, length: int | None = None, path: str | Path | N
 # The window and error options of the metrics: CLI option name, and the check of a value.
 METRIC_OPTIONS = {"steady_from": "--steady-from", "steady_to": "--steady-to", "laps": "--laps",
                   "auto_window": "--auto-window", "velocity_error": "--velocity-error", "alignment": "--align",
-                  "association": "--associate", "tolerance_s": "--tolerance"}
-METRIC_CHOICES = {"velocity_error": ("inner", "feedforward"), "alignment": ("none", "origin", "se2"),
+                  "association": "--associate", "tolerance_s": "--tolerance", "max_gap_s": "--max-gap"}
+METRIC_CHOICES = {"velocity_error": ("inner", "feedforward"), "alignment": ("none", "origin", "se2", "se3"),
                   "association": ("interpolate", "nearest")}
 
 
@@ -97,8 +97,9 @@ def metric_options(values: dict, *, where: str | None = None, path: str | Path |
             number(values[key], name(key), path=path, error=error)
     if values.get("laps") is not None:
         number(values["laps"], name("laps"), low=0, path=path, error=error)
-    if values.get("tolerance_s") is not None:
-        number(values["tolerance_s"], name("tolerance_s"), low=0, low_open=True, path=path, error=error)
+    for key in ("tolerance_s", "max_gap_s"):
+        if values.get(key) is not None:
+            number(values[key], name(key), low=0, low_open=True, path=path, error=error)
     a, b = values.get("steady_from"), values.get("steady_to")
     if a is not None and b is not None and float(b) <= float(a):
         raise error(f"{name('steady_to')} {b!r}: must be after {name('steady_from')} {a!r}", path=path)

@@ -44,6 +44,7 @@ def metrics(
     association: str = "interpolate",
     tolerance_s: float = 0.02,
     alignment: str = "none",
+    max_gap_s: float | None = None,
     truth: str | None = None,
     preset: str | None = None,
     config: str | Path | None = None,
@@ -72,7 +73,7 @@ def metrics(
             out = tracking_or_skipped(res, skipped, steady_from=steady_from, steady_to=steady_to, laps=laps,
                                       auto_window=auto_window, velocity_error=velocity_error)
         est = estimation_of(log, role_map, ekf_run, truth=truth, association=association, tolerance_s=tolerance_s,
-                            alignment=alignment)
+                            alignment=alignment, max_gap_s=max_gap_s)
     if est is not None:
         out["estimation"] = est
     else:
@@ -136,7 +137,8 @@ def tracking_of(res, *, steady_from: float | None = None, steady_to: float | Non
 
 
 def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, association: str = "interpolate",
-                  tolerance_s: float = 0.02, alignment: str = "none", tracks=None) -> dict | None:
+                  tolerance_s: float = 0.02, alignment: str = "none", max_gap_s: float | None = None,
+                  tracks=None) -> dict | None:
     """Every odometry source and the EKF against ground truth (the ground_truth role, or the pose
     topic ``truth``); None when the log has no such topic."""
     from ddr_replay.metrics.estimation import Trajectory, estimation_errors
@@ -161,7 +163,8 @@ def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, asso
     return {
         "ground_truth": gt_topic, "association": association, "alignment": alignment,
         "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,
-                                                              tolerance_s=tolerance_s, alignment=alignment)}
+                                                              tolerance_s=tolerance_s, alignment=alignment,
+                                                              max_gap_s=max_gap_s)}
                     for name, (topic, traj) in sources.items()},
     }
 
