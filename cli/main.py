@@ -508,7 +508,7 @@ def run(
     if ekf_config is not None:
         changes.update(ekf_config=str(ekf_config), ekf_inline=None)
     cfg = dataclasses.replace(cfg, **changes)
-    options = _read_options(distro, msg_path, salvage)
+    options = _read_options(distro, msg_path, salvage or cfg.salvage)  # a salvaged run's config.json asks for it
     overrides = parse_role_overrides(role or [])
     root = output or Path("ddr-replay-runs")
     if len(paths) == 1:

@@ -84,6 +84,7 @@ class Log:
     _compressed_messages: bool = False
     _records: dict = field(default_factory=dict, repr=False)
     _raw: dict = field(default_factory=dict, repr=False)  # prefetched, until read
+    skipped_messages: dict[str, int] = field(default_factory=dict)  # topic -> undecodable messages (--salvage)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def __enter__(self) -> Log:
@@ -131,7 +132,8 @@ class Log:
 
     @property
     def salvage_notes(self) -> list[str]:
-        return [f"{s.path.name}: {s.salvage_note}" for s in self._storages if s.salvage_note]
+        return [f"{s.path.name}: {s.salvage_note}" for s in self._storages if s.salvage_note] + [
+            f"{topic}: {n} undecodable messages skipped" for topic, n in self.skipped_messages.items()]
 
     @property
     def scenario(self) -> dict | None:
@@ -311,7 +313,12 @@ class Log:
         try:
             groups = decode_columns(decoder, raw.data, bulk=bulk)
         except Exception as err:  # noqa: BLE001 - a message that does not decode names the topic
-            raise TopicError(f"topic {topic}: a message does not decode as {t.msgtype} ({err})", path=self.path) from None
+            if not self.options.salvage:
+                raise TopicError(f"topic {topic}: a message does not decode as {t.msgtype} ({err}); --salvage "
+                                 "skips such messages one by one", path=self.path) from None
+            raw = self._decodable_only(topic, decoder, raw, err)
+            n = len(raw.data)
+            groups = decode_columns(decoder, raw.data, bulk=bulk)
         if t.msgtype == TF_TYPE:
             return self._transforms(topic, raw, groups, time)
         entry = EXTRACTORS.get(t.msgtype)
@@ -403,11 +410,32 @@ class Log:
             )
         return self._resolver
 
+    def _decodable_only(self, topic: str, decoder, raw: RawMessages, err: Exception) -> RawMessages:
+        """--salvage: the messages of ``raw`` that decode, one by one; those that do not are counted."""
+        ok = []
+        for j, data in enumerate(raw.data):
+            try:
+                decode_columns(decoder, [data], bulk=False)
+                ok.append(j)
+            except Exception:  # noqa: BLE001 - damaged bytes fail in any way
+                continue
+        bad = len(raw.data) - len(ok)
+        note = (f"topic {topic}: {bad} of {len(raw.data)} messages do not decode as {self._require(topic).msgtype} "
+                f"({type(err).__name__}); skipped (--salvage)")
+        self._note(note)
+        self.skipped_messages[topic] = bad
+        log.warning("%s: %s", self.path, note)
+        keep = np.asarray(ok, np.int64)
+        return RawMessages(raw.keys[keep], raw.log_ns[keep], [raw.data[j] for j in ok])
+
     @staticmethod
     def _definition(topic: _Topic) -> tuple[str, str]:
         for _i, c in topic.channels:
             if c.definition:
                 return c.definition, c.definition_format
+        for _i, c in topic.channels:  # a stored schema that is empty: a type without fields
+            if c.definition_format:
+                return "", c.definition_format
         return "", ""
 
     def _check_decodable(self, topic: _Topic, sample: bytes | None) -> tuple[bool, str | None, str | None]:
@@ -464,6 +492,9 @@ class Log:
             damaged.close()
             self._storages[i] = salvaged
             self._info = None
+            if sum(s.quick_stats()[0] for s in self._storages) == 0:
+                raise LogDamagedError(f"--salvage recovered no message: {salvaged.path.name}: {salvaged.salvage_note}",
+                                      path=self.path)
             log.warning("%s: --salvage %s: %s", self.path, salvaged.path.name, salvaged.salvage_note)
             return fn(salvaged)
 
@@ -541,7 +572,12 @@ def _open_storage(path: Path, salvage: bool) -> Storage:
         if kind == "mcap":
             if not is_ros2_profile(path):
                 return load_mcap_generic(path, salvage=salvage)
-            return McapStorage(path)
+            try:
+                return McapStorage(path)
+            except LogDamagedError:
+                # rosbags refuses files with schemas it does not know (protobuf, jsonschema): the record
+                # reader says whether the file is really damaged; if not, those topics are reported
+                return load_mcap_generic(path, salvage=False)
         if kind == "rosbag1":
             return Rosbag1Storage(path)
     except LogDamagedError:
@@ -583,7 +619,9 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
         problems += folder_info.problems
         files = folder_info.files
         if not files:
-            raise LogError("rosbag2 folder holds no storage file (.db3 or .mcap)", path=folder)
+            why = [p for p in folder_info.problems if p.startswith("metadata.yaml names storage file")]
+            raise LogError("rosbag2 folder holds no storage file (.db3 or .mcap)" + "".join(f"; {w}" for w in why),
+                           path=folder)
         if folder_info.compression_mode == "file":
             tmp = make_tmpdir()
             files = decompress_files(files, Path(tmp.name))
@@ -627,7 +665,11 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
         _compressed_messages=bool(folder_info and folder_info.compression_mode == "message"),
     )
     result._topics = _group_topics(storages)
-    for note in result.salvage_notes:
+    notes = result.salvage_notes
+    if notes and result.quick_summary()[0] == 0:
+        result.close()
+        raise LogDamagedError(f"--salvage recovered no message: {'; '.join(notes)}", path=path)
+    for note in notes:
         log.warning("%s: --salvage %s", path, note)
     return result
 

@@ -82,7 +82,9 @@ def read_folder(folder: Path) -> FolderInfo:
     listed = [folder / PurePath(str(p)).name for p in meta.get("relative_file_paths") or []]
     missing = [p for p in listed if not p.is_file()]
     for p in missing:
-        info.problems.append(f"metadata.yaml names storage file {p.name}, which does not exist")
+        what = ("a folder, not a file" if p.is_dir() else "a broken symbolic link" if p.is_symlink()
+                else "not a regular file" if p.exists() else "does not exist")
+        info.problems.append(f"metadata.yaml names storage file {p.name}, which " + ("is " if what[0] != "d" else "") + what)
     if listed and not missing:
         info.files = listed
     else:

@@ -37,14 +37,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ddr_replay import __version__
-from ddr_replay.errors import ConfigError, DdrReplayError
+from ddr_replay.errors import ConfigError, DdrReplayError, LogError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, write_parquet
 from ddr_replay.pipeline.common import log_roles
 
 RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
-            "figure_format", "faults"}
+            "figure_format", "faults", "salvage"}
 METRIC_KEYS = {"steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
                "tolerance_s"}
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
@@ -65,6 +65,7 @@ class RunConfig:
     figures: bool = True
     figure_format: str = "png"
     faults: tuple[str, ...] = ()  # what-if faults before fusion, as `ddr-replay ekf --fault`
+    salvage: bool = False  # the log was read with --salvage (config.json says so, to repeat the run)
     source: str = ""
 
 
@@ -146,7 +147,7 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         reference=run.get("reference"), truth=run.get("truth"), engine=str(run.get("engine", "fast")),
         metrics=dict(metrics), recording=bool(run.get("recording", True)), figures=bool(run.get("figures", True)),
         figure_format=str(run.get("figure_format", "png")), faults=_faults(run.get("faults", ()), path),
-        source=str(path),
+        salvage=bool(run.get("salvage", False)), source=str(path),
     )
 
 
@@ -213,6 +214,8 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     role_map = log_roles(log, roles=roles)
     scenario = log.scenario
     messages, _first, _last, duration = log.quick_summary()
+    if not messages:
+        raise LogError("the log holds no message: nothing to replay", path=log.path)
     info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
             "messages": messages, "roles": dict(role_map.topics), "start_ns": _first}
     ekf_cfg = ekf_config_of(cfg, scenario)
@@ -324,6 +327,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     try:
         with open_log(Path(path), options) as log:
             r = replay(log, cfg, roles=roles, say=say, lap=lap, on_trace=lambda trace: fused.write(trace.columns()))
+            r.info["salvage"] = log.salvage_notes  # read with --salvage: what it recovered (the report says it)
             scene = scene_of(log, r.role_map, r.ekf_run, r.control, tracks=r.tracks) if cfg.recording or cfg.figures else None
     except BaseException:
         fused.discard()
@@ -385,7 +389,8 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         "ddr_replay": __version__,
         "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
                 "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {}),
-                **({"faults": list(cfg.faults)} if cfg.faults else {})},
+                **({"faults": list(cfg.faults)} if cfg.faults else {}),
+                **({"salvage": True} if cfg.salvage or (options is not None and options.salvage) else {})},
         "ekf": ekf_native,
         "metrics": dict(cfg.metrics),
     }
@@ -414,7 +419,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     summary["output_s"] = output_s
     summary["elapsed_s"] = round(sum(times.values()), 4)
     with atomic_path(out / "report.md") as tmp:
-        tmp.write_text(report(summary))
+        tmp.write_text(report(summary), errors="backslashreplace")  # a path with non-UTF-8 bytes reads \xff
     files["report"] = "report.md"
     return summary
 
@@ -454,6 +459,7 @@ def report(s: dict) -> str:
     lines += [f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages, "
               + ("read once in windows (bounded memory)" if i.get("windowed") else "read whole"),
               "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected")]
+    lines += [f"- SALVAGED (read with --salvage): {note}" for note in i.get("salvage") or []]
     if s["scenario"]:
         sc = s["scenario"]
         lines.append(f"- scenario: {sc.get('preset')} robot, {sc.get('controller')} controller (eta {sc.get('eta')}), "
@@ -506,7 +512,8 @@ def report(s: dict) -> str:
     if s["skipped"]:
         lines += ["## Skipped", ""] + [f"- {x}" for x in s["skipped"]] + [""]
     lines += ["## Files", ""] + [f"- `{name}`: {FILE_WHAT.get(what, what)}" for what, name in s["files"].items()] + [
-        "", f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR`",
+        "", f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR"
+        + (" --salvage" if i.get("salvage") else "") + "`",
         "", "Stage times (s): " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items())
         + " (outputs side by side: " + ", ".join(f"{k} {v:.3f}" for k, v in s["output_s"].items()) + ")", ""]
     return "\n".join(lines)

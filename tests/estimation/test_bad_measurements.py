@@ -160,3 +160,18 @@ def test_stamps_going_backwards_are_counted_and_said(tmp_path, cfg):
     assert stats["measurements"] == 1
     warning = [n for n in run.notes if n.startswith("WARNING")]
     assert len(warning) == 1 and "/odom" in warning[0] and f"{T_ODOM.size - 1} of {T_ODOM.size}" in warning[0]
+
+
+def test_ekf_cli_shows_the_drops_and_the_time_from_the_start(tmp_path):
+    import json
+
+    from tests.logs.test_bad_logs import cli
+
+    dirty = _log(tmp_path / "dirty", **DIRTY)
+    cfg_path = rl_yaml(tmp_path / "ekf.yaml", BODY)
+    data = json.loads(cli("ekf", dirty, "--config", cfg_path, "--json").stdout)
+    assert data["sensors"]["odom0"]["non_finite_elements"] == 9 and data["sensors"]["imu0"]["dropped"]["non_finite"] == 2
+    assert data["final"]["t_from_start_s"] == pytest.approx(T_ODOM[-1], abs=0.05)
+    text = cli("ekf", dirty, "--config", cfg_path).stdout
+    assert f"final at {data['final']['t_from_start_s']:.3f} s from the log start" in text
+    assert "odom0 (/odom): 9 NaN/inf measurement elements left out" in text and "dropped" in text

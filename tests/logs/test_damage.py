@@ -53,7 +53,7 @@ def test_salvage_recovers_the_messages_before_the_cut(tmp_path, storage, suffix)
     result = pipeline.info(path, ReadOptions(salvage=True))
     recovered = result["message_count"]
     assert 0.3 * TOTAL[storage] < recovered < TOTAL[storage]
-    assert f"recovered {recovered} messages before the damage" in result["salvage"][0]
+    assert f"recovered {recovered} messages around the damage" in result["salvage"][0]
     with open_log(path, ReadOptions(salvage=True)) as log:
         odom = log.read("/odom")
     # What is recovered is the start of the log, exactly.

@@ -160,3 +160,15 @@ def stats_of(channels: list[Channel], raw: RawMessages) -> dict[int, ChannelStat
         st.count += 1
         st.last_ns = t
     return stats
+
+
+def salvage_note(recovered: int, damage: list[str], expected: int | None = None) -> str:
+    """What --salvage says of one file: how many messages it recovered, of how many when the file's
+    index or statistics still tell, and the damage met (never "no damage" when messages are missing)."""
+    of = f" of {expected}" if expected is not None and expected != recovered else ""
+    note = f"recovered {recovered}{of} messages"
+    if damage:
+        return note + " around the damage (" + "; ".join(damage) + ")"
+    if expected is not None and recovered < expected:
+        return note + f" ({expected - recovered} lost to damage the reader could not place)"
+    return note + " (no damage met)"

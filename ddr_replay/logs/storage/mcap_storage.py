@@ -21,6 +21,7 @@ from ddr_replay.logs.storage import (
     RawMessages,
     collect,
     range_of,
+    salvage_note,
     sort_by_time,
     stats_of,
 )
@@ -265,6 +266,8 @@ def _mcap_records(buf: bytes | memoryview, start: int, *, partial_chunks: bool):
             raise _Cut("record cut short")
         yield op, buf[pos + 9 : pos + 9 + length]
         pos += 9 + length
+        if op == 0x02:  # the footer: only the closing magic follows
+            return
 
 
 def _string(buf, pos: int) -> tuple[str, int]:
@@ -332,6 +335,7 @@ def load_mcap_generic(path: Path, *, salvage: bool) -> MemoryStorage:
     records: dict[str, dict[str, str]] = {}
     messages: list[tuple[int, int, bytes]] = []
     error: str | None = None
+    expected: list[int | None] = [None]
 
     def take(op: int, rec) -> None:
         if op == 0x03:
@@ -351,6 +355,8 @@ def load_mcap_generic(path: Path, *, salvage: bool) -> MemoryStorage:
         elif op == 0x0C:
             name, p = _string(rec, 0)
             records[name], _ = _string_map(rec, p)
+        elif op == 0x0B:  # statistics: how many messages the whole file holds
+            expected[0] = struct.unpack_from("<Q", rec, 0)[0]
 
     try:
         for op, rec in _mcap_records(memoryview(buf), len(MAGIC), partial_chunks=True):
@@ -379,7 +385,7 @@ def load_mcap_generic(path: Path, *, salvage: bool) -> MemoryStorage:
         chans.append(_channel(cid, topic, name, schema_encoding, data, encoding, 0))
     known = set(channels)
     messages = [m for m in messages if m[0] in known]
-    note = f"recovered {len(messages)} messages" + (f" before the damage ({error})" if error else " (no damage met)")
+    note = salvage_note(len(messages), [error] if error else [], expected[0])
     storage = MemoryStorage(
         path, "mcap", chans, messages,
         salvage_note=note if salvage else None,

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ddr_replay.errors import LogDamagedError
 from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, collect, range_of, stats_of
+from ddr_replay.logs.storage import salvage_note
 from ddr_replay.logs.typesys import normalize_msgtype
 
 MAGIC = b"#ROSBAG V2.0\n"
@@ -148,13 +149,16 @@ def _decompress(compression: bytes, data: bytes, *, partial: bool = False) -> by
 
 
 def salvage_rosbag1(path: Path) -> MemoryStorage:
-    """Every message of complete records, and those of a chunk cut short that still decode."""
+    """Every message of complete records, and those of a chunk cut short that still decode; a chunk
+    that does not decompress is passed over (and said), the walk goes on to the next one."""
     buf = path.read_bytes()
     if not buf.startswith(MAGIC):
         raise LogDamagedError("not a ROS 1 bag 2.0 (bad magic); nothing to salvage", path=path)
     channels: dict[int, Channel] = {}
     messages: list[tuple[int, int, bytes]] = []
     error = None
+    damage: list[str] = []
+    indexed = [0]  # messages the chunk-info records count (the index at the end, when it is there)
 
     def take(fields: dict[str, bytes], data: bytes) -> None:
         op = fields.get("op", b"\0")[0]
@@ -171,27 +175,32 @@ def salvage_rosbag1(path: Path) -> MemoryStorage:
             (conn,) = struct.unpack("<I", fields["conn"])
             sec, nsec = struct.unpack("<II", fields["time"])
             messages.append((conn, sec * 1_000_000_000 + nsec, data))
+        elif op == OP_CHUNK_INFO:
+            indexed[0] += sum(struct.unpack_from("<I", data, k + 4)[0] for k in range(0, len(data) - 7, 8))
 
+    chunk = 0
     try:
         for fields, data in _records(buf, len(MAGIC), partial_last=True):
             if fields.get("op", b"\0")[0] != OP_CHUNK:
                 take(fields, data)
                 continue
+            chunk += 1
             compression = fields.get("compression", b"none")
             try:
                 inner = _decompress(compression, data)
-            except (OSError, EOFError, ValueError, RuntimeError):
-                inner = _decompress(compression, data, partial=True)  # a chunk cut short
+            except (OSError, EOFError, ValueError, RuntimeError) as err:
+                inner = _decompress(compression, data, partial=True)  # a chunk cut short, or corrupt
+                damage.append(f"chunk {chunk} does not decompress ({type(err).__name__})")
             try:
                 for f2, d2 in _records(inner):
                     take(f2, d2)
             except _Truncated:
-                raise _Truncated("chunk cut short") from None
+                if not damage or not damage[-1].startswith(f"chunk {chunk} "):
+                    damage.append(f"chunk {chunk} cut short")
     except (_Truncated, struct.error, KeyError, OSError, ValueError, RuntimeError) as err:
         error = f"{type(err).__name__}: {err}" if not isinstance(err, _Truncated) else str(err)
     messages = [m for m in messages if m[0] in channels]
     if not messages and not channels:
-        raise LogDamagedError(f"ROS 1 bag is damaged beyond salvage ({error})", path=path)
-    note = f"recovered {len(messages)} messages" + (f" before the damage ({error})" if error else " (no damage met)")
+        raise LogDamagedError(f"ROS 1 bag is damaged beyond salvage ({error or '; '.join(damage)})", path=path)
+    note = salvage_note(len(messages), damage + ([error] if error else []), indexed[0] or None)
     return MemoryStorage(path, "rosbag1", list(channels.values()), messages, salvage_note=note)
-

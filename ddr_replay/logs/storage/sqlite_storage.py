@@ -17,7 +17,7 @@ from urllib.parse import quote
 
 
 from ddr_replay.errors import LogDamagedError, LogError
-from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, sort_by_time
+from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, salvage_note, sort_by_time
 from ddr_replay.logs.typesys import normalize_msgtype
 
 _FORMATS = {"ros2msg": "msg", "ros2idl": "idl"}
@@ -195,15 +195,18 @@ def _read_custom_data(db: sqlite3.Connection) -> dict[str, str]:
     return custom_data_of(info.get("custom_data") if isinstance(info, dict) else None)
 
 
-def _repaired_copy(path: Path, tmpdir: Path) -> Path:
+def _repaired_copy(path: Path, tmpdir: Path, cut: list[str]) -> Path:
     """A copy cut to whole pages, its header's page count set to what is there: SQLite then reads
-    the pages that exist instead of refusing the whole file."""
+    the pages that exist instead of refusing the whole file. ``cut`` gets what was missing."""
     data = bytearray(path.read_bytes())
     if len(data) < 100 or not data.startswith(b"SQLite format 3\x00"):
         raise LogDamagedError("sqlite3 storage is damaged beyond salvage (no valid header)", path=path)
     page_size = int.from_bytes(data[16:18], "big")
     page_size = 65536 if page_size == 1 else page_size
     pages = len(data) // page_size
+    declared = int.from_bytes(data[28:32], "big")
+    if declared > pages or len(data) % page_size:
+        cut.append(f"file cut short: {pages} whole pages of {max(declared, pages + 1)}")
     del data[pages * page_size :]
     data[28:32] = pages.to_bytes(4, "big")
     data[18] = data[19] = 1  # legacy (rollback) journal: the copy's WAL, if any, was folded in by sqlite
@@ -216,7 +219,8 @@ def salvage_sqlite3(path: Path) -> MemoryStorage:
     """Rows readable before the damage, in storage (id) order."""
     tmp = tempfile.TemporaryDirectory(prefix="ddr-replay-")
     try:
-        copy = _repaired_copy(path, Path(tmp.name))
+        damage: list[str] = []
+        copy = _repaired_copy(path, Path(tmp.name), damage)
         db = sqlite3.connect(f"file:{quote(str(copy))}?mode=ro", uri=True)
         try:
             channels = _read_channels(db, path)
@@ -231,7 +235,7 @@ def salvage_sqlite3(path: Path) -> MemoryStorage:
             error = err
         custom = _safe_custom(db)
         db.close()
-        note = f"recovered {len(messages)} messages" + (f" before the damage ({error})" if error else " (no damage met)")
+        note = salvage_note(len(messages), damage + ([str(error)] if error else []))
         return MemoryStorage(path, "sqlite3", channels, messages, salvage_note=note, custom_data=custom)
     finally:
         tmp.cleanup()

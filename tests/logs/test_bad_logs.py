@@ -1,0 +1,196 @@
+"""Logs that are damaged, odd or empty: honest salvage accounting, one undecodable message skipped
+not a whole topic, valid MCAP files with foreign encodings not called damaged, and one-line errors
+(exit 2) where nothing can be read."""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ddr_replay.errors import LogDamagedError
+from ddr_replay.logs import ReadOptions, open_log
+from tests.helpers import T0, write_create3_log
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cli(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cli.main", *map(os.fsdecode, args)], capture_output=True, text=True,
+                          cwd=ROOT, errors="backslashreplace")
+
+
+def one_line_error(proc, *words):
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ddr-replay: error: "), proc.stderr
+    assert "Traceback" not in proc.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def _corrupt_chunks(path: Path, chunks) -> Path:
+    """Garble the middle of the given (1-based) chunks of a ROS 1 bag; the index at the end stays."""
+    data = bytearray(path.read_bytes())
+    starts, pos = [], 0
+    while (pos := data.find(b"op=\x05", pos + 1)) != -1:
+        starts.append(pos)
+    for k in chunks if chunks != "all" else range(1, len(starts) + 1):
+        for j in range(starts[k - 1] + 300, starts[k - 1] + 360):
+            data[j] ^= 0x5A
+    path.write_bytes(bytes(data))
+    return path
+
+
+@pytest.fixture
+def test2(shared_data, tmp_path):
+    """robot_localization's test2.bag (bz2 chunks), copied into tmp_path to be damaged there."""
+    path = tmp_path / "test2.bag"
+    path.write_bytes((shared_data / "robot_localization" / "test2.bag").read_bytes())
+    return path
+
+
+def test_salvage_counts_what_a_corrupt_chunk_lost(test2):
+    _corrupt_chunks(test2, [3])
+    one_line_error(cli("info", test2), "--salvage")
+    with open_log(test2, ReadOptions(salvage=True)) as log:
+        log.topics()  # the damage shows when the chunks are read
+        (note,) = log.salvage_notes
+        n = log.message_count
+    assert 0 < n < 6121  # 3060 odometry + 3061 IMU messages in the whole bag
+    assert f"recovered {n} of 6121 messages" in note and "no damage met" not in note and "chunk 3" in note
+
+
+def test_salvage_that_recovers_nothing_is_an_error(test2):
+    _corrupt_chunks(test2, "all")
+    with pytest.raises(LogDamagedError, match="recovered no message"), open_log(test2, ReadOptions(salvage=True)) as log:
+        log.topics()
+    one_line_error(cli("info", test2, "--salvage"), "recovered no message")
+
+
+def test_truncated_sqlite_salvage_says_the_file_is_cut(tmp_path):
+    folder = write_create3_log(tmp_path / "s", "sqlite3", n=200)
+    db = next(folder.glob("*.db3"))
+    data = db.read_bytes()
+    db.write_bytes(data[: len(data) // 3])
+    with open_log(folder, ReadOptions(salvage=True)) as log:
+        (note,) = log.salvage_notes
+    assert "file cut short" in note and "no damage met" not in note
+
+
+def test_salvaged_run_records_it_and_repeats(tmp_path):
+    bag = write_create3_log(tmp_path / "cut.bag", "rosbag1", n=120, scenario={"preset": "create3", "seed": 1})
+    data = bag.read_bytes()
+    bag.write_bytes(data[: int(len(data) * 0.8)])
+    out = tmp_path / "out"
+    proc = cli("-q", "run", bag, "--salvage", "-o", out, "--no-recording", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    config = json.loads((out / "config.json").read_text())
+    assert config["run"]["salvage"] is True
+    report = (out / "report.md").read_text()
+    assert "SALVAGED" in report and "--salvage" in report.split("Repeat this run exactly:")[1]
+    again = cli("-q", "run", bag, "--config", out / "config.json", "-o", tmp_path / "again", "--no-recording",
+                "--no-figures")
+    assert again.returncode == 0, again.stderr
+    assert json.loads((tmp_path / "again" / "config.json").read_text())["run"]["salvage"] is True
+
+
+def test_one_undecodable_message_is_skipped_with_salvage(tmp_path):
+    folder = write_create3_log(tmp_path / "u", "sqlite3", n=30)
+    db = next(folder.glob("*.db3"))
+    con = sqlite3.connect(db)
+    (topic_id,) = con.execute("SELECT id FROM topics WHERE name = '/odom'").fetchone()
+    (row,) = con.execute("SELECT id FROM messages WHERE topic_id = ? ORDER BY id LIMIT 1 OFFSET 7", (topic_id,)).fetchone()
+    con.execute("UPDATE messages SET data = substr(data, 1, 40) WHERE id = ?", (row,))
+    con.commit()
+    con.close()
+    one_line_error(cli("export", folder, "--topic", "/odom", "-o", tmp_path / "a.csv"), "/odom", "--salvage")
+    with open_log(folder, ReadOptions(salvage=True)) as log:
+        odom = log.read("/odom")
+        assert len(odom) == 29
+        assert log.skipped_messages == {"/odom": 1}
+        assert any("1 of 30 messages do not decode" in p for p in log.problems)
+
+
+def _mcaps(tmp_path):
+    from mcap.writer import Writer
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    plain = tmp_path / "json.mcap"
+    with plain.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="test")
+        sid = w.register_schema(name="Point", encoding="jsonschema", data=b'{"type": "object"}')
+        cid = w.register_channel(topic="/points", message_encoding="json", schema_id=sid)
+        for i in range(5):
+            w.add_message(cid, log_time=T0 + i, publish_time=T0 + i, data=json.dumps({"x": i}).encode())
+        w.finish()
+    mixed = tmp_path / "mixed.mcap"
+    with mixed.open("wb") as f:
+        rw = Ros2Writer(f)
+        string = rw.register_msgdef("std_msgs/msg/String", "string data")
+        empty = rw.register_msgdef("test_msgs/msg/Empty", "")
+        for i in range(5):
+            rw.write_message(topic="/chatter", schema=string, message={"data": f"hi {i}"}, log_time=T0 + i, publish_time=T0 + i)
+            rw.write_message(topic="/empty", schema=empty, message={}, log_time=T0 + i, publish_time=T0 + i)
+        ps = rw._writer.register_schema(name="foo.Bar", encoding="protobuf", data=b"\x0a\x03abc")
+        pc = rw._writer.register_channel(topic="/proto", message_encoding="protobuf", schema_id=ps)
+        for i in range(3):
+            rw._writer.add_message(pc, log_time=T0 + 10 + i, publish_time=T0 + 10 + i, data=b"\x08\x01")
+        rw.finish()
+    return plain, mixed
+
+
+def test_foreign_encodings_are_undecodable_topics_not_damage(tmp_path):
+    plain, mixed = _mcaps(tmp_path)
+    for path in (plain, mixed):
+        proc = cli("info", path, "--json")
+        assert proc.returncode == 0, proc.stderr
+        topics = {t["name"]: t for t in json.loads(proc.stdout)["topics"]}
+        for name, encoding in (("/points", "json"), ("/proto", "protobuf")):
+            if name in topics:
+                assert not topics[name]["decodable"] and f"encoding {encoding}" in topics[name]["problem"]
+    with open_log(mixed) as log:
+        assert log.topics()["/chatter"].decodable and log.topics()["/empty"].decodable
+        assert len(log.read("/empty")) == 5 and len(log.read("/chatter")) == 5
+    with open_log(plain, ReadOptions(salvage=True)) as log:  # an intact plain MCAP: no damage to speak of
+        assert "no damage met" in log.salvage_notes[0]
+
+
+@pytest.fixture
+def bad_inputs(tmp_path, shared_data):
+    empty = shared_data / "rosbag2" / "empty_bag"  # 0 messages (read in place, never written)
+    as_dir = write_create3_log(tmp_path / "as_dir", "sqlite3", n=3)
+    db = next(as_dir.glob("*.db3"))
+    db.unlink()
+    db.mkdir()
+    broken = write_create3_log(tmp_path / "broken", "sqlite3", n=3)
+    db = next(broken.glob("*.db3"))
+    db.unlink()
+    db.symlink_to(tmp_path / "nowhere.db3")
+    odd = Path(os.fsdecode(bytes(tmp_path) + b"/odd\xff"))
+    odd.mkdir()
+    garbage = odd / "log.mcap"
+    garbage.write_bytes(b"not a log" * 10)
+    return {"empty": empty, "as_dir": as_dir, "broken": broken, "odd": garbage}
+
+
+@pytest.mark.parametrize("command", [
+    ["info"], ["ekf", "--preset", "paper"], ["run", "-o", "{tmp}/out", "--no-recording", "--no-figures"],
+    ["export", "--topic", "/odom", "-o", "{tmp}.csv"], ["metrics"],
+])
+def test_unreadable_inputs_are_one_line_errors(bad_inputs, tmp_path, command):
+    words = {"as_dir": ["is a folder"], "broken": ["broken symbolic link"], "odd": ["not a ROS log"],
+             "empty": ["no"]}
+    for name, path in bad_inputs.items():
+        if name == "empty" and command == ["info"]:
+            proc = cli("info", path)
+            assert proc.returncode == 0 and "0 messages" in proc.stdout  # an empty log is a fact to report
+            continue
+        args = [a.format(tmp=tmp_path / f"{name}_out") for a in command]
+        one_line_error(cli(args[0], path, *args[1:]), *words[name])
