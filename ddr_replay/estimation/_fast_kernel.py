@@ -168,7 +168,9 @@ def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_li
 
 @njit
 def invert(S, m, Sinv):
+    """Sinv = S^-1 (Gauss-Jordan, partial pivoting); returns log |det S| (the sum of the log pivots)."""
     A = S[:m, :m].copy()
+    logdet = 0.0
     for i in range(m):
         for j in range(m):
             Sinv[i, j] = 1.0 if i == j else 0.0
@@ -184,6 +186,7 @@ def invert(S, m, Sinv):
                 A[c, j], A[p, j] = A[p, j], A[c, j]
                 Sinv[c, j], Sinv[p, j] = Sinv[p, j], Sinv[c, j]
         piv = A[c, c]
+        logdet += math.log(abs(piv))
         for j in range(m):
             A[c, j] /= piv
             Sinv[c, j] /= piv
@@ -194,12 +197,13 @@ def invert(S, m, Sinv):
                     for j in range(m):
                         A[r, j] -= f * A[c, j]
                         Sinv[r, j] -= f * Sinv[c, j]
+    return logdet
 
 @njit
 def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, part_all, twod_all, thr2_all,
            lever_all, grav_all, x, P, Q, dynamic, gravity, use_ctrl, ccfg, acc_lim, acc_gain, dec_lim, dec_gain,
            initialized, last, out_t, out_x, out_pd, out_ev, out_pose, out_twist, status, nis, innov, two_d_idx,
-           two_d_var):
+           two_d_var, logdet_s):
     F = np.eye(15)
     J = np.eye(15)
     T = np.zeros((15, 15))
@@ -298,7 +302,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                                     rv = 1e-9
                             S[a, b] = P[ia, idx[b]] + rv
                             Rs[a, b] = rv  # the clamped R, kept for the Joseph term
-                    invert(S, m, Sinv)
+                    logdet_s[jm] = invert(S, m, Sinv)
                     d2 = 0.0
                     for a in range(m):
                         s = 0.0

@@ -45,6 +45,7 @@ class EngineResult:
     status: np.ndarray  # (m,) per measurement: 0 not fused, 1 used, 2 rejected, 3 initialised, 4 nothing finite
     nis: np.ndarray  # (m,) y^T S^-1 y, NaN where not computed
     innovation: np.ndarray  # (m, 15) y, NaN where not measured
+    logdet_s: np.ndarray  # (m,) log det S of the innovation covariance, NaN where not computed (for the NLL)
     final_x: np.ndarray | None = None
     final_P: np.ndarray | None = None
     initialized: bool = False
@@ -57,6 +58,7 @@ class EngineResult:
             output_event=np.zeros(outputs, np.int64), pose_cov=np.zeros((outputs, 6, 6)),
             twist_cov=np.zeros((outputs, 6, 6)), status=np.zeros(measurements, np.int64),
             nis=np.full(measurements, np.nan), innovation=np.full((measurements, 15), np.nan),
+            logdet_s=np.full(measurements, np.nan),
         )
 
 

@@ -39,7 +39,7 @@ def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> Engine
         x, P, np.ascontiguousarray(inputs.Q, float), bool(inputs.dynamic_q), float(inputs.gravity), use_ctrl, ccfg,
         *lims, bool(inputs.initialized), np.int64(inputs.last_t_ns), result.t_ns, result.x, result.p_diag,
         result.output_event, result.pose_cov, result.twist_cov, result.status, result.nis, result.innovation,
-        _TWO_D, TWO_D_VARIANCE,
+        _TWO_D, TWO_D_VARIANCE, result.logdet_s,
     )
     result.final_x, result.final_P = x, P
     result.initialized, result.last_t_ns = bool(initialized), int(last)

@@ -125,6 +125,7 @@ def _correct(ekf, z: np.ndarray, mask: np.ndarray, R: np.ndarray, threshold2: fl
     S = H @ ekf.P @ H.T + R_s
     d2 = float(y[:, 0] @ np.linalg.inv(S) @ y[:, 0])
     result.nis[j] = d2
+    result.logdet_s[j] = float(np.linalg.slogdet(S)[1])
     result.innovation[j, idx] = y[:, 0]
     if d2 >= threshold2:
         result.status[j] = STATUS_REJECTED
