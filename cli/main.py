@@ -490,7 +490,7 @@ def run(
     from ddr_replay import pipeline
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.logs.roles import parse_role_overrides
-    from ddr_replay.pipeline.running import check_run_dir
+    from ddr_replay.outputs import output_dir
     from ddr_replay.checks import option
 
     if workers is not None:
@@ -513,9 +513,9 @@ def run(
     root = output or Path("ddr-replay-runs")
     if len(paths) == 1:
         out = output or root / paths[0].name.removesuffix(".mcap").removesuffix(".bag")
-        check_run_dir(out, paths, force)
+        writing = output_dir(out, inputs=[*logs, *paths], force=force, command="run", markers=("report.md",))
         stages = ("reading", "EKF", "controller", "metrics", "recording", "figures", "writing")
-        with progress(len(stages), paths[0].name, quiet=State.quiet) as bar:
+        with writing, progress(len(stages), paths[0].name, quiet=State.quiet) as bar:
             def stage(name: str) -> None:
                 bar.describe(f"{paths[0].name}: {name}")
                 bar.advance()
@@ -526,9 +526,8 @@ def run(
                 print(f"ddr-replay: skipped: {item}", file=sys.stderr)
             print(f"wrote {out}/report.md (and {', '.join(sorted(summary['files'].values()))})", file=sys.stderr)
         return
-    check_run_dir(root, paths, force)
-    root.mkdir(parents=True, exist_ok=True)
-    with progress(len(paths), f"{len(paths)} logs", quiet=State.quiet) as bar:
+    writing = output_dir(root, inputs=[*logs, *paths], force=force, command="run", markers=("summary.md", "summary.json"))
+    with writing, progress(len(paths), f"{len(paths)} logs", quiet=State.quiet) as bar:
         result = pipeline.run_many(paths, root, cfg, workers=workers, options=options, roles=overrides,
                                    done=lambda _r: bar.advance())
     failed = [r for r in result["runs"] if r["error"]]
@@ -616,6 +615,9 @@ def global_flags_first(args: list[str]) -> list[str]:
 
 def main() -> None:
     """Console-script entry point."""
+    from cli.errors import install_signal_handlers
+
+    install_signal_handlers()
     app(args=global_flags_first(sys.argv[1:]), prog_name="ddr-replay")
 
 

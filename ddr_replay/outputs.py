@@ -1,42 +1,332 @@
 """Writing outputs safely: never into an input log, never over an existing file without ``force``,
-and atomically (a temporary file beside the target, renamed into place once complete)."""
+never over anything but a regular file, one writer per output at a time (a lock file), atomically
+(a temporary file beside the target, renamed into place once complete, with the mode the umask
+gives), and nothing left that looks complete when a command fails.
+
+Temporary names are ``.NAME.XXXXXXXX.tmp`` (``tempfile``'s 8 random characters); the leftovers of a
+killed run never count as an output, and the next writer that holds the lock removes them."""
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import logging
 import os
+import re
+import shutil
+import stat
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 from ddr_replay.errors import OutputError
 
+LOCK_NAME = ".ddr-replay.lock"
+TEMP_NAME = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+LOG_FILE = re.compile(r"^(metadata\.yaml|.+\.(mcap|db3|db3-shm|db3-wal|bag))$")  # what a log folder holds
+_log = logging.getLogger("ddr_replay")
+
+
+def is_temp_name(name: str) -> bool:
+    return bool(TEMP_NAME.match(name))
+
+
+def is_ours(name: str) -> bool:
+    """Entries of an output folder that are ours and never "an output that exists"."""
+    return name == LOCK_NAME or name.endswith(".ddr-replay.lock") or is_temp_name(name)
+
+
+def file_mode() -> int:
+    """The mode a new file gets under this process's umask (``mkstemp`` makes 0600 files)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _as_output_error(err: OSError, out: Path) -> OutputError:
+    where = err.filename if err.filename not in (None, str(out)) else None
+    detail = err.strerror or str(err)
+    return OutputError(f"cannot be written: {detail}" + (f" ({where})" if where else ""), path=out)
+
+
+def check_path_text(out: Path) -> None:
+    try:
+        str(out).encode("utf-8")
+    except UnicodeEncodeError:
+        raise OutputError("the output path is not valid UTF-8; choose a name of UTF-8 characters",
+                          path=ascii(str(out))[1:-1]) from None
+
+
+def _within(out: Path, src: Path) -> bool:
+    return out == src or (src.is_dir() and src in out.parents)
+
+
+def check_not_input(out: Path, inputs: Iterable[Path], what: str = "output") -> None:
+    resolved = Path(out).resolve()
+    for src in inputs:
+        src = Path(src).resolve()
+        if _within(resolved, src):
+            raise OutputError(f"{what} would be written into the input log {src}; choose another path", path=out)
+
+
+def check_replaceable(out: Path) -> None:
+    """``out`` is absent or a regular file (a symlink to one counts): a rename never replaces a
+    device, a fifo, a socket or a folder."""
+    try:
+        st = os.stat(out)
+    except FileNotFoundError:
+        return  # absent (or a dangling symlink, which a rename replaces)
+    except OSError as err:
+        raise _as_output_error(err, out) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise OutputError("output is a folder; give a file name", path=out)
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a character device" if stat.S_ISCHR(st.st_mode) else "a block device" if stat.S_ISBLK(st.st_mode)
+                else "a fifo" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")
+        raise OutputError(f"is {kind}, not a regular file; outputs replace regular files only", path=out)
+
 
 def check_output(out: Path, *, inputs: Iterable[Path] = (), force: bool = False) -> Path:
     out = Path(out)
-    resolved = out.resolve()
-    for src in inputs:
-        src = Path(src).resolve()
-        if resolved == src or (src.is_dir() and src in resolved.parents):
-            raise OutputError("output would be written into the input log; choose another path", path=out)
+    check_path_text(out)
+    check_not_input(out, inputs)
+    if not out.parent.is_dir():
+        what = "is not a folder" if out.parent.exists() else "does not exist"
+        raise OutputError(f"folder {out.parent} {what}", path=out)
+    check_replaceable(out)
     if out.exists() and not force:
         raise OutputError("output exists; pass --force to overwrite it", path=out)
-    if out.is_dir():
-        raise OutputError("output is a folder; give a file name", path=out)
-    if not out.parent.exists():
-        raise OutputError(f"folder {out.parent} does not exist", path=out)
     return out
+
+
+# --- one writer at a time --------------------------------------------------------------------
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def output_lock(lock: Path, command: str = "ddr-replay") -> Iterator[Path]:
+    """Hold ``lock`` (created with O_EXCL, holding "PID COMMAND") for the block. A lock whose process
+    is alive is an error naming it; a stale one (its process is gone) is taken over with a note."""
+    lock = Path(lock)
+    for _attempt in range(3):
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            try:
+                holder = lock.read_text(encoding="utf-8", errors="replace").split(maxsplit=1)
+                pid = int(holder[0])
+            except (OSError, ValueError, IndexError):
+                pid, holder = None, []
+            if pid is not None and pid != os.getpid() and _alive(pid):
+                doing = holder[1].strip() if len(holder) > 1 else "ddr-replay"
+                raise OutputError(f"is being written by process {pid} ({doing}); wait for it to finish, "
+                                  f"or remove {lock} if that process is not ddr-replay", path=lock.parent) from None
+            _log.warning(f"taking over the stale lock {lock}" + (f" of process {pid}, which is gone" if pid else ""))
+            with contextlib.suppress(FileNotFoundError):
+                lock.unlink()
+            continue
+        except OSError as err:
+            raise _as_output_error(err, lock.parent) from None
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(f"{os.getpid()} {command}\n")
+        break
+    else:
+        raise OutputError(f"cannot take the lock {lock}", path=lock.parent)
+    try:
+        yield lock
+    finally:
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            if int(lock.read_text(encoding="utf-8").split()[0]) == os.getpid():
+                lock.unlink()
+
+
+def clean_leftovers(folder: Path, prefix: str = "") -> None:
+    """Remove the temporaries of a killed run (our ``.NAME.XXXXXXXX.tmp`` names only); call it holding
+    the folder's lock."""
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            if is_temp_name(entry.name) and entry.name.startswith(prefix):
+                if entry.is_dir(follow_symlinks=False):
+                    shutil.rmtree(entry.path, ignore_errors=True)
+                else:
+                    with contextlib.suppress(OSError):
+                        os.unlink(entry.path)
+
+
+# --- what this invocation wrote --------------------------------------------------------------
+
+_trackers: list[list[Path]] = []
+
+
+def _record(path: Path) -> None:
+    for written in _trackers:
+        written.append(Path(path))
+
+
+@contextlib.contextmanager
+def written_files(folder: Path | None = None, markers: Sequence[str] = ()) -> Iterator[list[Path]]:
+    """The files the block writes (through ``atomic_path``, ``ParquetRows``, ``replace_with``); if the
+    block fails they are removed, and with them the ``markers`` in ``folder`` (a previous run's
+    report.md, say), so that nothing left looks like a complete output."""
+    written: list[Path] = []
+    _trackers.append(written)
+    try:
+        yield written
+    except BaseException:
+        if written and folder is not None:
+            written += [Path(folder) / m for m in markers]
+        for path in written:
+            with contextlib.suppress(OSError):
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                elif path.is_file():
+                    path.unlink()
+        raise
+    finally:
+        _trackers.remove(written)
+
+
+@contextlib.contextmanager
+def output_dir(out: Path, *, inputs: Iterable[Path] = (), force: bool = False, command: str = "ddr-replay",
+               targets: Sequence[str] | None = None, markers: Sequence[str] = ()) -> Iterator[Path]:
+    """An output folder for the block: not an input, created with its parents, locked, rid of our
+    leftovers, and, without ``force``, holding none of ``targets`` (None: nothing at all). Under
+    ``force`` the command replaces its own files only; the others stay. If the block fails, what it
+    wrote is removed (see ``written_files``)."""
+    out = Path(out)
+    check_path_text(out)
+    check_not_input(out, inputs, "output folder")
+    if out.exists() and not out.is_dir():
+        raise OutputError("exists and is not a folder", path=out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise _as_output_error(err, out) from None
+    with output_lock(out / LOCK_NAME, command):
+        clean_leftovers(out)
+        if not force:
+            present = sorted(e.name for e in out.iterdir() if not is_ours(e.name)
+                             and (targets is None or e.name in targets))
+            if present:
+                raise OutputError(f"output folder is not empty (it holds {', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
+                                  "pass --force to replace this command's files in it", path=out)
+        with written_files(out, markers):
+            yield out
+
+
+@contextlib.contextmanager
+def output_file(out: Path, *, inputs: Iterable[Path] = (), force: bool = False, command: str = "ddr-replay",
+                log_folder: bool = False) -> Iterator[Path]:
+    """One output path (a file, or with ``log_folder`` a log that may be a folder), checked, locked by
+    a sibling ``.NAME.ddr-replay.lock``, rid of its leftover temporaries. ``log_folder``: the parents
+    are created, and an existing folder is replaced only if it holds nothing but a log's files."""
+    out = Path(out)
+    check_path_text(out)
+    check_not_input(out, inputs)
+    if log_folder:
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise _as_output_error(err, out) from None
+        check_log_target(out, force)
+    else:
+        check_output(out, force=force)
+    with output_lock(out.parent / f".{out.name}.ddr-replay.lock", command):
+        clean_leftovers(out.parent, prefix=f".{out.name}.")
+        with written_files():
+            yield out
+
+
+def check_log_target(out: Path, force: bool) -> None:
+    if not (out.exists() or out.is_symlink()):
+        return
+    if not force:
+        raise OutputError("exists; pass --force to replace it", path=out)
+    if out.is_symlink() or not out.is_dir():
+        check_replaceable(out)
+        if out.is_symlink():
+            raise OutputError("is a symbolic link; not replacing it", path=out)
+        return
+    others = sorted(e.name for e in out.iterdir() if not (e.is_file() and LOG_FILE.match(e.name)))
+    if others:
+        raise OutputError(f"holds files that are not part of a log ({', '.join(others[:3])}"
+                          f"{' ...' if len(others) > 3 else ''}); replacing the log would delete them: "
+                          "choose another path or move them away", path=out)
+
+
+def replace_with(staged: Path, out: Path, scratch: Path) -> None:
+    """Move ``staged`` (a file or a log folder) to ``out``; what was there goes into ``scratch`` (a
+    temporary folder on the same filesystem that the caller removes)."""
+    previous = scratch / "previous"
+    moved = False
+    try:
+        if out.exists() or out.is_symlink():
+            os.rename(out, previous)
+            moved = True
+        os.rename(staged, out)
+    except OSError as err:
+        if moved and not out.exists():
+            with contextlib.suppress(OSError):
+                os.rename(previous, out)
+        raise _as_output_error(err, out) from None
+    _record(out)
+
+
+# --- atomic files ----------------------------------------------------------------------------
+
+
+def _temp_beside(out: Path) -> Path:
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    except OSError as err:
+        raise _as_output_error(err, out) from None
+    os.close(fd)
+    return Path(tmp)
+
+
+def finish_temp(tmp: Path, out: Path) -> None:
+    """Give ``tmp`` the umask's mode and rename it onto ``out`` (a regular file or nothing)."""
+    check_replaceable(out)
+    try:
+        os.chmod(tmp, file_mode())
+        os.replace(tmp, out)
+    except OSError as err:
+        raise _as_output_error(err, out) from None
+    _record(out)
+
+
+_WRITE_ERRORS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EFBIG, errno.ENOTDIR}
 
 
 @contextlib.contextmanager
 def atomic_path(out: Path) -> Iterator[Path]:
     """A temporary path to write to; it replaces ``out`` only if the block finishes without error."""
     out = Path(out)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
+    tmp = _temp_beside(out)
     try:
-        yield Path(tmp)
-        os.replace(tmp, out)
+        try:
+            yield tmp
+        except OSError as err:
+            if err.errno in _WRITE_ERRORS:  # a full disk, a read-only one: the output's problem, said in one line
+                raise _as_output_error(err, out) from None
+            raise
+        finish_temp(tmp, out)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -60,10 +350,8 @@ class ParquetRows:
 
         table = pa.table(columns)
         if self._writer is None:
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.out.name}.", suffix=".tmp", dir=self.out.parent)
-            os.close(fd)
-            self._tmp = Path(tmp)
-            self._writer = pq.ParquetWriter(tmp, table.schema)
+            self._tmp = _temp_beside(self.out)
+            self._writer = pq.ParquetWriter(str(self._tmp), table.schema)
         else:
             table = table.cast(self._writer.schema)
         self._writer.write_table(table)
@@ -74,8 +362,13 @@ class ParquetRows:
         if self._writer is None:
             return False
         self._writer.close()
-        os.replace(self._tmp, self.out)
         self._writer = None
+        try:
+            finish_temp(self._tmp, self.out)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self._tmp)
+            raise
         return True
 
     def discard(self) -> None:

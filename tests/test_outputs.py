@@ -32,3 +32,53 @@ def test_parquet_rows_discarded_leave_nothing(tmp_path):
     rows.discard()
     assert pq.read_table(out).num_rows == 3
     assert list(tmp_path.iterdir()) == [out]
+
+
+def test_atomic_files_get_the_umask_mode_and_never_replace_a_fifo(tmp_path):
+    import os
+    import stat
+
+    import pytest
+
+    from ddr_replay.errors import OutputError
+    from ddr_replay.outputs import atomic_path
+
+    old = os.umask(0o027)
+    try:
+        with atomic_path(tmp_path / "a.txt") as tmp:
+            tmp.write_text("a")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o640
+    os.mkfifo(tmp_path / "pipe")
+    with pytest.raises(OutputError, match="fifo"), atomic_path(tmp_path / "pipe") as tmp:
+        tmp.write_text("b")
+    assert stat.S_ISFIFO((tmp_path / "pipe").lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "pipe"]
+
+
+def test_output_dir_removes_what_a_failed_block_wrote_only(tmp_path):
+    import pytest
+
+    from ddr_replay.outputs import atomic_path, output_dir
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.md").write_text("an earlier, complete run")
+    (out / "mine.txt").write_text("the user's")
+    (out / ".fused.parquet.abcd1234.tmp").write_text("a killed run's")
+    with pytest.raises(RuntimeError), output_dir(out, force=True, markers=("report.md",)):
+        assert not (out / ".fused.parquet.abcd1234.tmp").exists()  # cleaned under the lock
+        assert (out / ".ddr-replay.lock").read_text().split()[0] == str(__import__("os").getpid())
+        with atomic_path(out / "table.csv") as tmp:
+            tmp.write_text("new")
+        raise RuntimeError("a later stage fails")
+    assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]  # lock released too
+
+
+def test_temporary_names_are_ours_only():
+    from ddr_replay.outputs import is_temp_name
+
+    assert is_temp_name(".fused.parquet.k1ll3d00.tmp") and is_temp_name(".sim.ab_cd123.tmp")
+    assert not is_temp_name("fused.parquet.k1ll3d00.tmp") and not is_temp_name(".notes.tmp")
+    assert not is_temp_name(".fused.parquet.K1LL3D00.tmp")

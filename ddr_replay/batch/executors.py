@@ -60,8 +60,8 @@ def _end_workers(pool) -> None:
     for proc in procs:
         with contextlib.suppress(Exception):
             proc.terminate()
-    for proc in procs:
-        proc.join(5)
+    for proc in procs:  # 2 s in all, under the CLI's SIGTERM redelivery (3 s)
+        proc.join(max(0.0, 2.0 / len(procs)))
         if proc.is_alive():
             proc.kill()
 

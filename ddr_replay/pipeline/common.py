@@ -54,15 +54,3 @@ def parse_sets(items: Sequence[str]) -> dict:
         out[key.strip()] = parsed
     return out
 
-
-def _check_out_dir(out: Path, log_path: Path, force: bool) -> None:
-    from ddr_replay.errors import OutputError
-
-    resolved = out.resolve()
-    src = log_path.resolve()
-    if resolved == src or (src.is_dir() and src in resolved.parents):
-        raise OutputError("output folder would be inside the input log; choose another", path=out)
-    if out.exists() and not out.is_dir():
-        raise OutputError("exists and is not a folder", path=out)
-    if out.exists() and any(out.iterdir()) and not force:
-        raise OutputError("output folder is not empty; pass --force to overwrite its files", path=out)

@@ -11,8 +11,8 @@ import numpy as np
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.outputs import atomic_path
-from ddr_replay.pipeline.common import _check_out_dir, log_roles
+from ddr_replay.outputs import atomic_path, output_dir
+from ddr_replay.pipeline.common import log_roles
 from ddr_replay.pipeline.fusion import state_stream
 
 
@@ -139,15 +139,13 @@ def control_trace(
 
     log_path = Path(path)
     out = Path(out_dir) if out_dir is not None else None
-    if out is not None:
-        _check_out_dir(out, log_path, force)
-    with open_log(log_path, options) as log:
-        role_map = log_roles(log, roles=roles)
-        states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-        result = resimulate_log(log, role_map, states, ekf_run, preset=preset, config=config, overrides=overrides,
-                                rate=rate, reference=reference, etas=etas)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+    if out is None:
+        with open_log(log_path, options) as log:
+            return _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate,
+                               reference, etas)
+    with output_dir(out, inputs=[log_path], force=force, command="control", markers=("summary.json",)), \
+            open_log(log_path, options) as log:
+        result = _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas)
         frame = result.trace.to_dataframe()
         with atomic_path(out / "control.parquet") as tmp:
             frame.to_parquet(tmp, index=False)
@@ -158,6 +156,13 @@ def control_trace(
         result.summary["outputs"] = {"control_parquet": str(out / "control.parquet"),
                                      "control_csv": str(out / "control.csv"), "summary": str(out / "summary.json")}
     return result
+
+
+def _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas):
+    role_map = log_roles(log, roles=roles)
+    states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
+    return resimulate_log(log, role_map, states, ekf_run, preset=preset, config=config, overrides=overrides,
+                          rate=rate, reference=reference, etas=etas)
 
 
 def resimulate_log(

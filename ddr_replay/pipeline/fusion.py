@@ -11,8 +11,8 @@ import numpy as np
 from ddr_replay.errors import UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.outputs import atomic_path
-from ddr_replay.pipeline.common import _check_out_dir, log_roles, parse_static_tf
+from ddr_replay.outputs import atomic_path, check_log_target, output_dir, replace_with
+from ddr_replay.pipeline.common import log_roles, parse_static_tf
 
 
 def ekf(
@@ -33,6 +33,7 @@ def ekf(
     options: ReadOptions | None = None,
 ) -> dict:
     """Re-run the EKF on a log; write the fused trajectory and statistics; return the summary."""
+    import contextlib
     import json
 
     from ddr_replay.estimation import run_ekf
@@ -48,10 +49,12 @@ def ekf(
     out = Path(out_dir) if out_dir is not None else None
     if write_log and out is None:
         raise UsageError("--write-log needs -o DIR for the new log")
-    if out is not None:
-        _check_out_dir(out, log_path, force)
-    with open_log(log_path, options) as log:
+    writing = (output_dir(out, inputs=[log_path], force=force, command="ekf", markers=("summary.json",))
+               if out is not None else contextlib.nullcontext())
+    with writing, open_log(log_path, options) as log:
         role_map = log_roles(log, roles=roles)
+        if write_log:
+            check_log_target(_filtered_target(log, out), force)
         run = run_ekf(log, cfg, engine=engine, roles=role_map, static_tfs=tfs, faults=fault_list, time_source=time)
         trace = run.trace()
         summary = {
@@ -69,7 +72,6 @@ def ekf(
             "notes": run.notes,
         }
         if out is not None:
-            out.mkdir(parents=True, exist_ok=True)
             frame = trace.to_dataframe()
             with atomic_path(out / "fused.parquet") as tmp:
                 frame.to_parquet(tmp, index=False)
@@ -87,6 +89,10 @@ def ekf(
     return summary
 
 
+def _filtered_target(log: Log, out: Path) -> Path:
+    return out / f"{log.path.name.removesuffix('.bag').removesuffix('.mcap')}_filtered"
+
+
 def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
     """The input's topics plus /odometry/filtered, as robot_localization publishes it."""
     import shutil
@@ -97,9 +103,7 @@ def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
     from ddr_replay.logs.typesys import writer_typestore
     from ddr_replay.logs.writer import copy_with_topics
 
-    target = out / f"{log.path.name.removesuffix('.bag').removesuffix('.mcap')}_filtered"
-    if target.exists():
-        shutil.rmtree(target)
+    target = _filtered_target(log, out)
     f = MessageFactory(writer_typestore())
     rows = np.flatnonzero(trace.published)
     messages = []
@@ -113,10 +117,10 @@ def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
             pose_covariance=trace.pose_covariance[k].reshape(-1), twist_covariance=trace.twist_covariance[k].reshape(-1),
         )
         messages.append((stamp - run.arrival_offset_ns, msg))
-    tmp = Path(tempfile.mkdtemp(prefix=".filtered-", dir=out))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=out))
     try:
         copy_with_topics(log, tmp / "log", {"/odometry/filtered": ("nav_msgs/msg/Odometry", messages)})
-        (tmp / "log").rename(target)
+        replace_with(tmp / "log", target, tmp)  # an earlier run's log (check_log_target: a log only)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return str(target)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ddr_replay.errors import TopicError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
-from ddr_replay.outputs import atomic_path, check_output
+from ddr_replay.outputs import atomic_path, output_file
 from ddr_replay.pipeline.common import log_roles
 
 EXPORT_FORMATS = ("csv", "parquet", "tum")
@@ -80,7 +80,11 @@ def export(
     if fmt not in EXPORT_FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(EXPORT_FORMATS)}")
     log_path = Path(path)
-    check_output(out, inputs=[log_path], force=force)
+    with output_file(out, inputs=[log_path], force=force, command="export"):
+        return _export(log_path, topic, out, fmt, time, options)
+
+
+def _export(log_path: Path, topic: str, out: Path, fmt: str, time: str, options: ReadOptions | None) -> dict:
     with open_log(log_path, options) as log:
         series = log.read(topic, time=time)
     if fmt == "tum":

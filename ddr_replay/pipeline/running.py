@@ -40,7 +40,7 @@ from ddr_replay import __version__
 from ddr_replay.errors import ConfigError, DdrReplayError, LogError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.memory import release_freed
-from ddr_replay.outputs import ParquetRows, atomic_path, write_parquet
+from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_parquet, written_files
 from ddr_replay.pipeline.common import log_roles
 
 RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
@@ -522,7 +522,8 @@ def report(s: dict) -> str:
 def _worker(args):
     path, out, cfg, options, roles = args
     try:
-        return run_one(path, out, cfg, options=options, roles=roles)
+        with written_files(out, markers=("report.md",)):  # a failed log leaves nothing that looks done
+            return run_one(path, out, cfg, options=options, roles=roles)
     except DdrReplayError as err:
         return {"error": str(err), "log": {"path": str(path)}, "out_dir": str(out)}
 
@@ -537,6 +538,8 @@ def run_many(paths: Sequence[Path], out_root: Path, cfg: RunConfig, *, workers: 
     if len(set(names)) != len(names):
         names = [f"{i:02d}_{n}" for i, n in enumerate(names)]
     jobs = [(Path(p), out_root / n, cfg, options, roles) for p, n in zip(paths, names, strict=True)]
+    for _p, out, *_rest in jobs:  # out_root/<log name> may be a log of out_root
+        check_not_input(out, paths, "output folder")
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     by_out: dict[str, dict] = {}
 
@@ -573,16 +576,3 @@ def run_many(paths: Sequence[Path], out_root: Path, cfg: RunConfig, *, workers: 
         tmp.write_text("\n".join(lines) + "\n")
     return summary
 
-
-def check_run_dir(out: Path, inputs: Sequence[Path], force: bool) -> None:
-    from ddr_replay.errors import OutputError
-
-    resolved = out.resolve()
-    for src in inputs:
-        src = Path(src).resolve()
-        if resolved == src or (src.is_dir() and src in resolved.parents):
-            raise OutputError("output folder would be inside an input log; choose another", path=out)
-    if out.exists() and not out.is_dir():
-        raise OutputError("exists and is not a folder", path=out)
-    if out.exists() and any(out.iterdir()) and not force:
-        raise OutputError("output folder is not empty; pass --force to overwrite its files", path=out)

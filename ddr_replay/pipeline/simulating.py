@@ -28,8 +28,8 @@ def simulate(
     import shutil
     import tempfile
 
-    from ddr_replay.errors import OutputError
     from ddr_replay.logs.writer import STORAGES
+    from ddr_replay.outputs import output_file, replace_with
     from ddr_replay.simulation import SimulationConfig
     from ddr_replay.simulation import simulate as run_simulation
     from ddr_replay.simulation.sensors import VoFailure
@@ -49,18 +49,13 @@ def simulate(
                            vo_failures=tuple(failures), controller_overrides=overrides or {})
     cfg.check()
     out = Path(out)
-    if out.exists() and not force:
-        raise OutputError("exists; pass --force to replace it", path=out)
-    if not out.parent.exists():
-        raise OutputError(f"folder {out.parent} does not exist", path=out)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
-        staged = tmp / out.name
-        summary = run_simulation(cfg, staged, storage=storage, progress=progress)
-        if out.exists():
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
-        staged.rename(out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    with output_file(out, force=force, command="simulate", log_folder=True):
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+        try:
+            staged = tmp / out.name
+            summary = run_simulation(cfg, staged, storage=storage, progress=progress)
+            replace_with(staged, out, tmp)  # a folder that held a log (check_log_target), or a file
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     summary["path"] = str(out)
     return summary

@@ -25,7 +25,7 @@ from ddr_replay.batch import Grid, TaskStore, load_grid, run_tasks, task_id
 from ddr_replay.batch.grid import SIMULATE_KEYS, split_point
 from ddr_replay.errors import ConfigError, DdrReplayError, OutputError
 from ddr_replay.logs import ReadOptions, open_log
-from ddr_replay.outputs import atomic_path
+from ddr_replay.outputs import atomic_path, is_ours, output_dir
 from ddr_replay.pipeline.running import RunConfig, replay
 
 TRACKING = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading")
@@ -160,31 +160,45 @@ def sweep(logs: Sequence[str | Path], grid: str | Path | Grid, out_dir: str | Pa
     paths, notes = expand_logs([Path(p) for p in logs])
     out = Path(out_dir)
     store_path = out / "tasks.jsonl"
-    if out.exists() and any(out.iterdir()) and not store_path.exists() and not force:
-        raise OutputError("output folder holds something else than a sweep; choose another or pass --force", path=out)
     check_grid(grid, paths, base, options)
-    out.mkdir(parents=True, exist_ok=True)
-    store = TaskStore(store_path)
-    tasks = plan(paths, grid, base, options=options, roles=roles)
-    todo = [t for t in tasks if not store.done(t.id, retry_failed=retry_failed)]
-    if planned:
-        planned(len(tasks), len(todo))
+    # tasks.jsonl stays on failure (it is what a rerun resumes); results and summary go
+    with output_dir(out, inputs=[*logs, *paths], force=True, command="sweep", markers=("summary.md",)):
+        if not force and not store_path.exists() and any(not is_ours(e.name) for e in out.iterdir()):
+            raise OutputError("output folder holds something else than a sweep; choose another or pass --force",
+                              path=out)
+        store = TaskStore(store_path)
+        tasks = plan(paths, grid, base, options=options, roles=roles)
+        check_same_sweep(store, tasks, force, out)
+        todo = [t for t in tasks if not store.done(t.id, retry_failed=retry_failed)]
+        if planned:
+            planned(len(tasks), len(todo))
 
-    def finished(row: dict) -> None:
-        store.add(row)
-        if done:
-            done(row)
+        def finished(row: dict) -> None:
+            store.add(row)
+            if done:
+                done(row)
 
-    start = time.perf_counter()
-    executor = run_tasks(evaluate, todo, finished, workers=workers, scheduler=scheduler) if todo else "nothing to run"
-    elapsed = time.perf_counter() - start
-    pairs = [(t.point, store.rows[t.id]) for t in tasks]
-    rows = [row for _point, row in pairs]
-    rank = grid.rank or default_rank(grid, rows)
-    write_results(out, pairs, grid, rank)
-    return {"tasks": len(tasks), "ran": len(todo), "resumed": len(tasks) - len(todo),
-            "failed": sum(1 for r in rows if r.get("error")), "executor": executor, "elapsed_s": round(elapsed, 3),
-            "rank": rank, "out_dir": str(out), "notes": notes, "ranking": ranked(pairs, rank)}
+        start = time.perf_counter()
+        executor = run_tasks(evaluate, todo, finished, workers=workers, scheduler=scheduler) if todo else "nothing to run"
+        elapsed = time.perf_counter() - start
+        pairs = [(t.point, store.rows[t.id]) for t in tasks]
+        rows = [row for _point, row in pairs]
+        rank = grid.rank or default_rank(grid, rows)
+        write_results(out, pairs, grid, rank)
+        return {"tasks": len(tasks), "ran": len(todo), "resumed": len(tasks) - len(todo),
+                "failed": sum(1 for r in rows if r.get("error")), "executor": executor, "elapsed_s": round(elapsed, 3),
+                "rank": rank, "out_dir": str(out), "notes": notes, "ranking": ranked(pairs, rank)}
+
+
+def check_same_sweep(store: TaskStore, tasks: Sequence[SweepTask], force: bool, out: Path) -> None:
+    """A folder's sweep is resumed (or extended) by the same grid, logs and base configuration; another
+    one would replace its results, which only ``force`` allows."""
+    ids = {t.id for t in tasks}
+    other = sum(1 for task in store.rows if task not in ids)
+    if other and not force:
+        raise OutputError(f"holds another sweep ({other} of its {len(store.rows)} tasks are not in this grid, "
+                          "with these logs and this configuration); its results would be replaced: pass --force "
+                          "to replace them (tasks.jsonl keeps its rows), or choose another folder", path=out)
 
 
 def default_rank(grid: Grid, rows: list[dict]) -> str:

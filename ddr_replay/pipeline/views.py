@@ -10,7 +10,7 @@ import numpy as np
 from ddr_replay.errors import DdrReplayError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.outputs import atomic_path, check_output
+from ddr_replay.outputs import atomic_path, output_dir, output_file
 from ddr_replay.pipeline.common import log_roles
 from ddr_replay.pipeline.controlling import resimulate_log
 from ddr_replay.pipeline.fusion import state_stream
@@ -119,21 +119,19 @@ def view(path: str | Path, *, save: str | Path | None = None, force: bool = Fals
         existing = source / "replay.rrd"
         if save is None:
             return {"path": str(existing), "entities": None, "existing": True}
-        out = check_output(Path(save), inputs=[source], force=force)
         import shutil
 
-        with atomic_path(out) as tmp:
+        with output_file(Path(save), inputs=[source], force=force, command="view") as out, atomic_path(out) as tmp:
             shutil.copyfile(existing, tmp)
         return {"path": str(out), "entities": None, "existing": True}
-    if save is not None:
-        out = Path(save)
-        if out.suffix != ".rrd":
-            raise UsageError(f"--save {out}: give a .rrd file name")
-        check_output(out, inputs=[source], force=force)
-    else:
+    if save is None:
         out = Path(tempfile.mkdtemp(prefix="ddr-replay-view-")) / f"{source.name}.rrd"
-    sc = scene(source, **scene_options)
-    return write_recording(sc, out)
+        return write_recording(scene(source, **scene_options), out)
+    out = Path(save)
+    if out.suffix != ".rrd":
+        raise UsageError(f"--save {out}: give a .rrd file name")
+    with output_file(out, inputs=[source], force=force, command="view"):
+        return write_recording(scene(source, **scene_options), out)
 
 
 def figures(paths: Sequence[str | Path], out_dir: str | Path, *, fmt: str = "png", force: bool = False,
@@ -144,19 +142,12 @@ def figures(paths: Sequence[str | Path], out_dir: str | Path, *, fmt: str = "png
     if fmt not in FORMATS:
         raise UsageError(f"--format {fmt!r}: choose png or pdf")
     out = Path(out_dir)
-    for p in paths:
-        if Path(p).resolve() == out.resolve():
-            raise UsageError("the output folder is an input")
-    out.mkdir(parents=True, exist_ok=True)
-    targets = [out / f"trajectory.{fmt}", out / f"velocity_errors.{fmt}"]
-    if any(t.exists() for t in targets) and not force:
-        from ddr_replay.errors import OutputError
-
-        raise OutputError("figures exist; pass --force to overwrite them", path=out)
-    scenes = []
-    for p in paths:
-        sc = scene(p, **scene_options)
-        if "controller" in sc.labels:
-            sc.name = f"{sc.name} ({sc.labels['controller']})"
-        scenes.append(sc)
-    return write_figures(scenes, out, fmt)
+    targets = (f"trajectory.{fmt}", f"velocity_errors.{fmt}")  # other files in the folder are no concern
+    with output_dir(out, inputs=paths, force=force, command="figures", targets=targets):
+        scenes = []
+        for p in paths:
+            sc = scene(p, **scene_options)
+            if "controller" in sc.labels:
+                sc.name = f"{sc.name} ({sc.labels['controller']})"
+            scenes.append(sc)
+        return write_figures(scenes, out, fmt)

@@ -7,12 +7,12 @@ to a local origin (Rerun stores float32); the origin is logged at ``/world/origi
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ddr_replay.memory import release_freed
+from ddr_replay.outputs import _temp_beside, finish_temp
 from ddr_replay.viz.scene import Scene
 
 COLORS = {"reference": (160, 160, 160), "ground_truth": (40, 40, 40), "wheel_odom": (230, 140, 30),
@@ -70,8 +70,7 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
     out = Path(out)
     ox, oy = scene.origin()
     three_d = any(p.z is not None and p.z.size and float(np.ptp(p.z)) > 0.05 for p in scene.paths.values())
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
+    tmp = str(_temp_beside(out))
     entities: list[str] = []
     try:
         rec = rr.RecordingStream("ddr_replay", recording_id=scene.name)
@@ -134,7 +133,7 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
                              columns=rr.Scalars.columns(scalars=level))
             entities.append(f"/dropout/{name}")
         rec.disconnect()  # writes the footer: only then does the file read back
-        os.replace(tmp, out)
+        finish_temp(Path(tmp), out)  # the umask's mode; never onto a device or a folder
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
