@@ -301,9 +301,10 @@ def metrics(
     laps: Laps = None,
     auto_window: AutoWindow = False,
     velocity_error: VelErr = "inner",
-    alignment: Annotated[str, typer.Option("--align", help="Estimation errors: none, origin or se2 alignment.")] = "none",
+    alignment: Annotated[str, typer.Option("--align", help="Estimation errors: none, origin, se3 (Umeyama) or se2 (in the xy plane: projected first).")] = "none",
     association: Annotated[str, typer.Option("--associate", help="interpolate ground truth, or nearest within --tolerance.")] = "interpolate",
     tolerance: Annotated[float, typer.Option("--tolerance", help="Nearest association tolerance (s).")] = 0.02,
+    max_gap: Annotated[float | None, typer.Option("--max-gap", help="Interpolation never bridges a ground-truth gap longer than this (s; default 3 periods of the sparser source).")] = None,
     reference: Annotated[str | None, typer.Option("--reference", help="circle:cx,cy,r,omega | file:PATH | topic:/x | fit. " + FIT_HELP + " (the tracking metrics are skipped).")] = None,
     truth: Annotated[str | None, typer.Option("--truth", help="Pose topic to take estimation errors against (default: the ground_truth role).")] = None,
     preset: Annotated[str | None, typer.Option("--preset", help="Controller preset (default: the log's scenario).")] = None,
@@ -322,11 +323,11 @@ def metrics(
     from ddr_replay.checks import metric_options
 
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error,
-                        alignment=alignment, association=association, tolerance_s=tolerance))
+                        alignment=alignment, association=association, tolerance_s=tolerance, max_gap_s=max_gap))
     result = pipeline.metrics(
         log, state=state, steady_from=steady_from, steady_to=steady_to, laps=laps, auto_window=auto_window,
         velocity_error=velocity_error, association=association, tolerance_s=tolerance, alignment=alignment,
-        reference=reference, truth=truth, preset=preset, roles=parse_role_overrides(role or []),
+        max_gap_s=max_gap, reference=reference, truth=truth, preset=preset, roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage),
     )
     if as_json:
@@ -490,8 +491,8 @@ def run(
     from ddr_replay import pipeline
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.logs.roles import parse_role_overrides
-    from ddr_replay.outputs import output_dir
     from ddr_replay.checks import option
+    from ddr_replay.outputs import output_dir
 
     if workers is not None:
         option(workers, "--workers", low=1, high=MAX_WORKERS, integer=True)

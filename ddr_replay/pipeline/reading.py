@@ -85,6 +85,11 @@ def export(
 
 
 def _export(log_path: Path, topic: str, out: Path, fmt: str, time: str, options: ReadOptions | None) -> dict:
+    from ddr_replay.pipeline.evaluating import parse_tf_source
+
+    tf = parse_tf_source(topic)
+    if tf is not None:
+        return _export_tf(log_path, tf, out, fmt, time, options)
     with open_log(log_path, options) as log:
         series = log.read(topic, time=time)
     if fmt == "tum":
@@ -109,6 +114,29 @@ def _export(log_path: Path, topic: str, out: Path, fmt: str, time: str, options:
             "time_source": series.time_source}
 
 
+def _export_tf(log_path: Path, tf: tuple[str, str, str], out: Path, fmt: str, time: str,
+               options: ReadOptions | None) -> dict:
+    """A TF chain ``TOPIC:PARENT.CHILD`` as a trajectory: the child's pose in the parent frame at the
+    stamps of the chain's densest dynamic transform."""
+    from ddr_replay.pipeline.evaluating import tf_chain
+
+    topic, parent, child = tf
+    with open_log(log_path, options) as log:
+        t_ns, trans, rot = tf_chain(log, topic, parent, child, time=time)
+    with atomic_path(out) as tmp:
+        if fmt == "tum":
+            _write_tum(tmp, t_ns, trans, rot)
+        else:
+            import pandas as pd
+
+            frame = pd.DataFrame({"t_ns": t_ns, "frame_id": parent, "child_frame_id": child,
+                                  **{k: v for k, v in zip(("x", "y", "z"), trans.T, strict=True)},
+                                  **{k: v for k, v in zip(("qx", "qy", "qz", "qw"), rot.T, strict=True)}})
+            (frame.to_csv if fmt == "csv" else frame.to_parquet)(tmp, index=False)
+    return {"out": str(out), "format": fmt, "rows": int(t_ns.size), "time_source": time,
+            "columns": ["t_ns", "frame_id", "child_frame_id", "x", "y", "z", "qx", "qy", "qz", "qw"]}
+
+
 def _format_from_suffix(out: Path) -> str:
     suffix = out.suffix.lower().lstrip(".")
     if suffix in EXPORT_FORMATS:
@@ -120,8 +148,6 @@ def _format_from_suffix(out: Path) -> str:
 
 def _write_tum(path: Path, t_ns: np.ndarray, position: np.ndarray, orientation: np.ndarray) -> None:
     """TUM RGB-D format: ``timestamp tx ty tz qx qy qz qw``, timestamp in seconds (evo reads it)."""
-    sec = t_ns // 1_000_000_000
-    nsec = t_ns % 1_000_000_000
-    with path.open("w", encoding="ascii") as f:
-        for s, ns, p, q in zip(sec.tolist(), nsec.tolist(), position.tolist(), orientation.tolist(), strict=True):
-            f.write(f"{s}.{ns:09d} {p[0]:.9f} {p[1]:.9f} {p[2]:.9f} {q[0]:.9f} {q[1]:.9f} {q[2]:.9f} {q[3]:.9f}\n")
+    from ddr_replay.logs.trajectory_files import write_tum
+
+    write_tum(path, t_ns, position, orientation)

@@ -46,7 +46,7 @@ from ddr_replay.pipeline.common import log_roles
 RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
             "figure_format", "faults", "salvage"}
 METRIC_KEYS = {"steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
-               "tolerance_s"}
+               "tolerance_s", "max_gap_s"}
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
 
 
@@ -266,7 +266,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
         metrics.update(tracking_or_skipped(control, skipped, **{k: v for k, v in cfg.metrics.items() if k in
                                                                 ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
     est = estimation_of(log, role_map, ekf_run, truth=cfg.truth, tracks=tracks,
-                        **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment")})
+                        **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment", "max_gap_s")})
     if est is not None:
         metrics["estimation"] = est
     elif ekf_run is not None:
@@ -502,11 +502,16 @@ def report(s: dict) -> str:
     if "estimation" in m:
         est = m["estimation"]
         lines += [f"## Estimation errors against `{est['ground_truth']}`", "",
-                  f"Association {est['association']}, alignment {est['alignment']}; APE translation RMSE as evo computes it.",
-                  "", "| source | topic | APE RMSE (m) | yaw RMSE (rad) | v RMSE (m/s) | omega RMSE (rad/s) |",
-                  "|---|---|---|---|---|---|"]
+                  f"Association {est['association']}, alignment {est['alignment']}. APE translation RMSE over the "
+                  "positions in 3-D (evo's definition; `ddr-replay ape` gives evo's pairs too); the dimension column "
+                  "says whether the data were planar or projected. Estimates inside a ground-truth gap longer than "
+                  "the gap limit are not compared (dropped column).",
+                  "", "| source | topic | pairs | dropped | dimension | APE RMSE (m) | yaw RMSE (rad) | v RMSE (m/s) | "
+                  "omega RMSE (rad/s) |", "|---|---|---|---|---|---|---|---|---|"]
         for name, src in est["sources"].items():
-            lines.append(f"| {name} | `{src['topic']}` | {src['ape_translation_rmse']:.4f} | {src['yaw']['rmse']:.4f} | "
+            dropped = (src.get("association") or {}).get("dropped_in_gaps", 0)
+            lines.append(f"| {name} | `{src['topic']}` | {src['associated']} | {dropped} | {src.get('dimension', '')} | "
+                         f"{_fmt(src['ape_translation_rmse'])} | {_fmt(src['yaw']['rmse'])} | "
                          f"{_fmt(src.get('v', {}).get('rmse'))} | {_fmt(src.get('omega', {}).get('rmse'))} |")
         lines.append("")
     if s["skipped"]:

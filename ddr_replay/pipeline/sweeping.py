@@ -167,6 +167,8 @@ def sweep(logs: Sequence[str | Path], grid: str | Path | Grid, out_dir: str | Pa
             raise OutputError("output folder holds something else than a sweep; choose another or pass --force",
                               path=out)
         store = TaskStore(store_path)
+        if store.garbled:
+            notes.append(f"{store_path}: {store.garbled} line(s) are no task's record; those tasks run again")
         tasks = plan(paths, grid, base, options=options, roles=roles)
         check_same_sweep(store, tasks, force, out)
         todo = [t for t in tasks if not store.done(t.id, retry_failed=retry_failed)]
