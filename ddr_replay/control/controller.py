@@ -1,6 +1,7 @@
 """The intelligent controller: Kanayama -> FBL inner law with an adaptive RBF disturbance estimate ->
-velocity command (paper sections 3-5). One class, stepped tick by tick, used by the open-loop
-re-simulation and the closed-loop simulator alike.
+velocity command (docs/method.md sections 3-5). One class for the closed-loop simulator, which calls
+``step`` at each tick, and the open-loop re-simulation, which runs every tick at once
+(``open_loop``).
 
 At each tick with measured pose ``(x, y, theta)`` and body velocity ``v = (v_x, omega)``:
 

@@ -1,4 +1,4 @@
-"""The reduced DDR dynamics of the paper (section 2): ``M v' + C v + tau_d = B tau``.
+"""The reduced DDR dynamics of the paper (docs/method.md section 2): ``M v' + C v + tau_d = B tau``.
 
 ``v = [v_x, omega]``; ``tau = [tau_right, tau_left]``. ``L`` is used exactly as the paper's parameter
 tables give it (it calls L the wheel separation).

@@ -1,4 +1,5 @@
-"""Kanayama's pose controller (paper section 4): pose error in the robot frame -> velocity command."""
+"""Kanayama's pose controller (docs/method.md section 4): pose error in the robot frame -> velocity
+command."""
 
 from __future__ import annotations
 

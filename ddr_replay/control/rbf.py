@@ -1,4 +1,4 @@
-"""A Gaussian RBF network per velocity component (paper section 3).
+"""A Gaussian RBF network per velocity component (docs/method.md section 3).
 
 ``phi_j(s) = exp(-(s - c_j)^2 / (2 sigma_j^2))``, ``d^ = w . phi(s)``; adaptation ``w' = eta v~ phi``,
 integrated with explicit Euler at the control period.

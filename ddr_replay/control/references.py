@@ -2,7 +2,7 @@
 
 ``at(t)`` takes seconds since the reference's start (scalar or array) and returns a
 ``ReferenceSample`` with ``x, y, theta`` (world frame), ``v, omega`` (the feed-forward ``v_d,
-omega_d``) and ``dv, domega``. A circle (paper section 6): ``x = cx + r cos(w t + phase)``,
+omega_d``) and ``dv, domega``. A circle (docs/method.md section 6): ``x = cx + r cos(w t + phase)``,
 ``y = cy + r sin(w t + phase)``, ``theta = atan2(y', x')``, ``v = r |w|``, ``omega = w``.
 """
 

@@ -1,4 +1,5 @@
-"""Open-loop re-simulation: the controller stepped over a logged state stream.
+"""Open-loop re-simulation: the controller run over a logged state stream, every tick at once
+(``IntelligentController.open_loop``).
 
 Tick alignment (the rules the closed-loop simulator follows too, so that a simulated log is
 reproduced exactly):

@@ -1,8 +1,9 @@
 """From a topic's records to robot_localization measurements (ros_filter.cpp's prepare* functions).
 
 Vectorized over the messages of one topic. Frames come from static (or latest) transforms, as the
-node's lookups fall back to the latest transform (robot_localization.md 3.3). Messages whose stamp is
-older than the previous one on the same topic are dropped, as the node's callbacks do.
+node's lookups fall back to the latest transform (docs/robot_localization.md section 3.3). Messages
+whose stamp is older than the previous one on the same topic are dropped, as the node's callbacks
+do.
 """
 
 from __future__ import annotations
@@ -216,7 +217,8 @@ def prepare_pose(
     what = f"{sensor.display} ({series.topic})"
 
     if imu:
-        # Orientation of an IMU: offset by the mounting and rotated by its yaw only (3.3 step 5).
+        # Orientation of an IMU: offset by the mounting and rotated by its yaw only
+        # (docs/robot_localization.md 3.3 step 5).
         R_bi, _t = frames.lookup(cfg.base_link_frame, frame, what)
         r0, p0, y0 = rpy_from_matrix(R_bi[None])[0]
         rpy = rpy_from_matrix(R_msg)
@@ -266,7 +268,8 @@ def prepare_pose(
 
 
 def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index, cfg, frames, *, imu, threshold):
-    """Differential pose: consecutive poses of the topic become a body-frame velocity (3.3 step 7)."""
+    """Differential pose: consecutive poses of the topic become a body-frame velocity
+    (docs/robot_localization.md 3.3 step 7)."""
     uv = np.asarray(sensor.update_vector, bool)
     if keep.size < 2:
         return _finish(series, keep[:0], sensor_index, PART_TWIST, threshold, _base(0), cfg.two_d_mode)
@@ -314,7 +317,8 @@ def prepare_twist(
     sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames, *, threshold: float,
     flags6: np.ndarray, extra_flags: np.ndarray | None,
 ) -> Measurements:
-    """prepareTwist: into base_link, with the lever arm of the sensor's offset (3.4)."""
+    """prepareTwist: into base_link, with the lever arm of the sensor's offset
+    (docs/robot_localization.md 3.4)."""
     keep = _arrival_keep(series)
     frame = (frame_ids[keep[0]] if keep.size else "") or cfg.base_link_frame
     R, t = frames.lookup(cfg.base_link_frame, frame, f"{sensor.display} ({series.topic})")
@@ -370,7 +374,7 @@ def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int,
                 g_s = (np.swapaxes(Rq, 1, 2) @ g) @ R_bi  # R_t^-1 R(q)^-1 g
             else:
                 g_s = np.swapaxes(Rq, 1, 2) @ g  # R(q)^-1 g, in the IMU frame
-            a[has_q] -= g_s[has_q]  # removed in the IMU frame, before rotating (3.5, humble order)
+            a[has_q] -= g_s[has_q]  # in the IMU frame, before rotating (docs/robot_localization.md 3.5)
             gravity_from_state = ~has_q  # no orientation: the engine removes R(state)^T g
         cov = _override(part.linear_acceleration_covariance[keep].copy(), sensor, slice(12, 15))
         parts = _base(keep.size)
@@ -390,7 +394,8 @@ def prepare_sensor(series: rec.TimeSeries, sensor: SensorConfig, sensor_index: i
                    frames: Frames) -> list[Measurements]:
     """All measurement parts of one input topic."""
     uv = np.asarray(sensor.update_vector, bool)
-    accel_flags = uv[12:15] if uv[12:15].any() else None  # odom/twist do not clear them (3.1)
+    # odom/twist do not clear the acceleration flags (docs/robot_localization.md 3.1)
+    accel_flags = uv[12:15] if uv[12:15].any() else None
     kind = sensor.kind
     if kind == "imu":
         if not isinstance(series, rec.ImuSamples):

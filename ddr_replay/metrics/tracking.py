@@ -1,4 +1,4 @@
-"""Tracking errors against the reference (paper-method.md section 9, Table I).
+"""Tracking errors against the reference (docs/method.md section 9, Table I).
 
 E_x, E_y: ``x_r - x``, ``y_r - y`` (world frame); E_theta: ``wrap(theta_r - theta)``; E_v, E_omega:
 the inner-loop velocity error ``v~ = v - v_c`` (or, as an option, ``v - v_d`` against the

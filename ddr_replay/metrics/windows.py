@@ -2,7 +2,7 @@
 
 Rules (``t`` in seconds from the controller start):
 
-- ``revolution`` (default, paper-method.md section 9): from one full revolution of the reference,
+- ``revolution`` (default, docs/method.md section 9.2): from one full revolution of the reference,
   ``2 pi / |omega|``, to the end; for references without a period, from 10 % of the run;
 - ``explicit``: from ``start_s`` (and to ``end_s``) as given;
 - ``laps``: from ``k`` full revolutions;

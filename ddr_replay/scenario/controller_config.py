@@ -1,4 +1,4 @@
-"""The trajectory-tracking controller's parameters (paper-method.md sections 2-7) and its presets.
+"""The trajectory-tracking controller's parameters (docs/method.md sections 2-7) and its presets.
 
 Every **(option)** of the method is a field here: ``d`` (centre-of-mass offset), ``rbf_input``,
 ``vr_dot``, ``conversion``. Presets hold the paper's values; any field can be overridden.
@@ -45,7 +45,7 @@ class ReferenceConfig:
 @dataclass(frozen=True)
 class ControllerConfig:
     preset: str = "create3"
-    # plant model (paper section 2)
+    # plant model (docs/method.md section 2)
     m: float = 2.5
     I_z: float = 0.5
     d: float = 0.0  # centre of mass ahead of the axle midpoint (option; 0 makes C = 0)

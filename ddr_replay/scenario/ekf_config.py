@@ -70,7 +70,7 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class ControlConfig:
-    """use_control: cmd_vel turned into an acceleration in predict (robot_localization 3.8)."""
+    """use_control: cmd_vel turned into an acceleration in predict (docs/robot_localization.md section 3.8)."""
 
     enabled: bool = False
     topic: str = "role:cmd_vel"

@@ -1,6 +1,6 @@
 """Built-in EKF configurations.
 
-``paper``: the seed paper's fusion (paper-method.md section 8): wheel odometry's vx, vy, vyaw;
+``paper``: the seed paper's fusion (docs/method.md section 8): wheel odometry's vx, vy, vyaw;
 lidar and visual odometry as differential x, y, yaw (so a visual-odometry re-initialisation cannot
 make the pose jump); the IMU's yaw rate; P0 = 1e-9, Q = 0.05 on the diagonal; 2-D mode. Sensors
 the log has no topic for are skipped (with a note).
