@@ -5,7 +5,7 @@ visual odometry 15 Hz) and replays it with the paper preset:
 
     python benchmarks/ekf_speed.py [--minutes 10] [--dir DIR]
 
-Goal (issue 3): at least 100k measurement updates per second for the default (fast) engine.
+Goal: at least 100k measurement updates per second for the default (fast) engine.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
 Prints the wall time of each stage and of the whole run, the real-time factor, and each stage as a
 ratio of the raw read of the same log (numbers that compare across machines). With
 --memory-minutes it also runs a log of that length in a fresh process and prints its peak memory.
-Goals (issue 9): at least 300x real time end to end on the 2-core machine, under 500 MB for an hour.
+Goals: at least 300x real time end to end on the 2-core machine, under 500 MB for an hour.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ messages per second of each way of reading, and the ratios, from one run on this
 
     python benchmarks/read_speed.py [--count 200000] [--dir DIR]
 
-Goal (issue 2): typed extraction at least 3x rosbags' deserialization.
+Goal: typed extraction at least 3x rosbags' deserialization.
 """
 
 from __future__ import annotations

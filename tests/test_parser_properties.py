@@ -1,4 +1,4 @@
-"""Property tests of the option and file parsers (issue 14): whatever the text, they return a checked
+"""Property tests of the option and file parsers: whatever the text, they return a checked
 value or raise the project's own error (a DdrReplayError: one line, exit 2), nothing else."""
 
 from __future__ import annotations

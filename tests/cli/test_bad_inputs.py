@@ -1,5 +1,5 @@
 """Bad inputs, whatever they are, end in one line on stderr naming the option or file (exit 2), or a
-failed check (exit 1): never a traceback, never a silent exit 0 (issue 14).
+failed check (exit 1): never a traceback, never a silent exit 0 (docs/architecture.md section 4).
 
 Each case runs the console script in a subprocess, as a user would; the cases run concurrently (one
 module-scoped pool), so the table can grow without the suite's time growing with it."""

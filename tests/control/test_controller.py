@@ -1,4 +1,4 @@
-"""The controller's properties from the method (paper-method.md sections 3-5)."""
+"""The controller's properties from the method (docs/method.md sections 3-5)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The EKF against closed-form expectations (robot_localization.md section 5 style cases), end to end
+"""The EKF against closed-form expectations (docs/robot_localization.md sections 1-3), end to end
 from a log and a robot_localization parameter file."""
 
 from __future__ import annotations

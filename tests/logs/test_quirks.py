@@ -1,4 +1,4 @@
-"""The real-log quirks of ../shared/docs/libraries.md, each reproduced on a log written here."""
+"""Quirks that real logs and their libraries show, each reproduced on a log written here."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The closed-loop simulator: determinism, ordinary logs, the plant's Create3 behaviour, and the
-re-simulation reproducing its commands (issue 4's acceptance)."""
+re-simulation reproducing its commands (docs/method.md section 10)."""
 
 from __future__ import annotations
 
