@@ -1,0 +1,101 @@
+"""ddr-replay tune: a small search improves its objective, writes every file, is seeded and
+resumable, and its configurations repeat through `ekf` and `run`."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app, global_flags_first
+
+pytest.importorskip("optuna")
+runner = CliRunner()
+LOG = "sample_logs/create3_intelligent_smooth"
+HOLDOUT = "sample_logs/create3_intelligent_rugged"
+FILES = ("tuned.yaml", "tuned_native.yaml", "report.md", "trials.parquet", "convergence.png", "tasks.jsonl")
+
+
+def run(*args):
+    return runner.invoke(app, global_flags_first([str(a) for a in args]))
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune") / "out"
+    result = run("tune", LOG, "-o", out, "--trials", 8, "--seed", 3, "--workers", 1, "--holdout", HOLDOUT, "--json")
+    assert result.exit_code == 0, result.stderr
+    return out, json.loads(result.stdout)
+
+
+def test_improves_and_writes_every_file(tuned):
+    out, s = tuned
+    assert {"objective", "before", "after", "holdout", "trials", "config", "ros_config", "parameters"} <= set(s)
+    assert s["objective"] == "ape" and s["trials"] == 8
+    assert s["after"] < s["before"]
+    assert [h["log"] for h in s["holdout"]] == [HOLDOUT] and {"before", "after"} <= set(s["holdout"][0])
+    assert all(name in s["parameters"] and {"before", "after"} <= set(s["parameters"][name])
+               for name in ("process_noise.vx", "sensor.vo.covariance_scale"))
+    for name in FILES:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    trials = pd.read_parquet(out / "trials.parquet")
+    assert len(trials) == 8 and trials["objective"].min() == pytest.approx(s["after"])
+    assert "hold-out" in (out / "report.md").read_text()
+
+
+def test_ros_file_loads_and_holds_only_robot_localization_keys(tuned):
+    from ddr_replay.scenario.robot_localization import load_robot_localization
+
+    out, s = tuned
+    cfg = load_robot_localization(out / "tuned.yaml")  # an unknown key is an error there
+    assert not [n for n in cfg.notes if "unknown" in n]
+    assert "# x: was 0.05" in (out / "tuned.yaml").read_text() or "was 0.05" in (out / "tuned.yaml").read_text()
+    result = run("ekf", LOG, "--config", out / "tuned.yaml", "--json")
+    assert result.exit_code == 0, result.stderr
+    q = s["parameters"]["process_noise.vx"]["after"]
+    assert cfg.process_noise_covariance[6, 6] == pytest.approx(q, rel=1e-12)
+
+
+def test_native_file_repeats_the_reported_ape_through_run(tuned, tmp_path):
+    out, s = tuned
+    result = run("run", LOG, "--ekf-config", out / "tuned_native.yaml", "-o", tmp_path / "run", "--no-recording",
+                 "--no-figures")
+    assert result.exit_code == 0, result.stderr
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["estimation"]["sources"]["fused"]["ape_translation_rmse"] == pytest.approx(s["after"], rel=1e-9)
+
+
+def test_seeded_and_resumable(tuned, tmp_path):
+    out, s = tuned
+    again = run("tune", LOG, "-o", tmp_path / "b", "--trials", 8, "--seed", 3, "--workers", 2, "--json")
+    assert again.exit_code == 0, again.stderr
+    other = json.loads(again.stdout)
+    assert other["parameters"] == s["parameters"] and other["after"] == s["after"]
+    resumed = run("tune", LOG, "-o", tmp_path / "b", "--trials", 8, "--seed", 3, "--workers", 1, "--json")
+    assert resumed.exit_code == 0, resumed.stderr
+    assert json.loads(resumed.stdout)["evaluated"] == 0
+    clash = run("tune", LOG, "-o", tmp_path / "b", "--trials", 8, "--seed", 4, "--workers", 1)
+    assert clash.exit_code == 2 and "another tune" in clash.stderr
+
+
+def test_innovation_objective_without_truth(tmp_path):
+    result = run("tune", LOG, "-o", tmp_path / "n", "--objective", "nll", "--trials", 4, "--workers", 1, "--json")
+    assert result.exit_code == 0, result.stderr
+    s = json.loads(result.stdout)
+    assert s["after"] <= s["before"] and all(n.startswith("sensor.") for n in s["parameters"])
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--params", "process_noise.vxx"), "unknown state"),
+    (("--params", "process_noise.vx=1:0"), "LOW < HIGH"),
+    (("--params", "sensor.nope.covariance_scale"), "no sensor named"),
+    (("--params", "frequency"), "--params"),
+    (("--objective", "mse"), "--objective"),
+])
+def test_bad_options_are_one_line(tmp_path, args, words):
+    result = run("tune", LOG, "-o", tmp_path / "x", "--trials", 2, "--workers", 1, *args)
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], result.stderr
