@@ -243,6 +243,26 @@ class SlipStatusSamples(TimeSeries):
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
+class ScanSamples(TimeSeries):
+    """sensor_msgs/LaserScan. ``ranges`` is ``(n, k)`` with k the most beams of any scan: a scan with
+    fewer beams is padded with NaN, ``beams`` holds each scan's own count. Beam j of scan i points at
+    ``angle_min[i] + j * angle_increment[i]`` in ``frame_id``; ``t_ns`` is the first beam's time."""
+
+    angle_min: np.ndarray  # (n,) rad
+    angle_max: np.ndarray  # (n,) rad
+    angle_increment: np.ndarray  # (n,) rad
+    time_increment: np.ndarray  # (n,) s between beams
+    scan_time: np.ndarray  # (n,) s between scans
+    range_min: np.ndarray  # (n,) m
+    range_max: np.ndarray  # (n,) m
+    beams: np.ndarray  # (n,) int64
+    ranges: np.ndarray  # (n, k) float32 m, as recorded (NaN, inf, out-of-range values kept)
+    intensities: np.ndarray  # (n, k) float32, NaN where the scan has none
+
+    _flatten: ClassVar[dict[str, tuple[str, ...] | str]] = {"ranges": "range", "intensities": "intensity"}
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
 class GenericSamples(TimeSeries):
     """Any other type: the message's numeric and string fields by path (``pose.position.x``)."""
 

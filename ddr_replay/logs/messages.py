@@ -129,5 +129,16 @@ class MessageFactory:
             header=self.header(stamp_ns, frame_id), integrated_x=float(x), integrated_y=float(y), frame_id=int(frame), last_squal=int(squal)
         )
 
+    def laser_scan(self, stamp_ns: int, *, frame_id: str = "laser", angle_min: float = -np.pi, angle_max: float = np.pi,
+                   angle_increment: float = 0.0, time_increment: float = 0.0, scan_time: float = 0.0,
+                   range_min: float = 0.0, range_max: float = 0.0, ranges: Sequence[float] = (),
+                   intensities: Sequence[float] = ()):
+        return self._t("sensor_msgs/msg/LaserScan")(
+            header=self.header(stamp_ns, frame_id), angle_min=float(angle_min), angle_max=float(angle_max),
+            angle_increment=float(angle_increment), time_increment=float(time_increment), scan_time=float(scan_time),
+            range_min=float(range_min), range_max=float(range_max), ranges=np.asarray(ranges, np.float32),
+            intensities=np.asarray(intensities, np.float32),
+        )
+
     def slip_status(self, stamp_ns: int, slipping: bool, frame_id: str = "base_link"):
         return self._t("irobot_create_msgs/msg/SlipStatus")(header=self.header(stamp_ns, frame_id), is_slipping=bool(slipping))

@@ -1,0 +1,166 @@
+"""scan-odom: lidar odometry from a log's LaserScan topic; and the same, in memory, for ekf and run."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import TopicError, TransformError, UsageError
+from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.logs.log import Log
+from ddr_replay.outputs import atomic_path, output_file
+from ddr_replay.pipeline.common import parse_static_tf
+
+SCAN_ODOM_FORMATS = ("tum", "csv", "parquet")
+SCAN_ODOM_TOPIC = "/odom_scan"
+
+
+def laser_mount(log: Log, frame: str, base_frame: str,
+                static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()) -> tuple[np.ndarray, np.ndarray] | None:
+    """(translation, quaternion) of base <- laser from the log's static TF (and ``--static-tf``), the
+    dynamic /tf only if the static tree does not connect them; None when the scans are in the base frame."""
+    from ddr_replay.logs import TransformBuffer
+
+    frame, base_frame = frame.lstrip("/"), base_frame.lstrip("/")
+    if not frame or frame == base_frame:
+        return None
+
+    def with_user(buffer: TransformBuffer) -> TransformBuffer:
+        for parent, child, t, q in static_tfs:
+            buffer.set_static(parent, child, t, q)
+        return buffer
+
+    static = with_user(TransformBuffer(log.transforms(time="log", static_only=True)))
+    try:
+        t, q = static.lookup(base_frame, frame)
+    except TransformError:
+        try:
+            t, q = with_user(TransformBuffer(log.transforms(time="log"))).lookup(base_frame, frame)
+        except TransformError as err:
+            raise TransformError(f"the scans are in {frame}, and the log has no transform to {base_frame} ({err}); "
+                                 f"give it with --static-tf \"{base_frame} {frame} X Y Z ROLL PITCH YAW\"") from None
+    return np.asarray(t, float), np.asarray(q, float)
+
+
+def pick_scan_topic(log: Log, scan: str | None) -> str:
+    from ddr_replay.logs.scans import LASER_SCAN, scan_topics
+
+    types = log.topic_types()
+    if scan is not None:
+        if scan not in types:
+            raise TopicError(f"--scan {scan}: the log has no such topic (LaserScan topics: "
+                             f"{', '.join(scan_topics(types)) or 'none'})", path=log.path)
+        if types[scan] != LASER_SCAN:
+            raise TopicError(f"--scan {scan}: it is {types[scan]}, not {LASER_SCAN}", path=log.path)
+        return scan
+    found = scan_topics(types)
+    if not found:
+        raise TopicError("the log has no sensor_msgs/msg/LaserScan topic", path=log.path)
+    return found[0]
+
+
+def derive(log: Log, scan: str | None = None, *, topic: str = SCAN_ODOM_TOPIC, base_frame: str = "base_link",
+           world_frame: str = "odom", static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
+           time_source: str = "header", config=None):
+    """(ScanOdometryResult, scan topic) of the log's LaserScan topic (``scan``, or the first found)."""
+    from ddr_replay.logs.scans import read_scans
+    from ddr_replay.scan_odometry import scan_odometry
+
+    name = pick_scan_topic(log, scan)
+    scans = read_scans(log, name, time=time_source)
+    frames = [f for f in dict.fromkeys(scans.frame_id.tolist()) if f]
+    mount = laser_mount(log, frames[0], base_frame, static_tfs) if frames else None
+    result = scan_odometry(scans, mount=mount, config=config, topic=topic, world_frame=world_frame,
+                           base_frame=base_frame)
+    return result, name
+
+
+def scan_odom(
+    path: str | Path,
+    out: str | Path,
+    *,
+    scan: str | None = None,
+    fmt: str | None = None,
+    write_log: str | Path | None = None,
+    topic: str = SCAN_ODOM_TOPIC,
+    base_frame: str = "base_link",
+    world_frame: str = "odom",
+    static_tfs: Sequence[str] = (),
+    time: str = "header",
+    force: bool = False,
+    options: ReadOptions | None = None,
+) -> dict:
+    """Lidar odometry of a log's scans to a trajectory file (TUM, CSV, Parquet), and optionally a copy
+    of the log with it as ``topic``; returns the summary."""
+    import contextlib
+
+    start = _now()
+    out = Path(out)
+    fmt = (fmt or {".csv": "csv", ".parquet": "parquet"}.get(out.suffix.lower(), "tum")).lower()
+    if fmt not in SCAN_ODOM_FORMATS:
+        raise UsageError(f"--format {fmt!r}: choose one of {', '.join(SCAN_ODOM_FORMATS)}")
+    if not topic.startswith("/") or topic.strip() != topic or len(topic) < 2:
+        raise UsageError(f"--topic {topic!r}: a topic name starts with / (e.g. /odom_scan)")
+    tfs = [parse_static_tf(t) for t in static_tfs]
+    log_path = Path(path)
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(output_file(out, inputs=[log_path], force=force, command="scan-odom"))
+        if write_log is not None:
+            stack.enter_context(output_file(Path(write_log), inputs=[log_path], force=force, command="scan-odom",
+                                            log_folder=True))
+        log = stack.enter_context(open_log(log_path, options))
+        if write_log is not None and topic in log.topic_names:
+            raise UsageError(f"--topic {topic}: the log has that topic already; choose another name")
+        result, name = derive(log, scan, topic=topic, base_frame=base_frame, world_frame=world_frame,
+                              static_tfs=tfs, time_source=time)
+        odo = result.odometry
+        with atomic_path(out) as tmp:
+            if fmt == "tum":
+                from ddr_replay.logs.trajectory_files import write_tum
+
+                write_tum(tmp, odo.t_ns, odo.position, odo.orientation)
+            elif fmt == "csv":
+                odo.to_dataframe().to_csv(tmp, index=False)
+            else:
+                odo.to_dataframe().to_parquet(tmp, index=False)
+        summary = {"log": str(log.path), "topic": name, **result.summary(), "registration_s": round(result.elapsed_s, 4),
+                   "outputs": {"trajectory": str(out), "format": fmt}}
+        if write_log is not None:
+            summary["outputs"]["log"] = _write_log(log, odo, Path(write_log), topic)
+    summary["elapsed_s"] = round(_now() - start, 4)
+    return summary
+
+
+def _write_log(log: Log, odo, target: Path, topic: str) -> str:
+    """The input's topics plus ``topic`` (nav_msgs/Odometry), received when their scans were."""
+    import shutil
+    import tempfile
+
+    from ddr_replay.logs.messages import MessageFactory
+    from ddr_replay.logs.typesys import writer_typestore
+    from ddr_replay.logs.writer import copy_with_topics
+    from ddr_replay.outputs import replace_with
+
+    f = MessageFactory(writer_typestore())
+    messages = []
+    for i in range(len(odo)):
+        msg = f.odometry(int(odo.header_ns[i] or odo.t_ns[i]), frame_id=str(odo.frame_id[i]),
+                         child_frame_id=str(odo.child_frame_id[i]), position=odo.position[i],
+                         orientation=odo.orientation[i], linear=odo.linear_velocity[i], angular=odo.angular_velocity[i],
+                         pose_covariance=odo.pose_covariance[i].reshape(-1),
+                         twist_covariance=odo.twist_covariance[i].reshape(-1))
+        messages.append((int(odo.log_ns[i]), msg))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    try:
+        copy_with_topics(log, tmp / "log", {topic: ("nav_msgs/msg/Odometry", messages)})
+        replace_with(tmp / "log", target, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return str(target)
+
+
+def _now() -> float:
+    return time.perf_counter()

@@ -1,0 +1,78 @@
+"""The per-iteration arithmetic of ``registration.register`` in one numba call (the KD-tree query stays in
+scipy): line fits of the neighbours, robust weights, and the Gauss-Newton sums. Importing this module
+compiles it, or loads it from numba's on-disk cache."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+njit = nb.njit(cache=True, fastmath=False, nogil=True)
+
+
+@njit
+def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g, r_out, w_out):
+    """Fill H (3, 3) and g (3,) for the points ``P`` (m, 2) at pose translation (x, y); returns how many
+    points had a usable line. ``r_out`` / ``w_out`` get the residuals and weights of those points."""
+    m, k = dist.shape
+    for a in range(3):
+        g[a] = 0.0
+        for b in range(3):
+            H[a, b] = 0.0
+    used = 0
+    for i in range(m):
+        if not dist[i, 0] <= max_distance:
+            continue
+        cnt = 0
+        cx = 0.0
+        cy = 0.0
+        for j in range(k):
+            if dist[i, j] <= max_distance:
+                cx += map_points[idx[i, j], 0]
+                cy += map_points[idx[i, j], 1]
+                cnt += 1
+        if cnt < 3:
+            continue
+        cx /= cnt
+        cy /= cnt
+        sxx = 0.0
+        syy = 0.0
+        sxy = 0.0
+        for j in range(k):
+            if dist[i, j] <= max_distance:
+                dx = map_points[idx[i, j], 0] - cx
+                dy = map_points[idx[i, j], 1] - cy
+                sxx += dx * dx
+                syy += dy * dy
+                sxy += dx * dy
+        spread = np.sqrt((sxx - syy) ** 2 + 4.0 * sxy * sxy)
+        small = 0.5 * (sxx + syy - spread)
+        big = 0.5 * (sxx + syy + spread)
+        if small > 0.1 * max(big, 1e-12):
+            continue  # the neighbours do not lie on a line
+        angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        nx = -np.sin(angle)
+        ny = np.cos(angle)
+        px = P[i, 0]
+        py = P[i, 1]
+        r = nx * (px - cx) + ny * (py - cy)
+        j0 = nx
+        j1 = ny
+        j2 = ny * (px - x) - nx * (py - y)
+        w = kernel * kernel / ((kernel + r * r) * (kernel + r * r))  # Geman-McClure
+        H[0, 0] += w * j0 * j0
+        H[0, 1] += w * j0 * j1
+        H[0, 2] += w * j0 * j2
+        H[1, 1] += w * j1 * j1
+        H[1, 2] += w * j1 * j2
+        H[2, 2] += w * j2 * j2
+        g[0] += w * j0 * r
+        g[1] += w * j1 * r
+        g[2] += w * j2 * r
+        r_out[used] = r
+        w_out[used] = w
+        used += 1
+    H[1, 0] = H[0, 1]
+    H[2, 0] = H[0, 2]
+    H[2, 1] = H[1, 2]
+    return used
