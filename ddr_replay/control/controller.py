@@ -22,6 +22,7 @@ import numpy as np
 
 from ddr_replay.control import dynamics, kanayama, rbf
 from ddr_replay.control.rbf import RBFNetwork
+from ddr_replay.control.references import ReferenceSample
 from ddr_replay.scenario.controller_config import ControllerConfig
 
 
@@ -66,6 +67,13 @@ def saturate(v, omega, cfg: ControllerConfig):
 
 
 class IntelligentController:
+    """The law is written once, over arrays of ticks (``open_loop``); ``step`` runs it on one tick.
+
+    Steps 1-6 hold no state of their own except three recursions, carried between calls: the previous
+    tick's ``v_c`` (the backward difference of step 3), the RBF weights (step 7: a running sum over the
+    ticks) and, for ``conversion = "integrate"``, the command state (fed back through the saturation,
+    so a loop over the ticks)."""
+
     def __init__(self, cfg: ControllerConfig, reference) -> None:
         self.cfg = cfg
         self.reference = reference
@@ -79,18 +87,55 @@ class IntelligentController:
         self._prev_vr: np.ndarray | None = None
         self._cmd_state: np.ndarray | None = None
 
-    def outer(self, t: float, x: float, y: float, theta: float) -> tuple:
-        """Reference and Kanayama loop: (reference sample, e_x, e_y, e_theta, v_c)."""
+    # -- the law, over n ticks: every argument and result has the ticks on its first axis ----------
+
+    def _outer(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray) -> tuple:
+        """Steps 1-2: the reference (n, 7: x, y, theta, v_d, omega_d, v_d', omega_d'), the errors
+        (n, 3: e_x, e_y, e_theta) and ``v_c`` (n, 2)."""
         cfg = self.cfg
         ref = self.reference.at(t)
+        reference = np.empty((t.shape[0], 7))
+        for j, a in enumerate((ref.x, ref.y, ref.theta, ref.v, ref.omega, ref.dv, ref.domega)):
+            reference[:, j] = a  # a constant (a scalar) fills its column
+        xr, yr, thr, vd, wd = reference[:, :5].T
         xc, yc = x + cfg.d * np.cos(theta), y + cfg.d * np.sin(theta)
-        e_x, e_y, e_th = kanayama.pose_error(xc, yc, theta, float(ref.x), float(ref.y), float(ref.theta))
-        v_c = np.array(kanayama.velocity_command(e_x, e_y, e_th, float(ref.v), float(ref.omega), cfg.k1, cfg.k2, cfg.k3))
-        return ref, e_x, e_y, e_th, v_c
+        errors = kanayama.pose_error(xc, yc, theta, xr, yr, thr)
+        v_c = np.column_stack(kanayama.velocity_command(*errors, vd, wd, cfg.k1, cfg.k2, cfg.k3))
+        return reference, np.column_stack(errors), v_c
+
+    def _vr_dot(self, reference: np.ndarray, v_c: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """Step 3's ``v_r'``: the reference's derivative, or the backward difference of ``v_c`` (zero at
+        the first tick and where ``dt <= 0``). Remembers the last ``v_c``."""
+        if self.cfg.vr_dot == "feedforward":
+            vr_dot = reference[:, 5:7].copy()
+        else:
+            vr_dot = np.zeros_like(v_c)
+            prev = np.vstack([self._prev_vr if self._prev_vr is not None else v_c[:1], v_c[:-1]])
+            ok = dt > 0
+            if self._prev_vr is None:
+                ok[0] = False
+            vr_dot[ok] = (v_c[ok] - prev[ok]) / dt[ok, None]
+        self._prev_vr = v_c[-1].copy()
+        return vr_dot
+
+    def _inner(self, v: np.ndarray, v_r: np.ndarray, vr_dot: np.ndarray, dt: np.ndarray) -> dict:
+        """Steps 4-7: the RBF estimate, the torques and the model's acceleration; the weights adapt
+        (explicit Euler at ``dt``) after each tick."""
+        cfg = self.cfg
+        v_tilde = v - v_r
+        s = v_tilde if cfg.rbf_input == "v_tilde" else v
+        phi_v, phi_w = self.net_v.activations(s[:, 0]), self.net_omega.activations(s[:, 1])
+        w_v = self._running_weights(self.net_v, v_tilde[:, 0], phi_v, dt)
+        w_w = self._running_weights(self.net_omega, v_tilde[:, 1], phi_w, dt)
+        d_hat = np.column_stack([rbf.dot(w_v, phi_v), rbf.dot(w_w, phi_w)])
+        tau0, tau1, acc0, acc1 = self._law(v[:, 0], v[:, 1], v_tilde[:, 0], v_tilde[:, 1], vr_dot[:, 0],
+                                           vr_dot[:, 1], d_hat[:, 0], d_hat[:, 1])
+        return {"v_tilde": v_tilde, "phi_v": phi_v, "phi_omega": phi_w, "w_v": w_v, "w_omega": w_w,
+                "d_hat": d_hat, "tau": np.column_stack([tau0, tau1]), "accel": np.column_stack([acc0, acc1])}
 
     def _law(self, v0, v1, vt0, vt1, vrd0, vrd1, dh0, dh1) -> tuple:
-        """tau = B^-1 C v + B^-1 M (v_r' - Lambda v~ - d^) and v' = M^-1 (B tau - C v), written out on
-        the 2 x 2 matrices (the matrix products' arithmetic, equal up to rounding), for scalars or arrays."""
+        """Steps 5-6: tau = B^-1 C v + B^-1 M (v_r' - Lambda v~ - d^) and v' = M^-1 (B tau - C v),
+        written out on the 2 x 2 matrices (the matrix products' arithmetic, equal up to rounding)."""
         cfg = self.cfg
         (m00, _), (_, m11) = self.M
         (b00, b01), (b10, b11) = self.B
@@ -107,100 +152,6 @@ class IntelligentController:
         f1 = (b10 * tau0 + b11 * tau1) - cv1
         return tau0, tau1, n00 * f0 + n01 * f1, n10 * f0 + n11 * f1
 
-    def inner(self, v: np.ndarray, v_r: np.ndarray, vr_dot: np.ndarray, dt: float) -> dict:
-        """FBL + RBF on the velocity loop for reference ``v_r`` (the Kanayama output): torques, the
-        model's acceleration, and the network's update (explicit Euler at ``dt``)."""
-        cfg = self.cfg
-        v_tilde = v - v_r
-        s = v_tilde if cfg.rbf_input == "v_tilde" else v
-        phi_v = self.net_v.activations(s[0])
-        phi_w = self.net_omega.activations(s[1])
-        w_v, w_w = self.net_v.weights.copy(), self.net_omega.weights.copy()
-        d_hat = np.array([self.net_v.estimate(phi_v), self.net_omega.estimate(phi_w)])
-        tau0, tau1, acc0, acc1 = self._law(float(v[0]), float(v[1]), float(v_tilde[0]), float(v_tilde[1]),
-                                           float(vr_dot[0]), float(vr_dot[1]), float(d_hat[0]), float(d_hat[1]))
-        tau, accel = np.array([tau0, tau1]), np.array([acc0, acc1])
-        self.net_v.adapt(v_tilde[0], phi_v, dt)
-        self.net_omega.adapt(v_tilde[1], phi_w, dt)
-        return {"v_tilde": v_tilde, "phi_v": phi_v, "phi_omega": phi_w, "w_v": w_v, "w_omega": w_w,
-                "d_hat": d_hat, "tau": tau, "accel": accel}
-
-    def step(self, t: float, x: float, y: float, theta: float, v_x: float, omega: float, dt: float) -> ControlStep:
-        cfg = self.cfg
-        ref, e_x, e_y, e_th, v_c = self.outer(t, x, y, theta)
-        v = np.array([v_x, omega])
-        if cfg.vr_dot == "feedforward":
-            vr_dot = np.array([float(ref.dv), float(ref.domega)])
-        elif self._prev_vr is None or dt <= 0:
-            vr_dot = np.zeros(2)
-        else:
-            vr_dot = (v_c - self._prev_vr) / dt
-        self._prev_vr = v_c
-        inner = self.inner(v, v_c, vr_dot, dt)
-        accel = inner["accel"]
-        if cfg.conversion == "integrate":
-            if self._cmd_state is None:
-                self._cmd_state = v.copy()
-            cmd_raw = self._cmd_state + dt * accel
-        else:
-            cmd_raw = v + dt * accel
-        cmd = np.array(saturate(cmd_raw[0], cmd_raw[1], cfg))
-        if cfg.conversion == "integrate":
-            self._cmd_state = cmd.copy()  # the command state cannot wind up past the limits
-        return ControlStep(t, float(ref.x), float(ref.y), float(ref.theta), float(ref.v), float(ref.omega),
-                           e_x, e_y, e_th, v_c, vr_dot, inner["v_tilde"], inner["phi_v"], inner["phi_omega"],
-                           inner["d_hat"], inner["w_v"], inner["w_omega"], inner["tau"], accel, cmd_raw, cmd)
-
-    def open_loop(self, t: np.ndarray, dt: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray,
-                  v_x: np.ndarray, omega: np.ndarray) -> dict[str, np.ndarray]:
-        """``step`` over every tick at once, for states that do not depend on the commands (the
-        open-loop re-simulation): the same arithmetic, bit for bit, with the weights' Euler recursion
-        as a running sum. Leaves the controller as ``step`` tick by tick would."""
-        cfg = self.cfg
-        n = t.shape[0]
-        ref = self.reference.at(t)
-        full = lambda a: np.broadcast_to(np.asarray(a, float), (n,))  # noqa: E731  (constant references)
-        xr, yr, thr, vd, wd = (full(a) for a in (ref.x, ref.y, ref.theta, ref.v, ref.omega))
-        xc, yc = x + cfg.d * np.cos(theta), y + cfg.d * np.sin(theta)
-        e_x, e_y, e_th = kanayama.pose_error(xc, yc, theta, xr, yr, thr)
-        vc0, vc1 = kanayama.velocity_command(e_x, e_y, e_th, vd, wd, cfg.k1, cfg.k2, cfg.k3)
-        v_c = np.column_stack([vc0, vc1])
-        if cfg.vr_dot == "feedforward":
-            vr_dot = np.column_stack([full(ref.dv), full(ref.domega)])
-        else:
-            vr_dot = np.zeros((n, 2))
-            prev = np.vstack([self._prev_vr if self._prev_vr is not None else v_c[:1], v_c[:-1]])
-            ok = dt > 0
-            if self._prev_vr is None:
-                ok[0] = False
-            vr_dot[ok] = (v_c[ok] - prev[ok]) / dt[ok, None]
-        v = np.column_stack([v_x, omega])
-        v_tilde = v - v_c
-        s = v_tilde if cfg.rbf_input == "v_tilde" else v
-        phi_v, phi_w = self.net_v.activations(s[:, 0]), self.net_omega.activations(s[:, 1])
-        w_v = self._running_weights(self.net_v, v_tilde[:, 0], phi_v, dt)
-        w_w = self._running_weights(self.net_omega, v_tilde[:, 1], phi_w, dt)
-        d_hat = np.column_stack([rbf.dot(w_v, phi_v), rbf.dot(w_w, phi_w)])
-        tau0, tau1, acc0, acc1 = self._law(v[:, 0], v[:, 1], v_tilde[:, 0], v_tilde[:, 1], vr_dot[:, 0],
-                                           vr_dot[:, 1], d_hat[:, 0], d_hat[:, 1])
-        accel = np.column_stack([acc0, acc1])
-        if cfg.conversion == "integrate":  # the command state feeds back through the saturation
-            cmd_raw, cmd = np.empty((n, 2)), np.empty((n, 2))
-            state = self._cmd_state if self._cmd_state is not None else v[0].copy()
-            for i in range(n):
-                cmd_raw[i] = state + dt[i] * accel[i]
-                cmd[i] = saturate(cmd_raw[i, 0], cmd_raw[i, 1], cfg)
-                state = cmd[i]
-            self._cmd_state = state.copy()
-        else:
-            cmd_raw = v + dt[:, None] * accel
-            cmd = np.column_stack(saturate(cmd_raw[:, 0], cmd_raw[:, 1], cfg))
-        self._prev_vr = v_c[-1].copy()
-        return {"reference": np.column_stack([xr, yr, thr, vd, wd]), "errors": np.column_stack([e_x, e_y, e_th]),
-                "v_c": v_c, "vr_dot": vr_dot, "v_tilde": v_tilde, "d_hat": d_hat, "tau": np.column_stack([tau0, tau1]),
-                "accel": accel, "cmd_raw": cmd_raw, "cmd": cmd, "phi_v": phi_v, "phi_omega": phi_w,
-                "w_v": w_v, "w_omega": w_w}
-
     @staticmethod
     def _running_weights(net: RBFNetwork, v_tilde: np.ndarray, phi: np.ndarray, dt: np.ndarray) -> np.ndarray:
         """The weights used at each tick; the network ends with those after the last tick's update."""
@@ -208,3 +159,54 @@ class IntelligentController:
         w = np.cumsum(np.vstack([net.weights[None, :], steps]), axis=0)  # sequential sums, as adapt's
         net.weights = w[-1].copy()
         return w[:-1]
+
+    def _command(self, v: np.ndarray, accel: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step 6's command before and after the saturation: ``v + dt v'``, or the command state
+        integrated (it feeds back through the saturation, so it cannot wind up past the limits)."""
+        cfg = self.cfg
+        if cfg.conversion != "integrate":
+            cmd_raw = v + dt[:, None] * accel
+            return cmd_raw, np.column_stack(saturate(cmd_raw[:, 0], cmd_raw[:, 1], cfg))
+        cmd_raw, cmd = np.empty_like(accel), np.empty_like(accel)
+        state = self._cmd_state if self._cmd_state is not None else v[0].copy()
+        for i in range(accel.shape[0]):
+            cmd_raw[i] = state + dt[i] * accel[i]
+            cmd[i] = saturate(cmd_raw[i, 0], cmd_raw[i, 1], cfg)
+            state = cmd[i]
+        self._cmd_state = state.copy()
+        return cmd_raw, cmd
+
+    # -- the entry points ------------------------------------------------------------------------------
+
+    def open_loop(self, t: np.ndarray, dt: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray,
+                  v_x: np.ndarray, omega: np.ndarray) -> dict[str, np.ndarray]:
+        """The law over every tick at once, for states that do not depend on the commands (the open-loop
+        re-simulation). Leaves the controller as ``step`` tick by tick would."""
+        t, dt = np.asarray(t, float), np.asarray(dt, float)
+        reference, errors, v_c = self._outer(t, *(np.asarray(a, float) for a in (x, y, theta)))
+        vr_dot = self._vr_dot(reference, v_c, dt)
+        v = np.column_stack([v_x, omega]).astype(float, copy=False)
+        inner = self._inner(v, v_c, vr_dot, dt)
+        cmd_raw, cmd = self._command(v, inner["accel"], dt)
+        return {"reference": reference[:, :5], "errors": errors, "v_c": v_c, "vr_dot": vr_dot,
+                "v_tilde": inner["v_tilde"], "d_hat": inner["d_hat"], "tau": inner["tau"], "accel": inner["accel"],
+                "cmd_raw": cmd_raw, "cmd": cmd, "phi_v": inner["phi_v"], "phi_omega": inner["phi_omega"],
+                "w_v": inner["w_v"], "w_omega": inner["w_omega"]}
+
+    def step(self, t: float, x: float, y: float, theta: float, v_x: float, omega: float, dt: float) -> ControlStep:
+        """One tick of the law (``open_loop`` on a single tick)."""
+        out = self.open_loop(*(np.array([a], float) for a in (t, dt, x, y, theta, v_x, omega)))
+        (x_r, y_r, theta_r, v_d, omega_d), (e_x, e_y, e_th) = out["reference"][0].tolist(), out["errors"][0].tolist()
+        return ControlStep(float(t), x_r, y_r, theta_r, v_d, omega_d, e_x, e_y, e_th,
+                           *(out[k][0] for k in ("v_c", "vr_dot", "v_tilde", "phi_v", "phi_omega", "d_hat", "w_v",
+                                                 "w_omega", "tau", "accel", "cmd_raw", "cmd")))
+
+    def outer(self, t: float, x: float, y: float, theta: float) -> tuple:
+        """Steps 1-2 on one tick: (reference sample, e_x, e_y, e_theta, v_c)."""
+        reference, errors, v_c = self._outer(*(np.array([a], float) for a in (t, x, y, theta)))
+        return ReferenceSample(*reference[0].tolist()), *errors[0].tolist(), v_c[0]
+
+    def inner(self, v: np.ndarray, v_r: np.ndarray, vr_dot: np.ndarray, dt: float) -> dict:
+        """Steps 4-7 on one tick, for the velocity-loop reference ``v_r``; the weights adapt."""
+        out = self._inner(*(np.asarray(a, float)[None] for a in (v, v_r, vr_dot, dt)))
+        return {k: a[0] for k, a in out.items()}

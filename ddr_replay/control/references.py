@@ -41,11 +41,6 @@ class Circle:
     kind: str = "circle"
 
     def at(self, t) -> ReferenceSample:
-        if np.ndim(t) == 0:  # one tick: the same ufuncs on a scalar, without the array overhead
-            a = self.omega * float(t) + self.phase
-            theta = (a + np.sign(self.omega) * np.pi / 2 + np.pi) % (2 * np.pi) - np.pi
-            return ReferenceSample(self.cx + self.r * np.cos(a), self.cy + self.r * np.sin(a), theta,
-                                   self.r * abs(self.omega), self.omega, 0.0, 0.0)
         t = np.asarray(t, float)
         a = self.omega * t + self.phase
         x = self.cx + self.r * np.cos(a)
