@@ -99,3 +99,8 @@ def test_bad_options_are_one_line(tmp_path, args, words):
     assert result.exit_code == 2, result.output
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], result.stderr
+
+
+def test_missing_truth_topic_is_one_line(tmp_path):
+    result = run("tune", LOG, "-o", tmp_path / "g", "--truth", "/no_such_topic", "--trials", 2, "--workers", 1)
+    assert result.exit_code == 2 and "no such topic" in result.stderr
