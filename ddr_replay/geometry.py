@@ -5,6 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles (rad, a scalar or an array) into [-pi, pi): ``(a + pi) mod 2 pi - pi``, the modulo taking
+    the divisor's sign. The one wrap of the controller, the metrics and scan odometry; the EKF replay
+    keeps robot_localization's own ``angles::normalize_angle`` (C fmod, into (-pi, pi]),
+    ``estimation.state.normalize_angle``, as the node does."""
+    return (np.asarray(a, float) + np.pi) % (2 * np.pi) - np.pi
+
+
 def normalize(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     return q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -5,19 +5,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddr_replay.geometry import wrap_angle
+
 
 # Each function takes scalars (one tick) or arrays (every tick at once), with the same arithmetic.
-
-
-def wrap(a):
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def pose_error(x, y, theta, x_r, y_r, theta_r) -> tuple:
     """[e_x, e_y] = Rot(theta)^T [x_r - x, y_r - y], e_theta = wrap(theta_r - theta)."""
     c, s = np.cos(theta), np.sin(theta)
     dx, dy = x_r - x, y_r - y
-    return c * dx + s * dy, -s * dx + c * dy, wrap(theta_r - theta)
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta_r - theta)
 
 
 def velocity_command(e_x, e_y, e_theta, v_d, omega_d, k1: float, k2: float, k3: float) -> tuple:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ddr_replay.errors import ConfigError
+from ddr_replay.geometry import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -25,10 +26,6 @@ class ReferenceSample:
     omega: np.ndarray
     dv: np.ndarray
     domega: np.ndarray
-
-
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -45,7 +42,7 @@ class Circle:
         a = self.omega * t + self.phase
         x = self.cx + self.r * np.cos(a)
         y = self.cy + self.r * np.sin(a)
-        theta = _wrap(a + np.sign(self.omega) * np.pi / 2)  # atan2(y', x') of the tangent
+        theta = wrap_angle(a + np.sign(self.omega) * np.pi / 2)  # atan2(y', x') of the tangent
         one = np.ones_like(t)
         return ReferenceSample(x, y, theta, self.r * abs(self.omega) * one, self.omega * one, 0 * t, 0 * t)
 
@@ -113,7 +110,7 @@ class Path2D:
         omega = np.gradient(heading, self.t)
         dv = np.gradient(speed, self.t)
         domega = np.gradient(omega, self.t)
-        return ReferenceSample(x, y, _wrap(np.interp(t, self.t, heading)), np.interp(t, self.t, speed),
+        return ReferenceSample(x, y, wrap_angle(np.interp(t, self.t, heading)), np.interp(t, self.t, speed),
                                np.interp(t, self.t, omega), np.interp(t, self.t, dv), np.interp(t, self.t, domega))
 
 
@@ -168,7 +165,7 @@ def fit_circle(t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> Circle:
     r = float(np.sqrt(c + cx * cx + cy * cy))
     angle = np.unwrap(np.arctan2(y - cy, x - cx))
     omega, phase = np.polyfit(t_s, angle, 1)
-    return Circle(float(cx), float(cy), r, float(omega), float(_wrap(phase)))
+    return Circle(float(cx), float(cy), r, float(omega), float(wrap_angle(phase)))
 
 
 # ``--reference fit`` is refused unless the path is a circle driven along it (thresholds chosen so that
@@ -200,7 +197,7 @@ def circle_fit(t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray 
         heading = None
         if theta is not None:
             tangent = angle + np.sign(fitted.omega) * np.pi / 2
-            heading = float(np.sqrt(np.mean(_wrap(np.asarray(theta, float) - tangent) ** 2)))
+            heading = float(np.sqrt(np.mean(wrap_angle(np.asarray(theta, float) - tangent) ** 2)))
         rel = rms / fitted.r if fitted.r > 0 else float("inf")
     quality = {"cx": fitted.cx, "cy": fitted.cy, "r": fitted.r, "omega": fitted.omega, "phase": fitted.phase,
                "rms_residual_m": rms, "rms_residual_rel": rel, "revolutions": revolutions, "heading_rms_rad": heading,

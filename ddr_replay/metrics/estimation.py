@@ -21,7 +21,7 @@ from ddr_replay import geometry
 from ddr_replay.errors import UsageError
 from ddr_replay.metrics.evaluation import Settings, evaluate_ape
 from ddr_replay.metrics.trajectory import PoseTrajectory
-from ddr_replay.metrics.tracking import Stats, wrap
+from ddr_replay.metrics.tracking import Stats
 from ddr_replay.records import stamps_s
 
 ASSOCIATIONS = ("interpolate", "nearest")
@@ -90,7 +90,7 @@ def estimation_errors(est: Trajectory, gt: Trajectory, *, association: str = "in
         ref_yaw = gt.yaw[ref_rows]
     else:
         at = lambda arr: None if arr is None else np.interp(t_pair, t_gt, arr)  # noqa: E731
-        ref_yaw = wrap(np.interp(t_pair, t_gt, gt_yaw))
+        ref_yaw = geometry.wrap_angle(np.interp(t_pair, t_gt, gt_yaw))
     out = {
         "associated": int(a.pairs),
         "alignment": alignment,
@@ -100,7 +100,7 @@ def estimation_errors(est: Trajectory, gt: Trajectory, *, association: str = "in
                            if a.method == "interpolate" else {"t_max_diff_s": tolerance_s})},
         "ape_translation_rmse": ev.errors.stats.rmse,
         "position": Stats.of(ev.errors.errors).to_json(),
-        "yaw": Stats.of(wrap(est.yaw[rows] + angle - ref_yaw)).to_json(),
+        "yaw": Stats.of(geometry.wrap_angle(est.yaw[rows] + angle - ref_yaw)).to_json(),
     }
     ref_v, ref_w = at(gt.v), at(gt.omega)
     if est.v is not None and ref_v is not None:

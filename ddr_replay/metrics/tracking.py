@@ -1,6 +1,6 @@
 """Tracking errors against the reference (docs/method.md section 9, Table I).
 
-E_x, E_y: ``x_r - x``, ``y_r - y`` (world frame); E_theta: ``wrap(theta_r - theta)``; E_v, E_omega:
+E_x, E_y: ``x_r - x``, ``y_r - y`` (world frame); E_theta: ``wrap_angle(theta_r - theta)``; E_v, E_omega:
 the inner-loop velocity error ``v~ = v - v_c`` (or, as an option, ``v - v_d`` against the
 feed-forward). Also along-track and cross-track errors (the position error in the reference's own
 frame: along its direction of travel and to its left) and the heading error.
@@ -12,11 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ddr_replay.geometry import wrap_angle
+
 ROWS = ("E_x", "E_y", "E_theta", "E_v", "E_omega")
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a, float) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -48,12 +46,12 @@ def tracking_errors(state: np.ndarray, reference: np.ndarray, velocity_error: np
     return {
         "E_x": dx,
         "E_y": dy,
-        "E_theta": wrap(reference[:, 2] - state[:, 2]),
+        "E_theta": wrap_angle(reference[:, 2] - state[:, 2]),
         "E_v": velocity_error[:, 0],
         "E_omega": velocity_error[:, 1],
         "along_track": c * dx + s * dy,  # > 0: the robot is behind the reference
         "cross_track": -s * dx + c * dy,  # > 0: the robot is right of the reference path
-        "heading": wrap(reference[:, 2] - state[:, 2]),
+        "heading": wrap_angle(reference[:, 2] - state[:, 2]),
     }
 
 

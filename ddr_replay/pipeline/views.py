@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ddr_replay.errors import DdrReplayError, UsageError
+from ddr_replay.geometry import wrap_angle
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
 from ddr_replay.outputs import atomic_path, output_dir, output_file
@@ -96,7 +97,7 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
         sc.controller_start_ns = int(ct.t_ns[0] - ct.t_s[0] * 1e9)
         sc.reference = Path2D(ct.t_ns, ct.reference[:, 0], ct.reference[:, 1])
         sc.series["errors/pose"] = Series(ct.t_ns, ct.reference[:, :3] - ct.state[:, :3], ("x", "y", "theta"))
-        sc.series["errors/pose"].values[:, 2] = (sc.series["errors/pose"].values[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        sc.series["errors/pose"].values[:, 2] = wrap_angle(sc.series["errors/pose"].values[:, 2])
         sc.series["errors/velocity"] = Series(ct.t_ns, ct.v_tilde, ("v", "omega"))
         sc.series["velocity/v"] = Series(ct.t_ns, np.column_stack([ct.state[:, 3], ct.v_c[:, 0], ct.cmd[:, 0], ct.logged_cmd[:, 0]]),
                                          ("measured", "reference", "command", "logged"))

@@ -24,7 +24,8 @@ from scipy.spatial import cKDTree
 
 from ddr_replay import geometry
 from ddr_replay import records as rec
-from ddr_replay.scan_odometry.points import deskew, scan_points, valid_beams, voxel_downsample, voxel_keys
+from ddr_replay.geometry import wrap_angle
+from ddr_replay.scan_odometry.points import all_scan_points, deskew, valid_beams, voxel_downsample, voxel_keys
 from ddr_replay.scan_odometry.registration import UNCONSTRAINED_VAR, Match, register, rotation
 
 ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
@@ -69,18 +70,14 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a * b for SE(2) poses (x, y, yaw)."""
     R = rotation(a[2])
     xy = a[:2] + R @ b[:2]
-    return np.array([xy[0], xy[1], _wrap(a[2] + b[2])])
+    return np.array([xy[0], xy[1], wrap_angle(a[2] + b[2])])
 
 
 def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a^-1 * b."""
     R = rotation(a[2])
     xy = R.T @ (b[:2] - a[:2])
-    return np.array([xy[0], xy[1], _wrap(b[2] - a[2])])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+    return np.array([xy[0], xy[1], wrap_angle(b[2] - a[2])])
 
 
 class LocalMap:
@@ -101,7 +98,7 @@ class LocalMap:
         start = np.flatnonzero(np.concatenate([[True], sk[1:] != sk[:-1]]))
         rank = np.arange(sk.size) - np.repeat(start, np.diff(np.append(start, sk.size)))
         self.points = pts[np.sort(order[rank < self.per_voxel])]
-        self.tree = cKDTree(self.points) if self.points.shape[0] else None
+        self.tree = cKDTree(self.points, balanced_tree=False, compact_nodes=False) if self.points.shape[0] else None  # faster to build, as fast to query
 
 
 @dataclass
@@ -168,10 +165,10 @@ class ScanOdometry:
             # constant-velocity prior would otherwise run away there. The covariance says so.
             self.stats["degenerate"] += 1
             delta = match.pose - self.pose
-            delta[2] = _wrap(delta[2])
+            delta[2] = wrap_angle(delta[2])
             for d in match.degenerate:
                 delta -= d * float(d @ delta)
-            match = dataclasses.replace(match, pose=np.array([*(self.pose[:2] + delta[:2]), _wrap(self.pose[2] + delta[2])]))
+            match = dataclasses.replace(match, pose=np.array([*(self.pose[:2] + delta[:2]), wrap_angle(self.pose[2] + delta[2])]))
         self.threshold.update(between(guess, match.pose), self.max_range)
         motion = between(self.pose, match.pose)
         self._velocity = motion / dt
@@ -224,8 +221,8 @@ def scan_odometry(scans: rec.ScanSamples, *, mount: tuple[np.ndarray, np.ndarray
     max_range = cfg.max_range or float(min(np.median(finite_max) if finite_max.size else 30.0, 30.0))
     voxel = cfg.voxel or default_voxel(max_range)
     odo = ScanOdometry(cfg, voxel, max_range)
-    for i in range(n):
-        odo.add(int(scans.t_ns[i]), *scan_points(scans, i, valid, mount, with_times=True))
+    for i, (points, times) in enumerate(all_scan_points(scans, valid, mount)):
+        odo.add(int(scans.t_ns[i]), points, times)
     record = odometry_record(odo.poses, scans, topic=topic, world_frame=world_frame, base_frame=base_frame)
     xy = record.position[:, :2]
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(record) > 1 else 0.0

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ddr_replay.geometry import wrap_angle
+
 NEIGHBOURS = 5  # map points per line fit
 EIGEN_FLOOR = 1e-2  # information below this fraction of the largest eigenvalue (comparable units) counts as none
 UNCONSTRAINED_VAR = 1e6  # variance of what a planar scan does not measure (z, roll, pitch), REP 105 style
@@ -72,7 +74,7 @@ def register(points: np.ndarray, tree: cKDTree, map_points: np.ndarray, guess: n
     sigma2 = float((wts * r**2).sum() / max(wsum - 3.0, 1.0)) if r.size else 1.0
     sigma2 = max(sigma2, sigma_floor**2)
     rms = float(np.sqrt((wts * r**2).sum() / wsum)) if wsum > 0 else float("nan")
-    x[2] = (x[2] + np.pi) % (2 * np.pi) - np.pi
+    x[2] = wrap_angle(x[2])
     return Match(x, covariance_of(H, sigma2, lever), inliers, it, rms, ok, degenerate_directions(H, lever))
 
 
