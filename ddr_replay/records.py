@@ -295,7 +295,9 @@ class GenericSamples(TimeSeries):
         return cols
 
 
-_STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
+# robot_localization's 15 states, in its order: the one list of their names (estimation.state,
+# scenario.ekf_config and the fault injection use it).
+STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -323,9 +325,9 @@ class EstimateTrace:
 
     def columns(self) -> dict[str, np.ndarray]:
         cols: dict[str, np.ndarray] = {"t_ns": self.t_ns}
-        for i, name in enumerate(_STATE_NAMES):
+        for i, name in enumerate(STATE_NAMES):
             cols[name] = self.state[:, i]
-        for i, name in enumerate(_STATE_NAMES):
+        for i, name in enumerate(STATE_NAMES):
             cols[f"var_{name}"] = self.variance[:, i]
         names = np.array(list(self.sensor_names) + ["predict"], dtype=object)
         cols["sensor"] = names[self.sensor]  # -1 picks "predict"

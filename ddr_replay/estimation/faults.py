@@ -33,7 +33,7 @@ from ddr_replay.logs.roles import RoleMap
 KINDS = ("drop", "noise", "bias", "inflate", "jump")
 ALIASES = {"vo": "visual_odom", "lidar": "lidar_odom", "wheel": "wheel_odom", "odom": "wheel_odom",
            "imu": "imu", "gt": "ground_truth", "cmd": "cmd_vel"}
-FIELDS = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
+FIELDS = rec.STATE_NAMES  # a fault may touch any state
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, Pro
 from ddr_replay.estimation.measurement import DROP_NON_FINITE, DROP_NONE, PART_NAMES, Measurements
 from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
-from ddr_replay.estimation.state import STATE_NAMES, TWO_D_INDICES
+from ddr_replay.estimation.state import AX, STATE_NAMES, TWO_D_INDICES
 from ddr_replay.logs import TransformBuffer, clock
 from ddr_replay.logs.log import Log
 from ddr_replay.logs.roles import RoleMap
@@ -75,9 +75,8 @@ class EkfRun:
         out = {"t": self.result.last_t_ns / 1e9, "t_ns": int(self.result.last_t_ns)}
         if start_ns is not None:
             out["t_from_start_s"] = (int(self.result.last_t_ns) - self.arrival_offset_ns - start_ns) / 1e9
-        for i, name in enumerate(STATE_NAMES):
-            if name in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw"):
-                out[name] = float(x[i])
+        for i, name in enumerate(STATE_NAMES[:AX]):  # pose and velocities, not the accelerations
+            out[name] = float(x[i])
         return out
 
     @property

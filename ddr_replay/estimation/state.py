@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddr_replay.records import STATE_NAMES
+
 X, Y, Z, ROLL, PITCH, YAW, VX, VY, VZ, VROLL, VPITCH, VYAW, AX, AY, AZ = range(15)
 STATE_SIZE = 15
-STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
 ANGLES = (ROLL, PITCH, YAW)
 # What two_d_mode "measures" as zero in every measurement (forceTwoD), with variance 1e-6.
 TWO_D_INDICES = (Z, ROLL, PITCH, VZ, VROLL, VPITCH, AZ)

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
+from ddr_replay.records import STATE_NAMES
+
 SENSOR_KINDS = ("odom", "pose", "twist", "imu")
 # robot_localization's built-in Q diagonal (filter_base.cpp), used when process_noise_covariance is absent.
 DEFAULT_PROCESS_NOISE = (0.05, 0.05, 0.06, 0.03, 0.03, 0.06, 0.025, 0.025, 0.04, 0.01, 0.01, 0.02, 0.01, 0.01, 0.015)

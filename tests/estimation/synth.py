@@ -9,6 +9,7 @@ import numpy as np
 from ddr_replay import geometry
 from ddr_replay.logs.messages import MessageFactory
 from ddr_replay.logs.writer import LogWriter
+from ddr_replay.records import STATE_NAMES
 
 T0 = 1_700_000_000_000_000_000
 COV6 = np.diag([1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4]).reshape(-1)
@@ -76,5 +77,5 @@ def rl_yaml(path: Path, body: str) -> Path:
 
 
 def config(uv_names: list[str]) -> str:
-    names = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
+    names = STATE_NAMES
     return "[" + ", ".join("true" if n in uv_names else "false" for n in names) + "]"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ddr_replay.errors import ConfigError
+from ddr_replay.records import STATE_NAMES
 from ddr_replay.scenario.native import load_native
 from ddr_replay.scenario.presets import load_preset
 
@@ -78,8 +79,7 @@ def test_errors_name_the_key(tmp_path, body, message):
 def test_paper_preset_is_the_papers_configuration():
     cfg = load_preset("paper")
     names = {s.label: s for s in cfg.sensors}
-    fused = {k: [n for n, on in zip(("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw",
-                                     "ax", "ay", "az"), s.update_vector, strict=True) if on] for k, s in names.items()}
+    fused = {k: [n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on] for k, s in names.items()}
     assert fused == {"wheel": ["vx", "vy", "vyaw"], "lidar": ["x", "y", "yaw"], "vo": ["x", "y", "yaw"], "imu": ["vyaw"]}
     assert names["lidar"].differential and names["vo"].differential and not names["wheel"].differential
     assert cfg.two_d_mode
