@@ -50,9 +50,19 @@ def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g,
         big = 0.5 * (sxx + syy + spread)
         if small > 0.1 * max(big, 1e-12):
             continue  # the neighbours do not lie on a line
-        angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        nx = -np.sin(angle)
-        ny = np.cos(angle)
+        # the normal: the eigenvector of the smaller eigenvalue, from whichever row is better conditioned
+        ax, ay = sxy, small - sxx
+        bx, by = small - syy, sxy
+        na = ax * ax + ay * ay
+        nb_ = bx * bx + by * by
+        if na >= nb_:
+            if na <= 0.0:
+                continue
+            inv = 1.0 / np.sqrt(na)
+            nx, ny = ax * inv, ay * inv
+        else:
+            inv = 1.0 / np.sqrt(nb_)
+            nx, ny = bx * inv, by * inv
         px = P[i, 0]
         py = P[i, 1]
         r = nx * (px - cx) + ny * (py - cy)

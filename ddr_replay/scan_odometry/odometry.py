@@ -35,7 +35,9 @@ ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
 class ScanOdometryConfig:
     voxel: float | None = None  # map voxel (m); None: max_range / 100, within [0.02, 0.25] (KISS-ICP's rule)
     max_range: float | None = None  # m; None: the scans' range_max, at most 30
-    points_per_voxel: int = 2  # more makes noisy bands along walls whose line fits tilt (a corridor then looks constrained)
+    source_voxel_factor: float = 1.5  # the registered points: one per voxel of this many map voxels (KISS-ICP: 1.5)
+    dense_points: int = 150  # the coarser source grid only while it leaves this many points
+    points_per_voxel: int = 1  # more makes noisy bands along walls whose line fits tilt (a corridor then looks constrained)
     initial_sigma: float = 0.3  # m: the correspondence scale before any motion was seen
     min_sigma: float | None = None  # m; None: the voxel size (the threshold never collapses on clean data)
     min_motion: float = 0.01  # m: registrations that moved less than this teach the threshold nothing
@@ -134,7 +136,9 @@ class ScanOdometry:
             self.stats["skipped"] += 1
             return None
         fine = voxel_downsample(points, 0.5 * self.voxel)  # what the map keeps
-        source = voxel_downsample(points, self.voxel)  # what is registered
+        source = voxel_downsample(points, self.config.source_voxel_factor * self.voxel)  # what is registered
+        if source.shape[0] < c.dense_points:  # a sparse scan (a short-range lidar) keeps every voxel's point
+            source = voxel_downsample(points, self.voxel)
         if not self.poses:
             pose = np.zeros(3)
             cov = np.zeros((3, 3))

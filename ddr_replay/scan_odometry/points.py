@@ -52,6 +52,30 @@ def deskew(points: np.ndarray, times: np.ndarray, velocity: np.ndarray) -> np.nd
     return np.column_stack([x, y])
 
 
+def all_scan_points(scans: ScanSamples, valid: np.ndarray, mount: tuple[np.ndarray, np.ndarray] | None):
+    """``scan_points(..., with_times=True)`` of every scan, computed at once: a list of (points, times)."""
+    n, k = scans.ranges.shape
+    rows, j = np.nonzero(valid)
+    r = scans.ranges[rows, j].astype(float)
+    a = scans.angle_min[rows] + j * scans.angle_increment[rows]
+    x, y = r * np.cos(a), r * np.sin(a)
+    if mount is not None:
+        t, q = mount
+        R = _matrix(q)
+        x, y = R[0, 0] * x + R[0, 1] * y + t[0], R[1, 0] * x + R[1, 1] * y + t[1]
+    pts = np.column_stack([x, y])
+    dt = np.where(np.isfinite(scans.time_increment), scans.time_increment, 0.0)
+    times = j * dt[rows]
+    cuts = np.searchsorted(rows, np.arange(1, n))
+    return list(zip(np.split(pts, cuts), np.split(times, cuts), strict=True))
+
+
+def _matrix(q: np.ndarray) -> np.ndarray:
+    """The rotation matrix of quaternion (x, y, z, w)."""
+    cols = [geometry.rotate(np.asarray(q, float), e) for e in np.eye(3)]
+    return np.stack(cols, axis=1)
+
+
 def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     """One int64 key per point for its voxel (2-D cells of ``voxel`` metres)."""
     ij = np.floor(points / voxel).astype(np.int64)
