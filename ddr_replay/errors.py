@@ -5,7 +5,21 @@ Anything that is not a ``DdrReplayError`` is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
+
+
+def did_you_mean(word: object, choices: Iterable[str], *, listing: str | None = None) -> str:
+    """The hint that follows a message naming an unknown ``word``: ``"; did you mean X?"`` for the
+    closest of ``choices`` (difflib's ratio at least 0.6), else ``" (LISTING: a, b, ...)"`` listing every
+    choice when ``listing`` names them (``"keys"``), else ``""``. A set's choices are listed sorted."""
+    import difflib
+
+    names = sorted(choices) if isinstance(choices, set | frozenset) else list(choices)
+    close = difflib.get_close_matches(str(word), names, n=1)
+    if close:
+        return f"; did you mean {close[0]}?"
+    return f" ({listing}: {', '.join(names)})" if listing else ""
 
 
 class DdrReplayError(Exception):

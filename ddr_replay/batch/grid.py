@@ -22,12 +22,11 @@ logged run's. To see what a controller parameter does to the tracking, sweep it 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import itertools
 import math
 from pathlib import Path
 
-from ddr_replay.errors import ConfigError
+from ddr_replay.errors import ConfigError, did_you_mean
 
 NAMESPACES = ("ekf", "controller", "metrics", "fault", "simulate")
 SIMULATE_KEYS = ("floor", "seed", "eta", "controller", "duration_s", "preset")
@@ -59,9 +58,8 @@ class Grid:
 def check_name(name: str, path: Path) -> None:
     head, _, rest = name.partition(".")
     if head not in NAMESPACES:
-        close = difflib.get_close_matches(head, NAMESPACES, n=1)
         raise ConfigError(f"grid: {name!r} names no stage; start it with one of {', '.join(NAMESPACES)}"
-                          + (f" (did you mean {close[0]}?)" if close else ""), path=path)
+                          + did_you_mean(head, NAMESPACES), path=path)
     if head == "fault" and rest:
         raise ConfigError(f"grid: {name!r}: write fault (its values are fault specs)", path=path)
     if head != "fault" and not rest:
@@ -76,8 +74,7 @@ def grid_of(doc, path: Path) -> Grid:
         raise ConfigError("a grid file has a `grid:` table of parameter: [values] (and/or `points:`)", path=path)
     for key in doc:
         if key not in TOP_KEYS:
-            close = difflib.get_close_matches(str(key), TOP_KEYS, n=1)
-            raise ConfigError(f"unknown key {key!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+            raise ConfigError(f"unknown key {key!r}{did_you_mean(key, TOP_KEYS)}", path=path)
     points: list[dict] = []
     grid = doc.get("grid") or {}
     if not isinstance(grid, dict):
@@ -107,9 +104,7 @@ def grid_of(doc, path: Path) -> Grid:
         raise ConfigError("no points: give a `grid:` table or a `points:` list", path=path)
     rank = doc.get("rank")
     if rank is not None and not (isinstance(rank, str) and rank in RANKABLE):
-        close = difflib.get_close_matches(str(rank), RANKABLE, n=1)
-        raise ConfigError(f"rank: {rank!r} is not a metric of a sweep's rows"
-                          + (f"; did you mean {close[0]}?" if close else f" (metrics: {', '.join(RANKABLE)})"),
+        raise ConfigError(f"rank: {rank!r} is not a metric of a sweep's rows{did_you_mean(rank, RANKABLE, listing='metrics')}",
                           path=path)
     return Grid(points=tuple(points), rank=None if rank is None else str(rank), source=str(path))
 

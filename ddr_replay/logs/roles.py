@@ -7,12 +7,11 @@ user has the last word (``--role wheel_odom=/my/odom``). Profile names also matc
 
 from __future__ import annotations
 
-import difflib
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from ddr_replay.errors import UsageError
+from ddr_replay.errors import UsageError, did_you_mean
 
 ROLES = ("wheel_odom", "imu", "lidar_odom", "visual_odom", "cmd_vel", "ground_truth", "wheel_vels")
 
@@ -95,9 +94,7 @@ def parse_role_overrides(items: Iterable[str]) -> dict[str, str]:
 
 def check_role(role: str) -> None:
     if role not in ROLES:
-        close = difflib.get_close_matches(role, ROLES, n=1)
-        hint = f" (did you mean {close[0]}?)" if close else f" (roles: {', '.join(ROLES)})"
-        raise UsageError(f"unknown role {role!r}{hint}")
+        raise UsageError(f"unknown role {role!r}{did_you_mean(role, ROLES, listing='roles')}")
 
 
 def _words(topic: str) -> set[str]:

@@ -7,11 +7,10 @@ Every **(option)** of the method is a field here: ``d`` (centre-of-mass offset),
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from dataclasses import dataclass, field
 
 from ddr_replay.checks import choice, number, numbers, text
-from ddr_replay.errors import ConfigError
+from ddr_replay.errors import ConfigError, did_you_mean
 
 PAPER_CENTRES = (-1.0, -0.5, -0.25, 0.25, 0.5, 1.0)
 PAPER_WIDTHS = (0.3, 0.2, 0.1, 0.1, 0.2, 0.3)
@@ -131,12 +130,10 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
             changes[key] = value
         else:
             valid = sorted(names | {"eta", "lambda"} | {f"reference.{n}" for n in ref_names})
-            close = difflib.get_close_matches(key, valid, n=1)
-            raise ConfigError(f"{where}: unknown parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))
+            raise ConfigError(f"{where}: unknown parameter {key!r}{did_you_mean(key, valid)}")
     for key in ref_changes:
         if key not in ref_names:
-            close = difflib.get_close_matches(key, sorted(ref_names), n=1)
-            raise ConfigError(f"{where}: unknown reference parameter {key!r}" + (f"; did you mean {close[0]}?" if close else ""))
+            raise ConfigError(f"{where}: unknown reference parameter {key!r}{did_you_mean(key, ref_names)}")
     for key, allowed in CHOICES.items():
         if key in changes:
             choice(changes[key], f"{where}: {key}", allowed)

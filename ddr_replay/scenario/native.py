@@ -21,14 +21,13 @@ covariance = { scale = 4.0 }         # "message" (default), { fixed = { vx = 0.0
 
 from __future__ import annotations
 
-import difflib
 import math
 from pathlib import Path
 
 import numpy as np
 
 from ddr_replay.checks import flag, number, numbers, text, threshold
-from ddr_replay.errors import ConfigError
+from ddr_replay.errors import ConfigError, did_you_mean
 from ddr_replay.logs.roles import ROLES
 from ddr_replay.scenario.ekf_config import (
     MAX_FREQUENCY,
@@ -63,9 +62,7 @@ def _unknown(keys, valid: set[str], where: str, path: Path) -> None:
         raise ConfigError(f"{where} {keys!r}: must be a table" if isinstance(valid, set) else where, path=path)
     for key in keys:
         if not isinstance(key, str) or key not in valid:
-            close = difflib.get_close_matches(str(key), sorted(valid), n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]}?" if close else f" (keys: {', '.join(sorted(valid))})"
-            raise ConfigError(f"{where}: unknown key {key!r}{hint}", path=path)
+            raise ConfigError(f"{where}: unknown key {key!r}{did_you_mean(key, valid, listing='keys')}", path=path)
 
 
 def _matrix(value, key: str, path: Path) -> np.ndarray:
@@ -91,9 +88,8 @@ def _fuse(entry: dict, where: str, path: Path) -> tuple[bool, ...]:
         raise ConfigError(f"{where}: say what to fuse, e.g. fuse = [\"vx\", \"vyaw\"]", path=path)
     for n in names:
         if n not in STATE_NAMES:
-            close = difflib.get_close_matches(str(n), STATE_NAMES, n=1)
-            hint = f"; did you mean {close[0]}?" if close else f" (states: {', '.join(STATE_NAMES)})"
-            raise ConfigError(f"{where}.fuse: unknown state {n!r}{hint}", path=path)
+            raise ConfigError(f"{where}.fuse: unknown state {n!r}{did_you_mean(n, STATE_NAMES, listing='states')}",
+                              path=path)
     return tuple(name in names for name in STATE_NAMES)
 
 
@@ -130,8 +126,7 @@ def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
     if (role is None) == (topic is None):
         raise ConfigError(f"{where}: give either role or topic", path=path)
     if role is not None and role not in ROLES:
-        close = difflib.get_close_matches(str(role), ROLES, n=1)
-        raise ConfigError(f"{where}.role: unknown role {role!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+        raise ConfigError(f"{where}.role: unknown role {role!r}{did_you_mean(role, ROLES)}", path=path)
     kind = entry.get("type") or (ROLE_KINDS.get(role, "auto") if role else "auto")
     if kind not in (*SENSOR_KINDS, "auto"):
         raise ConfigError(f"{where}.type: one of {', '.join(SENSOR_KINDS)}", path=path)
@@ -298,8 +293,7 @@ def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str =
         parts = name.split(".")
         if parts[0] in ("process_noise", "initial_covariance") and len(parts) == 2:
             if parts[1] not in STATE_NAMES:
-                close = difflib.get_close_matches(parts[1], STATE_NAMES, n=1)
-                raise ConfigError(f"ekf.{name}: unknown state {parts[1]!r}" + (f"; did you mean {close[0]}?" if close else ""),
+                raise ConfigError(f"ekf.{name}: unknown state {parts[1]!r}{did_you_mean(parts[1], STATE_NAMES)}",
                                   path=path)
             i = STATE_NAMES.index(parts[1])
             matrix = list(ekf[parts[0]])

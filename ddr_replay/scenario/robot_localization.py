@@ -10,14 +10,13 @@ names the closest valid one. YAML is loaded with a SafeLoader that reads ``1e-9`
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from pathlib import Path
 
 import numpy as np
 
-from ddr_replay.errors import ConfigError
+from ddr_replay.errors import ConfigError, did_you_mean
 from ddr_replay.scenario.ekf_config import MAX_FREQUENCY, ControlConfig, EkfConfig, SensorConfig, check_covariance
 from ddr_replay.scenario.yaml_io import load_config_file
 
@@ -90,9 +89,7 @@ def find_node(doc: dict, path: Path, node: str | None = None) -> tuple[str, dict
         for key in (node, node.lstrip("/"), "/" + node.lstrip("/")):
             if key in nodes:
                 return key, nodes[key]
-        close = difflib.get_close_matches(node, list(nodes), n=1)
-        hint = f" (did you mean {close[0]}?)" if close else f" (nodes: {', '.join(nodes)})"
-        raise _err(path, f"no node {node!r}{hint}")
+        raise _err(path, f"no node {node!r}{did_you_mean(node, nodes, listing='nodes')}")
     filters = [n for n, params in nodes.items() if any(k in params for k in FILTER_HINTS)]
     if len(filters) == 1:
         return filters[0], nodes[filters[0]]
@@ -176,9 +173,7 @@ def _check_keys(params: dict, path: Path) -> list[str]:
     notes = []
     for key in params:
         if key not in valid:
-            close = difflib.get_close_matches(key, sorted(valid), n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]}?" if close else ""
-            raise _err(path, f"unknown parameter {key!r}{hint}")
+            raise _err(path, f"unknown parameter {key!r}{did_you_mean(key, valid)}")
         m = _SENSOR_KEY.match(key)
         reason = NO_OFFLINE_MEANING.get(m.group(3) if m else key)
         if reason:
