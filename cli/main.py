@@ -603,6 +603,9 @@ from cli import evaluate as _evaluate  # noqa: E402  (their own module: evo's ma
 
 app.command(name="ape")(_evaluate.ape)
 app.command(name="rpe")(_evaluate.rpe)
+from cli import tune as _tune  # noqa: E402
+
+app.command(name="tune")(_tune.tune)
 
 GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}
 
