@@ -38,6 +38,7 @@ Force = Annotated[bool, typer.Option("--force", help="Replace the files --plot a
 Distro = Annotated[str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")]
 MsgPath = Annotated[list[Path] | None, typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False)]
 Salvage = Annotated[bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")]
+TimeOffset = Annotated[list[str] | None, typer.Option("--time-offset", help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; `ddr-replay sync` estimates them).", show_default=False)]
 
 
 def _run(metric: str, params: dict) -> None:
@@ -58,7 +59,7 @@ def _run(metric: str, params: dict) -> None:
     ev, summary = evaluating.evaluate(
         metric, inputs, settings, time=p["time"], ekf_config=p["ekf_config"], ekf_preset=p["ekf_preset"],
         roles=parse_role_overrides(p["role"] or []),
-        options=_read_options(p["distro"], p["msg_path"], p["salvage"]) if len(inputs) == 3 else None,
+        options=_read_options(p["distro"], p["msg_path"], p["salvage"], p["time_offset"]) if len(inputs) == 3 else None,
     )
     files = evaluating.write_outputs(ev, summary, inputs, plot=p["plot"], save_results=p["save_results"],
                                      force=p["force"], command=metric)
@@ -110,7 +111,7 @@ def ape(
     association: Association = "nearest", max_gap: MaxGap = None, time: Time = "header",
     ekf_config: EkfConfig = None, ekf_preset: EkfPreset = None, role: Role = None, as_json: AsJson = False,
     plot: Plot = None, save_results: SaveResults = None, force: Force = False,
-    distro: Distro = None, msg_path: MsgPath = None, salvage: Salvage = False,
+    distro: Distro = None, msg_path: MsgPath = None, salvage: Salvage = False, time_offset: TimeOffset = None,
 ) -> None:
     """Absolute pose error of an estimate against a reference, as evo_ape computes it (3-D)."""
     _run("ape", dict(locals()))
@@ -130,7 +131,7 @@ def rpe(
     association: Association = "nearest", max_gap: MaxGap = None, time: Time = "header",
     ekf_config: EkfConfig = None, ekf_preset: EkfPreset = None, role: Role = None, as_json: AsJson = False,
     plot: Plot = None, save_results: SaveResults = None, force: Force = False,
-    distro: Distro = None, msg_path: MsgPath = None, salvage: Salvage = False,
+    distro: Distro = None, msg_path: MsgPath = None, salvage: Salvage = False, time_offset: TimeOffset = None,
 ) -> None:
     """Relative pose error (drift over a delta of frames, metres or degrees), as evo_rpe computes it."""
     _run("rpe", dict(locals()))

@@ -14,6 +14,7 @@ from ddr_replay.simulation import SimulationConfig, simulate
 from ddr_replay.simulation.sensors import VoFailure
 
 DURATION_S = 75.0
+DELAYS = (("/imu", 0.03), ("/odom_rf2o", 0.05))
 LOGS = {
     # name: (config, storage)
     # sqlite3 stores each message compressed on its own (2.4x the size of MCAP chunks): shorter runs
@@ -27,6 +28,10 @@ LOGS = {
                                                       duration_s=DURATION_S, seed=14), "mcap"),
     "create3_intelligent_vo_failure": (SimulationConfig(controller="intelligent", floor="smooth", duration_s=DURATION_S, seed=15,
                                                         vo_failures=(VoFailure(30.0, 40.0),)), "mcap"),
+    # sync's sample: a figure eight (the yaw rate swings both ways), the IMU stamped 30 ms late, the
+    # lidar odometry 50 ms late (`ddr-replay sync` recovers them; `run --sync` undoes them)
+    "create3_figure8_delayed": (SimulationConfig(controller="intelligent", floor="rugged", duration_s=90.0, seed=16,
+                                                 trajectory="figure8", delays=DELAYS), "mcap"),
 }
 
 

@@ -69,5 +69,10 @@ def test_scenario_and_commands_reproduced(name):
     sc = info["scenario"]
     assert (sc["preset"], sc["controller"], sc["floor"], sc["seed"]) == (cfg.preset, cfg.controller, cfg.floor, cfg.seed)
     assert info["duration_s"] == pytest.approx(cfg.duration_s + 1.0, abs=0.1)
-    summary = pipeline.control(SAMPLES / name)
+    # a log with injected delays: the loop ran on true time, so its commands come back exactly once the
+    # delays are undone (--time-offset TOPIC=DELAY: the sign convention of sync, end to end)
+    from ddr_replay.logs import ReadOptions
+
+    options = ReadOptions(time_offsets=cfg.delays)
+    summary = pipeline.control(SAMPLES / name, options=options)
     assert summary["cmd_error"]["v_max"] < 1e-9 and summary["cmd_error"]["omega_max"] < 1e-9

@@ -33,6 +33,7 @@ class ReadOptions:
     distro: str | None = None  # ROS distribution typestore; None: the log's own, else humble / noetic
     msg_paths: tuple[Path, ...] = ()  # folders with <package>/msg/<Type>.msg
     salvage: bool = False  # read what precedes damage instead of failing
+    time_offsets: tuple[tuple[str, float], ...] = ()  # (topic, s): its stamps are s late; moved by -s on reading
 
 
 @dataclass(frozen=True)
@@ -339,6 +340,7 @@ class Log:
                 topic=topic, msgtype=t.msgtype, time_source="log", t_ns=raw.log_ns, header_ns=header_ns,
                 log_ns=raw.log_ns, frame_id=frame_id, **fields,
             )
+        series = self._offset(series)
         return clock.order_by(series, time, has_header=entry[1] if entry else "header.stamp.sec" in cols, where=self.path)
 
     @property
@@ -389,7 +391,16 @@ class Log:
             frame_id=c["parent"], child_frame_id=c["child"], translation=c["t"], rotation=c["q"],
             is_static=np.full(position.size, is_static),
         )
-        return clock.order_by(series, time, has_header=True, where=self.path)
+        return clock.order_by(self._offset(series), time, has_header=True, where=self.path)
+
+    def _offset(self, series: rec.TimeSeries) -> rec.TimeSeries:
+        """--time-offset: the topic's times moved by -SECONDS (ddr_replay.logs.offsets)."""
+        from ddr_replay.logs.offsets import shifted, topic_of
+
+        for spec, seconds in self.options.time_offsets:
+            if topic_of(spec) == series.topic:
+                series = shifted(series, seconds)
+        return series
 
     def _require(self, topic: str) -> _Topic:
         if topic not in self._topics:
@@ -665,6 +676,13 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
         _compressed_messages=bool(folder_info and folder_info.compression_mode == "message"),
     )
     result._topics = _group_topics(storages)
+    from ddr_replay.logs.offsets import topic_of
+
+    missing = [spec for spec, _s in options.time_offsets if topic_of(spec) not in result._topics]
+    if missing:
+        result.close()
+        raise TopicError(f"--time-offset {missing[0]}: no topic {topic_of(missing[0])} in this log (topics: "
+                         f"{', '.join(sorted(result._topics)) or 'none'})", path=path)
     notes = result.salvage_notes
     if notes and result.quick_summary()[0] == 0:
         result.close()

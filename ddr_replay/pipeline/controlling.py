@@ -88,7 +88,8 @@ def controller_config(scenario: dict | None, *, preset: str | None = None, confi
             from_scenario[key] = params[key]
     ref = scenario.get("reference")
     if isinstance(ref, dict):
-        from_scenario["reference"] = {k: v for k, v in ref.items() if k in ("kind", "cx", "cy", "r", "omega", "phase", "t0_ns")}
+        from_scenario["reference"] = {k: v for k, v in ref.items() if k in ("kind", "cx", "cy", "r", "omega", "phase", "t0_ns",
+                                                                    "a", "x0", "y0", "heading", "speed")}
     cfg = with_overrides(cfg, from_scenario, where="the log's scenario")
     if config is not None:
         path = Path(config)

@@ -20,6 +20,8 @@ def simulate(
     storage: str = "mcap",
     vo_failures: Sequence[str] = (),
     overrides: dict | None = None,
+    trajectory: str = "circle",
+    delays: Sequence[str] = (),
     force: bool = False,
     progress=None,
 ) -> dict:
@@ -46,7 +48,8 @@ def simulate(
         if not sep or failures[-1].end_s <= failures[-1].start_s:
             raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start")
     cfg = SimulationConfig(preset=preset, controller=controller, eta=eta, floor=floor, duration_s=duration_s, seed=seed,
-                           vo_failures=tuple(failures), controller_overrides=overrides or {})
+                           vo_failures=tuple(failures), controller_overrides=overrides or {}, trajectory=trajectory,
+                           delays=_delays(delays))
     cfg.check()
     out = Path(out)
     with output_file(out, force=force, command="simulate", log_folder=True):
@@ -59,3 +62,10 @@ def simulate(
             shutil.rmtree(tmp, ignore_errors=True)
     summary["path"] = str(out)
     return summary
+
+
+def _delays(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
+    """``--delay /imu=0.03``: that sensor's header stamps are 0.03 s late (and it publishes that late)."""
+    from ddr_replay.logs.offsets import parse_offsets
+
+    return parse_offsets(items, "--delay")

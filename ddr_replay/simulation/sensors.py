@@ -43,6 +43,7 @@ class Sample:
     stamp_ns: int
     log_ns: int
     values: dict = field(default_factory=dict)
+    late_ns: int = 0  # an injected delay: the message's header stamp is this much after stamp_ns
 
 
 class Sensors:
@@ -52,8 +53,11 @@ class Sensors:
     RATES = {"/odom": (20.0, 2.0), "/imu": (100.0, 1.0), "/wheel_vels": (62.5, 1.0), "/wheel_ticks": (62.5, 1.0),
              "/odom_rf2o": (10.0, 25.0), "/visual_odom": (15.0, 35.0), "/ground_truth": (20.0, 0.5)}
 
-    def __init__(self, robot: RobotParams, seed: int, start_ns: int, vo_failures: tuple[VoFailure, ...] = ()) -> None:
+    def __init__(self, robot: RobotParams, seed: int, start_ns: int, vo_failures: tuple[VoFailure, ...] = (),
+                 delays: tuple[tuple[str, float], ...] = ()) -> None:
         self.robot = robot
+        # injected delays (simulate --delay): a late-stamping driver stamps (and so publishes) late
+        self.late_ns = {topic: int(round(seconds * 1e9)) for topic, seconds in delays}
         self.start_ns = start_ns
         seeds = np.random.SeedSequence(seed).spawn(len(self.RATES))
         self.rng = {topic: np.random.default_rng(s) for topic, s in zip(self.RATES, seeds, strict=True)}
@@ -84,7 +88,8 @@ class Sensors:
                 stamp = self.start_ns + int(round(t_ms * 1e6))
                 sample = getattr(self, "_" + topic.strip("/").replace("/", "_"))(stamp, s, t_ms / 1000.0)
                 if sample is not None:
-                    sample.log_ns = stamp + int(round(latency * 1e6))
+                    sample.late_ns = self.late_ns.get(topic, 0)
+                    sample.log_ns = stamp + sample.late_ns + int(round(latency * 1e6))
                     out.append(sample)
         return out
 
@@ -176,20 +181,21 @@ class Sensors:
 def message_of(sample: Sample, f) -> object:
     """The ROS message of a sample (``f``: a MessageFactory)."""
     v = sample.values
+    stamp = sample.stamp_ns + sample.late_ns
     if sample.msgtype == "nav_msgs/msg/Odometry":
-        return f.odometry(sample.stamp_ns, frame_id=v["frame_id"], child_frame_id=v["child_frame_id"],
+        return f.odometry(stamp, frame_id=v["frame_id"], child_frame_id=v["child_frame_id"],
                           position=v["position"], orientation=v["orientation"], linear=v["linear"], angular=v["angular"],
                           pose_covariance=v["pose_covariance"].reshape(-1), twist_covariance=v["twist_covariance"].reshape(-1))
     if sample.msgtype == "sensor_msgs/msg/Imu":
-        return f.imu(sample.stamp_ns, frame_id=v["frame_id"], orientation=v["orientation"],
+        return f.imu(stamp, frame_id=v["frame_id"], orientation=v["orientation"],
                      angular_velocity=v["angular_velocity"], linear_acceleration=v["linear_acceleration"],
                      orientation_covariance=v["orientation_covariance"].reshape(-1),
                      angular_velocity_covariance=v["angular_velocity_covariance"].reshape(-1),
                      linear_acceleration_covariance=v["linear_acceleration_covariance"].reshape(-1))
     if sample.msgtype == "irobot_create_msgs/msg/WheelVels":
-        return f.wheel_vels(sample.stamp_ns, v["left"], v["right"], frame_id=v["frame_id"])
+        return f.wheel_vels(stamp, v["left"], v["right"], frame_id=v["frame_id"])
     if sample.msgtype == "irobot_create_msgs/msg/WheelTicks":
-        return f.wheel_ticks(sample.stamp_ns, v["left"], v["right"], frame_id=v["frame_id"])
+        return f.wheel_ticks(stamp, v["left"], v["right"], frame_id=v["frame_id"])
     raise ValueError(sample.msgtype)
 
 

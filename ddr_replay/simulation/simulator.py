@@ -37,6 +37,8 @@ START_NS = 1_767_225_600_000_000_000  # 2026-01-01 00:00:00 UTC: every simulated
 PHYSICS_DT_MS = 1.0
 MAX_DURATION_S = 3600.0  # an hour of closed loop: 3.6 M physics steps and its sensor records in memory
 CONTROLLERS = ("fbl", "intelligent")
+TRAJECTORIES = ("circle", "figure8")  # figure8: yaw rate swinging both ways (what `sync` needs to see delays)
+MAX_DELAY_S = 1.0
 EKF_TOPICS = {"wheel_odom": "/odom", "imu": "/imu", "lidar_odom": "/odom_rf2o", "visual_odom": "/visual_odom"}
 
 
@@ -51,6 +53,8 @@ class SimulationConfig:
     lead_in_s: float = 1.0  # sensors and EKF run this long before the controller starts
     vo_failures: tuple[VoFailure, ...] = ()
     controller_overrides: dict = field(default_factory=dict)
+    trajectory: str = "circle"
+    delays: tuple[tuple[str, float], ...] = ()  # (topic, s): its header stamps are that late (the loop is not)
 
     def check(self) -> None:
         if not isinstance(self.preset, str) or self.preset not in ROBOTS:
@@ -67,6 +71,13 @@ class SimulationConfig:
             option(self.eta, "--eta", low=0)
         if self.controller == "fbl" and self.eta not in (None, 0.0):
             raise UsageError("--eta applies to the intelligent controller; fbl is eta = 0")
+        if self.trajectory not in TRAJECTORIES:
+            raise UsageError(f"--trajectory {self.trajectory!r}: choose one of {', '.join(TRAJECTORIES)}")
+        delayable = [t for t in Sensors.RATES if t != "/ground_truth"]
+        for topic, seconds in self.delays:
+            if topic not in delayable:
+                raise UsageError(f"--delay {topic}: the simulator's sensor topics are {', '.join(delayable)}")
+            option(seconds, f"--delay {topic}", low=-MAX_DELAY_S, high=MAX_DELAY_S)
 
 
 def config_of_scenario(scenario: dict, **changes) -> SimulationConfig:
@@ -74,6 +85,10 @@ def config_of_scenario(scenario: dict, **changes) -> SimulationConfig:
     differ from the preset's as overrides), with ``changes``: the closed loop run again, what-if."""
     keys = ("preset", "controller", "eta", "floor", "duration_s", "seed")
     values = {k: scenario[k] for k in keys if k in scenario}
+    if scenario.get("trajectory"):
+        values["trajectory"] = scenario["trajectory"]
+    if isinstance(scenario.get("delays"), dict):
+        values["delays"] = tuple((str(k), float(v)) for k, v in scenario["delays"].items())
     if "preset" not in values or "floor" not in values:
         raise ConfigError("the log's scenario was not written by the simulator (no preset and floor)")
     if values.get("controller") == "fbl":
@@ -98,9 +113,14 @@ def controller_for(cfg: SimulationConfig) -> ControllerConfig:
     base = controller_preset(cfg.preset)
     eta = 0.0 if cfg.controller == "fbl" else (base.eta_v if cfg.eta is None else cfg.eta)
     r, w = base.reference.r, base.reference.omega
-    # The circle through the start pose (origin, facing +x), counter-clockwise: centre (0, r).
-    ref = ReferenceConfig(kind="circle", cx=0.0, cy=r, r=r, omega=w, phase=-math.pi / 2,
-                          t0_ns=START_NS + int(round(cfg.lead_in_s * 1e9)))
+    t0_ns = START_NS + int(round(cfg.lead_in_s * 1e9))
+    if cfg.trajectory == "figure8":
+        # A figure eight centred on the start point, at the circle's rate: half-width 0.8 r, so about
+        # as fast as the circle; its yaw rate swings both ways every lap (what `sync` needs).
+        ref = ReferenceConfig(kind="figure8", cx=0.0, cy=0.0, a=0.8 * r, omega=w, t0_ns=t0_ns)
+    else:
+        # The circle through the start pose (origin, facing +x), counter-clockwise: centre (0, r).
+        ref = ReferenceConfig(kind="circle", cx=0.0, cy=r, r=r, omega=w, phase=-math.pi / 2, t0_ns=t0_ns)
     ctrl = dataclasses.replace(base, eta_v=eta, eta_omega=eta, reference=ref)
     return with_overrides(ctrl, cfg.controller_overrides, where="simulation") if cfg.controller_overrides else ctrl
 
@@ -124,6 +144,9 @@ def scenario_of(cfg: SimulationConfig, ctrl: ControllerConfig) -> dict:
         "floor_params": FLOORS[cfg.floor].to_json(),
         "vo_failures": [dataclasses.asdict(f) for f in cfg.vo_failures],
         "topics": {"cmd_vel": "/cmd_vel", "ground_truth": "/ground_truth", **EKF_TOPICS},
+        # only where set: the scenarios of the circle logs without delays stay as they were
+        **({"trajectory": cfg.trajectory} if cfg.trajectory != "circle" else {}),
+        **({"delays": dict(cfg.delays)} if cfg.delays else {}),
     }
 
 
@@ -146,7 +169,7 @@ def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
     scenario = scenario_of(cfg, ctrl_cfg)
     t0_ns = ctrl_cfg.reference.t0_ns
     plant = Plant(robot, floor)
-    sensors = Sensors(robot, cfg.seed, START_NS, cfg.vo_failures)
+    sensors = Sensors(robot, cfg.seed, START_NS, cfg.vo_failures, cfg.delays)
     tfs = static_transforms()
     ekf_cfg = load_preset("paper")
     frames = Frames(TransformBuffer.from_static([(p, c, np.asarray(t), np.asarray(q)) for p, c, t, q in tfs]),
@@ -177,7 +200,7 @@ def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
                 if sample.topic == "/odom":
                     v = sample.values
                     messages.append((sample.log_ns + 100_000, "/tf", f.tf_message([f.transform_stamped(
-                        sample.stamp_ns, "odom", "base_link", v["position"], v["orientation"])]), "tf2_msgs/msg/TFMessage"))
+                        sample.stamp_ns + sample.late_ns, "odom", "base_link", v["position"], v["orientation"])]), "tf2_msgs/msg/TFMessage"))
             if t_ms + 1e-9 >= next_tick and t_ms <= end_ms + 1e-9:
                 tick_ns = START_NS + int(round(t_ms * 1e6))
                 for topic, items in pending.items():

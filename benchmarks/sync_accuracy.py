@@ -1,0 +1,116 @@
+"""`ddr-replay sync`: how well injected delays are recovered, what `run --sync` does to the fused APE,
+and how long `sync` takes on a 10-minute log (whole process).
+
+    python benchmarks/sync_accuracy.py [--dir DIR] [--seeds 3] [--skip-speed]
+
+1. Accuracy: the sample log ``create3_figure8_delayed`` (IMU 30 ms, lidar odometry 50 ms late) and
+   ``--seeds`` more simulated figure-eight runs (90 s, delays drawn per seed): error of the recovered
+   offset per topic. Goals: within 1 ms for the 100 Hz IMU, 3 ms for the 10 Hz pose-only lidar.
+2. Fused APE: `run` on the delayed sample log with and without `--sync`, next to `run` on its
+   undelayed twin (same seed, no delays: the same motion). Goal: `run --sync` within 1 % of the twin.
+3. Speed: `ddr-replay sync LOG --json` on a 10-minute figure eight, whole process, cold (a new
+   process each time), median of 5, next to `ddr-replay info LOG --json` (one pass over the same log)
+   as the baseline; prints the ratio. Goal: under 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "sample_logs" / "create3_figure8_delayed"
+CLI = [sys.executable, "-m", "cli.main"]
+
+
+def simulated(path: Path, *, seed: int, duration: float, delays: tuple = ()) -> Path:
+    from ddr_replay.simulation import SimulationConfig, simulate
+
+    if not path.exists():
+        simulate(SimulationConfig(controller="intelligent", floor="rugged", duration_s=duration, seed=seed,
+                                  trajectory="figure8", delays=delays), path)
+    return path
+
+
+def accuracy(path: Path, truth: dict[str, float]) -> list[tuple[str, float, float | None, float | None]]:
+    from ddr_replay.pipeline.syncing import sync
+
+    rows = {r["topic"]: r for r in sync(path)["topics"]}
+    return [(topic, d, rows[topic]["offset_s"], rows[topic]["std_s"]) for topic, d in truth.items()]
+
+
+def fused_ape(log: Path, out: Path, *extra: str) -> float:
+    subprocess.run([*CLI, "-q", "run", str(log), "-o", str(out), "--no-recording", "--no-figures", "--force", *extra],
+                   check=True, cwd=ROOT)
+    return json.loads((out / "metrics.json").read_text())["estimation"]["sources"]["fused"]["ape_translation_rmse"]
+
+
+def whole_process(args: list[str], runs: int = 5) -> float:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([*CLI, *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dir", type=Path, default=None, help="keep the simulated logs here (default: a temporary folder)")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--skip-speed", action="store_true")
+    args = ap.parse_args()
+    tmp = None if args.dir else tempfile.TemporaryDirectory()
+    work = args.dir or Path(tmp.name)
+    work.mkdir(parents=True, exist_ok=True)
+
+    print("1. recovered offsets (error = estimate - injected; goal |error| <= 1 ms IMU, <= 3 ms lidar)")
+    cases = [("sample create3_figure8_delayed", SAMPLE, {"/imu": 0.03, "/odom_rf2o": 0.05, "/visual_odom": 0.0})]
+    for k in range(args.seeds):
+        d = {"/imu": round(0.01 + 0.02 * k, 3), "/odom_rf2o": round(0.08 - 0.025 * k, 3), "/visual_odom": 0.0}
+        delays = tuple((t, v) for t, v in d.items() if v)
+        cases.append((f"seed {30 + k}", simulated(work / f"f8_seed{30 + k}", seed=30 + k, duration=90.0, delays=delays), d))
+    worst = {"/imu": 0.0, "/odom_rf2o": 0.0}
+    for name, path, truth in cases:
+        for topic, d, est, std in accuracy(path, truth):
+            if est is None:
+                print(f"  {name:34s} {topic:12s} injected {d * 1000:6.1f} ms  NOT OBSERVABLE")
+                worst[topic] = float("inf")
+                continue
+            err = est - d
+            if topic in worst:
+                worst[topic] = max(worst[topic], abs(err))
+            print(f"  {name:34s} {topic:12s} injected {d * 1000:6.1f} ms  found {est * 1000:7.2f} +- {std * 1000:4.2f} ms"
+                  f"  error {err * 1000:+6.2f} ms")
+    print(f"  worst |error|: IMU {worst['/imu'] * 1000:.2f} ms (goal 1), lidar {worst['/odom_rf2o'] * 1000:.2f} ms (goal 3)")
+
+    print("2. fused APE (run; ground truth /ground_truth)")
+    from ddr_replay.logs import open_log
+
+    with open_log(SAMPLE) as log:
+        sc = log.scenario
+    twin = simulated(work / "f8_twin", seed=sc["seed"], duration=sc["duration_s"])
+    a_twin = fused_ape(twin, work / "run_twin")
+    a_raw = fused_ape(SAMPLE, work / "run_raw")
+    a_sync = fused_ape(SAMPLE, work / "run_sync", "--sync")
+    print(f"  undelayed twin {a_twin:.5f} m | delayed, plain run {a_raw:.5f} m ({a_raw / a_twin - 1:+.1%}) | "
+          f"delayed, run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}; goal within 1 %)")
+
+    if not args.skip_speed:
+        print("3. speed on a 10-minute log (whole process, cold, median of 5)")
+        long = simulated(work / "f8_600s", seed=40, duration=600.0, delays=(("/imu", 0.03), ("/odom_rf2o", 0.05)))
+        base = whole_process(["-q", "info", str(long), "--json"])
+        t_sync = whole_process(["-q", "sync", str(long), "--json"])
+        print(f"  info --json (baseline) {base:.2f} s | sync --json {t_sync:.2f} s | ratio {t_sync / base:.2f} (goal: sync < 2 s)")
+    if tmp is not None:
+        tmp.cleanup()
+
+
+if __name__ == "__main__":
+    main()

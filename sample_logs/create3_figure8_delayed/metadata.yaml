@@ -1,0 +1,123 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data:
+    ddr_replay.scenario: '{"controller": "intelligent", "controller_params": {"I_z":
+      0.5, "L": 0.287, "R": 0.035, "centres_omega": [-1.0, -0.5, -0.25, 0.25, 0.5,
+      1.0], "centres_v": [-1.0, -0.5, -0.25, 0.25, 0.5, 1.0], "conversion": "measured",
+      "d": 0.0, "eta_omega": 0.8, "eta_v": 0.8, "k1": 0.5, "k2": 1.0, "k3": 1.5, "lambda_omega":
+      1.0, "lambda_v": 1.0, "m": 2.5, "max_speed": 0.46, "max_yaw_rate": 1.9, "preset":
+      "create3", "rate_hz": 20.0, "rbf_input": "v", "vr_dot": "backward", "w0_omega":
+      [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "w0_v": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "wheel_base":
+      0.233, "widths_omega": [0.3, 0.2, 0.1, 0.1, 0.2, 0.3], "widths_v": [0.3, 0.2,
+      0.1, 0.1, 0.2, 0.3]}, "controller_start_ns": 1767225601000000000, "delays":
+      {"/imu": 0.03, "/odom_rf2o": 0.05}, "duration_s": 90.0, "ekf": "preset paper",
+      "eta": 0.8, "floor": "rugged", "floor_params": {"bump_height": 0.4, "bump_length":
+      0.015, "bump_spacing": 0.3, "name": "rugged", "rolling": 0.02, "slip": 0.0,
+      "uneven": 0.02, "uneven_yaw": 0.05, "viscous": 0.06, "yaw_coulomb": 0.025, "yaw_viscous":
+      0.06}, "generator": "ddr-replay 0.1.0 simulate", "preset": "create3", "reference":
+      {"a": 0.4, "cx": 0.0, "cy": 0.0, "kind": "figure8", "omega": 0.5, "t0_ns": 1767225601000000000},
+      "robot": {"actuator_delay": 0.02, "cmd_timeout": 0.5, "inertia": 0.05, "mass":
+      2.3, "max_speed": 0.46, "max_wheel_accel": 0.9, "name": "create3", "speed_bandwidth":
+      30.0, "ticks_per_rev": 508.8, "torque_limit": 0.25, "wheel_base": 0.233, "wheel_radius":
+      0.03575}, "seed": 16, "topics": {"cmd_vel": "/cmd_vel", "ground_truth": "/ground_truth",
+      "imu": "/imu", "lidar_odom": "/odom_rf2o", "visual_odom": "/visual_odom", "wheel_odom":
+      "/odom"}, "trajectory": "figure8", "vo_failures": []}'
+  duration:
+    nanoseconds: 91075000000
+  files:
+  - duration:
+      nanoseconds: 91075000000
+    message_count: 30019
+    path: create3_figure8_delayed.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1767225600000000000
+  message_count: 30019
+  relative_file_paths:
+  - create3_figure8_delayed.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1767225600000000000
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 1821
+    topic_metadata:
+      name: /ground_truth
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 5688
+    topic_metadata:
+      name: /wheel_vels
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: irobot_create_msgs/msg/WheelVels
+      type_description_hash: 
+        RIHS01_b677dd868527dd36c5fd00bfadd3f0eb695d0f0a640f9a2e90d4327c93e1a204
+  - message_count: 5688
+    topic_metadata:
+      name: /wheel_ticks
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: irobot_create_msgs/msg/WheelTicks
+      type_description_hash: 
+        RIHS01_6a141b670f39bb473228f5747bdf0919f22a5039786a015c2b44f0f9446ba2b8
+  - message_count: 1821
+    topic_metadata:
+      name: /odom
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 1821
+    topic_metadata:
+      name: /tf
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 9101
+    topic_metadata:
+      name: /imu
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/Imu
+      type_description_hash: 
+        RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+  - message_count: 1366
+    topic_metadata:
+      name: /visual_odom
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 911
+    topic_metadata:
+      name: /odom_rf2o
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 1801
+    topic_metadata:
+      name: /cmd_vel
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/Twist
+      type_description_hash: 
+        RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a
+  version: 9
