@@ -41,6 +41,7 @@ class EkfRun:
     notes: list[str] = field(default_factory=list)
     arrival_offset_ns: int = 0  # stamps minus log times, when the stamps run on another clock
     out_of_order: dict[int, int] = field(default_factory=dict)  # sensor index -> messages dropped for their stamp
+    derived: tuple[str, ...] = ()  # topics fused from memory (``extra_series``), not from the log
     _trace: rec.EstimateTrace | None = field(default=None, repr=False)
 
     def trace(self) -> rec.EstimateTrace:
@@ -256,21 +257,22 @@ KIND_OF_TYPE = {
 }
 
 
-def _with_kind(sensor: SensorConfig, topic: str, log_: Log) -> SensorConfig:
+def _with_kind(sensor: SensorConfig, topic: str, log_: Log, extra=None) -> SensorConfig:
     """A sensor of type "auto" (native configs, presets) takes its kind from the topic's type."""
     if sensor.kind != "auto":
         return sensor
-    msgtype = log_.msgtype(topic)
+    msgtype = extra[topic].msgtype if extra and topic in extra else log_.msgtype(topic)
     kind = KIND_OF_TYPE.get(msgtype)
     if kind is None:
         raise ConfigError(f"{sensor.display}: {topic} is {msgtype}, which no EKF input takes", path=log_.path)
     return dataclasses.replace(sensor, kind=kind)
 
 
-def resolve_topics(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
-    """(index, sensor, topic) of the sensors this log can feed, and notes on those it cannot."""
+def resolve_topics(cfg: EkfConfig, log_: Log, roles: RoleMap, extra=None) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
+    """(index, sensor, topic) of the sensors this log can feed, and notes on those it cannot.
+    ``extra``: in-memory series by topic name (derived ones, e.g. lidar odometry from the scans)."""
     resolved, notes = _resolve(cfg, log_, roles)
-    return [(i, _with_kind(s, t, log_), t) for i, s, t in resolved], notes
+    return [(i, _with_kind(s, t, log_, extra), t) for i, s, t in resolved], notes
 
 
 def _resolve(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
@@ -325,10 +327,10 @@ def control_inputs(cfg: EkfConfig, log_: Log, roles: RoleMap, schedule: Schedule
                          np.asarray(c.deceleration_gains))
 
 
-def resolved_config(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[EkfConfig, list[tuple[int, SensorConfig, str]], list[str]]:
+def resolved_config(cfg: EkfConfig, log_: Log, roles: RoleMap, extra=None) -> tuple[EkfConfig, list[tuple[int, SensorConfig, str]], list[str]]:
     """The configuration with each sensor's kind taken from its topic, the (index, sensor, topic) the
     log can feed, and notes on the sensors it cannot."""
-    resolved, notes = resolve_topics(cfg, log_, roles)
+    resolved, notes = resolve_topics(cfg, log_, roles, extra)
     for note in list(cfg.notes) + notes:
         log.info("%s", note)
     if not resolved:
@@ -359,7 +361,9 @@ def run_ekf(
     static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
     faults: Sequence[faults_mod.Fault] = (),
     time_source: str = "header",
+    extra_series: dict[str, rec.TimeSeries] | None = None,
 ) -> EkfRun:
+    """``extra_series``: in-memory series (by a topic name the roles point to) fused as if the log had them."""
     if engine not in ENGINES:
         raise UsageError(f"--engine {engine!r}: choose fast or filterpy")
     start = time.perf_counter()
@@ -367,9 +371,11 @@ def run_ekf(
         from ddr_replay.pipeline import log_roles
 
         roles = log_roles(log_)
-    cfg, resolved, notes = resolved_config(cfg, log_, roles)
+    extra = dict(extra_series or {})
+    cfg, resolved, notes = resolved_config(cfg, log_, roles, extra)
     topics = sorted({t for _i, _s, t in resolved})
-    series = log_.read_many(topics, time=time_source)
+    series = {**log_.read_many([t for t in topics if t not in extra], time=time_source),
+              **{t: extra[t] for t in topics if t in extra}}
     fused: dict[str, set[str]] = {}
     for _i, s, t in resolved:
         fused.setdefault(t, set()).update(n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on)
@@ -404,6 +410,7 @@ def run_ekf(
         from ddr_replay.estimation import engine_filterpy as eng
     result = eng.run(meas, schedule, inputs)
     run = EkfRun(cfg, {s.name: t for _i, s, t in resolved}, meas, schedule, result, engine,
-                 time.perf_counter() - start, list(cfg.notes) + notes, arrival_offset, out_of_order=out_of_order)
+                 time.perf_counter() - start, list(cfg.notes) + notes, arrival_offset, out_of_order=out_of_order,
+                 derived=tuple(t for t in topics if t in extra))
     run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
     return run

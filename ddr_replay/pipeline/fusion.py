@@ -31,8 +31,10 @@ def ekf(
     time: str = "header",
     force: bool = False,
     options: ReadOptions | None = None,
+    scan_odom: bool = True,
 ) -> dict:
-    """Re-run the EKF on a log; write the fused trajectory and statistics; return the summary."""
+    """Re-run the EKF on a log; write the fused trajectory and statistics; return the summary. ``scan_odom``:
+    derive the lidar odometry from a LaserScan topic when the log has none (``pipeline.scanning``)."""
     import contextlib
     import json
 
@@ -53,9 +55,14 @@ def ekf(
                if out is not None else contextlib.nullcontext())
     with writing, open_log(log_path, options) as log:
         role_map = log_roles(log, roles=roles)
+        from ddr_replay.pipeline.scanning import lidar_from_scans
+
+        role_map, derived, scan_info = lidar_from_scans(log, cfg, role_map, enabled=scan_odom, static_tfs=tfs,
+                                                        time_source=time)
         if write_log:
             check_log_target(_filtered_target(log, out), force)
-        run = run_ekf(log, cfg, engine=engine, roles=role_map, static_tfs=tfs, faults=fault_list, time_source=time)
+        run = run_ekf(log, cfg, engine=engine, roles=role_map, static_tfs=tfs, faults=fault_list, time_source=time,
+                      extra_series=derived)
         trace = run.trace()
         summary = {
             "log": str(log.path),
@@ -69,8 +76,10 @@ def ekf(
             "published": int(trace.published.sum()),
             "elapsed_s": round(run.elapsed_s, 4),
             "faults": [f.text for f in fault_list],
-            "notes": run.notes,
+            "notes": run.notes + ([scan_info["note"]] if scan_info else []),
         }
+        if scan_info:
+            summary["scan_odom"] = scan_info
         if out is not None:
             frame = trace.to_dataframe()
             with atomic_path(out / "fused.parquet") as tmp:

@@ -16,6 +16,7 @@ from ddr_replay.pipeline.common import parse_static_tf
 
 SCAN_ODOM_FORMATS = ("tum", "csv", "parquet")
 SCAN_ODOM_TOPIC = "/odom_scan"
+MAX_FAILED_FRACTION = 0.1  # ekf / run fuse derived lidar odometry only if at most this share of its scans failed
 
 
 def laser_mount(log: Log, frame: str, base_frame: str,
@@ -164,3 +165,42 @@ def _write_log(log: Log, odo, target: Path, topic: str) -> str:
 
 def _now() -> float:
     return time.perf_counter()
+
+
+def lidar_from_scans(log: Log, cfg, role_map, *, enabled: bool = True,
+                     static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (), time_source: str = "header"):
+    """For ekf and run: when the EKF configuration fuses the lidar_odom role, the log has no topic for
+    it and has a LaserScan topic, the lidar odometry is derived from the scans. Returns (roles with
+    lidar_odom pointing at the derived topic, {topic: OdometrySamples} for ``run_ekf(extra_series=)``,
+    a summary or None). A failure (no laser mounting in the TF tree) becomes a note, not an error."""
+    from ddr_replay.errors import DdrReplayError
+    from ddr_replay.logs.roles import RoleMap
+    from ddr_replay.logs.scans import scan_topics
+
+    if not enabled or role_map.get("lidar_odom") is not None:
+        return role_map, {}, None
+    if not any(getattr(s, "topic", "") == "role:lidar_odom" for s in cfg.sensors):
+        return role_map, {}, None
+    scans = scan_topics(log.topic_types())
+    if not scans:
+        return role_map, {}, None
+    topic = SCAN_ODOM_TOPIC
+    while topic in log.topic_names:
+        topic += "_derived"
+    start = _now()
+    try:
+        result, name = derive(log, scans[0], topic=topic, base_frame=cfg.base_link_frame, world_frame=cfg.world,
+                              static_tfs=static_tfs, time_source=time_source)
+    except DdrReplayError as err:
+        return role_map, {}, {"from": scans[0], "fused": False,
+                              "note": f"lidar odometry from {scans[0]} not derived: {err.message} (--no-scan-odom: don't try)"}
+    if len(result.odometry) < 2 or result.failed > MAX_FAILED_FRACTION * max(result.scans, 1):
+        return role_map, {}, {"from": name, "fused": False, **result.summary(),
+                              "note": f"lidar odometry derived from {name} NOT fused: {result.failed} of {result.scans} "
+                                      f"scans failed to register (more than {MAX_FAILED_FRACTION:.0%}); "
+                                      "`ddr-replay scan-odom` writes it for a look"}
+    roles = RoleMap({**role_map.topics, "lidar_odom": topic}, {**role_map.how, "lidar_odom": f"derived from {name}"})
+    info = {"from": name, "topic": topic, "fused": True, **result.summary(), "elapsed_s": round(_now() - start, 4),
+            "note": f"lidar odometry derived from the scans of {name} (scan-to-map registration: {result.matched} of "
+                    f"{result.scans} scans matched) and fused in the lidar_odom role as {topic}; --no-scan-odom turns it off"}
+    return roles, {topic: result.odometry}, info

@@ -208,3 +208,4 @@ def test_drive_square_path_length_within_15_percent_of_odom():
         odom = log.read("/odom")
     length = np.hypot(*np.diff(odom.position[:, :2], axis=0).T).sum()
     assert res.path_length_m == pytest.approx(length, rel=0.15)
+
