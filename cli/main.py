@@ -72,13 +72,19 @@ RoleOpt = Annotated[
     typer.Option("--role", help="Set a sensor role: ROLE=TOPIC (repeatable), e.g. wheel_odom=/odom.", show_default=False),
 ]
 TimeOpt = Annotated[str, typer.Option("--time", help="Order samples by header stamp or log (receive) time: header|log.")]
+TimeOffsetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--time-offset", help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; `ddr-replay sync` estimates them).", show_default=False),
+]
 
 
-def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool):
+def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool, time_offset: list[str] | None = None):
     from ddr_replay.logs import ReadOptions
+    from ddr_replay.logs.offsets import parse_offsets
     from ddr_replay.logs.typesys import check_distro
 
-    return ReadOptions(distro=check_distro(distro), msg_paths=tuple(msg_path or ()), salvage=salvage)
+    return ReadOptions(distro=check_distro(distro), msg_paths=tuple(msg_path or ()), salvage=salvage,
+                       time_offsets=parse_offsets(time_offset or ()))
 
 
 @app.command()
@@ -122,24 +128,25 @@ def info(
 @handles_errors
 def export(
     log: Annotated[Path, typer.Argument(metavar="LOG", help="The log to read.")],
-    topic: Annotated[str, typer.Option("--topic", help="Topic to export.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output file.")],
-    fmt: Annotated[str | None, typer.Option("--format", help="csv, parquet or tum (default: from the file name, else csv).")] = None,
+    topic: Annotated[list[str], typer.Option("--topic", help="Topic to export, or a TF chain /tf:PARENT.CHILD (repeatable: several go into the folder -o, one file each, in one pass).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output file (one topic) or folder (several).")],
+    fmt: Annotated[str | None, typer.Option("--format", help="csv, parquet or tum (default: from the file name, else csv; parquet for several topics).")] = None,
     time: TimeOpt = "header",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
 ) -> None:
-    """Write one topic as a table (CSV, Parquet) or as a TUM trajectory (evo reads it)."""
+    """Write topics as tables (CSV, Parquet) or as TUM trajectories (evo reads them)."""
     from ddr_replay import pipeline
 
     summary = pipeline.export(
         log, topic, output, fmt=fmt, time=time, force=force, options=_read_options(distro, msg_path, salvage)
     )
     if not State.quiet:
-        print(f"wrote {summary['rows']} rows of {topic} to {summary['out']} ({summary['format']}, "
-              f"ordered by {summary['time_source']} time)", file=sys.stderr)
+        for f in summary.get("files", [summary | {"topic": topic[0]}]):
+            print(f"wrote {f['rows']} rows of {f['topic']} to {f['out']} ({f['format']}, "
+                  f"ordered by {f['time_source']} time)", file=sys.stderr)
 
 
 @app.command()
@@ -162,6 +169,8 @@ def ekf(
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
+    time_offset: TimeOffsetOpt = None,
+    no_scan_odom: Annotated[bool, typer.Option("--no-scan-odom", help="Do not derive lidar odometry from a LaserScan topic when the log has no lidar odometry.")] = False,
 ) -> None:
     """Re-run robot_localization's EKF on a log, configured by its own YAML, a native file or a preset."""
     from cli import render
@@ -171,7 +180,8 @@ def ekf(
     summary = pipeline.ekf(
         log, config=config, preset=preset, node=node, out_dir=output, write_log=write_log, engine=engine,
         timer=timer, static_tfs=static_tf or (), faults=fault or (), roles=parse_role_overrides(role or []),
-        time=time, force=force, options=_read_options(distro, msg_path, salvage),
+        time=time, force=force, options=_read_options(distro, msg_path, salvage, time_offset),
+        scan_odom=not no_scan_odom,
     )
     if as_json:
         print(jsonio.dumps(summary, indent=2))
@@ -241,6 +251,8 @@ def simulate(
     storage: Annotated[str, typer.Option("--storage", help="sqlite3, mcap (rosbag2) or mcap-file (plain MCAP).")] = "mcap",
     vo_failure: Annotated[list[str] | None, typer.Option("--vo-failure", help="Visual-odometry failure START-END (s since the start): no poses, then a map re-initialisation jump.", show_default=False)] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override a controller parameter: KEY=VALUE.", show_default=False)] = None,
+    trajectory: Annotated[str, typer.Option("--trajectory", help="circle (the paper's) or figure8 (yaw rate swinging both ways: what sync needs).")] = "circle",
+    delay: Annotated[list[str] | None, typer.Option("--delay", help="TOPIC=SECONDS: that sensor stamps its messages SECONDS late (repeatable; recorded in the scenario; the loop itself runs on true time).", show_default=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing output.")] = False,
 ) -> None:
     """Simulate a closed-loop run (plant, sensors, EKF, controller) and write it as an ordinary ROS 2 log."""
@@ -263,7 +275,8 @@ def simulate(
 
         summary = pipeline.simulate(
             output, preset=preset, controller=controller, eta=eta, floor=floor, duration_s=duration, seed=seed,
-            storage=storage, vo_failures=vo_failure or (), overrides=pipeline.parse_sets(set_ or []), force=force,
+            storage=storage, vo_failures=vo_failure or (), overrides=pipeline.parse_sets(set_ or []),
+            trajectory=trajectory, delays=delay or (), force=force,
             progress=report,
         )
     if not State.quiet:
@@ -314,6 +327,7 @@ def metrics(
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
+    time_offset: TimeOffsetOpt = None,
 ) -> None:
     """Steady-state tracking errors (the paper's Table I rows) and, with ground truth, estimation errors."""
     from cli import render
@@ -328,7 +342,7 @@ def metrics(
         log, state=state, steady_from=steady_from, steady_to=steady_to, laps=laps, auto_window=auto_window,
         velocity_error=velocity_error, association=association, tolerance_s=tolerance, alignment=alignment,
         max_gap_s=max_gap, reference=reference, truth=truth, preset=preset, roles=parse_role_overrides(role or []),
-        options=_read_options(distro, msg_path, salvage),
+        options=_read_options(distro, msg_path, salvage, time_offset),
     )
     if as_json:
         print(jsonio.dumps(result, indent=2))
@@ -396,6 +410,7 @@ def view(
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
+    time_offset: TimeOffsetOpt = None,
 ) -> None:
     """The whole run in the Rerun viewer: paths, the fused estimate, errors, commands, innovations."""
     import os
@@ -415,7 +430,7 @@ def view(
         else:
             raise UsageError("no display here: write the recording with --save FILE.rrd, or use --serve")
     result = pipeline.view(log, save=save, force=force, ekf_config=ekf_config, roles=parse_role_overrides(role or []),
-                           options=_read_options(distro, msg_path, salvage))
+                           options=_read_options(distro, msg_path, salvage, time_offset))
     rrd = result["path"]
     if save and not State.quiet:
         print(f"wrote {rrd}; open it with: rerun {rrd}", file=sys.stderr)
@@ -483,6 +498,9 @@ def run(
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
+    time_offset: TimeOffsetOpt = None,
+    sync: Annotated[bool, typer.Option("--sync", help="Estimate the sensors' time offsets first (as `ddr-replay sync`) and apply the observable ones; report.md shows the table.")] = False,
+    no_scan_odom: Annotated[bool, typer.Option("--no-scan-odom", help="Do not derive lidar odometry from a LaserScan topic when the log has no lidar odometry.")] = False,
 ) -> None:
     """The whole way: read, EKF, controller re-simulation, metrics, recording, figures, report.md."""
     import dataclasses
@@ -508,8 +526,12 @@ def run(
             changes[key] = value
     if ekf_config is not None:
         changes.update(ekf_config=str(ekf_config), ekf_inline=None)
+    if sync:
+        changes["sync"] = True
+    if no_scan_odom:
+        changes["scan_odom"] = False
     cfg = dataclasses.replace(cfg, **changes)
-    options = _read_options(distro, msg_path, salvage or cfg.salvage)  # a salvaged run's config.json asks for it
+    options = _read_options(distro, msg_path, salvage or cfg.salvage, time_offset)  # a salvaged run's config.json asks for it
     overrides = parse_role_overrides(role or [])
     root = output or Path("ddr-replay-runs")
     if len(paths) == 1:
@@ -604,8 +626,11 @@ from cli import evaluate as _evaluate  # noqa: E402  (their own module: evo's ma
 app.command(name="ape")(_evaluate.ape)
 app.command(name="rpe")(_evaluate.rpe)
 from cli import tune as _tune  # noqa: E402
-
 app.command(name="tune")(_tune.tune)
+from cli import scan_odom as _scan_odom  # noqa: E402
+app.command(name="scan-odom")(_scan_odom.scan_odom)
+from cli import sync as _sync  # noqa: E402
+app.command(name="sync")(_sync.sync)
 
 GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}
 

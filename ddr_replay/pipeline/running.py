@@ -44,7 +44,7 @@ from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_
 from ddr_replay.pipeline.common import log_roles
 
 RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
-            "figure_format", "faults", "salvage"}
+            "figure_format", "faults", "salvage", "sync", "time_offsets", "scan_odom"}
 METRIC_KEYS = {"steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
                "tolerance_s", "max_gap_s"}
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
@@ -66,6 +66,9 @@ class RunConfig:
     figure_format: str = "png"
     faults: tuple[str, ...] = ()  # what-if faults before fusion, as `ddr-replay ekf --fault`
     salvage: bool = False  # the log was read with --salvage (config.json says so, to repeat the run)
+    sync: bool = False  # estimate the sensors' time offsets first (`ddr-replay sync`) and apply the observable ones
+    time_offsets: tuple[tuple[str, float], ...] = ()  # (topic, s) as --time-offset; the command line's win
+    scan_odom: bool = True  # no lidar odometry topic but a LaserScan one: derive it and fuse it (pipeline.scanning)
     source: str = ""
 
 
@@ -99,7 +102,7 @@ def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
     for key in ("ekf_preset", "ekf_config", "truth", "reference"):
         if run.get(key) is not None:
             text(run[key], f"run.{key}", path=path)
-    for key in ("recording", "figures", "salvage"):
+    for key in ("recording", "figures", "salvage", "sync", "scan_odom"):
         if key in run:
             flag(run[key], f"run.{key}", path=path)
     if "engine" in run:
@@ -147,8 +150,32 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         reference=run.get("reference"), truth=run.get("truth"), engine=str(run.get("engine", "fast")),
         metrics=dict(metrics), recording=bool(run.get("recording", True)), figures=bool(run.get("figures", True)),
         figure_format=str(run.get("figure_format", "png")), faults=_faults(run.get("faults", ()), path),
-        salvage=bool(run.get("salvage", False)), source=str(path),
+        salvage=bool(run.get("salvage", False)), sync=bool(run.get("sync", False)),
+        time_offsets=_offsets(run.get("time_offsets"), path), scan_odom=bool(run.get("scan_odom", True)), source=str(path),
     )
+
+
+def _offsets(value, path: Path) -> tuple[tuple[str, float], ...]:
+    from ddr_replay.logs.offsets import offsets_of
+
+    return offsets_of(value, "run.time_offsets", path)
+
+
+def _synced_options(path: Path, cfg: RunConfig, options: ReadOptions | None, roles) -> tuple[ReadOptions, dict | None]:
+    """The read options with the run's time offsets: the configuration's, ``sync``'s observable
+    estimates (``cfg.sync``), then the command line's (each topic once, the later wins)."""
+    options = options or ReadOptions()
+    found = None
+    offsets = dict(cfg.time_offsets)
+    if cfg.sync:
+        from ddr_replay.pipeline.syncing import observable_offsets, sync
+
+        found = sync(path, roles=roles, options=dataclasses.replace(options, time_offsets=()))
+        with open_log(path, dataclasses.replace(options, time_offsets=())) as log:
+            truth = [t for t in (cfg.truth, log_roles(log, roles=roles).get("ground_truth")) if t]
+        offsets.update(observable_offsets(found, skip=truth))
+    offsets.update(options.time_offsets)
+    return dataclasses.replace(options, time_offsets=tuple(offsets.items())), found
 
 
 def ekf_config_of(cfg: RunConfig, scenario: dict | None):
@@ -225,7 +252,12 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     track_topics = [role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu", "cmd_vel")]
     tracks = Tracks(log, track_topics + [cfg.truth])
     ekf_run = None
-    windowed = log.can_read_windows and windowed_reason(ekf_cfg, faults=faults) is None
+    from ddr_replay.pipeline.scanning import lidar_from_scans
+
+    ekf_roles, derived, scan_info = lidar_from_scans(log, ekf_cfg, role_map, enabled=cfg.scan_odom)
+    if scan_info:
+        info["scan_odom"] = scan_info
+    windowed = log.can_read_windows and windowed_reason(ekf_cfg, faults=faults) is None and not derived
     if windowed:
         try:
             ekf_run = _fuse_in_windows(log, ekf_cfg, cfg.engine, role_map, tracks, on_trace)
@@ -239,7 +271,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
         lap("read")
         say("EKF")
         try:
-            ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=role_map, faults=faults)
+            ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=ekf_roles, faults=faults, extra_series=derived)
             if on_trace is not None:
                 on_trace(ekf_run.trace())
         except DdrReplayError as err:
@@ -323,6 +355,7 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         clock = now
 
     say("reading")
+    options, synced = _synced_options(Path(path), cfg, options, roles)
     fused = ParquetRows(out / "fused.parquet")  # written as the EKF goes (batch by batch when windowed)
     try:
         with open_log(Path(path), options) as log:
@@ -390,7 +423,10 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
                 "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {}),
                 **({"faults": list(cfg.faults)} if cfg.faults else {}),
-                **({"salvage": True} if cfg.salvage or (options is not None and options.salvage) else {})},
+                **({"salvage": True} if cfg.salvage or (options is not None and options.salvage) else {}),
+                **({} if cfg.scan_odom else {"scan_odom": False}),
+                # the offsets applied (sync's estimates included): config.json repeats them without --sync
+                **({"time_offsets": dict(options.time_offsets)} if options.time_offsets else {})},
         "ekf": ekf_native,
         "metrics": dict(cfg.metrics),
     }
@@ -406,6 +442,9 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         "files": files, "out_dir": str(out),
     }
     summary["ekf"] = ekf_summary
+    summary["time_offsets"] = dict(options.time_offsets)
+    if synced is not None:
+        summary["sync"] = synced
     if control_summary is not None:
         s = control_summary
         summary["control"] = {k: s[k] for k in ("ticks", "tick_rule", "state", "cmd_error", "final_weights", "notes")}
@@ -430,7 +469,8 @@ def _with_found_topics(cfg, ekf_run):
     if ekf_run is None:
         return cfg
     # The run's own configuration: there "auto" sensors carry the kind their topic's type gave them.
-    sensors = tuple(dataclasses.replace(s, topic=ekf_run.topics[s.name]) if s.name in ekf_run.topics else s
+    sensors = tuple(dataclasses.replace(s, topic=ekf_run.topics[s.name])
+                    if s.name in ekf_run.topics and ekf_run.topics[s.name] not in getattr(ekf_run, "derived", ()) else s
                     for s in ekf_run.config.sensors)
     return dataclasses.replace(cfg, sensors=sensors)
 
@@ -460,6 +500,7 @@ def report(s: dict) -> str:
               + ("read once in windows (bounded memory)" if i.get("windowed") else "read whole"),
               "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected")]
     lines += [f"- SALVAGED (read with --salvage): {note}" for note in i.get("salvage") or []]
+    lines += [f"- {i['scan_odom']['note']}"] if i.get("scan_odom") else []
     if s["scenario"]:
         sc = s["scenario"]
         lines.append(f"- scenario: {sc.get('preset')} robot, {sc.get('controller')} controller (eta {sc.get('eta')}), "
@@ -475,6 +516,7 @@ def report(s: dict) -> str:
         lines += [f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} | {describe_drops(st)} |"
                   for name, st in e["sensors"].items()]
         lines += [""] + [f"- note: {n}" for n in e["notes"]] + ([""] if e["notes"] else [])
+    lines += _sync_section(s)
     m = s["metrics"]
     if s["control"]:
         c = s["control"]
@@ -522,6 +564,34 @@ def report(s: dict) -> str:
         "", "Stage times (s): " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items())
         + " (outputs side by side: " + ", ".join(f"{k} {v:.3f}" for k, v in s["output_s"].items()) + ")", ""]
     return "\n".join(lines)
+
+
+def _sync_section(s: dict) -> list[str]:
+    """report.md: the offsets `run --sync` estimated, and the offsets applied."""
+    lines = []
+    sync = s.get("sync")
+    if sync:
+        lines += ["## Sensor time offsets (`ddr-replay sync`)", "",
+                  f"Against `{sync['reference']}` by yaw-rate cross-correlation; > 0: the topic's stamps are late. "
+                  "Applied (moved by -offset): the observable ones at least 2 standard errors from zero, except "
+                  "the ground truth's.", "",
+                  "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in sync["topics"]:
+            lat = r["latency_s"]
+            latency = "-" if lat["median"] is None else f"{lat['median'] * 1000:.1f} / {lat['p95'] * 1000:.1f}"
+            ms = lambda v: "-" if v is None else f"{v * 1000:+.2f}"  # noqa: E731
+            applied = "reference" if r.get("reference") else ("yes" if r.get("applied") else "no")
+            note = r["clock"] if r["observable"] else f"not observable: {r['reason']}"
+            corr = "-" if r["correlation"] is None else f"{r['correlation']:.3f}"
+            std = "-" if r["std_s"] is None else f"{r['std_s'] * 1000:.2f}"
+            lines.append(f"| `{r['topic']}` | {r['method']} | {ms(r['offset_s']) if r['observable'] else '-'} | "
+                         f"{std} | {corr} | {latency} | {applied} | {note} |")
+        lines.append("")
+    if s.get("time_offsets"):
+        lines += ["Time offsets applied: " + ", ".join(f"`{k}` {v * 1000:+.2f} ms" for k, v in s["time_offsets"].items()),
+                  ""]
+    return lines
 
 
 def _worker(args):
