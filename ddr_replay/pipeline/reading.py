@@ -66,7 +66,7 @@ def info_many(paths: Sequence[str | Path], options: ReadOptions | None = None, *
 
 def export(
     path: str | Path,
-    topic: str,
+    topic: str | Sequence[str],
     out: str | Path,
     *,
     fmt: str | None = None,
@@ -74,24 +74,49 @@ def export(
     force: bool = False,
     options: ReadOptions | None = None,
 ) -> dict:
-    """Write one topic as a table (CSV, Parquet) or as a TUM trajectory; returns a summary."""
+    """Write topics as tables (CSV, Parquet) or TUM trajectories; returns a summary.
+
+    One topic goes to the file ``out``; several go into the folder ``out``, one file each, read from
+    the log in one pass (``files`` in the summary)."""
+    topics = [topic] if isinstance(topic, str) else list(dict.fromkeys(topic))
+    if not topics:
+        raise UsageError("--topic: name at least one topic")
     out = Path(out)
-    fmt = (fmt or _format_from_suffix(out)).lower()
+    several = len(topics) > 1
+    fmt = (fmt or ("parquet" if several else _format_from_suffix(out))).lower()
     if fmt not in EXPORT_FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(EXPORT_FORMATS)}")
     log_path = Path(path)
-    with output_file(out, inputs=[log_path], force=force, command="export"):
-        return _export(log_path, topic, out, fmt, time, options)
+    if not several:
+        with output_file(out, inputs=[log_path], force=force, command="export"), open_log(log_path, options) as log:
+            return _export(log, topics[0], out, fmt, time)
+    names = {t: f"{_file_stem(t)}.{'txt' if fmt == 'tum' else fmt}" for t in topics}
+    if len(set(names.values())) < len(names):
+        raise UsageError(f"--topic: {', '.join(topics)} would share file names in {out}")
+    from ddr_replay.outputs import output_dir
+
+    with output_dir(out, inputs=[log_path], force=force, command="export", targets=tuple(names.values())) as folder, \
+            open_log(log_path, options) as log:
+        from ddr_replay.pipeline.evaluating import parse_tf_source
+
+        log.prefetch([t for t in topics if parse_tf_source(t) is None])  # one pass over the storage
+        files = [_export(log, t, folder / names[t], fmt, time) | {"topic": t} for t in topics]
+    return {"out": str(out), "format": fmt, "rows": sum(f["rows"] for f in files), "files": files,
+            "time_source": time}
 
 
-def _export(log_path: Path, topic: str, out: Path, fmt: str, time: str, options: ReadOptions | None) -> dict:
+def _file_stem(topic: str) -> str:
+    """``/odom`` -> ``odom``, ``/a/b`` -> ``a_b``, ``/tf:odom.base_link`` -> ``tf_odom.base_link``."""
+    return topic.strip("/").replace("/", "_").replace(":", "_") or "topic"
+
+
+def _export(log, topic: str, out: Path, fmt: str, time: str) -> dict:
     from ddr_replay.pipeline.evaluating import parse_tf_source
 
     tf = parse_tf_source(topic)
     if tf is not None:
-        return _export_tf(log_path, tf, out, fmt, time, options)
-    with open_log(log_path, options) as log:
-        series = log.read(topic, time=time)
+        return _export_tf(log, tf, out, fmt, time)
+    series = log.read(topic, time=time)
     if fmt == "tum":
         position = getattr(series, "position", None)
         orientation = getattr(series, "orientation", None)
@@ -99,42 +124,55 @@ def _export(log_path: Path, topic: str, out: Path, fmt: str, time: str, options:
             raise TopicError(
                 f"topic {topic} is {series.msgtype}; TUM needs poses (Odometry, PoseStamped, "
                 "PoseWithCovarianceStamped)",
-                path=log_path,
+                path=log.path,
             )
         with atomic_path(out) as tmp:
             _write_tum(tmp, series.t_ns, position, orientation)
         return {"out": str(out), "format": fmt, "rows": len(series), "time_source": series.time_source}
-    frame = series.to_dataframe()
+    columns = series.columns()
     with atomic_path(out) as tmp:
-        if fmt == "csv":
-            frame.to_csv(tmp, index=False)
-        else:
-            frame.to_parquet(tmp, index=False)
-    return {"out": str(out), "format": fmt, "rows": len(series), "columns": list(frame.columns),
+        write_table(columns, tmp, fmt)
+    return {"out": str(out), "format": fmt, "rows": len(series), "columns": list(columns),
             "time_source": series.time_source}
 
 
-def _export_tf(log_path: Path, tf: tuple[str, str, str], out: Path, fmt: str, time: str,
-               options: ReadOptions | None) -> dict:
+def write_table(columns: dict[str, np.ndarray], path: Path, fmt: str) -> None:
+    """Columns as Parquet or CSV, through pyarrow (its CSV writer is C++: no Python per row). Ragged
+    columns (one list per row) go through pandas for CSV, which writes each list as text."""
+    import pyarrow as pa
+
+    table = pa.table(columns)
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        pq.write_table(table, path)
+    elif any(pa.types.is_nested(f.type) for f in table.schema):
+        table.to_pandas().to_csv(path, index=False)
+    else:
+        import pyarrow.csv as pacsv
+
+        header = ",".join(f'"{n}"' if any(c in n for c in ',"\n') else n for n in table.column_names)
+        with open(path, "wb") as f:  # pyarrow quotes every header name; write the header as pandas does
+            f.write(header.encode() + b"\n")
+            pacsv.write_csv(table, f, pacsv.WriteOptions(include_header=False, quoting_style="needed"))
+
+
+def _export_tf(log, tf: tuple[str, str, str], out: Path, fmt: str, time: str) -> dict:
     """A TF chain ``TOPIC:PARENT.CHILD`` as a trajectory: the child's pose in the parent frame at the
     stamps of the chain's densest dynamic transform."""
     from ddr_replay.pipeline.evaluating import tf_chain
 
     topic, parent, child = tf
-    with open_log(log_path, options) as log:
-        t_ns, trans, rot = tf_chain(log, topic, parent, child, time=time)
+    t_ns, trans, rot = tf_chain(log, topic, parent, child, time=time)
+    columns = {"t_ns": t_ns, "frame_id": np.full(t_ns.size, parent, dtype=object),
+               "child_frame_id": np.full(t_ns.size, child, dtype=object),
+               **dict(zip(("x", "y", "z"), trans.T, strict=True)), **dict(zip(("qx", "qy", "qz", "qw"), rot.T, strict=True))}
     with atomic_path(out) as tmp:
         if fmt == "tum":
             _write_tum(tmp, t_ns, trans, rot)
         else:
-            import pandas as pd
-
-            frame = pd.DataFrame({"t_ns": t_ns, "frame_id": parent, "child_frame_id": child,
-                                  **{k: v for k, v in zip(("x", "y", "z"), trans.T, strict=True)},
-                                  **{k: v for k, v in zip(("qx", "qy", "qz", "qw"), rot.T, strict=True)}})
-            (frame.to_csv if fmt == "csv" else frame.to_parquet)(tmp, index=False)
-    return {"out": str(out), "format": fmt, "rows": int(t_ns.size), "time_source": time,
-            "columns": ["t_ns", "frame_id", "child_frame_id", "x", "y", "z", "qx", "qy", "qz", "qw"]}
+            write_table(columns, tmp, fmt)
+    return {"out": str(out), "format": fmt, "rows": int(t_ns.size), "time_source": time, "columns": list(columns)}
 
 
 def _format_from_suffix(out: Path) -> str:
