@@ -11,9 +11,12 @@ njit = nb.njit(cache=True, fastmath=False, nogil=True)
 
 
 @njit
-def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g, r_out, w_out):
+def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g, r_out, w_out, point_fallback,
+                     flatness):
     """Fill H (3, 3) and g (3,) for the points ``P`` (m, 2) at pose translation (x, y); returns how many
-    points had a usable line. ``r_out`` / ``w_out`` get the residuals and weights of those points."""
+    residuals there are (``r_out`` / ``w_out`` get them and their weights, sized 2 m). A point whose
+    three or more neighbours make no line (a corner, clutter) counts point-to-point (two residuals) with
+    ``point_fallback``. ``flatness``: the largest ratio of the neighbours' spread across to along a line."""
     m, k = dist.shape
     for a in range(3):
         g[a] = 0.0
@@ -32,7 +35,7 @@ def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g,
                 cy += map_points[idx[i, j], 1]
                 cnt += 1
         if cnt < 3:
-            continue
+            continue  # isolated (a far, grazing beam): neither a line nor a trustworthy point
         cx /= cnt
         cy /= cnt
         sxx = 0.0
@@ -48,8 +51,10 @@ def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g,
         spread = np.sqrt((sxx - syy) ** 2 + 4.0 * sxy * sxy)
         small = 0.5 * (sxx + syy - spread)
         big = 0.5 * (sxx + syy + spread)
-        if small > 0.1 * max(big, 1e-12):
-            continue  # the neighbours do not lie on a line
+        if small > flatness * max(big, 1e-12):  # the neighbours do not lie on a line: point-to-point, or nothing
+            if point_fallback:
+                used = _point(P, i, x, y, map_points, idx[i, 0], kernel, H, g, r_out, w_out, used)
+            continue
         # the normal: the eigenvector of the smaller eigenvalue, from whichever row is better conditioned
         ax, ay = sxy, small - sxx
         bx, by = small - syy, sxy
@@ -82,7 +87,40 @@ def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g,
         r_out[used] = r
         w_out[used] = w
         used += 1
+    _symmetric(H)
+    return used
+
+
+@njit
+def _symmetric(H):
     H[1, 0] = H[0, 1]
     H[2, 0] = H[0, 2]
     H[2, 1] = H[1, 2]
+
+
+@njit
+def _point(P, i, x, y, map_points, j, kernel, H, g, r_out, w_out, used):
+    """Point-to-point rows of point i against map point j (upper triangle of H)."""
+    px = P[i, 0]
+    py = P[i, 1]
+    for axis in range(2):
+        if axis == 0:
+            r = px - map_points[j, 0]
+            j0, j1, j2 = 1.0, 0.0, -(py - y)
+        else:
+            r = py - map_points[j, 1]
+            j0, j1, j2 = 0.0, 1.0, px - x
+        w = kernel * kernel / ((kernel + r * r) * (kernel + r * r))
+        H[0, 0] += w * j0 * j0
+        H[0, 1] += w * j0 * j1
+        H[0, 2] += w * j0 * j2
+        H[1, 1] += w * j1 * j1
+        H[1, 2] += w * j1 * j2
+        H[2, 2] += w * j2 * j2
+        g[0] += w * j0 * r
+        g[1] += w * j1 * r
+        g[2] += w * j2 * r
+        r_out[used] = r
+        w_out[used] = w
+        used += 1
     return used

@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 from ddr_replay.geometry import wrap_angle
 
 NEIGHBOURS = 5  # map points per line fit
+FLATNESS = 0.1  # a line fit counts if the neighbours' variance across it is at most this share of that along it
 EIGEN_FLOOR = 1e-2  # information below this fraction of the largest eigenvalue (comparable units) counts as none
 UNCONSTRAINED_VAR = 1e6  # variance of what a planar scan does not measure (z, roll, pitch), REP 105 style
 DEGENERATE_VAR = 100.0  # variance (m^2, rad^2) along a direction the scan does not constrain (a corridor)
@@ -42,7 +43,7 @@ def rotation(yaw: float) -> np.ndarray:
 
 def register(points: np.ndarray, tree: cKDTree, map_points: np.ndarray, guess: np.ndarray, *, max_distance: float,
              kernel: float, max_iterations: int = 30, tolerance: float = 1e-4, min_inliers: int = 20,
-             sigma_floor: float = 0.002) -> Match:
+             sigma_floor: float = 0.002, point_fallback: bool = True) -> Match:
     """The pose of ``points`` (m, 2, base frame) in the map, starting at ``guess``."""
     from ddr_replay.scan_odometry._kernel import normal_equations
 
@@ -52,14 +53,15 @@ def register(points: np.ndarray, tree: cKDTree, map_points: np.ndarray, guess: n
     lever = float(np.sqrt(np.mean(np.sum(points**2, axis=1)))) if m else 1.0
     H = np.zeros((3, 3))
     g = np.zeros(3)
-    r_all = np.zeros(m)
-    w_all = np.zeros(m)
+    r_all = np.zeros(2 * m)
+    w_all = np.zeros(2 * m)
     used = 0
     for it in range(1, max_iterations + 1):
         c, s = np.cos(x[2]), np.sin(x[2])
         P = points @ np.array([[c, s], [-s, c]]) + x[:2]
         dist, idx = tree.query(P, k=NEIGHBOURS, distance_upper_bound=max_distance)
-        used = normal_equations(P, x[0], x[1], map_points, dist, idx, max_distance, kernel, H, g, r_all, w_all)
+        used = normal_equations(P, x[0], x[1], map_points, dist, idx, max_distance, kernel, H, g, r_all, w_all,
+                                point_fallback, FLATNESS)
         if used < 3:
             H[:] = 0.0
             break

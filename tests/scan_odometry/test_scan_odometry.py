@@ -192,14 +192,14 @@ def test_drive_square_heading_follows_odom():
     with open_log(DRIVE_SQUARE) as log:
         res, topic = derive(log)
         odom = log.read("/odom")
-    assert topic == "/scan" and res.scans == 185
+    assert topic == "/scan" and res.scans == 185 and res.failed <= 2
     turned = np.unwrap(odom.yaw_rad)[-1] - odom.yaw_rad[0]
     assert np.unwrap(res.odometry.yaw_rad)[-1] == pytest.approx(turned, abs=0.2)
 
 
 @pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
-@pytest.mark.xfail(strict=True, reason="issue 17's goal not reached: the scans' path is ~2-4x /odom's "
-                   "(the translation jitters by ~0.2 m while the robot stands)")
+@pytest.mark.xfail(strict=True, reason="issue 17's goal not reached: the scans' path is ~2x /odom's "
+                   "(7.0 m vs 3.57 m: translation jitter of a few cm per scan, most while turning in place)")
 def test_drive_square_path_length_within_15_percent_of_odom():
     from ddr_replay.pipeline.scanning import derive
 
