@@ -29,7 +29,6 @@ steady_from = 10.0              # steady_to, laps, auto_window, velocity_error, 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import os
 import time
@@ -37,7 +36,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ddr_replay import __version__
-from ddr_replay.errors import ConfigError, DdrReplayError, LogError
+from ddr_replay.errors import ConfigError, DdrReplayError, LogError, did_you_mean
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_parquet, written_files
@@ -75,8 +74,7 @@ class RunConfig:
 def _check(keys, valid: set[str], where: str, path: Path) -> None:
     for key in keys:
         if key not in valid:
-            close = difflib.get_close_matches(key, sorted(valid), n=1)
-            raise ConfigError(f"{where}: unknown key {key!r}" + (f"; did you mean {close[0]}?" if close else ""), path=path)
+            raise ConfigError(f"{where}: unknown key {key!r}{did_you_mean(key, valid)}", path=path)
 
 
 def _faults(value, path: Path) -> tuple[str, ...]:
