@@ -74,19 +74,7 @@ def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g,
         j0 = nx
         j1 = ny
         j2 = ny * (px - x) - nx * (py - y)
-        w = kernel * kernel / ((kernel + r * r) * (kernel + r * r))  # Geman-McClure
-        H[0, 0] += w * j0 * j0
-        H[0, 1] += w * j0 * j1
-        H[0, 2] += w * j0 * j2
-        H[1, 1] += w * j1 * j1
-        H[1, 2] += w * j1 * j2
-        H[2, 2] += w * j2 * j2
-        g[0] += w * j0 * r
-        g[1] += w * j1 * r
-        g[2] += w * j2 * r
-        r_out[used] = r
-        w_out[used] = w
-        used += 1
+        used = _row(j0, j1, j2, r, kernel, H, g, r_out, w_out, used)
     _symmetric(H)
     return used
 
@@ -96,6 +84,24 @@ def _symmetric(H):
     H[1, 0] = H[0, 1]
     H[2, 0] = H[0, 2]
     H[2, 1] = H[1, 2]
+
+
+@njit
+def _row(j0, j1, j2, r, kernel, H, g, r_out, w_out, used):
+    """One residual r with Jacobian (j0, j1, j2), Geman-McClure weighted, into H (upper triangle) and g."""
+    w = kernel * kernel / ((kernel + r * r) * (kernel + r * r))
+    H[0, 0] += w * j0 * j0
+    H[0, 1] += w * j0 * j1
+    H[0, 2] += w * j0 * j2
+    H[1, 1] += w * j1 * j1
+    H[1, 2] += w * j1 * j2
+    H[2, 2] += w * j2 * j2
+    g[0] += w * j0 * r
+    g[1] += w * j1 * r
+    g[2] += w * j2 * r
+    r_out[used] = r
+    w_out[used] = w
+    return used + 1
 
 
 @njit
@@ -110,17 +116,5 @@ def _point(P, i, x, y, map_points, j, kernel, H, g, r_out, w_out, used):
         else:
             r = py - map_points[j, 1]
             j0, j1, j2 = 0.0, 1.0, px - x
-        w = kernel * kernel / ((kernel + r * r) * (kernel + r * r))
-        H[0, 0] += w * j0 * j0
-        H[0, 1] += w * j0 * j1
-        H[0, 2] += w * j0 * j2
-        H[1, 1] += w * j1 * j1
-        H[1, 2] += w * j1 * j2
-        H[2, 2] += w * j2 * j2
-        g[0] += w * j0 * r
-        g[1] += w * j1 * r
-        g[2] += w * j2 * r
-        r_out[used] = r
-        w_out[used] = w
-        used += 1
+        used = _row(j0, j1, j2, r, kernel, H, g, r_out, w_out, used)
     return used
