@@ -20,12 +20,11 @@ Parameter specs (``--params``), each ``NAME`` or ``NAME=LOW:HIGH`` (searched in 
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ddr_replay.errors import UsageError
+from ddr_replay.errors import UsageError, did_you_mean
 from ddr_replay.scenario.ekf_config import STATE_NAMES
 
 GROUPS = {
@@ -75,9 +74,8 @@ def _states(text: str, spec: str) -> tuple[str, ...]:
     states = tuple(text.split("+"))
     for s in states:
         if s not in STATE_NAMES:
-            close = difflib.get_close_matches(s, [*STATE_NAMES, *GROUPS], n=1)
             raise UsageError(f"--params {spec!r}: unknown state {s!r}"
-                             + (f"; did you mean {close[0]}?" if close else f" (states: {', '.join(STATE_NAMES)})"))
+                             + did_you_mean(s, [*STATE_NAMES, *GROUPS], listing="states and groups"))
     if len(set(states)) != len(states):
         raise UsageError(f"--params {spec!r}: a state named twice")
     return states
