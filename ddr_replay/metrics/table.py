@@ -43,7 +43,9 @@ def _cell(mean: float, std: float, n: int, digits: int = 4) -> str:
 def render(table: dict, fmt: str) -> str:
     lb, lc = table["labels"]["baseline"], table["labels"]["candidate"]
     if fmt == "json":
-        return json.dumps(table, indent=2)
+        from ddr_replay import jsonio
+
+        return jsonio.dumps(table, indent=2)
     body = [(LABELS[r["metric"]], _cell(r["baseline"], r["baseline_std"], r["n_baseline"]),
              _cell(r["candidate"], r["candidate_std"], r["n_candidate"]),
              "-" if r["change_pct"] is None else f"{r['change_pct']:.2f}") for r in table["rows"]]

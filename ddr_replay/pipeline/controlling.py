@@ -136,7 +136,7 @@ def control_trace(
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
 ) -> ControlResult:
-    import json
+    from ddr_replay import jsonio
 
     log_path = Path(path)
     out = Path(out_dir) if out_dir is not None else None
@@ -153,7 +153,7 @@ def control_trace(
         with atomic_path(out / "control.csv") as tmp:
             frame.to_csv(tmp, index=False)
         with atomic_path(out / "summary.json") as tmp:
-            tmp.write_text(json.dumps(result.summary, indent=2))
+            tmp.write_text(jsonio.dumps(result.summary, indent=2))
         result.summary["outputs"] = {"control_parquet": str(out / "control.parquet"),
                                      "control_csv": str(out / "control.csv"), "summary": str(out / "summary.json")}
     return result

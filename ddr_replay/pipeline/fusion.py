@@ -36,7 +36,7 @@ def ekf(
     """Re-run the EKF on a log; write the fused trajectory and statistics; return the summary. ``scan_odom``:
     derive the lidar odometry from a LaserScan topic when the log has none (``pipeline.scanning``)."""
     import contextlib
-    import json
+    from ddr_replay import jsonio
 
     from ddr_replay.estimation import run_ekf
     from ddr_replay.estimation.faults import parse_fault
@@ -87,13 +87,13 @@ def ekf(
             with atomic_path(out / "fused.csv") as tmp:
                 frame.to_csv(tmp, index=False)
             with atomic_path(out / "config.json") as tmp:
-                tmp.write_text(json.dumps(run.config.to_json(), indent=2))
+                tmp.write_text(jsonio.dumps(run.config.to_json(), indent=2))
             summary["outputs"] = {"fused_parquet": str(out / "fused.parquet"), "fused_csv": str(out / "fused.csv"),
                                   "config": str(out / "config.json")}
             if write_log:
                 summary["outputs"]["log"] = _write_filtered_log(log, run, trace, out)
             with atomic_path(out / "summary.json") as tmp:
-                tmp.write_text(json.dumps(summary, indent=2))
+                tmp.write_text(jsonio.dumps(summary, indent=2))
             summary["outputs"]["summary"] = str(out / "summary.json")
     return summary
 

@@ -271,7 +271,11 @@ def test_a_short_log_skips_the_tracking_metrics_with_the_window(short, tmp_path)
     assert "## Controller re-simulation" in report and "## Tracking metrics" not in report
 
 
-@pytest.mark.parametrize("log", sorted(p.name for p in Path("sample_logs").iterdir() if p.name.startswith(("create3", "bumperbot"))))
+CIRCLE_SAMPLES = sorted(p.name for p in Path("sample_logs").iterdir()
+                        if p.name.startswith(("create3", "bumperbot")) and "figure8" not in p.name)
+
+
+@pytest.mark.parametrize("log", CIRCLE_SAMPLES)
 def test_every_sample_log_passes_the_fit(log):
     """The thresholds leave room on every bundled circle run (README: at most 11 % of r, 0.17 rad)."""
     from ddr_replay import pipeline
@@ -280,3 +284,11 @@ def test_every_sample_log_passes_the_fit(log):
     fit = data["reference_fit"]
     assert fit["rms_residual_rel"] < 0.115 and fit["heading_rms_rad"] < 0.18 and fit["revolutions"] > 3
     assert isinstance(data["E_x"], float)
+
+
+def test_the_figure_eight_sample_is_refused_as_a_circle():
+    from ddr_replay import pipeline
+    from ddr_replay.control.references import ReferenceFitError
+
+    with pytest.raises(ReferenceFitError, match="not a circle"):
+        pipeline.metrics(Path("sample_logs") / "create3_figure8_delayed", reference="fit")
