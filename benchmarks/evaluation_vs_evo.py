@@ -31,10 +31,10 @@ SETTINGS = [
     ("ape", []), ("ape", ["-a"]), ("ape", ["-a", "-s"]), ("ape", ["-s"]), ("ape", ["--align_origin"]),
     ("ape", ["-a", "--n_to_align", "100"]), ("ape", ["-a", "-r", "full"]), ("ape", ["-a", "-r", "angle_deg"]),
     ("ape", ["-r", "rot_part", "--t_max_diff", "0.005"]), ("ape", ["-a", "--project_to_plane", "xy"]),
-    ("ape", ["-a", "--t_offset", "0.004"]),
+    ("ape", ["-a", "--t_offset", "0.004"]), ("ape", ["--t_start", "1700000020", "--t_end", "1700000080"]),
     ("rpe", []), ("rpe", ["--delta", "1", "--delta_unit", "m"]), ("rpe", ["--delta", "10", "-a", "-s"]),
     ("rpe", ["--delta", "15", "--delta_unit", "d", "-r", "angle_deg"]),
-    ("rpe", ["--delta", "0.5", "--delta_unit", "m", "--all_pairs"]),
+    ("rpe", ["--delta", "0.5", "--delta_unit", "m", "--all_pairs"]), ("rpe", ["--delta", "4", "--pairs_from_reference"]),
 ]
 
 

@@ -69,6 +69,10 @@ def _run(metric: str, params: dict) -> None:
         print(jsonio.dumps(summary, indent=2))
     else:
         _print_table(summary)
+    for side in ("ref", "est"):
+        if summary[side]["dropped_non_finite"] and not State.quiet:
+            print(f"ddr-replay: note: {summary[side]['dropped_non_finite']} poses of {summary[side]['name']} hold "
+                  "non-finite values (NaN, inf, a zero quaternion) and were left out", file=sys.stderr)
     if not State.quiet and summary["association"]["dropped_in_gaps"]:
         print(f"ddr-replay: note: {summary['association']['dropped_in_gaps']} estimate poses fell in reference gaps "
               "longer than --max-gap and were not compared", file=sys.stderr)

@@ -58,6 +58,8 @@ def align(ref: PoseTrajectory, est: PoseTrajectory, *, se3: bool = False, correc
           origin: bool = False, n_to_align: int = -1) -> tuple[PoseTrajectory, Alignment]:
     """The estimate moved onto the reference (evo's ``-a``, ``-s``, ``--align_origin``, ``--n_to_align``):
     ``-a`` an SE(3) Umeyama fit, ``-a -s`` Sim(3), ``-s`` alone the scale only."""
+    if n_to_align == 0 or n_to_align < -1:
+        raise UsageError(f"--n-to-align {n_to_align}: give a number of poses >= 1 (or -1 for all)")
     if origin and (se3 or correct_scale):
         raise UsageError("--align-origin cannot be combined with -a/--align or -s/--correct-scale")
     if len(ref) != len(est):
@@ -69,8 +71,6 @@ def align(ref: PoseTrajectory, est: PoseTrajectory, *, se3: bool = False, correc
         return est.transformed(T[:3, :3], T[:3, 3]), Alignment("origin", T[:3, :3], T[:3, 3], 1.0, 1)
     if not (se3 or correct_scale):
         return est, Alignment("none", np.eye(3), np.zeros(3), 1.0, 0)
-    if n_to_align == 0 or n_to_align < -1:
-        raise UsageError(f"--n-to-align {n_to_align}: give a number of poses >= 1 (or -1 for all)")
     k = len(est) if n_to_align == -1 else min(n_to_align, len(est))
     R, t, c = umeyama(est.position[:k], ref.position[:k], with_scale=correct_scale)
     if not se3:  # -s alone: the scale only

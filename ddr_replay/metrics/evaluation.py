@@ -110,7 +110,7 @@ def prepare(ref: PoseTrajectory, est: PoseTrajectory, settings: Settings) -> tup
         gap = settings.max_gap if settings.max_gap is not None else default_max_gap(ref, est)
         assoc = associate_interpolated(ref, est, max_gap=gap, offset=settings.t_offset)
     else:
-        raise UsageError(f"association {settings.association!r}: choose nearest or interpolate")
+        raise UsageError(f"--association {settings.association!r}: choose nearest or interpolate")
     est_aligned, alignment = align(assoc.ref, assoc.est, se3=settings.align, correct_scale=settings.correct_scale,
                                    origin=settings.align_origin, n_to_align=settings.n_to_align)
     ref_p = assoc.ref

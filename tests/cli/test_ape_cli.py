@@ -182,3 +182,15 @@ def test_ekf_source_is_what_the_node_publishes_on_a_real_3d_log(shared_data, tmp
         with zipfile.ZipFile(zipped) as z:
             stats = json.loads(z.read("stats.json"))
         assert ape_json(filtered, odom, "/odometry/filtered", "-a")["rmse"] == pytest.approx(stats["rmse"], rel=1e-6)
+
+
+def test_non_finite_poses_are_left_out_and_said(tmp_path):
+    rows = ["1.0 0 0 0 0 0 0 1", "2.0 nan 0 0 0 0 0 1", "3.0 2 0 0 0 0 0 1", "4.0 3 0 0 0 0 0 0"]  # NaN; zero quaternion
+    (tmp_path / "a.tum").write_text("\n".join(rows) + "\n")
+    (tmp_path / "b.tum").write_text("1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 2 0 0 0 0 0 1\n4.0 3 0 0 0 0 0 1\n")
+    result = run("ape", tmp_path / "a.tum", tmp_path / "b.tum", "--json")
+    out = json.loads(result.stdout)
+    assert out["ref"]["dropped_non_finite"] == 2 and out["pairs"] == 2 and out["max"] == 0.0
+    assert "2 poses of" in result.stderr and "left out" in result.stderr
+    bad = run("ape", tmp_path / "a.tum", tmp_path / "b.tum", "--n-to-align", "0")
+    assert bad.exit_code == 2 and "--n-to-align 0" in bad.output
