@@ -33,7 +33,7 @@ def make_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
     from ddr_replay.simulation.lidar import LidarModel, Room, scan_messages, simulate_scans
 
     room = Room.of(Room.polygon([(0, 0), (10, 0), (10, 7), (4, 7), (4, 5.5), (0, 5.5)]),
-                   Room.box(2.0, 1.0, 2.6, 1.5), Room.box(7.0, 4.5, 8.2, 5.0), Room.box(6.0, 1.2, 6.3, 1.5),
+                   Room.box(2.0, 1.0, 2.6, 1.5), Room.box(7.0, 5.7, 8.2, 6.2), Room.box(6.0, 0.3, 6.3, 0.6),
                    Room.box(8.5, 1.0, 9.0, 2.5))
     n = int(SECONDS * RATE) + 1
     t = np.arange(n) / RATE
