@@ -139,7 +139,8 @@ def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
 def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_path):
     out = tmp_path / "square"
     result = run("run", shared_data / "comprobo24" / "drive_square", "-o", out, "--truth", "/odom",
-                 "--reference", "circle:0.382,0.420,0.594,0.176", "--no-recording", "--no-figures", "-q")
+                 "--reference", "circle:0.382,0.420,0.594,0.176", "--no-recording", "--no-figures", "-q",
+                 "--no-scan-odom")  # /odom alone: no lidar odometry derived from /scan
     assert result.exit_code == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["estimation"]["ground_truth"] == "/odom"
