@@ -59,7 +59,8 @@ def main() -> None:
     if not path.exists():
         generate(path, args.minutes)
 
-    from ddr_replay.estimation import engine_fast, engine_filterpy, run_ekf
+    from ddr_replay.estimation import engine_fast, engine_filterpy
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.estimation.engine_common import ProcessInputs
     from ddr_replay.logs import open_log
     from ddr_replay.scenario.presets import load_preset

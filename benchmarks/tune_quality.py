@@ -30,7 +30,7 @@ NIS_LOGS = [SMOOTH, RUGGED, ROOT / "sample_logs/create3_fbl_smooth"]
 
 
 def grid_baseline() -> float:
-    from ddr_replay.estimation.tuning import PreparedLog
+    from ddr_replay.pipeline.trials import PreparedLog
     from ddr_replay.scenario.loader import load_ekf_config
     from ddr_replay.scenario.native import with_ekf_changes
 

@@ -10,6 +10,7 @@ Records are never modified in place: ``select`` and ``dataclasses.replace`` make
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, Self
 
@@ -298,6 +299,25 @@ class GenericSamples(TimeSeries):
 # robot_localization's 15 states, in its order: the one list of their names (estimation.state,
 # scenario.ekf_config and the fault injection use it).
 STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
+
+# Sensor roles: which topic is the wheel odometry, the IMU, ... (``logs.roles`` detects them; the
+# scenario schemas and the EKF's fault targets name them). Here, below every stage, so that
+# ``scenario/`` and ``estimation/`` need not import ``logs/``.
+ROLES = ("wheel_odom", "imu", "lidar_odom", "visual_odom", "cmd_vel", "ground_truth", "wheel_vels")
+
+
+@dataclass(frozen=True)
+class RoleMap:
+    """role -> topic, and how each was decided ("profile create3", "guessed", "user")."""
+
+    topics: Mapping[str, str]
+    how: Mapping[str, str]
+
+    def get(self, role: str) -> str | None:
+        return self.topics.get(role)
+
+    def to_json(self) -> dict[str, str]:
+        return dict(self.topics)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -68,7 +68,7 @@ plt.show()"""),
                      "Drop the visual odometry of a run for 15 s (`vo:drop`) and compare the fused estimate with "
                      "ground truth and the tracking metrics on it, with and without the failure. The paper's "
                      "configuration fuses visual odometry as differential data, so losing it costs little."),
-        ("code", setup("from ddr_replay.estimation import run_ekf",
+        ("code", setup("from ddr_replay.pipeline.estimating import run_ekf",
                        "from ddr_replay.estimation.faults import parse_fault", "from ddr_replay.logs import open_log",
                        "from ddr_replay.scenario.presets import load_preset",
                        then='LOG = SAMPLES / "create3_intelligent_rugged"')),

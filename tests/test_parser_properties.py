@@ -16,7 +16,7 @@ from ddr_replay.metrics.gates import parse_gate
 from ddr_replay.pipeline.common import parse_sets, parse_static_tf
 from ddr_replay.pipeline.controlling import parse_reference
 from ddr_replay.scenario.controller_config import controller_preset, with_overrides
-from ddr_replay.scenario.yaml_io import load_toml, load_yaml
+from ddr_replay.yamlio import load_toml, load_yaml
 
 SETTINGS = settings(max_examples=150, deadline=None)
 NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers(-10, 10).map(str),

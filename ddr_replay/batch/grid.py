@@ -110,7 +110,7 @@ def grid_of(doc, path: Path) -> Grid:
 
 
 def load_grid(path: str | Path) -> Grid:
-    from ddr_replay.scenario.yaml_io import load_config_file
+    from ddr_replay.yamlio import load_config_file
 
     path = Path(path)
     return grid_of(load_config_file(path), path)

@@ -28,7 +28,7 @@ import numpy as np
 from ddr_replay import geometry
 from ddr_replay import records as rec
 from ddr_replay.errors import UsageError
-from ddr_replay.logs.roles import RoleMap
+from ddr_replay.records import RoleMap
 
 KINDS = ("drop", "noise", "bias", "inflate", "jump")
 ALIASES = {"vo": "visual_odom", "lidar": "lidar_odom", "wheel": "wheel_odom", "odom": "wheel_odom",

@@ -32,8 +32,8 @@ from ddr_replay.estimation.state import (
     rotation_rpy_many,
     rpy_from_matrix,
 )
-from ddr_replay.logs.tf import TransformBuffer
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
+from ddr_replay.transforms import TransformBuffer
 
 MASK_EPS = 1e-6  # a rotated update-vector row counts as "on" from this norm
 

@@ -1,4 +1,9 @@
-"""Re-run the state estimation of a logged run: configuration + log -> fused trajectory and statistics."""
+"""Re-run the state estimation of a logged run: configuration + the records read from the log -> fused
+trajectory and statistics.
+
+``replay_ekf`` takes records, not a log: the series of the sensors' topics, the transforms (``Frames``)
+and, with use_control, the commands. ``pipeline.estimating.run_ekf`` resolves the topics of a log,
+reads them and calls it."""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ddr_replay import records as rec
+from ddr_replay import timebase as clock
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
@@ -18,9 +24,7 @@ from ddr_replay.estimation.measurement import DROP_NON_FINITE, DROP_NONE, PART_N
 from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
 from ddr_replay.estimation.state import AX, STATE_NAMES, TWO_D_INDICES
-from ddr_replay.logs import TransformBuffer, clock
-from ddr_replay.logs.log import Log
-from ddr_replay.logs.roles import RoleMap
+from ddr_replay.records import RoleMap
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 
 log = logging.getLogger("ddr_replay")
@@ -256,66 +260,26 @@ KIND_OF_TYPE = {
     "sensor_msgs/msg/Imu": "imu",
 }
 
+Resolved = list[tuple[int, SensorConfig, str]]  # (index in the config, the sensor, its topic)
 
-def _with_kind(sensor: SensorConfig, topic: str, log_: Log, extra=None) -> SensorConfig:
+
+def with_kind(sensor: SensorConfig, topic: str, msgtype: str, path=None) -> SensorConfig:
     """A sensor of type "auto" (native configs, presets) takes its kind from the topic's type."""
     if sensor.kind != "auto":
         return sensor
-    msgtype = extra[topic].msgtype if extra and topic in extra else log_.msgtype(topic)
     kind = KIND_OF_TYPE.get(msgtype)
     if kind is None:
-        raise ConfigError(f"{sensor.display}: {topic} is {msgtype}, which no EKF input takes", path=log_.path)
+        raise ConfigError(f"{sensor.display}: {topic} is {msgtype}, which no EKF input takes", path=path)
     return dataclasses.replace(sensor, kind=kind)
 
 
-def resolve_topics(cfg: EkfConfig, log_: Log, roles: RoleMap, extra=None) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
-    """(index, sensor, topic) of the sensors this log can feed, and notes on those it cannot.
-    ``extra``: in-memory series by topic name (derived ones, e.g. lidar odometry from the scans)."""
-    resolved, notes = _resolve(cfg, log_, roles)
-    return [(i, _with_kind(s, t, log_, extra), t) for i, s, t in resolved], notes
-
-
-def _resolve(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[list[tuple[int, SensorConfig, str]], list[str]]:
-    names = log_.topic_names
-    resolved, notes = [], []
-    for i, sensor in enumerate(cfg.sensors):
-        topic = sensor.topic
-        if topic.startswith("role:"):
-            role = topic[5:]
-            found = roles.get(role)
-            if found is None:
-                notes.append(f"{sensor.display}: the log has no {role} topic; sensor skipped (set it with --role {role}=TOPIC)")
-                continue
-            resolved.append((i, sensor, found))
-            continue
-        if topic in names:
-            resolved.append((i, sensor, topic))
-            continue
-        rooted = "/" + topic.lstrip("/")
-        suffix = [n for n in names if n.endswith(rooted)]
-        if rooted in names:
-            resolved.append((i, sensor, rooted))
-        elif len(suffix) == 1:
-            notes.append(f"{sensor.name}: topic {topic} read as {suffix[0]}")
-            resolved.append((i, sensor, suffix[0]))
-        else:
-            raise ConfigError(f"{sensor.name}: topic {topic} is not in the log (topics: {', '.join(names)})",
-                              path=log_.path)
-    return resolved, notes
-
-
-def control_inputs(cfg: EkfConfig, log_: Log, roles: RoleMap, schedule: Schedule, clock_offset: int) -> ControlInputs:
+def control_inputs(cfg: EkfConfig, commands: rec.TwistSamples, schedule: Schedule, clock_offset: int) -> ControlInputs:
     """The command in force at each event: the latest cmd_vel received no more than control_timeout
-    before it (robot_localization times commands by their arrival), else zeros."""
+    before it (robot_localization times commands by their arrival), else zeros. ``commands``: the
+    command topic read in log time."""
     c = cfg.control
-    topic = roles.get(c.topic[5:]) if c.topic.startswith("role:") else c.topic
-    if topic is None or topic not in log_.topic_names:
-        raise ConfigError(f"use_control: no command topic {c.topic} in the log", path=log_.path)
-    cmd = log_.read(topic, time="log")
-    if not isinstance(cmd, rec.TwistSamples):
-        raise ConfigError(f"use_control: {topic} is {cmd.msgtype}, not a Twist", path=log_.path)
-    t_cmd = cmd.log_ns + clock_offset
-    values = np.concatenate([cmd.linear, cmd.angular], axis=1)
+    t_cmd = commands.log_ns + clock_offset
+    values = np.concatenate([commands.linear, commands.angular], axis=1)
     j = np.searchsorted(t_cmd, schedule.t_ns, side="right") - 1
     command = np.zeros((len(schedule), 6))
     valid = j >= 0
@@ -327,63 +291,42 @@ def control_inputs(cfg: EkfConfig, log_: Log, roles: RoleMap, schedule: Schedule
                          np.asarray(c.deceleration_gains))
 
 
-def resolved_config(cfg: EkfConfig, log_: Log, roles: RoleMap, extra=None) -> tuple[EkfConfig, list[tuple[int, SensorConfig, str]], list[str]]:
-    """The configuration with each sensor's kind taken from its topic, the (index, sensor, topic) the
-    log can feed, and notes on the sensors it cannot."""
-    resolved, notes = resolve_topics(cfg, log_, roles, extra)
-    for note in list(cfg.notes) + notes:
-        log.info("%s", note)
-    if not resolved:
-        raise ConfigError("no configured sensor has a topic in this log", path=log_.path)
-    sensors = list(cfg.sensors)
-    for i, sensor, _t in resolved:
-        sensors[i] = sensor
-    return dataclasses.replace(cfg, sensors=tuple(sensors)), resolved, notes
-
-
-def frames_of(log_: Log, cfg: EkfConfig, static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()) -> Frames:
-    """Static transforms first; the dynamic /tf is read only if a sensor frame needs it."""
-    def with_user_tfs(buffer: TransformBuffer) -> TransformBuffer:
-        for parent, child, t, q in static_tfs:
-            buffer.set_static(parent, child, t, q)
-        return buffer
-
-    tf = with_user_tfs(TransformBuffer(log_.transforms(time="log", static_only=True)))
-    return Frames(tf, cfg.base_link_frame, dynamic=lambda: with_user_tfs(TransformBuffer(log_.transforms(time="log"))))
-
-
-def run_ekf(
-    log_: Log,
-    cfg: EkfConfig,
-    *,
-    engine: str = "fast",
-    roles: RoleMap | None = None,
-    static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
-    faults: Sequence[faults_mod.Fault] = (),
-    time_source: str = "header",
-    extra_series: dict[str, rec.TimeSeries] | None = None,
-) -> EkfRun:
-    """``extra_series``: in-memory series (by a topic name the roles point to) fused as if the log had them."""
+def check_engine(engine: str) -> None:
     if engine not in ENGINES:
         raise UsageError(f"--engine {engine!r}: choose fast or filterpy")
-    start = time.perf_counter()
-    if roles is None:
-        from ddr_replay.pipeline import log_roles
 
-        roles = log_roles(log_)
-    extra = dict(extra_series or {})
-    cfg, resolved, notes = resolved_config(cfg, log_, roles, extra)
+
+def replay_ekf(
+    cfg: EkfConfig,
+    resolved: Resolved,
+    series: dict[str, rec.TimeSeries],
+    frames: Frames,
+    *,
+    engine: str = "fast",
+    commands: rec.TwistSamples | None = None,
+    faults: Sequence[faults_mod.Fault] = (),
+    roles: RoleMap | None = None,
+    start_ns: int = 0,
+    notes: Sequence[str] = (),
+    derived: Sequence[str] = (),
+    started: float | None = None,
+) -> EkfRun:
+    """The whole-log replay over records: ``cfg`` with its sensors' kinds resolved, ``resolved`` the
+    (index, sensor, topic) the inputs feed, ``series`` those topics' records, ``frames`` the transforms,
+    ``commands`` the command topic (log time) when use_control is on; ``faults`` are applied to copies
+    of the series (``roles`` and ``start_ns``, the log's first message, place them); ``notes`` on the
+    resolution; ``derived`` the topics that came from memory, not the log; ``started`` the
+    ``perf_counter`` the run's time counts from (the reads before it included)."""
+    check_engine(engine)
+    start = time.perf_counter() if started is None else started
     topics = sorted({t for _i, _s, t in resolved})
-    series = {**log_.read_many([t for t in topics if t not in extra], time=time_source),
-              **{t: extra[t] for t in topics if t in extra}}
     fused: dict[str, set[str]] = {}
     for _i, s, t in resolved:
         fused.setdefault(t, set()).update(n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on)
     series = faults_mod.apply(
-        faults, series, {s.name: t for _i, s, t in resolved}, roles, log_.quick_summary()[1] or 0,
+        faults, series, {s.name: t for _i, s, t in resolved}, roles or RoleMap({}, {}), start_ns,
         labels={s.label: s.name for _i, s, _t in resolved if s.label}, fused=fused,
     )
-    frames = frames_of(log_, cfg, static_tfs)
     parts: list[Measurements] = []
     for i, sensor, topic in resolved:
         parts += prepare_sensor(series[topic], sensor, i, cfg, frames)
@@ -396,9 +339,11 @@ def run_ekf(
     schedule = timer_order(meas, cfg, arrival_offset) if cfg.emulate_timer else stamp_order(meas, cfg)
     control = None
     if cfg.control.enabled:
+        if commands is None:
+            raise ConfigError(f"use_control: no command series for {cfg.control.topic}")
         offsets = [off for s in series.values() if (off := clock.offset_ns(s)) is not None]
         offset = offsets[0] if offsets else 0  # commands arrive on log time; stamps may be another clock
-        control = control_inputs(cfg, log_, roles, schedule, offset)
+        control = control_inputs(cfg, commands, schedule, offset)
     inputs = ProcessInputs(
         x0=np.asarray(cfg.initial_state, float), P0=np.asarray(cfg.initial_estimate_covariance, float),
         Q=np.asarray(cfg.process_noise_covariance, float), dynamic_q=cfg.dynamic_process_noise_covariance,
@@ -410,7 +355,7 @@ def run_ekf(
         from ddr_replay.estimation import engine_filterpy as eng
     result = eng.run(meas, schedule, inputs)
     run = EkfRun(cfg, {s.name: t for _i, s, t in resolved}, meas, schedule, result, engine,
-                 time.perf_counter() - start, list(cfg.notes) + notes, arrival_offset, out_of_order=out_of_order,
-                 derived=tuple(t for t in topics if t in extra))
+                 time.perf_counter() - start, list(cfg.notes) + list(notes), arrival_offset,
+                 out_of_order=out_of_order, derived=tuple(t for t in topics if t in set(derived)))
     run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
     return run

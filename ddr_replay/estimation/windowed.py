@@ -1,7 +1,7 @@
 """The EKF over a long log in bounded memory: fed window by window of log time, it fuses each batch
 as soon as no later message can be stamped before it, and keeps only what the later stages use.
 
-It gives ``run_ekf``'s result on the whole log (the same measurements in the same order through the
+It gives the whole-log replay's (``replay_ekf``) result on the whole log (the same measurements in the same order through the
 same kernel: a test holds the states to it bit for bit) for the replays that need no view of the
 whole log at once: stamp order (no timer emulation), no use_control, no faults. ``windowed_reason``
 says why a configuration needs the whole log.
@@ -16,30 +16,27 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
 from ddr_replay import records as rec
-from ddr_replay.estimation.prepare import _arrival_keep
+from ddr_replay import timebase as clock
+from ddr_replay.estimation.prepare import Frames, _arrival_keep
 from ddr_replay.estimation.replay import (
     EkfRun,
+    Resolved,
     add_stat_sums,
     drop_notes,
-    frames_of,
-    resolved_config,
     sensor_stats_of,
 )
 from ddr_replay.estimation.streaming import StreamingEkf
-from ddr_replay.logs import clock
-from ddr_replay.logs.log import Log
-from ddr_replay.logs.roles import RoleMap
 from ddr_replay.scenario.ekf_config import EkfConfig
 
 
 class WholeLogNeeded(Exception):
     """Raised before the first batch when the log turns out to need the whole-log replay (its sensor
-    topics stamp in different clocks, which ``Log.read_many`` reconciles over the whole log)."""
+    topics stamp in different clocks, which the whole-log read reconciles over the whole log)."""
 
 
 def windowed_reason(cfg: EkfConfig, *, faults: Sequence = (), time_source: str = "header") -> str | None:
@@ -57,16 +54,18 @@ def windowed_reason(cfg: EkfConfig, *, faults: Sequence = (), time_source: str =
 
 class WindowedEkf:
     """Feed it each window of the log (``feed``), then ``finish``; each returns the batch it fused as
-    an ``EkfRun`` of that batch (None when nothing was final yet)."""
+    an ``EkfRun`` of that batch (None when nothing was final yet). ``cfg`` with its sensors' kinds
+    resolved, ``resolved`` the (index, sensor, topic) it fuses, ``counts`` the messages each topic will
+    deliver (None: unknown, waited for until the end); ``pipeline.estimating.windowed_ekf`` makes one
+    for a log."""
 
-    def __init__(self, log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast") -> None:
-        cfg, resolved, notes = resolved_config(cfg, log_, roles)
+    def __init__(self, cfg: EkfConfig, resolved: Resolved, frames: Frames, counts: Mapping[str, int | None], *,
+                 notes: Sequence[str] = (), engine: str = "fast") -> None:
         self.config = cfg
-        self.notes = list(cfg.notes) + notes
+        self.notes = list(cfg.notes) + list(notes)
         self.topics = {s.name: t for _i, s, t in resolved}
         self.engine = engine
-        self.stream = StreamingEkf(cfg, resolved, frames_of(log_, cfg), engine=engine)
-        counts = log_.message_counts()  # a topic without an index count is waited for until the end
+        self.stream = StreamingEkf(cfg, resolved, frames, engine=engine)
         self._left = {t: float("inf") if counts.get(t) is None else counts[t] for t in set(self.topics.values())}
         self._newest: dict[str, int | None] = dict.fromkeys(self._left)  # newest stamp delivered
         self.delivered = dict.fromkeys(self._left, 0)  # messages per topic, and those dropped on arrival:
@@ -241,14 +240,3 @@ class FusedRun:
             return dict(self._final)
         return {**self._final, "t_from_start_s": (self._final["t_ns"] - start_ns) / 1e9}
 
-
-def run_ekf_windowed(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast", seconds: float = 30.0,
-                     on_trace: Callable[[rec.EstimateTrace], None] | None = None) -> FusedRun:
-    """The windowed replay of ``log_`` on its own (the run pipeline feeds its windows itself, so that
-    one pass serves every stage)."""
-    ekf = WindowedEkf(log_, cfg, roles=roles, engine=engine)
-    run = FusedRun(ekf, on_trace)
-    for window in log_.windows(ekf.sensor_topics, seconds=seconds):
-        run.add(ekf.feed(window))
-    run.add(ekf.finish())
-    return run

@@ -12,8 +12,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from ddr_replay.errors import UsageError, did_you_mean
-
-ROLES = ("wheel_odom", "imu", "lidar_odom", "visual_odom", "cmd_vel", "ground_truth", "wheel_vels")
+from ddr_replay.records import ROLES, RoleMap  # noqa: F401  (defined below every stage; re-exported)
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 POSES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped")
@@ -63,20 +62,6 @@ _HINTS: dict[str, tuple[str, ...]] = {
     "wheel_odom": ("odom", "odometry", "wheel"),
 }
 _NOT_WHEEL = ("filtered", "ekf", "fused", "global", "map", "amcl")
-
-
-@dataclass(frozen=True)
-class RoleMap:
-    """role -> topic, and how each was decided ("profile create3", "guessed", "user")."""
-
-    topics: Mapping[str, str]
-    how: Mapping[str, str]
-
-    def get(self, role: str) -> str | None:
-        return self.topics.get(role)
-
-    def to_json(self) -> dict[str, str]:
-        return dict(self.topics)
 
 
 def parse_role_overrides(items: Iterable[str]) -> dict[str, str]:

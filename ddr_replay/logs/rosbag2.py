@@ -14,7 +14,7 @@ from pathlib import Path, PurePath
 
 from ddr_replay.errors import ConfigError
 from ddr_replay.logs.detect import sniff, storage_files_in
-from ddr_replay.scenario.yaml_io import load_yaml, read_text
+from ddr_replay.yamlio import load_yaml, read_text
 
 SUPPORTED_VERSIONS = range(1, 10)
 

@@ -67,7 +67,7 @@ def controller_config(scenario: dict | None, *, preset: str | None = None, confi
     """Preset (given, else the log's scenario's, else create3), then the scenario's controller values,
     then a config file's [controller] table, then command-line overrides."""
     from ddr_replay.scenario.controller_config import PRESETS, controller_preset, with_overrides
-    from ddr_replay.scenario.yaml_io import load_config_file
+    from ddr_replay.yamlio import load_config_file
 
     scenario = scenario or {}
     if preset is None and "preset" in scenario and scenario["preset"] not in PRESETS:

@@ -72,7 +72,7 @@ def _topic_trajectory(log: Log, topic: str, time: str) -> PoseTrajectory:
 
 def _ekf_trajectory(log: Log, *, ekf_config, ekf_preset, roles, time: str) -> PoseTrajectory:
     from ddr_replay import geometry
-    from ddr_replay.estimation import run_ekf
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.loader import load_ekf_config
 
     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))

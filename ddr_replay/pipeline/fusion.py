@@ -38,7 +38,7 @@ def ekf(
     import contextlib
     from ddr_replay import jsonio
 
-    from ddr_replay.estimation import run_ekf
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.estimation.faults import parse_fault
     from ddr_replay.scenario.loader import load_ekf_config
 
@@ -142,7 +142,7 @@ def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | No
     """The planar state the controller sees: the EKF's fused estimate (re-run here), a role's topic, or
     any Odometry / pose topic. Pose-only topics get velocities by finite differences."""
     from ddr_replay import records as rec
-    from ddr_replay.estimation import run_ekf
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.loader import load_ekf_config
 
     if source == "fused":

@@ -126,7 +126,7 @@ def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
 def load_run_config(path: str | Path | None) -> RunConfig:
     if path is None:
         return RunConfig()
-    from ddr_replay.scenario.yaml_io import load_config_file
+    from ddr_replay.yamlio import load_config_file
 
     path = Path(path)
     doc = load_config_file(path)
@@ -224,7 +224,7 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     no use_control, no faults), the log is read once, window by window, and only what the later
     stages use is kept: memory stays bounded on long logs, and the results are those of the whole
     log (``estimation.windowed``)."""
-    from ddr_replay.estimation import run_ekf
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.estimation.faults import parse_fault
     from ddr_replay.estimation.windowed import WholeLogNeeded, windowed_reason
     from ddr_replay.control.references import ReferenceFitError
@@ -308,10 +308,11 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
 def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
     """One pass over the log window by window: the EKF fuses each batch as it becomes final and the
     tracks keep their few columns; nothing else of a window is kept."""
-    from ddr_replay.estimation.windowed import FusedRun, WholeLogNeeded, WindowedEkf
+    from ddr_replay.estimation.windowed import FusedRun, WholeLogNeeded
+    from ddr_replay.pipeline.estimating import windowed_ekf
 
     try:
-        ekf = WindowedEkf(log, ekf_cfg, roles=role_map, engine=engine)
+        ekf = windowed_ekf(log, ekf_cfg, roles=role_map, engine=engine)
     except DdrReplayError as err:  # the whole-log replay reports it (and skips the EKF) as it always did
         raise WholeLogNeeded(err.message) from None
     run = FusedRun(ekf, on_trace)

@@ -1,7 +1,7 @@
 """tune: the EKF's noise settings searched offline (``batch.tuning``), written as a robot_localization
 parameter file and as a native one.
 
-Every trial is one configuration measured on every training log (``estimation.tuning``); the
+Every trial is one configuration measured on every training log (``pipeline.trials``, the objectives ``estimation.tuning``'s); the
 objective is the mean over them. Trials run in batches through the batch layer's workers (this
 process, local processes, or Dask), each worker keeping the logs it prepared open, and each
 finished (trial, log) is appended to ``tasks.jsonl`` so that a rerun with the same settings resumes:
@@ -26,8 +26,9 @@ from ddr_replay.batch import TaskStore, task_id
 from ddr_replay.batch.pool import TaskPool
 from ddr_replay.batch.tuning import best, changes_of, default_params, parse_params, search
 from ddr_replay.errors import OutputError, UsageError
-from ddr_replay.estimation.tuning import NEEDS_TRUTH, OBJECTIVES, MeasureTask, measure_many
+from ddr_replay.estimation.tuning import NEEDS_TRUTH, OBJECTIVES
 from ddr_replay.outputs import atomic_path, is_ours, output_dir
+from ddr_replay.pipeline.trials import MeasureTask, measure_many
 
 FILES = ("tuned.yaml", "tuned_native.yaml", "report.md", "trials.parquet", "convergence.png")
 
@@ -48,8 +49,8 @@ def _base_config(ekf_config, ekf_preset, first_log, options):
 def _survey(paths, cfg, options, roles, truth):
     """Per log: its ground-truth topic (or None), the sensors it feeds (name -> topic), their
     resolved configuration, and the states they measure."""
-    from ddr_replay.estimation.replay import resolved_config
-    from ddr_replay.estimation.tuning import PreparedLog
+    from ddr_replay.pipeline.estimating import resolved_config
+    from ddr_replay.pipeline.trials import PreparedLog
 
     out = []
     for path in paths:

@@ -21,7 +21,7 @@ def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, r
           options: ReadOptions | None = None, name: str | None = None):
     """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
     the controller re-simulation where the reference is known, sensor series and dropouts."""
-    from ddr_replay.estimation import run_ekf
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.loader import load_ekf_config
 
     log_path = Path(path)

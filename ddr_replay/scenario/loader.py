@@ -18,7 +18,7 @@ def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None
         raise UsageError("give either --config FILE or --preset NAME")
     if preset is not None:
         return load_preset(preset)
-    from ddr_replay.scenario.yaml_io import read_text
+    from ddr_replay.yamlio import read_text
 
     path = Path(path)
     if path.suffix.lower() == ".toml":

@@ -28,7 +28,7 @@ import numpy as np
 
 from ddr_replay.checks import flag, number, numbers, text, threshold
 from ddr_replay.errors import ConfigError, did_you_mean
-from ddr_replay.logs.roles import ROLES
+from ddr_replay.records import ROLES
 from ddr_replay.scenario.ekf_config import (
     MAX_FREQUENCY,
     SENSOR_KINDS,
@@ -39,7 +39,7 @@ from ddr_replay.scenario.ekf_config import (
     SensorConfig,
     check_covariance,
 )
-from ddr_replay.scenario.yaml_io import load_config_file
+from ddr_replay.yamlio import load_config_file
 
 EKF_KEYS = {
     "frequency", "sensor_timeout", "two_d_mode", "map_frame", "odom_frame", "base_link_frame", "world_frame",

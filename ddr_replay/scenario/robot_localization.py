@@ -18,7 +18,7 @@ import numpy as np
 
 from ddr_replay.errors import ConfigError, did_you_mean
 from ddr_replay.scenario.ekf_config import MAX_FREQUENCY, ControlConfig, EkfConfig, SensorConfig, check_covariance
-from ddr_replay.scenario.yaml_io import load_config_file
+from ddr_replay.yamlio import load_config_file
 
 GLOBAL_KEYS = {
     "frequency", "sensor_timeout", "two_d_mode", "transform_time_offset", "transform_timeout",

@@ -24,7 +24,6 @@ from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.estimation.prepare import Frames
 from ddr_replay.estimation.streaming import StreamingEkf
 from ddr_replay.logs.messages import MessageFactory
-from ddr_replay.logs.tf import TransformBuffer
 from ddr_replay.logs.writer import LogWriter
 from ddr_replay.scenario.controller_config import ControllerConfig, ReferenceConfig, controller_preset, with_overrides
 from ddr_replay.scenario.presets import load_preset
@@ -32,6 +31,7 @@ from ddr_replay.simulation.floors import FLOORS
 from ddr_replay.simulation.plant import Plant
 from ddr_replay.simulation.robots import ROBOTS
 from ddr_replay.simulation.sensors import Sensors, VoFailure, message_of, records_of, static_transforms
+from ddr_replay.transforms import TransformBuffer
 
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01 00:00:00 UTC: every simulated log starts here
 PHYSICS_DT_MS = 1.0

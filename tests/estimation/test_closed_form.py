@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from ddr_replay import pipeline
-from ddr_replay.estimation import run_ekf
 from ddr_replay.estimation.state import normalize_angle
 from ddr_replay.logs import open_log
+from ddr_replay.pipeline.estimating import run_ekf
 from ddr_replay.scenario.robot_localization import load_robot_localization
 from tests.estimation.synth import config, imu_stream, odom_stream, rl_yaml, write
 

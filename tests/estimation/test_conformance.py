@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ddr_replay import pipeline
-from ddr_replay.estimation import run_ekf
 from ddr_replay.logs import open_log
+from ddr_replay.pipeline.estimating import run_ekf
 from ddr_replay.scenario.robot_localization import load_robot_localization
 
 EXPECTED = np.array([1.0206, 3.4292, 0.7419])  # test_ekf_localization_node_bag2: mean of 30 live runs
@@ -66,9 +66,9 @@ def test_bag2_in_windows_is_the_whole_replay(bag2, tmp_path):
     """The regression bag, copied to MCAP storage (which reads by time range), replayed window by
     window with its unmodified YAML: the states of the whole-log replay, bit for bit, and so the
     same final position inside robot_localization's tolerance."""
-    from ddr_replay.estimation.windowed import run_ekf_windowed
     from ddr_replay.logs.writer import copy_with_topics
     from ddr_replay.pipeline import log_roles
+    from ddr_replay.pipeline.estimating import run_ekf_windowed
 
     log_path, yaml_path = bag2
     cfg = load_robot_localization(yaml_path)

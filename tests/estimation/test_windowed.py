@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ddr_replay.estimation import run_ekf
-from ddr_replay.estimation.windowed import run_ekf_windowed, windowed_reason
+from ddr_replay.estimation.windowed import windowed_reason
 from ddr_replay.logs import open_log
 from ddr_replay.pipeline import log_roles
+from ddr_replay.pipeline.estimating import run_ekf, run_ekf_windowed
 from ddr_replay.scenario.presets import load_preset
 from tests.estimation import synth
 

@@ -90,8 +90,8 @@ def test_paper_preset_is_the_papers_configuration():
 def test_to_native_reads_back_to_the_same_filter(shared_data):
     """A run saves its resolved EKF configuration with to_native; read back, it must give the very
     same replay: robot_localization's own test (differential off, IMU with gravity removal, 2-D off)."""
-    from ddr_replay.estimation import run_ekf
     from ddr_replay.logs import open_log
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.native import from_mapping, to_native
     from ddr_replay.scenario.robot_localization import load_robot_localization
 

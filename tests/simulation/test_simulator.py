@@ -135,7 +135,7 @@ def test_vo_failure_episode_is_survived_in_differential_mode(tmp_path):
     summary = pipeline.ekf(path, preset="paper")
     assert summary["sensors"]["vo"]["used"] > 0
     with open_log(path) as log:
-        from ddr_replay.estimation import run_ekf
+        from ddr_replay.pipeline.estimating import run_ekf
         from ddr_replay.scenario.presets import load_preset
 
         trace = run_ekf(log, load_preset("paper")).trace()

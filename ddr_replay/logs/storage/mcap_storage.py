@@ -53,7 +53,7 @@ def _custom_from_metadata(records: dict[str, dict[str, str]]) -> dict[str, str]:
     if serialized:
         from ddr_replay.errors import ConfigError
         from ddr_replay.logs.rosbag2 import custom_data_of
-        from ddr_replay.scenario.yaml_io import load_yaml
+        from ddr_replay.yamlio import load_yaml
 
         try:
             meta = load_yaml(serialized, where="the MCAP's rosbag2 metadata")

@@ -185,7 +185,7 @@ def _read_custom_data(db: sqlite3.Connection) -> dict[str, str]:
         return {}
     from ddr_replay.errors import ConfigError
     from ddr_replay.logs.rosbag2 import custom_data_of
-    from ddr_replay.scenario.yaml_io import load_yaml
+    from ddr_replay.yamlio import load_yaml
 
     try:
         meta = load_yaml(str(row[0]), where="the metadata inside the database")

@@ -1,0 +1,182 @@
+"""The prepared logs that make a ``ddr-replay tune`` trial cheap, and the worker's unit of work.
+
+A ``PreparedLog`` is opened once and keeps what every replay of it reads again (the decoded sensor
+series, the transforms, the ground-truth track), so a trial costs one preparation of the
+measurements, one pass of the compiled filter and the objective (``estimation.tuning``):
+``run_ekf`` itself runs on it, so a trial's filter is exactly the one ``ddr-replay ekf`` / ``run``
+would run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ddr_replay.errors import UsageError
+from ddr_replay.estimation.tuning import NEEDS_TRUTH, innovation_consistency, innovation_nll
+
+RPE_DELTA_M = 1.0
+
+
+class CachedLog:
+    """An open log whose decoded series and transforms are read once and then served from memory;
+    everything else is the log's own."""
+
+    def __init__(self, log) -> None:
+        self._log = log
+        self._series: dict = {}
+        self._tf: dict = {}
+
+    def __getattr__(self, name):
+        return getattr(self._log, name)
+
+    def read_many(self, topics, *, time: str = "header"):
+        missing = [t for t in topics if (t, time) not in self._series]
+        if missing:
+            for topic, series in self._log.read_many(missing, time=time).items():
+                self._series[(topic, time)] = series
+        return {t: self._series[(t, time)] for t in topics}
+
+    def read(self, topic: str, *, time: str = "header", bulk: bool = True):
+        return self.read_many([topic], time=time)[topic]
+
+    def transforms(self, *, time: str = "header", static_only: bool = False):
+        key = (time, static_only)
+        if key not in self._tf:
+            self._tf[key] = self._log.transforms(time=time, static_only=static_only)
+        return self._tf[key]
+
+
+@dataclass
+class PreparedLog:
+    """One log, opened and kept for many replays (see the module)."""
+
+    path: str
+    log: object  # the open Log
+    cached: CachedLog
+    roles: object
+    truth: str | None  # the ground-truth topic, or None
+    tracks: object
+
+    @staticmethod
+    def open(path: str | Path, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
+        from ddr_replay.logs import open_log
+        from ddr_replay.pipeline.common import log_roles
+        from ddr_replay.pipeline.tracks import Tracks
+
+        log = open_log(Path(path), options)
+        try:
+            role_map = log_roles(log, roles=roles)
+            gt = truth or role_map.get("ground_truth")
+            if gt is not None and gt not in log.topic_names:
+                raise UsageError(f"--truth {gt}: the log {Path(path).name} has no such topic")
+            return PreparedLog(str(path), log, CachedLog(log), role_map, gt, Tracks(log, [gt]))
+        except BaseException:
+            log.close()
+            raise
+
+    def close(self) -> None:
+        self.log.close()
+
+    def run(self, cfg):
+        from ddr_replay.pipeline.estimating import run_ekf
+
+        return run_ekf(self.cached, cfg, roles=self.roles)
+
+    def ape(self, run) -> float:
+        from ddr_replay.pipeline.measuring import estimation_of
+
+        est = estimation_of(self.cached, self.roles, run, truth=self.truth, tracks=self.tracks)
+        return float(est["sources"]["fused"]["ape_translation_rmse"])
+
+    def rpe(self, run) -> float:
+        from ddr_replay.metrics.estimation import Trajectory
+        from ddr_replay.metrics.evaluation import Settings, evaluate_rpe
+        from ddr_replay.pipeline.measuring import _trajectory
+
+        gt = _trajectory(self.tracks.get(self.truth))
+        s = run.states()
+        fused = Trajectory(s.t_ns, s.x, s.y, s.theta, None, None, s.z)
+        settings = Settings(association="interpolate", delta=RPE_DELTA_M, delta_unit="m")
+        return float(evaluate_rpe(gt.poses("ground truth"), fused.poses("estimate"), settings).errors.stats.rmse)
+
+    def measure(self, cfg, objectives) -> dict[str, float]:
+        """The objectives named (of OBJECTIVES) of one replay with ``cfg``; a filter that fails or
+        diverges scores inf."""
+        from ddr_replay.errors import DdrReplayError
+
+        try:
+            run = self.run(cfg)
+        except DdrReplayError:
+            raise
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError, ZeroDivisionError):
+            return {name: math.inf for name in objectives}
+        out = {}
+        for name in objectives:
+            if name in NEEDS_TRUTH and self.truth is None:
+                out[name] = math.nan
+                continue
+            measures = {"ape": self.ape, "rpe": self.rpe, "nis": innovation_consistency, "nll": innovation_nll}
+            value = measures[name](run)
+            out[name] = value if math.isfinite(value) else math.inf
+        return out
+
+
+_PREPARED: OrderedDict = OrderedDict()
+MAX_PREPARED = 4  # logs a worker process keeps open at once
+
+
+def prepared(path: str, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
+    """The worker's prepared copy of a log (opened on first use and kept, a few at a time)."""
+    key = (str(Path(path).resolve()), repr(options), repr(sorted((roles or {}).items())), truth)
+    if key in _PREPARED:
+        _PREPARED.move_to_end(key)
+        return _PREPARED[key]
+    entry = PreparedLog.open(path, options=options, roles=roles, truth=truth)
+    _PREPARED[key] = entry
+    while len(_PREPARED) > MAX_PREPARED:
+        _PREPARED.popitem(last=False)[1].close()
+    return entry
+
+
+@dataclass(frozen=True)
+class MeasureTask:
+    """Many configurations (``changes`` to one base) measured on one log by one worker."""
+
+    log: str
+    base: dict  # the starting configuration's native mapping
+    changes: tuple  # one dict of ``with_ekf_changes`` per configuration
+    objectives: tuple[str, ...]
+    options: object = None
+    roles: dict | None = None
+    truth: str | None = None
+
+
+_BASES: OrderedDict = OrderedDict()
+
+
+def _base(native: dict):
+    import json
+
+    from ddr_replay.scenario.native import from_mapping
+
+    key = json.dumps(native, sort_keys=True, default=str)
+    if key not in _BASES:
+        _BASES[key] = from_mapping(native, Path("tune"), source="tune")
+        while len(_BASES) > MAX_PREPARED:
+            _BASES.popitem(last=False)
+    return _BASES[key]
+
+
+def measure_many(task: MeasureTask) -> list[dict[str, float]]:
+    """The objectives of each configuration of ``task`` on its log (a worker's unit of work)."""
+    from ddr_replay.scenario.native import with_ekf_changes
+
+    log = prepared(task.log, options=task.options, roles=task.roles, truth=task.truth)
+    base = _base(task.base)
+    return [log.measure(with_ekf_changes(base, changes, where="tune") if changes else base, task.objectives)
+            for changes in task.changes]
