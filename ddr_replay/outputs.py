@@ -291,7 +291,7 @@ def replace_with(staged: Path, out: Path, scratch: Path) -> None:
 # --- atomic files ----------------------------------------------------------------------------
 
 
-def _temp_beside(out: Path) -> Path:
+def temp_beside(out: Path) -> Path:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
     except OSError as err:
@@ -318,7 +318,7 @@ _WRITE_ERRORS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQ
 def atomic_path(out: Path) -> Iterator[Path]:
     """A temporary path to write to; it replaces ``out`` only if the block finishes without error."""
     out = Path(out)
-    tmp = _temp_beside(out)
+    tmp = temp_beside(out)
     try:
         try:
             yield tmp
@@ -350,7 +350,7 @@ class ParquetRows:
 
         table = pa.table(columns)
         if self._writer is None:
-            self._tmp = _temp_beside(self.out)
+            self._tmp = temp_beside(self.out)
             self._writer = pq.ParquetWriter(str(self._tmp), table.schema)
         else:
             table = table.cast(self._writer.schema)

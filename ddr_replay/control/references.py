@@ -219,8 +219,9 @@ def circle_fit(t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray 
     return fitted, quality
 
 
-def make_reference(cfg, *, log=None, t0_ns: int = 0):
-    """The reference object of a ReferenceConfig (``path`` may name a pose topic of ``log``)."""
+def make_reference(cfg, *, poses=None, t0_ns: int = 0):
+    """The reference object of a ReferenceConfig. A ``path`` of ``topic:NAME`` takes ``poses``, that
+    topic's record (anything with ``t_ns`` and ``position``: the pipeline reads it from the log)."""
     if cfg.kind == "circle":
         return Circle(cfg.cx, cfg.cy, cfg.r, cfg.omega, cfg.phase)
     if cfg.kind == "line":
@@ -229,12 +230,11 @@ def make_reference(cfg, *, log=None, t0_ns: int = 0):
         return FigureEight(cfg.cx, cfg.cy, cfg.a, cfg.omega)
     if cfg.kind == "path":
         if cfg.path.startswith("topic:"):
-            if log is None:
+            if poses is None:
                 raise ConfigError("a reference topic needs the log")
-            series = log.read(cfg.path[6:])
-            if not hasattr(series, "position"):
+            if not hasattr(poses, "position"):
                 raise ConfigError(f"reference topic {cfg.path[6:]} carries no poses")
-            keep = series.t_ns >= t0_ns
-            return Path2D((series.t_ns[keep] - t0_ns) / 1e9, series.position[keep, 0], series.position[keep, 1])
+            keep = poses.t_ns >= t0_ns
+            return Path2D((poses.t_ns[keep] - t0_ns) / 1e9, poses.position[keep, 0], poses.position[keep, 1])
         return path_from_file(cfg.path)
     raise ConfigError(f"unknown reference kind {cfg.kind!r}")

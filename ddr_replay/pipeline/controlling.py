@@ -228,7 +228,8 @@ def resimulate_log(
     if t0 is None:
         t0 = int((scenario or {}).get("controller_start_ns") or (logged[0][0] if logged and logged[0].size else states.t_ns[0]))
     cfg = dataclasses.replace(cfg, reference=dataclasses.replace(ref_cfg, t0_ns=t0))
-    ref = make_reference(cfg.reference, log=log, t0_ns=t0)
+    ref_topic = cfg.reference.path[6:] if cfg.reference.kind == "path" and cfg.reference.path.startswith("topic:") else None
+    ref = make_reference(cfg.reference, poses=log.read(ref_topic) if ref_topic else None, t0_ns=t0)
     if rate is None and logged is not None and logged[0].size:
         ticks = logged[0]
         tick_rule = f"the log times of {cmd_topic}"

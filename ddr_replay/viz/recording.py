@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ddr_replay.memory import release_freed
-from ddr_replay.outputs import _temp_beside, finish_temp
+from ddr_replay.outputs import finish_temp, temp_beside
 from ddr_replay.viz.scene import Scene
 
 COLORS = {"reference": (160, 160, 160), "ground_truth": (40, 40, 40), "wheel_odom": (230, 140, 30),
@@ -70,7 +70,7 @@ def write_recording(scene: Scene, out: str | Path) -> dict:
     out = Path(out)
     ox, oy = scene.origin()
     three_d = any(p.z is not None and p.z.size and float(np.ptp(p.z)) > 0.05 for p in scene.paths.values())
-    tmp = str(_temp_beside(out))
+    tmp = str(temp_beside(out))
     entities: list[str] = []
     try:
         rec = rr.RecordingStream("ddr_replay", recording_id=scene.name)
