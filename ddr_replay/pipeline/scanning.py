@@ -17,6 +17,7 @@ from ddr_replay.pipeline.common import parse_static_tf
 SCAN_ODOM_FORMATS = ("tum", "csv", "parquet")
 SCAN_ODOM_TOPIC = "/odom_scan"
 MAX_FAILED_FRACTION = 0.1  # ekf / run fuse derived lidar odometry only if at most this share of its scans failed
+MAX_COVARIANCE_SCALE = 3.0  # ... and only if its poses scatter at most this much more (variance) than their covariance says
 
 
 def laser_mount(log: Log, frame: str, base_frame: str,
@@ -199,6 +200,14 @@ def lidar_from_scans(log: Log, cfg, role_map, *, enabled: bool = True,
                               "note": f"lidar odometry derived from {name} NOT fused: {result.failed} of {result.scans} "
                                       f"scans failed to register (more than {MAX_FAILED_FRACTION:.0%}); "
                                       "`ddr-replay scan-odom` writes it for a look"}
+    if result.covariance_scale > MAX_COVARIANCE_SCALE:
+        # Scaled up, the covariance is honest for the poses, not for their differences (the twist the EKF
+        # fuses): the scatter of a weakly constrained direction is correlated from scan to scan.
+        return role_map, {}, {"from": name, "fused": False, **result.summary(),
+                              "note": f"lidar odometry derived from {name} NOT fused: its poses scatter "
+                                      f"{result.covariance_scale:.1f}x the variance their registration covariance "
+                                      f"allows (more than {MAX_COVARIANCE_SCALE:g}x: a weakly constrained scene or "
+                                      "unmodelled scan skew); `ddr-replay scan-odom` writes it for a look"}
     roles = RoleMap({**role_map.topics, "lidar_odom": topic}, {**role_map.how, "lidar_odom": f"derived from {name}"})
     info = {"from": name, "topic": topic, "fused": True, **result.summary(), "elapsed_s": round(_now() - start, 4),
             "note": f"lidar odometry derived from the scans of {name} (scan-to-map registration: {result.matched} of "

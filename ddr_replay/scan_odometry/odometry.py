@@ -204,11 +204,15 @@ class ScanOdometryResult:
     elapsed_s: float
     voxel: float
     max_range: float
+    # the poses' scatter about a smooth motion over what their Hessian covariance allows (a variance
+    # ratio, median based; ~1 when that covariance is honest): the covariances are scaled by it when above 1
+    covariance_scale: float = 1.0
 
     def summary(self) -> dict:
         return {"scans": self.scans, "matched": self.matched, "failed": self.failed, "skipped": self.skipped,
                 "gaps": self.gaps, "degenerate": self.degenerate, "invalid_beams": self.invalid_beams, "poses": len(self.odometry),
-                "path_length_m": round(self.path_length_m, 6), "voxel_m": self.voxel, "max_range_m": self.max_range}
+                "path_length_m": round(self.path_length_m, 6), "voxel_m": self.voxel, "max_range_m": self.max_range,
+                "covariance_scale": round(self.covariance_scale, 3)}
 
 
 def scan_odometry(scans: rec.ScanSamples, *, mount: tuple[np.ndarray, np.ndarray] | None = None,
@@ -227,13 +231,47 @@ def scan_odometry(scans: rec.ScanSamples, *, mount: tuple[np.ndarray, np.ndarray
     odo = ScanOdometry(cfg, voxel, max_range)
     for i, (points, times) in enumerate(all_scan_points(scans, valid, mount)):
         odo.add(int(scans.t_ns[i]), points, times)
-    record = odometry_record(odo.poses, scans, topic=topic, world_frame=world_frame, base_frame=base_frame)
+    scale = consistency_scale(odo.poses)
+    poses = [(t, p, c * max(scale, 1.0)) for t, p, c in odo.poses]
+    record = odometry_record(poses, scans, topic=topic, world_frame=world_frame, base_frame=base_frame)
     xy = record.position[:, :2]
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(record) > 1 else 0.0
     total = int(np.count_nonzero(np.arange(valid.shape[1])[None, :] < scans.beams[:, None])) if n else 0
     return ScanOdometryResult(record, n, odo.stats["matched"], odo.stats["failed"], odo.stats["skipped"],
                               odo.stats["gaps"], odo.stats["degenerate"], total - int(valid.sum()), length, time.perf_counter() - start,
-                              voxel, max_range)
+                              voxel, max_range, scale)
+
+
+CHI2_3_MEDIAN = 2.366  # the median of a chi-square with 3 degrees of freedom
+
+
+def consistency_scale(poses: list[tuple[int, np.ndarray, np.ndarray]]) -> float:
+    """How much more the poses scatter about a locally smooth motion than their covariances say: the
+    median over scans of d^T S^-1 d / median(chi2_3), d = p[i+2] - 3 p[i+1] + 3 p[i] - p[i-1] (the third
+    difference: a constant acceleration, a curve, leaves nothing), S = C[i+2] + 9 C[i+1] + 9 C[i] + C[i-1]
+    (independent registrations), over runs of four evenly spaced scans (steps within 20 % of each other).
+    The Hessian covariance sigma^2 H^-1 counts the residuals as independent, which a real scan's
+    (correlated line fits, beam timing, a weakly constrained direction that the prior carries) are not;
+    the median leaves the few jerks (starts, stops) out. 1.0 with too few runs."""
+    k = len(poses)
+    if k < 8:
+        return 1.0
+    t = np.array([p[0] for p in poses], np.int64) / 1e9
+    x = np.array([p[1] for p in poses], float)
+    x[:, 2] = np.unwrap(x[:, 2])
+    C = np.array([p[2] for p in poses], float)
+    dt = np.diff(t)
+    even = (np.abs(dt[1:-1] / dt[:-2] - 1.0) < 0.2) & (np.abs(dt[2:] / dt[:-2] - 1.0) < 0.2)
+    d = (x[3:] - 3.0 * x[2:-1] + 3.0 * x[1:-2] - x[:-3])[even]
+    Sig = (C[3:] + 9.0 * C[2:-1] + 9.0 * C[1:-2] + C[:-3])[even] + np.eye(3) * 1e-12
+    if d.shape[0] < 5:
+        return 1.0
+    try:
+        chi2 = np.einsum("ni,ni->n", d, np.linalg.solve(Sig, d[:, :, None])[:, :, 0])
+    except np.linalg.LinAlgError:
+        return 1.0
+    chi2 = chi2[np.isfinite(chi2)]
+    return float(np.median(chi2) / CHI2_3_MEDIAN) if chi2.size else 1.0
 
 
 def odometry_record(poses: list[tuple[int, np.ndarray, np.ndarray]], scans: rec.ScanSamples, *, topic: str,

@@ -20,6 +20,7 @@ from ddr_replay.logs.scans import read_scans
 from ddr_replay.logs.typesys import writer_typestore
 from ddr_replay.logs.writer import LogWriter
 from ddr_replay.scan_odometry import scan_odometry
+from ddr_replay.scan_odometry.odometry import between
 from ddr_replay.simulation.lidar import LidarModel, scan_messages, simulate_scans
 from tests.scan_odometry.rooms import relative, room, scans_of, trajectory
 
@@ -198,8 +199,11 @@ def test_drive_square_heading_follows_odom():
 
 
 @pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
-@pytest.mark.xfail(strict=True, reason="issue 17's goal not reached: the scans' path is ~2x /odom's "
-                   "(7.0 m vs 3.57 m: translation jitter of a few cm per scan, most while turning in place)")
+@pytest.mark.xfail(strict=True, reason="issue 17's goal not reached: the scans' path is ~2x /odom's (7.0 m vs "
+                   "3.57 m). One near wall and sparse clutter 3-4 m away: the along-wall position is known to ~1 cm "
+                   "per scan (Hessian), and the registration keeps whatever the prior gives it along that valley; "
+                   "deskew (any timing convention, even at /odom's velocity), mount, map-update and prior variants "
+                   "stay within 5.3-8.7 m")
 def test_drive_square_path_length_within_15_percent_of_odom():
     from ddr_replay.pipeline.scanning import derive
 
@@ -209,3 +213,37 @@ def test_drive_square_path_length_within_15_percent_of_odom():
     length = np.hypot(*np.diff(odom.position[:, :2], axis=0).T).sum()
     assert res.path_length_m == pytest.approx(length, rel=0.15)
 
+
+
+def test_covariance_is_consistent_in_the_room():
+    """The registration covariance against the truth: the step errors' NEES is near its 3 dof, and the
+    self-check (the poses' scatter about a smooth motion) finds nothing to scale."""
+    t_ns, poses, scans = scans_of("loop", 40)
+    res = scan_odometry(scans)
+    od = res.odometry
+    est = np.column_stack([od.position[:, :2], np.unwrap(od.yaw_rad)])
+    truth = poses[np.searchsorted(t_ns, od.t_ns)]
+    rel = np.array([between(truth[0], p) for p in truth])
+    rel[:, 2] = np.unwrap(rel[:, 2])
+    C = od.pose_covariance[:, [0, 1, 5]][:, :, [0, 1, 5]]
+    e = np.diff(est, axis=0) - np.diff(rel, axis=0)
+    nees = np.einsum("ni,ni->n", e, np.linalg.solve(C[1:] + C[:-1], e[:, :, None])[:, :, 0])[3:]
+    assert 1.0 <= nees.mean() <= 6.0
+    assert res.covariance_scale < 1.5
+
+
+@pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
+def test_drive_square_covariance_is_found_over_confident_and_not_fused():
+    from ddr_replay.logs.roles import RoleMap
+    from ddr_replay.pipeline.scanning import MAX_COVARIANCE_SCALE, derive, lidar_from_scans
+
+    with open_log(DRIVE_SQUARE) as log:
+        res, _topic = derive(log)
+        assert res.covariance_scale > MAX_COVARIANCE_SCALE
+
+        class _Cfg:
+            sensors = [type("S", (), {"topic": "role:lidar_odom"})()]
+            base_link_frame, world = "base_link", "odom"
+
+        roles, extra, info = lidar_from_scans(log, _Cfg(), RoleMap({}, {}))
+    assert extra == {} and info["fused"] is False and "NOT fused" in info["note"]
