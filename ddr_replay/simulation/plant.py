@@ -70,14 +70,18 @@ class Plant:
         a_v, a_w = self.floor.disturbance(s.x, s.y, s.v, s.omega, s.travelled)
         v_dot = (tau_r + tau_l) / (r.wheel_radius * r.mass) - a_v
         w_dot = half * (tau_r - tau_l) / (r.wheel_radius * r.inertia) - a_w
-        # integrate (explicit Euler; pose with the mid-step heading)
-        theta_mid = s.theta + 0.5 * s.omega * dt
-        s.x += s.v * math.cos(theta_mid) * dt
-        s.y += s.v * math.sin(theta_mid) * dt
-        s.theta = math.atan2(math.sin(s.theta + s.omega * dt), math.cos(s.theta + s.omega * dt))
-        s.travelled += abs(s.v) * dt
-        s.v += v_dot * dt
-        s.omega += w_dot * dt
+        # integrate: speeds by explicit Euler, the pose by the trapezoidal rule over the step (the
+        # heading at t is the integral of the yaw rates at the steps' ends, so a rate derived from
+        # poses and one measured at an instant agree in time; explicit Euler on the heading would
+        # put every pose half a step late against the rate)
+        v_new, w_new = s.v + v_dot * dt, s.omega + w_dot * dt
+        turn = 0.5 * (s.omega + w_new) * dt
+        theta_mid = s.theta + 0.5 * turn
+        s.x += 0.5 * (s.v + v_new) * math.cos(theta_mid) * dt
+        s.y += 0.5 * (s.v + v_new) * math.sin(theta_mid) * dt
+        s.theta = math.atan2(math.sin(s.theta + turn), math.cos(s.theta + turn))
+        s.travelled += abs(0.5 * (s.v + v_new)) * dt
+        s.v, s.omega = v_new, w_new
         s.v_dot, s.omega_dot = v_dot, w_dot
         keep = 1.0 - self.floor.slip  # the ground moves less than the wheels turn
         s.wheel_left = (s.v - s.omega * half) / keep

@@ -65,6 +65,7 @@ class Sensors:
         self.vo_failures = vo_failures
         # on-board dead reckoning (Create3 /odom): wheel encoders for distance, gyro for heading
         self.odo_x = self.odo_y = self.odo_yaw = 0.0
+        self._prev: tuple[float, float] | None = None  # encoder speed and gyro rate at the last step's end
         self.gyro_bias = 0.002
         # scan matcher and visual odometry drift (random walks)
         self.lidar_drift = np.zeros(3)
@@ -73,12 +74,19 @@ class Sensors:
         self.vo_jumped: set[int] = set()
 
     def integrate(self, s: PlantState, dt: float) -> None:
+        """One step of the on-board dead reckoning, ``s`` the state at the step's end: trapezoidal,
+        from the encoder speed and gyro rate at both ends of the step (a pose at t is then the integral
+        of the rates up to t, not half a step early or late against the twist and the gyro)."""
         v_enc = 0.5 * (s.wheel_left + s.wheel_right)
         gyro = s.omega + self.gyro_bias
-        mid = self.odo_yaw + 0.5 * gyro * dt
-        self.odo_x += v_enc * math.cos(mid) * dt
-        self.odo_y += v_enc * math.sin(mid) * dt
-        self.odo_yaw = math.atan2(math.sin(self.odo_yaw + gyro * dt), math.cos(self.odo_yaw + gyro * dt))
+        v_prev, gyro_prev = (v_enc, gyro) if self._prev is None else self._prev
+        self._prev = (v_enc, gyro)
+        turn = 0.5 * (gyro_prev + gyro) * dt
+        mid = self.odo_yaw + 0.5 * turn
+        v_avg = 0.5 * (v_prev + v_enc)
+        self.odo_x += v_avg * math.cos(mid) * dt
+        self.odo_y += v_avg * math.sin(mid) * dt
+        self.odo_yaw = math.atan2(math.sin(self.odo_yaw + turn), math.cos(self.odo_yaw + turn))
 
     def due(self, t_ms: float, s: PlantState) -> list[Sample]:
         out = []
