@@ -26,14 +26,26 @@ RATE_TYPES = ("sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry", "geometry_msgs/msg
               "geometry_msgs/msg/PoseWithCovarianceStamped")
 
 
-def yaw_rate(series: rec.TimeSeries, base_ns: int) -> delays.YawRate:
-    """The yaw rate a record carries: gyro or twist z where there is one, else its poses differentiated."""
+def yaw_rate(series: rec.TimeSeries, base_ns: int, *, prefer_poses: bool = False) -> delays.YawRate:
+    """The yaw rate a record carries: gyro or twist z where there is one, else its poses differentiated.
+
+    ``prefer_poses`` (the reference, a wheel odometry): an Odometry's poses differentiated even where
+    it has a twist, as long as its heading moves. A twist is the rate at the sampling instant: at
+    the odometry's 20 Hz it aliases whatever changes at 20 Hz or faster (a controller's command
+    steps, locked to the odometry's clock, move its apparent time by about a millisecond either
+    way, depending on the phase), and it carries the wheels' noise. Two dead-reckoned poses hold
+    the rate integrated on board between them: their difference is its mean over the interval,
+    centred on the midpoint (nothing aliased), and nearly noise-free."""
     t = (series.t_ns - base_ns) / 1e9
     if isinstance(series, rec.ImuSamples):
         return delays.rate_signal(t, series.angular_velocity[:, 2], "gyro")
     if isinstance(series, rec.TwistSamples):
         return delays.rate_signal(t, series.angular[:, 2], "twist")
     if isinstance(series, rec.OdometrySamples):
+        if prefer_poses:
+            poses = delays.rate_from_poses(t, delays.yaw_from_quaternions(series.orientation))
+            if len(poses) >= 10 and np.any(poses.rate != 0):
+                return poses
         w = series.angular_velocity[:, 2]
         if np.any(np.isfinite(w) & (w != 0)):
             return delays.rate_signal(t, w, "twist")
@@ -99,7 +111,7 @@ def estimate(log: Log, *, reference: str | None = None, topics: Sequence[str] = 
     if len(ref) < 2:
         raise TopicError(f"reference {reference} holds {len(ref)} messages", path=log.path)
     base = int(ref.t_ns[0])
-    ref_rate = yaw_rate(ref, base)
+    ref_rate = yaw_rate(ref, base, prefer_poses=True)
     rows = [{"topic": reference, "type": ref.msgtype, "offset_s": 0.0, "std_s": 0.0, "correlation": 1.0,
              "observable": True, "method": ref_rate.method, "reference": True, "reason": "the reference",
              "messages": len(ref), **_stamps(log.read(tf_specs[reference][0]) if tf_specs[reference] else ref)}]

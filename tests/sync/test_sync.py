@@ -38,7 +38,7 @@ def rows(result: dict) -> dict:
 
 def test_known_delays_recovered(delayed):
     r = rows(sync(delayed))
-    assert r["/odom"]["reference"]
+    assert r["/odom"]["reference"] and r["/odom"]["method"] == "poses (differentiated)"  # not its aliased twist
     imu, lidar, vo = r["/imu"], r["/odom_rf2o"], r["/visual_odom"]
     assert imu["observable"] and imu["method"] == "gyro"
     assert abs(imu["offset_s"] - IMU_DELAY) < 0.002  # 40 s here; the benchmark measures the 90 s sample log
