@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Self
+from typing import TYPE_CHECKING, ClassVar, Literal, Self, get_args
 
 import numpy as np
 
@@ -298,6 +298,9 @@ class GenericSamples(TimeSeries):
 
 # robot_localization's 15 states, in its order: the one list of their names (estimation.state,
 # scenario.ekf_config and the fault injection use it).
+TimeSource = Literal["header", "log"]  # which time orders a read: the header stamps or the log times
+TIME_SOURCES: tuple[TimeSource, ...] = get_args(TimeSource)
+
 STATE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
 
 # Sensor roles: which topic is the wheel odometry, the IMU, ... (``logs.roles`` detects them; the

@@ -8,6 +8,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ddr_replay.estimation.codes import EVENT_PREDICT, STATUS_EMPTY, STATUS_INITIALIZED, STATUS_REJECTED, STATUS_USED
+
 njit = nb.njit(cache=True, fastmath=False, nogil=True)
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -227,7 +229,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
     orow = 0
     for e in range(kinds.shape[0]):
         t = ev_t[e]
-        if kinds[e] == 1:
+        if kinds[e] == EVENT_PREDICT:
             if initialized and t > last:
                 predict(x, P, (t - last) * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
                         dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn)
@@ -273,7 +275,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                                 P[i, j] = R[i, j]
                 initialized = True
                 last = t
-                status[jm] = 3
+                status[jm] = STATUS_INITIALIZED
             else:
                 delta = t - last
                 if delta > 0:
@@ -285,7 +287,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                         idx[m] = i
                         m += 1
                 if m == 0:
-                    status[jm] = 4
+                    status[jm] = STATUS_EMPTY
                 else:
                     for a in range(m):
                         ia = idx[a]
@@ -311,7 +313,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                         d2 += y[a] * s
                     nis[jm] = d2
                     if d2 >= thr2_all[jm]:
-                        status[jm] = 2
+                        status[jm] = STATUS_REJECTED
                     else:
                         # The products run with j innermost over contiguous rows (they vectorize);
                         # each element's sum takes the same terms in the same order.
@@ -357,7 +359,7 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
                                     P[i, j] += c * KT[a, j]
                         for i in range(3, 6):
                             x[i] = normalize(x[i])
-                        status[jm] = 1
+                        status[jm] = STATUS_USED
                 if delta >= 0:
                     last = t
         out_t[e] = last if initialized else t

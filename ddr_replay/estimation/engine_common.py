@@ -42,7 +42,7 @@ class EngineResult:
     output_event: np.ndarray  # (k,) events after which the node publishes
     pose_cov: np.ndarray  # (k, 6, 6)
     twist_cov: np.ndarray  # (k, 6, 6)
-    status: np.ndarray  # (m,) per measurement: 0 not fused, 1 used, 2 rejected, 3 initialised, 4 nothing finite
+    status: np.ndarray  # (m,) per measurement: a codes.Status (0 not fused, 1 used, 2 rejected, 3 initialised, 4 nothing finite)
     nis: np.ndarray  # (m,) y^T S^-1 y, NaN where not computed
     innovation: np.ndarray  # (m, 15) y, NaN where not measured
     logdet_s: np.ndarray  # (m,) log det S of the innovation covariance, NaN where not computed (for the NLL)

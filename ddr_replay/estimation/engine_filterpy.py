@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddr_replay.estimation.codes import EVENT_PREDICT, STATUS_EMPTY, STATUS_INITIALIZED, STATUS_REJECTED, STATUS_USED
 from ddr_replay.estimation.engine_common import EngineResult, ProcessInputs, state_adjusted_measurement
 from ddr_replay.estimation.measurement import Measurements, full_covariance
 from ddr_replay.estimation.model import control_acceleration, process_noise, transfer_and_jacobian
-from ddr_replay.estimation.schedule import EVENT_PREDICT, Schedule
+from ddr_replay.estimation.schedule import Schedule
 from ddr_replay.estimation.state import ANGLES, AX, MIN_VARIANCE, STATE_SIZE, VROLL, normalize_angle
 
-STATUS_PENDING, STATUS_USED, STATUS_REJECTED, STATUS_INITIALIZED, STATUS_EMPTY = 0, 1, 2, 3, 4
 
 
 def _wrap_state(x: np.ndarray) -> None:

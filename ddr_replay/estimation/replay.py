@@ -12,6 +12,7 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Literal, TypedDict, get_args
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from ddr_replay import records as rec
 from ddr_replay import timebase as clock
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.estimation import faults as faults_mod
+from ddr_replay.estimation.codes import FUSED, JUDGED, Event, Status
 from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
 from ddr_replay.estimation.measurement import DROP_NON_FINITE, DROP_NONE, PART_NAMES, Measurements
 from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
@@ -28,7 +30,85 @@ from ddr_replay.records import RoleMap
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 
 log = logging.getLogger("ddr_replay")
-ENGINES = ("fast", "filterpy")
+
+
+Engine = Literal["fast", "filterpy"]
+ENGINES: tuple[Engine, ...] = get_args(Engine)
+
+
+@dataclass(frozen=True)
+class PartSums:
+    """One input part's (pose, twist, acceleration) sums over a replay: they add up over batches."""
+
+    measurements: int
+    used: int
+    rejected: int
+    sq: np.ndarray  # (15,) sum of squared finite innovations per state
+    n: np.ndarray  # (15,) finite innovations per state
+    nis: float  # sum of the finite NIS
+    nis_n: int
+    dof: int  # measured states, summed over the judged measurements
+    judged: int
+
+    def __add__(self, other: PartSums) -> PartSums:
+        return PartSums(**{f.name: getattr(self, f.name) + getattr(other, f.name) for f in dataclasses.fields(self)})
+
+
+@dataclass(frozen=True)
+class Dropped:
+    """Measurements left out before the filter, by reason (see ``sensor_stats_of``)."""
+
+    out_of_order: int
+    non_finite: int
+    not_fused: int
+
+    def __add__(self, other: Dropped) -> Dropped:
+        return Dropped(self.out_of_order + other.out_of_order, self.non_finite + other.non_finite,
+                       self.not_fused + other.not_fused)
+
+
+@dataclass(frozen=True)
+class SensorSums:
+    """One sensor's sums over a replay (``EkfRun.stat_sums``; ``FusedRun`` adds the batches')."""
+
+    measurements: int
+    used: int
+    rejected: int
+    empty: int
+    dropped: Dropped
+    non_finite_elements: int
+    parts: dict[str, PartSums]
+
+    def __add__(self, other: SensorSums) -> SensorSums:
+        parts = dict(self.parts)
+        for name, part in other.parts.items():
+            parts[name] = part if name not in parts else parts[name] + part
+        return SensorSums(self.measurements + other.measurements, self.used + other.used,
+                          self.rejected + other.rejected, self.empty + other.empty, self.dropped + other.dropped,
+                          self.non_finite_elements + other.non_finite_elements, parts)
+
+
+class PartStats(TypedDict):
+    measurements: int
+    used: int
+    rejected: int
+    innovation_rms: dict[str, float]
+    nis_mean: float | None
+    nis_dof_mean: float | None
+
+
+class SensorStats(TypedDict):
+    """One sensor's entry of ``sensor_stats`` (the ``sensors`` of the ekf and run summaries)."""
+
+    label: str
+    topic: str | None
+    measurements: int
+    used: int
+    rejected: int
+    empty: int
+    dropped: dict[str, int]  # Dropped's fields
+    non_finite_elements: int
+    parts: dict[str, PartStats]
 
 
 @dataclass
@@ -40,7 +120,7 @@ class EkfRun:
     measurements: Measurements
     schedule: Schedule
     result: EngineResult
-    engine: str
+    engine: Engine
     elapsed_s: float
     notes: list[str] = field(default_factory=list)
     arrival_offset_ns: int = 0  # stamps minus log times, when the stamps run on another clock
@@ -57,8 +137,8 @@ class EkfRun:
     def _make_trace(self) -> rec.EstimateTrace:
         r, s = self.result, self.schedule
         ok = ~np.isnan(r.x[:, 0])
-        sensor = np.where(s.kind == 0, self.measurements.sensor[np.maximum(s.index, 0)], -1)
-        part = np.where(s.kind == 0, self.measurements.part[np.maximum(s.index, 0)], -1)
+        sensor = np.where(s.kind == Event.MEASUREMENT, self.measurements.sensor[np.maximum(s.index, 0)], -1)
+        part = np.where(s.kind == Event.MEASUREMENT, self.measurements.part[np.maximum(s.index, 0)], -1)
         out_rows = np.zeros(len(s), bool)
         out_rows[r.output_event] = True
         keep = np.flatnonzero(ok)
@@ -109,7 +189,7 @@ class EkfRun:
     def rejected(self) -> tuple[np.ndarray, list[str]]:
         """Stamps and input labels ("wheel odometry twist") of the measurements the gate rejected."""
         m, r = self.measurements, self.result
-        rows = np.flatnonzero(r.status == 2)
+        rows = np.flatnonzero(r.status == Status.REJECTED)
         names = [s.display for s in self.config.sensors]
         return m.t_ns[rows], [f"{names[m.sensor[j]]} {PART_NAMES[m.part[j]]}" for j in rows]
 
@@ -121,7 +201,7 @@ class EkfRun:
         out = {}
         for i, sensor in enumerate(self.config.sensors):
             for p, pname in enumerate(PART_NAMES):
-                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & ((r.status == 1) | (r.status == 2)))
+                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & np.isin(r.status, JUDGED))
                 if rows.size == 0:
                     continue
                 measured = m.mask[rows].any(axis=0)
@@ -133,90 +213,87 @@ class EkfRun:
                                                      r.nis[rows].astype(np.float32))
         return out
 
-    def stat_sums(self) -> dict:
-        """The sums behind ``sensor_stats``: they add up over the batches of a windowed replay."""
+    def stat_sums(self) -> dict[int, SensorSums]:
+        """The sums behind ``sensor_stats`` (sensor index -> ``SensorSums``): they add up over the
+        batches of a windowed replay."""
         m, r = self.measurements, self.result
-        sums: dict = {}
+        sums: dict[int, SensorSums] = {}
         for i, sensor in enumerate(self.config.sensors):
             if sensor.name not in self.topics:
                 continue  # the log had no topic for it
             mine = m.sensor == i
             rows = mine & (m.drop == DROP_NONE)
             status = r.status[rows]
-            entry = {"measurements": int(rows.sum()), "used": int(np.count_nonzero((status == 1) | (status == 3))),
-                     "rejected": int(np.count_nonzero(status == 2)), "empty": int(np.count_nonzero(status == 4)),
-                     "dropped": {"out_of_order": int(self.out_of_order.get(i, 0)),
-                                 "non_finite": int(np.count_nonzero(mine & (m.drop == DROP_NON_FINITE))),
-                                 "not_fused": int(np.count_nonzero(status == 0))},
-                     "non_finite_elements": int(m.nonfinite[mine].sum()), "parts": {}}
+            parts = {}
             for p, pname in enumerate(PART_NAMES):
                 sel = rows & (m.part == p)
                 if not sel.any() and not (mine & (m.part == p)).any():
                     continue
-                judged = (r.status[sel] == 1) | (r.status[sel] == 2)
+                judged = np.isin(r.status[sel], JUDGED)
                 innov = r.innovation[sel][judged]
                 finite = np.isfinite(innov)
                 nis = r.nis[sel][judged]
-                entry["parts"][pname] = {
-                    "measurements": int(sel.sum()),
-                    "used": int(np.count_nonzero((r.status[sel] == 1) | (r.status[sel] == 3))),
-                    "rejected": int(np.count_nonzero(r.status[sel] == 2)),
-                    "sq": (np.where(finite, innov, 0.0) ** 2).sum(axis=0), "n": finite.sum(axis=0),
-                    "nis": float(np.nansum(nis)), "nis_n": int(np.isfinite(nis).sum()),
-                    "dof": int(m.mask[sel].sum(axis=1)[judged].sum()), "judged": int(judged.sum()),
-                }
-            sums[i] = entry
+                parts[pname] = PartSums(
+                    measurements=int(sel.sum()),
+                    used=int(np.count_nonzero(np.isin(r.status[sel], FUSED))),
+                    rejected=int(np.count_nonzero(r.status[sel] == Status.REJECTED)),
+                    sq=(np.where(finite, innov, 0.0) ** 2).sum(axis=0), n=finite.sum(axis=0),
+                    nis=float(np.nansum(nis)), nis_n=int(np.isfinite(nis).sum()),
+                    dof=int(m.mask[sel].sum(axis=1)[judged].sum()), judged=int(judged.sum()),
+                )
+            sums[i] = SensorSums(
+                measurements=int(rows.sum()), used=int(np.count_nonzero(np.isin(status, FUSED))),
+                rejected=int(np.count_nonzero(status == Status.REJECTED)),
+                empty=int(np.count_nonzero(status == Status.EMPTY)),
+                dropped=Dropped(out_of_order=int(self.out_of_order.get(i, 0)),
+                                non_finite=int(np.count_nonzero(mine & (m.drop == DROP_NON_FINITE))),
+                                not_fused=int(np.count_nonzero(status == Status.PENDING))),
+                non_finite_elements=int(m.nonfinite[mine].sum()), parts=parts,
+            )
         return sums
 
-    def sensor_stats(self) -> dict[str, dict]:
+    def sensor_stats(self) -> dict[str, SensorStats]:
         return sensor_stats_of(self.config, self.topics, self.stat_sums())
 
 
-def add_stat_sums(a: dict, b: dict) -> dict:
-    """The sums of two batches together."""
-    out = {i: {**e, "dropped": dict(e["dropped"]), "parts": dict(e["parts"])} for i, e in a.items()}
+def add_stat_sums(a: dict[int, SensorSums], b: dict[int, SensorSums]) -> dict[int, SensorSums]:
+    """The sums of two batches together (``a``'s sensors first, then those only ``b`` has)."""
+    out = dict(a)
     for i, e in b.items():
-        if i not in out:
-            out[i] = e
-            continue
-        mine = out[i]
-        for k in ("measurements", "used", "rejected", "empty", "non_finite_elements"):
-            mine[k] += e[k]
-        mine["dropped"] = {k: mine["dropped"][k] + e["dropped"][k] for k in mine["dropped"]}
-        for pname, part in e["parts"].items():
-            have = mine["parts"].get(pname)
-            mine["parts"][pname] = part if have is None else {k: have[k] + part[k] for k in part}
+        out[i] = e if i not in out else out[i] + e
     return out
 
 
-def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict) -> dict[str, dict]:
+def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict[int, SensorSums]) -> dict[str, SensorStats]:
     """Per sensor: measurements used, rejected and empty, those dropped before the filter by reason
     (``out_of_order``: messages stamped older than an earlier one of the topic, as the node's callbacks
     drop them; ``non_finite``: measurements with no finite element left; ``not_fused``: the timer
     emulation never reached their stamp) and the NaN/inf elements left out; per part the innovation RMS of each fused
-    state, the mean NIS and the mean number of measured states (its expected value)."""
-    stats = {}
+    state, the mean NIS and the mean number of measured states (its expected value). Plain mappings
+    (``SensorStats``): they go into ``summary.json`` and ``--json`` as they are."""
+    stats: dict[str, SensorStats] = {}
     for i, entry in sums.items():
         sensor = config.sensors[i]
-        out = {"label": sensor.display, "topic": topics.get(sensor.name),
-               **{k: entry[k] for k in ("measurements", "used", "rejected", "empty")},
-               "dropped": dict(entry["dropped"]), "non_finite_elements": entry["non_finite_elements"], "parts": {}}
+        out: SensorStats = {"label": sensor.display, "topic": topics.get(sensor.name),
+                            "measurements": entry.measurements, "used": entry.used, "rejected": entry.rejected,
+                            "empty": entry.empty, "dropped": dataclasses.asdict(entry.dropped),
+                            "non_finite_elements": entry.non_finite_elements, "parts": {}}
         for pname in PART_NAMES:
-            part = entry["parts"].get(pname)
+            part = entry.parts.get(pname)
             if part is None:
                 continue
-            rms = {STATE_NAMES[k]: float(np.sqrt(part["sq"][k] / part["n"][k])) for k in range(15) if part["n"][k]}
+            rms = {STATE_NAMES[k]: float(np.sqrt(part.sq[k] / part.n[k])) for k in range(15) if part.n[k]}
             out["parts"][pname] = {
-                "measurements": part["measurements"], "used": part["used"], "rejected": part["rejected"],
+                "measurements": part.measurements, "used": part.used, "rejected": part.rejected,
                 "innovation_rms": rms,
-                "nis_mean": part["nis"] / part["nis_n"] if part["nis_n"] else None,
-                "nis_dof_mean": part["dof"] / part["judged"] if part["judged"] else None,
+                "nis_mean": part.nis / part.nis_n if part.nis_n else None,
+                "nis_dof_mean": part.dof / part.judged if part.judged else None,
             }
         stats[sensor.display] = out
     return stats
 
 
-def describe_drops(sensor: dict) -> str:
+def describe_drops(sensor: SensorStats) -> str:
     """One input's ``sensor_stats`` entry: what preparation left out of it, by reason ("0": nothing)."""
     d = sensor.get("dropped") or {}
     words = {"out_of_order": "stamped older than an earlier message", "non_finite": "with nothing finite",
@@ -227,14 +304,15 @@ def describe_drops(sensor: dict) -> str:
     return ", ".join(parts) or "0"
 
 
-def drop_notes(config: EkfConfig, topics: dict[str, str], messages: dict[int, int], sums: dict) -> list[str]:
+def drop_notes(config: EkfConfig, topics: dict[str, str], messages: dict[int, int],
+               sums: dict[int, SensorSums]) -> list[str]:
     """Notes on what preparation dropped (``messages``: sensor index -> messages its topic delivered):
     one per sensor, and a loud one where most of a topic's stamps go backwards."""
     notes = []
     for i, entry in sorted(sums.items()):
         sensor = config.sensors[i]
         what = f"{sensor.display} ({topics.get(sensor.name)})"
-        late, total = entry["dropped"]["out_of_order"], messages.get(i, 0)
+        late, total = entry.dropped.out_of_order, messages.get(i, 0)
         if late and total and late * 2 > total:
             notes.append(f"WARNING: {what}: {late} of {total} messages dropped because their header stamps go "
                          "backwards (each older than an earlier message of the topic, which robot_localization "
@@ -242,12 +320,12 @@ def drop_notes(config: EkfConfig, topics: dict[str, str], messages: dict[int, in
         elif late:
             notes.append(f"{what}: {late} of {total} messages dropped, stamped older than an earlier message of "
                          "the topic (as robot_localization drops them)")
-        void, elements = entry["dropped"]["non_finite"], entry["non_finite_elements"]
+        void, elements = entry.dropped.non_finite, entry.non_finite_elements
         if elements:
             notes.append(f"{what}: {elements} NaN/inf measurement elements left out"
                          + (f"; {void} measurements had nothing finite and were dropped" if void else ""))
-        if entry["dropped"]["not_fused"]:
-            notes.append(f"{what}: {entry['dropped']['not_fused']} measurements never fused (the timer emulation "
+        if entry.dropped.not_fused:
+            notes.append(f"{what}: {entry.dropped.not_fused} measurements never fused (the timer emulation "
                          "ended before their stamps)")
     return notes
 
@@ -292,6 +370,7 @@ def control_inputs(cfg: EkfConfig, commands: rec.TwistSamples, schedule: Schedul
 
 
 def check_engine(engine: str) -> None:
+    """A ``UsageError`` for an engine that is not one of ``ENGINES``."""
     if engine not in ENGINES:
         raise UsageError(f"--engine {engine!r}: choose fast or filterpy")
 
@@ -302,7 +381,7 @@ def replay_ekf(
     series: dict[str, rec.TimeSeries],
     frames: Frames,
     *,
-    engine: str = "fast",
+    engine: Engine = "fast",
     commands: rec.TwistSamples | None = None,
     faults: Sequence[faults_mod.Fault] = (),
     roles: RoleMap | None = None,

@@ -22,7 +22,7 @@ import numpy as np
 from ddr_replay.estimation.measurement import Measurements
 from ddr_replay.scenario.ekf_config import EkfConfig
 
-EVENT_MEASUREMENT, EVENT_PREDICT = 0, 1
+from ddr_replay.estimation.codes import EVENT_MEASUREMENT, EVENT_PREDICT  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True, eq=False)

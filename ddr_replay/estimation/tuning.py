@@ -8,9 +8,13 @@ Objectives (lower is better):
 - ``rpe``: the fused estimate's RPE translation RMSE over 1 m of path (consecutive pairs), by the
   code of ``ddr-replay rpe``;
 - ``nis``: the filter's consistency with its own innovations, without ground truth: for each input part
-  (a sensor's pose, twist or acceleration), |log(mean NIS / mean degrees of freedom)|, averaged over
-  the parts (each part counts once, whatever its rate); 0 when every part's innovations are as large
-  as the filter says they should be;
+  (a sensor's pose, twist or acceleration), over the measurements it fused (rejected ones and the
+  initialising one left out), |mean of log NIS - E[log chi2_k]| (k each measurement's degrees of
+  freedom; E[log chi2_k] = digamma(k/2) + log 2), the parts weighted by their measurement counts;
+  0 when every part's innovations are, in the geometric mean, as large as the filter says. The log
+  of the NIS, not the NIS: the sample logs' visual odometry has a few huge innovations (its mean NIS
+  is several hundred times its median), which made the mean NIS chase them by inflating that sensor's covariance
+  until it was ignored (benchmarks/tune_quality.py);
 - ``nll``: the mean negative log-likelihood of the innovations, 0.5 (NIS + log det S + k log 2 pi)
   per judged measurement (k its measured states).
 
@@ -24,33 +28,40 @@ import math
 
 import numpy as np
 
+from ddr_replay.estimation.codes import JUDGED
+
 OBJECTIVES = ("ape", "rpe", "nis", "nll")
 NEEDS_TRUTH = ("ape", "rpe")
 _LOG_2PI = math.log(2 * math.pi)
 
 
 def innovation_consistency(run) -> float:
-    """Mean over the input parts of |log(mean NIS / mean degrees of freedom)| (see the module)."""
+    """The ``nis`` objective: per input part, |mean log NIS - E[log chi2_k]| over its fused
+    measurements, weighted by their counts (see the module)."""
+    from scipy.special import digamma
+
+    from ddr_replay.estimation.codes import Status
     from ddr_replay.estimation.state import TWO_D_INDICES
 
     m, r = run.measurements, run.result
-    judged = (r.status == 1) | (r.status == 2)
     dof = m.mask.sum(axis=1).astype(float)
     if m.two_d.any():
         dof = dof - (m.mask[:, list(TWO_D_INDICES)] & m.two_d[:, None]).sum(axis=1)
-    terms = []
-    for key in np.unique(m.sensor[judged] * 3 + m.part[judged]):
-        rows = judged & (m.sensor * 3 + m.part == key) & np.isfinite(r.nis) & (dof > 0)
-        if rows.any():
-            ratio = float(np.mean(r.nis[rows])) / float(np.mean(dof[rows]))
-            terms.append(abs(math.log(max(ratio, 1e-300))))
-    return float(np.mean(terms)) if terms else math.inf
+    fused = (r.status == Status.USED) & np.isfinite(r.nis) & (dof > 0)
+    key = m.sensor * 3 + m.part
+    terms, weights = [], []
+    for part in np.unique(key[fused]):
+        rows = fused & (key == part)
+        gap = np.log(np.maximum(r.nis[rows], 1e-300)) - (digamma(dof[rows] / 2) + math.log(2))
+        terms.append(abs(float(np.mean(gap))))
+        weights.append(int(rows.sum()))
+    return float(np.average(terms, weights=weights)) if terms else math.inf
 
 
 def innovation_nll(run) -> float:
     """Mean negative log-likelihood of the judged innovations under the filter's S."""
     m, r = run.measurements, run.result
-    rows = ((r.status == 1) | (r.status == 2)) & np.isfinite(r.nis) & np.isfinite(r.logdet_s)
+    rows = np.isin(r.status, JUDGED) & np.isfinite(r.nis) & np.isfinite(r.logdet_s)
     if not rows.any():
         return math.inf
     k = (m.mask[rows] & np.isfinite(r.innovation[rows])).sum(axis=1)

@@ -25,7 +25,10 @@ from ddr_replay import timebase as clock
 from ddr_replay.estimation.prepare import Frames, _arrival_keep
 from ddr_replay.estimation.replay import (
     EkfRun,
+    Engine,
     Resolved,
+    SensorStats,
+    SensorSums,
     add_stat_sums,
     drop_notes,
     sensor_stats_of,
@@ -60,7 +63,7 @@ class WindowedEkf:
     for a log."""
 
     def __init__(self, cfg: EkfConfig, resolved: Resolved, frames: Frames, counts: Mapping[str, int | None], *,
-                 notes: Sequence[str] = (), engine: str = "fast") -> None:
+                 notes: Sequence[str] = (), engine: Engine = "fast") -> None:
         self.config = cfg
         self.notes = list(cfg.notes) + list(notes)
         self.topics = {s.name: t for _i, s, t in resolved}
@@ -149,7 +152,7 @@ class FusedRun:
         self._cov: list[tuple] = []
         self._rejected: list[tuple] = []
         self._residuals: dict[str, list[tuple]] = {}
-        self._sums: dict = {}
+        self._sums: dict[int, SensorSums] = {}
         self._final: dict = {}
         self._merged: dict = {}
         self._published: list[np.ndarray] = []
@@ -218,12 +221,13 @@ class FusedRun:
             return out
         return self._cached("residuals", make)
 
-    def _sums_with_drops(self) -> dict:
+    def _sums_with_drops(self) -> dict[int, SensorSums]:
         """The batches' sums with the messages dropped on arrival (before any batch saw them)."""
-        sums = {i: {**e, "dropped": dict(e["dropped"])} for i, e in self._sums.items()}
+        sums = dict(self._sums)
         for i, sensor in enumerate(self.config.sensors):
             if i in sums and sensor.name in self.topics:
-                sums[i]["dropped"]["out_of_order"] = self._ekf.out_of_order[self.topics[sensor.name]]
+                late = self._ekf.out_of_order[self.topics[sensor.name]]
+                sums[i] = dataclasses.replace(sums[i], dropped=dataclasses.replace(sums[i].dropped, out_of_order=late))
         return sums
 
     @property
@@ -232,7 +236,7 @@ class FusedRun:
                     if s.name in self.topics}
         return self._ekf.notes + drop_notes(self.config, self.topics, messages, self._sums_with_drops())
 
-    def sensor_stats(self) -> dict[str, dict]:
+    def sensor_stats(self) -> dict[str, SensorStats]:
         return sensor_stats_of(self.config, self.topics, self._sums_with_drops())
 
     def final(self, start_ns: int | None = None) -> dict:

@@ -23,7 +23,7 @@ from ddr_replay.logs.typesys import Decoder, TypeResolver, check_distro, is_serv
 log = logging.getLogger("ddr_replay")
 
 SCENARIO_KEY = "ddr_replay.scenario"  # custom_data key (rosbag2) / metadata record (MCAP) of a scenario
-TIME_SOURCES = ("header", "log")
+TIME_SOURCES = rec.TIME_SOURCES
 
 
 @dataclass(frozen=True)

@@ -9,18 +9,20 @@ estimate pose onto the first reference pose.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
 from ddr_replay.errors import UsageError
 from ddr_replay.metrics.trajectory import PoseTrajectory, homogeneous, se3_inverse
 
-ALIGNMENTS = ("none", "se3", "sim3", "scale", "origin")
+AlignmentMethod = Literal["none", "se3", "sim3", "scale", "origin"]
+ALIGNMENTS: tuple[AlignmentMethod, ...] = get_args(AlignmentMethod)
 
 
 @dataclass(frozen=True)
 class Alignment:
-    method: str  # one of ALIGNMENTS
+    method: AlignmentMethod
     rotation: np.ndarray  # (3, 3)
     translation: np.ndarray  # (3,)
     scale: float

@@ -14,12 +14,17 @@ stamps in longer gaps are dropped and counted, never bridged.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
 from ddr_replay import geometry
 from ddr_replay.errors import UsageError
 from ddr_replay.metrics.trajectory import PoseTrajectory
+
+
+AssociationName = Literal["interpolate", "nearest"]
+ASSOCIATIONS: tuple[AssociationName, ...] = get_args(AssociationName)
 
 
 @dataclass(frozen=True)

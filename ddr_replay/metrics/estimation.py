@@ -14,18 +14,20 @@ data were planar or projected. Yaw and velocity errors are the planar heading an
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
 from ddr_replay import geometry
 from ddr_replay.errors import UsageError
+from ddr_replay.metrics.association import ASSOCIATIONS, AssociationName
 from ddr_replay.metrics.evaluation import Settings, evaluate_ape
 from ddr_replay.metrics.trajectory import PoseTrajectory
 from ddr_replay.metrics.tracking import Stats
 from ddr_replay.records import stamps_s
 
-ASSOCIATIONS = ("interpolate", "nearest")
-ALIGNMENTS = ("none", "origin", "se2", "se3")
+EstimationAlignment = Literal["none", "origin", "se2", "se3"]
+ALIGNMENTS: tuple[EstimationAlignment, ...] = get_args(EstimationAlignment)
 
 
 @dataclass(frozen=True)
@@ -58,8 +60,8 @@ def _take(traj: Trajectory, rows: np.ndarray) -> Trajectory:
                       pick(traj.z))
 
 
-def estimation_errors(est: Trajectory, gt: Trajectory, *, association: str = "interpolate",
-                      tolerance_s: float = 0.02, alignment: str = "none", max_gap_s: float | None = None) -> dict:
+def estimation_errors(est: Trajectory, gt: Trajectory, *, association: AssociationName = "interpolate",
+                      tolerance_s: float = 0.02, alignment: EstimationAlignment = "none", max_gap_s: float | None = None) -> dict:
     if association not in ASSOCIATIONS:
         raise UsageError(f"association {association!r}: choose interpolate or nearest")
     if alignment not in ALIGNMENTS:

@@ -21,6 +21,7 @@ from ddr_replay.errors import UsageError
 from ddr_replay.metrics.alignment import Alignment, align
 from ddr_replay.metrics.association import (
     Association,
+    AssociationName,
     associate_interpolated,
     associate_nearest,
     default_max_gap,
@@ -43,7 +44,7 @@ class Settings:
     t_start: float | None = None
     t_end: float | None = None
     project_to_plane: str | None = None
-    association: str = "nearest"  # or "interpolate"
+    association: AssociationName = "nearest"
     max_gap: float | None = None  # interpolate: default a few periods of the sparser trajectory
     # RPE only
     delta: float = 1.0

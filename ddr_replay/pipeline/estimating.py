@@ -15,10 +15,10 @@ from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError
 from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.prepare import Frames
-from ddr_replay.estimation.replay import EkfRun, Resolved, check_engine, replay_ekf, with_kind
+from ddr_replay.estimation.replay import Engine, EkfRun, Resolved, check_engine, replay_ekf, with_kind
 from ddr_replay.estimation.windowed import FusedRun, WindowedEkf
 from ddr_replay.logs.log import Log
-from ddr_replay.records import RoleMap
+from ddr_replay.records import RoleMap, TimeSource
 from ddr_replay.scenario.ekf_config import EkfConfig
 from ddr_replay.transforms import TransformBuffer
 
@@ -106,11 +106,11 @@ def run_ekf(
     log_: Log,
     cfg: EkfConfig,
     *,
-    engine: str = "fast",
+    engine: Engine = "fast",
     roles: RoleMap | None = None,
     static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
     faults: Sequence[faults_mod.Fault] = (),
-    time_source: str = "header",
+    time_source: TimeSource = "header",
     extra_series: dict[str, rec.TimeSeries] | None = None,
 ) -> EkfRun:
     """The whole-log EKF replay of ``log_``: resolve, read, ``estimation.replay_ekf``.
@@ -133,13 +133,13 @@ def run_ekf(
                       derived=[t for t in topics if t in extra], started=start)
 
 
-def windowed_ekf(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast") -> WindowedEkf:
+def windowed_ekf(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: Engine = "fast") -> WindowedEkf:
     """The bounded-memory replay of ``log_``, ready to be fed its windows (``Log.windows``)."""
     cfg, resolved, notes = resolved_config(cfg, log_, roles)
     return WindowedEkf(cfg, resolved, frames_of(log_, cfg), log_.message_counts(), notes=notes, engine=engine)
 
 
-def run_ekf_windowed(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: str = "fast", seconds: float = 30.0,
+def run_ekf_windowed(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: Engine = "fast", seconds: float = 30.0,
                      on_trace: Callable[[rec.EstimateTrace], None] | None = None) -> FusedRun:
     """The windowed replay of ``log_`` on its own (the run pipeline feeds its windows itself, so that
     one pass serves every stage)."""

@@ -8,15 +8,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal, get_args
 
 import numpy as np
 
 from ddr_replay.records import STATE_NAMES
 
-SENSOR_KINDS = ("odom", "pose", "twist", "imu")
+SensorKind = Literal["odom", "pose", "twist", "imu"]
+SENSOR_KINDS: tuple[SensorKind, ...] = get_args(SensorKind)
 # robot_localization's built-in Q diagonal (filter_base.cpp), used when process_noise_covariance is absent.
 DEFAULT_PROCESS_NOISE = (0.05, 0.05, 0.06, 0.03, 0.03, 0.06, 0.025, 0.025, 0.04, 0.01, 0.01, 0.02, 0.01, 0.01, 0.015)
-COVARIANCE_MODES = ("message", "fixed", "scale")
+CovarianceMode = Literal["message", "fixed", "scale"]
+COVARIANCE_MODES: tuple[CovarianceMode, ...] = get_args(CovarianceMode)
 MAX_FREQUENCY = 10_000.0  # Hz of the filter's timer (the emulated timer ticks at it over the whole log)
 
 
@@ -37,7 +40,7 @@ def check_covariance(matrix: np.ndarray, key: str, path=None) -> np.ndarray:
 class CovarianceOverride:
     """How a sensor's measurement covariance is taken: the message's, a fixed diagonal, or scaled."""
 
-    mode: str = "message"  # "message", "fixed" or "scale"
+    mode: CovarianceMode = "message"
     diagonal: tuple[float, ...] = ()  # "fixed": 6 variances (pose or twist block) or 3 (IMU parts)
     scale: float = 1.0  # "scale": factor on the message's covariance
 
@@ -46,7 +49,7 @@ class CovarianceOverride:
 class SensorConfig:
     """One robot_localization input (``odom0``, ``imu1``, ...)."""
 
-    kind: str  # "odom", "pose", "twist" or "imu"
+    kind: SensorKind | Literal["auto"]  # "auto": taken from the topic's type (estimation.replay.with_kind)
     index: int
     topic: str  # a topic name, or "role:<role>" resolved against the log's roles
     update_vector: tuple[bool, ...]  # 15 entries in state order (the ``_config`` list)
