@@ -5,10 +5,11 @@
    tuned configuration on a hold-out log it never saw.
 2. Throughput: trials per minute of tune (2 workers, the 60-s log), median of 3 runs, against
    `ddr-replay ekf` run once per trial as a whole process (median of 3), with the ratio.
-3. Without ground truth: `tune --objective nis` (and nll) on three sample logs; their fused APE
-   (ground truth used only to check) before and after, on the log and on a hold-out.
+3. Without ground truth: `tune --objective nis` (and nll) on every circle sample log (create3_*,
+   bumperbot_*); their fused APE (ground truth used only to check, never to choose) before and after,
+   on the log and on a hold-out (create3_intelligent_rugged; for itself create3_intelligent_smooth).
 
-    python benchmarks/tune_quality.py [--quick]
+    python benchmarks/tune_quality.py [--quick] [--innovations-only]
 """
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ sys.path.insert(0, str(ROOT))
 
 SMOOTH = ROOT / "sample_logs/create3_intelligent_smooth"
 RUGGED = ROOT / "sample_logs/create3_intelligent_rugged"
-NIS_LOGS = [SMOOTH, RUGGED, ROOT / "sample_logs/create3_fbl_smooth"]
+NIS_LOGS = [SMOOTH, RUGGED, *(ROOT / "sample_logs" / n for n in (
+    "create3_fbl_smooth", "create3_fbl_rugged", "create3_fbl_soft.mcap", "create3_intelligent_soft.mcap",
+    "bumperbot_intelligent_rugged", "create3_intelligent_vo_failure"))]
 
 
 def grid_baseline() -> float:
@@ -61,9 +64,7 @@ def per_trial_process(n: int = 3) -> float:
     return statistics.median(times)
 
 
-def main() -> None:
-    quick = "--quick" in sys.argv
-    trials = 60 if quick else 200
+def apes_and_rates(trials: int, quick: bool) -> None:
     grid = grid_baseline()
     s = tune([SMOOTH], "ape", trials, holdout=[RUGGED])
     h = s["holdout"][0]
@@ -75,6 +76,14 @@ def main() -> None:
     rate = statistics.median(rates)
     print(f"RATE tune {rate:.0f} trials/min (median of {rates}); one process per trial {60 / proc_s:.0f} trials/min "
           f"({proc_s:.2f} s each); ratio {rate / (60 / proc_s):.1f}x")
+
+
+def main() -> None:
+    quick = "--quick" in sys.argv
+    trials = 60 if quick else 200
+    if "--innovations-only" not in sys.argv:
+        apes_and_rates(trials, quick)
+    failed = []
     for objective in ("nis", "nll"):
         for log in NIS_LOGS:
             other = RUGGED if log != RUGGED else SMOOTH
@@ -82,7 +91,10 @@ def main() -> None:
             t, o = r["train"][0], r["holdout"][0]
             print(f"{objective.upper():4} {log.name}: {objective} {r['before']:.4f} -> {r['after']:.4f}; fused APE "
                   f"{t['before']['ape']:.4f} -> {t['after']['ape']:.4f} m; hold-out {other.name} "
-                  f"{o['before']['ape']:.4f} -> {o['after']['ape']:.4f} m")
+                  f"{o['before']['ape']:.4f} -> {o['after']['ape']:.4f} m", flush=True)
+            if t['after']['ape'] >= t['before']['ape'] or o['after']['ape'] >= o['before']['ape']:
+                failed.append(f"{objective} {log.name}")
+    print("not lowered on the log or its hold-out: " + (", ".join(failed) or "none"))
 
 
 if __name__ == "__main__":

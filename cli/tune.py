@@ -22,7 +22,7 @@ def tune(
     ekf_config: Annotated[Path | None, typer.Option("--ekf-config", help="Starting EKF configuration (robot_localization or native).")] = None,
     ekf_preset: Annotated[str | None, typer.Option("--ekf-preset", help="Starting EKF preset (default: the log's, else paper).")] = None,
     params: Annotated[list[str] | None, typer.Option("--params", help="NAME[=LOW:HIGH], repeatable: process_noise.STATE[+STATE], initial_covariance.STATE, sensor.NAME.covariance_scale, sensor.NAME.rejection_threshold (default: what matters for the fused state).", show_default=False)] = None,
-    objective: Annotated[str | None, typer.Option("--objective", help="ape, rpe (need ground truth), nis or nll (innovations only). Default: ape with ground truth, else nll.")] = None,
+    objective: Annotated[str | None, typer.Option("--objective", help="ape, rpe (need ground truth), nis or nll (innovations only). Default: ape with ground truth, else nis.")] = None,
     trials: Annotated[int, typer.Option("--trials", help="Configurations to try (the first is the starting one).")] = 100,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the sampler (same seed, same search).")] = 0,
     workers: Annotated[int | None, typer.Option("--workers", help="Local processes (default: the cores).")] = None,

@@ -11,7 +11,7 @@ Default parameters: with ground truth (``ape``, ``rpe``) the process noise of th
 and every sensor's covariance scale; for the innovation objectives (``nis``, ``nll``) the sensor
 covariance scales only, the process noise staying as configured: innovations fix the sum
 H P H^T + R, in which process noise and measurement noise trade against each other, but not each.
-The default objective is ``ape`` where every training log has ground truth, else ``nll``.
+The default objective is ``ape`` where every training log has ground truth, else ``nis``.
 """
 
 from __future__ import annotations
@@ -97,13 +97,11 @@ def tune(logs: Sequence[str | Path], out_dir: str | Path, *, truth: str | None =
     survey = _survey(paths, base_cfg, options, roles, truth)
     held_survey = _survey(held, base_cfg, options, roles, truth)
     with_truth = all(s["truth"] for s in survey)
-    # Without ground truth nll, not nis: on the sample logs only nll's optimum lowered the fused APE on
-    # every log (benchmarks/tune_quality.py); nis's sometimes raised it.
-    objective = objective or ("ape" if with_truth else "nll")
+    objective = objective or ("ape" if with_truth else "nis")
     if objective in NEEDS_TRUTH and not with_truth:
         missing = next(s["log"] for s in survey if not s["truth"])
         raise UsageError(f"--objective {objective} needs ground truth, and {Path(missing).name} has none: name a pose "
-                         "topic with --truth TOPIC, or tune without it: --objective nll (or nis)")
+                         "topic with --truth TOPIC, or tune without it: --objective nis (or nll)")
     sensors = [s["name"] for i, s in enumerate(native["ekf"]["sensor"]) if any(i in v["topics"] for v in survey)]
     if params:
         space = parse_params(params, native)

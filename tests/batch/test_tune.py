@@ -80,8 +80,9 @@ def test_seeded_and_resumable(tuned, tmp_path):
     assert clash.exit_code == 2 and "another tune" in clash.stderr
 
 
-def test_innovation_objective_without_truth(tmp_path):
-    result = run("tune", LOG, "-o", tmp_path / "n", "--objective", "nll", "--trials", 4, "--workers", 1, "--json")
+@pytest.mark.parametrize("objective", ["nis", "nll"])
+def test_innovation_objective_without_truth(tmp_path, objective):
+    result = run("tune", LOG, "-o", tmp_path / "n", "--objective", objective, "--trials", 4, "--workers", 1, "--json")
     assert result.exit_code == 0, result.stderr
     s = json.loads(result.stdout)
     assert s["after"] <= s["before"] and all(n.startswith("sensor.") for n in s["parameters"])
@@ -104,3 +105,25 @@ def test_bad_options_are_one_line(tmp_path, args, words):
 def test_missing_truth_topic_is_one_line(tmp_path):
     result = run("tune", LOG, "-o", tmp_path / "g", "--truth", "/no_such_topic", "--trials", 2, "--workers", 1)
     assert result.exit_code == 2 and "no such topic" in result.stderr
+
+
+def test_nis_objective_is_log_consistency():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from ddr_replay.estimation.tuning import innovation_consistency
+
+    rng = np.random.default_rng(0)
+    n = 20000
+    mask = np.zeros((n, 15), bool)
+    mask[:, [6, 7, 11]] = True
+    nis = rng.chisquare(3, n)
+    nis[:10] = 1e6  # a few outliers barely move it
+    status = np.ones(n, np.int64)
+    status[10:20] = 2  # rejected: left out
+    meas = SimpleNamespace(mask=mask, two_d=np.zeros(n, bool), sensor=np.zeros(n, np.int64), part=np.ones(n, np.int64))
+    consistent = innovation_consistency(SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis)))
+    assert consistent < 0.03
+    scaled = innovation_consistency(SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis / 4)))
+    assert abs(scaled - np.log(4)) < 0.03
