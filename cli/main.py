@@ -444,8 +444,39 @@ def view(
         # The web viewer's own address shows Rerun's welcome screen; ?url= names the gRPC proxy that
         # serves the recording, so this address opens it.
         print(f"serving the recording on {serve_url(web_port, grpc_port)} (Ctrl-C to stop)", file=sys.stderr)
-        subprocess.run([viewer, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),  # noqa: S603
-                        "--port", str(grpc_port), rrd], check=False)
+        _serve_until_stopped([viewer, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
+                              "--port", str(grpc_port), rrd])
+
+
+def _serve_until_stopped(cmd: list[str]) -> None:
+    """Run the viewer's server in a process group of its own, and end the whole group when this command
+    ends (Ctrl-C, SIGTERM, an error): rerun's launcher script starts the native server as a child, which
+    killing the launcher alone would leave running."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    proc = subprocess.Popen(cmd, start_new_session=True)  # noqa: S603 - the viewer of the installed rerun-sdk
+    try:
+        proc.wait()
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGKILL):  # the whole group: the launcher and the server it started
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                break
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                proc.poll()  # reap the launcher, so that a zombie does not keep the group alive
+                try:
+                    os.killpg(proc.pid, 0)
+                except ProcessLookupError:
+                    break
+                time.sleep(0.05)
+            else:
+                continue
+            break
 
 
 def serve_url(web_port: int, grpc_port: int) -> str:
