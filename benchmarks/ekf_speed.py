@@ -60,9 +60,9 @@ def main() -> None:
         generate(path, args.minutes)
 
     from ddr_replay.estimation import engine_fast, engine_filterpy
-    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.estimation.engine_common import ProcessInputs
     from ddr_replay.logs import open_log
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.presets import load_preset
 
     cfg = load_preset("paper")

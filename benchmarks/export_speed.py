@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from read_speed import generate  # noqa: E402  (the same log as the reading benchmark)
+from read_speed import generate  # the same log as the reading benchmark
 
 DESERIALIZE = """
 import sys

@@ -59,10 +59,10 @@ def baseline(log_path: str, out: str) -> None:
     """Plain scan-to-scan point-to-point ICP with numpy and a KD-tree: no map, no prior, no kernel."""
     from scipy.spatial import cKDTree
 
+    from ddr_replay import geometry
     from ddr_replay.logs import open_log
     from ddr_replay.logs.scans import read_scans
     from ddr_replay.logs.trajectory_files import write_tum
-    from ddr_replay import geometry
     from ddr_replay.pipeline.scanning import laser_mount
     from ddr_replay.scan_odometry.points import scan_points, valid_beams
 

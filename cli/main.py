@@ -102,9 +102,8 @@ def info(
     from cli import render
     from cli.progress import progress
     from ddr_replay import pipeline
-    from ddr_replay.logs.roles import parse_role_overrides
-
     from ddr_replay.logs.detect import expand_logs
+    from ddr_replay.logs.roles import parse_role_overrides
 
     options = _read_options(distro, msg_path, salvage)
     overrides = parse_role_overrides(role or [])
@@ -332,9 +331,8 @@ def metrics(
     """Steady-state tracking errors (the paper's Table I rows) and, with ground truth, estimation errors."""
     from cli import render
     from ddr_replay import pipeline
-    from ddr_replay.logs.roles import parse_role_overrides
-
     from ddr_replay.checks import metric_options
+    from ddr_replay.logs.roles import parse_role_overrides
 
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error,
                         alignment=alignment, association=association, tolerance_s=tolerance, max_gap_s=max_gap))
@@ -374,11 +372,10 @@ def table(
 ) -> None:
     """The paper's Table I: steady-state RMSE of baseline and candidate, and the change in %."""
     from ddr_replay import pipeline
+    from ddr_replay.checks import metric_options
     from ddr_replay.errors import UsageError
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.metrics.table import FORMATS, render
-
-    from ddr_replay.checks import metric_options
 
     if fmt not in FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
@@ -418,10 +415,9 @@ def view(
     import subprocess
 
     from ddr_replay import pipeline
+    from ddr_replay.checks import option
     from ddr_replay.errors import UsageError
     from ddr_replay.logs.roles import parse_role_overrides
-
-    from ddr_replay.checks import option
 
     option(port, "--port", low=0, high=65535, integer=True)
     if not (save or spawn or serve):
@@ -438,7 +434,7 @@ def view(
     if (spawn or serve) and viewer is None:
         raise UsageError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
     if spawn:
-        subprocess.Popen([viewer, rrd])  # noqa: S603 - the viewer of the installed rerun-sdk
+        subprocess.Popen([viewer, rrd])  # the viewer of the installed rerun-sdk
     if serve:
         web_port, grpc_port = port or _free_port(), _free_port()
         # The web viewer's own address shows Rerun's welcome screen; ?url= names the gRPC proxy that
@@ -457,7 +453,7 @@ def _serve_until_stopped(cmd: list[str]) -> None:
     import subprocess
     import time
 
-    proc = subprocess.Popen(cmd, start_new_session=True)  # noqa: S603 - the viewer of the installed rerun-sdk
+    proc = subprocess.Popen(cmd, start_new_session=True)  # the viewer of the installed rerun-sdk
     try:
         proc.wait()
     finally:
@@ -538,9 +534,9 @@ def run(
 
     from cli.progress import progress
     from ddr_replay import pipeline
+    from ddr_replay.checks import option
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.logs.roles import parse_role_overrides
-    from ddr_replay.checks import option
     from ddr_replay.outputs import output_dir
 
     if workers is not None:
@@ -611,14 +607,13 @@ def sweep(
     msg_path: MsgPathOpt = None,
 ) -> None:
     """Parameter sweeps: every (log, grid point) is one task; one tidy table of parameters and metrics."""
-    from cli.progress import progress
-    from ddr_replay import pipeline
-    from ddr_replay.logs.roles import parse_role_overrides
-
     import contextlib
 
+    from cli.progress import progress
+    from ddr_replay import pipeline
     from ddr_replay.batch.executors import SCHEDULER_ENV, check_scheduler
     from ddr_replay.checks import option
+    from ddr_replay.logs.roles import parse_role_overrides
 
     if workers is not None:
         option(workers, "--workers", low=1, high=MAX_WORKERS, integer=True)
@@ -653,14 +648,14 @@ def sweep(
 
 
 from cli import evaluate as _evaluate  # noqa: E402  (their own module: evo's many options)
+from cli import scan_odom as _scan_odom  # noqa: E402
+from cli import sync as _sync  # noqa: E402
+from cli import tune as _tune  # noqa: E402
 
 app.command(name="ape")(_evaluate.ape)
 app.command(name="rpe")(_evaluate.rpe)
-from cli import tune as _tune  # noqa: E402
 app.command(name="tune")(_tune.tune)
-from cli import scan_odom as _scan_odom  # noqa: E402
 app.command(name="scan-odom")(_scan_odom.scan_odom)
-from cli import sync as _sync  # noqa: E402
 app.command(name="sync")(_sync.sync)
 
 GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}

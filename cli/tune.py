@@ -40,8 +40,8 @@ def tune(
     from ddr_replay import jsonio
     from ddr_replay.batch.executors import SCHEDULER_ENV, check_scheduler
     from ddr_replay.checks import option
-    from ddr_replay.estimation.tuning import OBJECTIVES
     from ddr_replay.errors import UsageError
+    from ddr_replay.estimation.tuning import OBJECTIVES
     from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.pipeline.tuning import tune as run_tune
 

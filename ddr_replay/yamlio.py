@@ -97,7 +97,7 @@ def load_yaml(text: str, *, where: str = "YAML", path: str | Path | None = None)
     if len(text) > MAX_TEXT:
         raise ConfigError(f"{where}: {len(text)} characters, more than the {MAX_TEXT} allowed; refused", path=path)
     try:
-        return yaml.load(text, Loader=BoundedLoader)  # noqa: S506 - a SafeLoader subclass
+        return yaml.load(text, Loader=BoundedLoader)  # a SafeLoader subclass
     except _LimitError as err:
         raise ConfigError(f"{where}: {err}", path=path) from None
     except yaml.YAMLError as err:

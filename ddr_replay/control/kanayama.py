@@ -7,7 +7,6 @@ import numpy as np
 
 from ddr_replay.geometry import wrap_angle
 
-
 # Each function takes scalars (one tick) or arrays (every tick at once), with the same arithmetic.
 
 

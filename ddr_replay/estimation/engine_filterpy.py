@@ -18,7 +18,6 @@ from ddr_replay.estimation.schedule import Schedule
 from ddr_replay.estimation.state import ANGLES, AX, MIN_VARIANCE, STATE_SIZE, VROLL, normalize_angle
 
 
-
 def _wrap_state(x: np.ndarray) -> None:
     for i in ANGLES:
         x[i, 0] = normalize_angle(x[i, 0])
@@ -30,7 +29,7 @@ def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> Engine
     class RlEkf(ExtendedKalmanFilter):
         transfer = np.eye(STATE_SIZE)
 
-        def predict_x(self, u=0):  # noqa: ARG002 - robot_localization's nonlinear transfer
+        def predict_x(self, u=0):  # robot_localization's nonlinear transfer
             self.x = self.transfer @ self.x
 
     ekf = RlEkf(dim_x=STATE_SIZE, dim_z=1)

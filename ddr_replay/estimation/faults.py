@@ -168,7 +168,7 @@ def _perturb(series, fault: Fault, hit: np.ndarray, rng: np.random.Generator, fu
     pairs = list(fault.values)
     if len(pairs) == 1 and pairs[0][0] == "*":  # every field the sensor fuses
         sigma = pairs[0][1]
-        pairs = [(f, sigma) for f in FIELDS if f in fused and (f in fields or f == "yaw" and _has_orientation(series))]
+        pairs = [(f, sigma) for f in FIELDS if f in fused and (f in fields or (f == "yaw" and _has_orientation(series)))]
     changes: dict[str, np.ndarray] = {}
     yaw_delta = np.zeros(len(series))
     for name, value in pairs:

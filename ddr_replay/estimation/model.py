@@ -8,7 +8,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddr_replay.estimation.state import AX, AY, AZ, PITCH, ROLL, STATE_SIZE, VPITCH, VROLL, VX, VY, VYAW, VZ, X, Y, YAW, Z
+from ddr_replay.estimation.state import (
+    AX,
+    AY,
+    AZ,
+    PITCH,
+    ROLL,
+    STATE_SIZE,
+    VPITCH,
+    VROLL,
+    VX,
+    VY,
+    VYAW,
+    VZ,
+    YAW,
+    X,
+    Y,
+    Z,
+)
 
 
 def transfer_and_jacobian(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

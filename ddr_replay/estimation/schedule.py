@@ -19,10 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ddr_replay.estimation.codes import EVENT_MEASUREMENT, EVENT_PREDICT  # re-exported
 from ddr_replay.estimation.measurement import Measurements
 from ddr_replay.scenario.ekf_config import EkfConfig
-
-from ddr_replay.estimation.codes import EVENT_MEASUREMENT, EVENT_PREDICT  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddr_replay.records import STATE_NAMES
+from ddr_replay.records import STATE_NAMES  # noqa: F401 - re-exported beside the indices
 
 X, Y, Z, ROLL, PITCH, YAW, VX, VY, VZ, VROLL, VPITCH, VYAW, AX, AY, AZ = range(15)
 STATE_SIZE = 15

@@ -189,7 +189,7 @@ class FusedRun:
     def states(self) -> rec.StateSamples:
         def make():
             parts = self._states
-            cat = (lambda f: np.concatenate([getattr(p, f) for p in parts])) if parts else (lambda f: np.zeros(0))  # noqa: E731
+            cat = (lambda f: np.concatenate([getattr(p, f) for p in parts])) if parts else (lambda f: np.zeros(0))
             return rec.StateSamples(source=f"fused ({self.config.source})", t_ns=cat("t_ns").astype(np.int64),
                                     x=cat("x"), y=cat("y"), theta=cat("theta"), v=cat("v"), omega=cat("omega"), z=cat("z"))
         return self._cached("states", make)

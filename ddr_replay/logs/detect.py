@@ -56,7 +56,7 @@ def _is_rosbag2_storage(path: Path) -> bool:
     try:
         with path.open("rb") as f:
             return any(md.name == "rosbag2" for md in make_reader(f).iter_metadata())
-    except Exception:  # noqa: BLE001 - a damaged file: let the reader say what is wrong
+    except Exception:  # a damaged file: let the reader say what is wrong
         return True
 
 

@@ -98,7 +98,7 @@ class Log:
         for s in self._storages:
             try:
                 s.close()
-            except Exception:  # noqa: BLE001 - closing must not hide the real error
+            except Exception:  # closing must not hide the real error
                 pass
         self._storages = []
         self._records.clear()
@@ -313,7 +313,7 @@ class Log:
         n = len(raw.data)
         try:
             groups = decode_columns(decoder, raw.data, bulk=bulk)
-        except Exception as err:  # noqa: BLE001 - a message that does not decode names the topic
+        except Exception as err:  # a message that does not decode names the topic
             if not self.options.salvage:
                 raise TopicError(f"topic {topic}: a message does not decode as {t.msgtype} ({err}); --salvage "
                                  "skips such messages one by one", path=self.path) from None
@@ -428,7 +428,7 @@ class Log:
             try:
                 decode_columns(decoder, [data], bulk=False)
                 ok.append(j)
-            except Exception:  # noqa: BLE001 - damaged bytes fail in any way
+            except Exception:  # damaged bytes fail in any way
                 continue
         bad = len(raw.data) - len(ok)
         note = (f"topic {topic}: {bad} of {len(raw.data)} messages do not decode as {self._require(topic).msgtype} "
@@ -463,7 +463,7 @@ class Log:
         """Say when header stamps are zero or in another clock than the recorder's."""
         try:
             msg = self._decoders[topic.name].deserialize(sample)
-        except Exception:  # noqa: BLE001
+        except Exception:
             return None
         header = getattr(msg, "header", None)
         if header is None and topic.msgtype == TF_TYPE and getattr(msg, "transforms", None):

@@ -12,7 +12,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from ddr_replay.errors import UsageError, did_you_mean
-from ddr_replay.records import ROLES, RoleMap  # noqa: F401  (defined below every stage; re-exported)
+from ddr_replay.records import ROLES, RoleMap  # defined below every stage; re-exported
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 POSES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped")
@@ -93,7 +93,7 @@ def _words(topic: str) -> set[str]:
 
 
 def _matches(topic: str, candidate: str) -> bool:
-    return topic == candidate or topic.endswith(candidate) and topic[: -len(candidate)].count("/") >= 1
+    return topic == candidate or (topic.endswith(candidate) and topic[: -len(candidate)].count("/") >= 1)
 
 
 def detect_roles(

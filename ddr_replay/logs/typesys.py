@@ -148,15 +148,15 @@ class TypeResolver:
                 try:
                     parsed.update(get_types_from_msg(text, name))
                     self._sources[name] = label
-                except Exception:  # noqa: BLE001 - a broken user file must not hide the others
+                except Exception:  # a broken user file must not hide the others
                     continue
             try:
                 store.register(parsed)  # at once, so types may refer to each other in any order
-            except Exception:  # noqa: BLE001
+            except Exception:
                 for name, typ in parsed.items():
                     try:
                         store.register({name: typ})
-                    except Exception:  # noqa: BLE001
+                    except Exception:
                         self._sources.pop(name, None)
             self._fallback = store
         return self._fallback
@@ -171,7 +171,7 @@ class TypeResolver:
                 store.register(_parse_definitions(text, msgtype, fmt))
                 store.get_msgdef(msgtype)
                 self._stored[key] = store
-            except Exception as err:  # noqa: BLE001 - rosbags raises many kinds on bad text
+            except Exception as err:  # rosbags raises many kinds on bad text
                 self._stored[key] = err
         return self._stored[key]
 
@@ -209,7 +209,7 @@ class TypeResolver:
                 return decoder, "; ".join(notes) or None
             try:
                 decoder.deserialize(sample)
-            except Exception as err:  # noqa: BLE001 - SerdeError, struct.error, IndexError, ...
+            except Exception as err:  # SerdeError, struct.error, IndexError, ...
                 if decoder.source == "log":
                     notes.append(f"stored definition of {msgtype} is wrong ({_short(err)})")
                 else:

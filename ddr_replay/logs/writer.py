@@ -51,9 +51,7 @@ class LogWriter:
 
     def __enter__(self) -> LogWriter:
         if self.storage in ("sqlite3", "mcap"):
-            from rosbags.rosbag2 import StoragePlugin, Writer
-
-            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
             plugin = StoragePlugin.SQLITE3 if self.storage == "sqlite3" else StoragePlugin.MCAP
             self._writer = Writer(self.path, version=self.version, storage_plugin=plugin)
@@ -69,9 +67,8 @@ class LogWriter:
             self._writer = Writer1(self.path)
             self._writer.open()
         else:
-            from mcap.writer import Writer as McapWriter
-
             from mcap.writer import CompressionType
+            from mcap.writer import Writer as McapWriter
 
             self._file = self.path.open("wb")
             kind = CompressionType.ZSTD if self.compression == "zstd" else CompressionType.NONE

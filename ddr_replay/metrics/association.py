@@ -22,7 +22,6 @@ from ddr_replay import geometry
 from ddr_replay.errors import UsageError
 from ddr_replay.metrics.trajectory import PoseTrajectory
 
-
 AssociationName = Literal["interpolate", "nearest"]
 ASSOCIATIONS: tuple[AssociationName, ...] = get_args(AssociationName)
 

@@ -22,8 +22,8 @@ from ddr_replay import geometry
 from ddr_replay.errors import UsageError
 from ddr_replay.metrics.association import ASSOCIATIONS, AssociationName
 from ddr_replay.metrics.evaluation import Settings, evaluate_ape
-from ddr_replay.metrics.trajectory import PoseTrajectory
 from ddr_replay.metrics.tracking import Stats
+from ddr_replay.metrics.trajectory import PoseTrajectory
 from ddr_replay.records import stamps_s
 
 EstimationAlignment = Literal["none", "origin", "se2", "se3"]

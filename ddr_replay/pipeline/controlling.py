@@ -15,7 +15,6 @@ from ddr_replay.outputs import atomic_path, output_dir
 from ddr_replay.pipeline.common import log_roles
 from ddr_replay.pipeline.fusion import state_stream
 
-
 MAX_TICKS = 1_000_000  # controller ticks of one re-simulation (each keeps its state, command and weights)
 NO_REFERENCE = ("no reference is known (the log carries no scenario with one); give one with --reference "
                 "circle:cx,cy,r,omega, --reference file:PATH (CSV or TUM), --reference topic:/path, or --reference fit "
@@ -187,12 +186,11 @@ def resimulate_log(
     ``reference="fit"`` fits a circle to the path (``summary["reference_fit"]`` says how well), and
     refuses a path that is not a circle (``control.references.circle_fit``). ``commands``: the logged
     commands as a ``pipeline.tracks.CommandTrack`` (else they are read from the log)."""
+    from ddr_replay.checks import option
     from ddr_replay.control import make_reference
     from ddr_replay.control.references import circle_fit
     from ddr_replay.control.resim import command_error, one_step_tracking_error, resimulate
     from ddr_replay.scenario.controller_config import ReferenceConfig
-
-    from ddr_replay.checks import option
 
     if rate is not None:
         option(rate, "--rate", low=0, low_open=True)

@@ -15,7 +15,7 @@ from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError
 from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.prepare import Frames
-from ddr_replay.estimation.replay import Engine, EkfRun, Resolved, check_engine, replay_ekf, with_kind
+from ddr_replay.estimation.replay import EkfRun, Engine, Resolved, check_engine, replay_ekf, with_kind
 from ddr_replay.estimation.windowed import FusedRun, WindowedEkf
 from ddr_replay.logs.log import Log
 from ddr_replay.records import RoleMap, TimeSource

@@ -36,10 +36,10 @@ def ekf(
     """Re-run the EKF on a log; write the fused trajectory and statistics; return the summary. ``scan_odom``:
     derive the lidar odometry from a LaserScan topic when the log has none (``pipeline.scanning``)."""
     import contextlib
-    from ddr_replay import jsonio
 
-    from ddr_replay.pipeline.estimating import run_ekf
+    from ddr_replay import jsonio
     from ddr_replay.estimation.faults import parse_fault
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.loader import load_ekf_config
 
     cfg = load_ekf_config(config, preset=preset, node=node)

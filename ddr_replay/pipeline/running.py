@@ -224,11 +224,11 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     no use_control, no faults), the log is read once, window by window, and only what the later
     stages use is kept: memory stays bounded on long logs, and the results are those of the whole
     log (``estimation.windowed``)."""
-    from ddr_replay.pipeline.estimating import run_ekf
+    from ddr_replay.control.references import ReferenceFitError
     from ddr_replay.estimation.faults import parse_fault
     from ddr_replay.estimation.windowed import WholeLogNeeded, windowed_reason
-    from ddr_replay.control.references import ReferenceFitError
     from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_log
+    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.pipeline.measuring import NO_TRUTH, estimation_of, tracking_or_skipped
     from ddr_replay.pipeline.tracks import Tracks
     from ddr_replay.scenario.native import with_ekf_changes

@@ -86,7 +86,7 @@ def evaluate(task: SweepTask) -> dict:
         row.update(metric_row(r))
     except DdrReplayError as err:
         row["error"] = str(err)
-    except Exception as err:  # noqa: BLE001 - a diverging filter or a bug in one task must not stop the sweep
+    except Exception as err:  # a diverging filter or a bug in one task must not stop the sweep
         row["error"] = f"{type(err).__name__}: {err}"
     row["elapsed_s"] = round(time.perf_counter() - start, 4)
     return row

@@ -111,7 +111,7 @@ def _float(params: dict, key: str, default: float, path: Path) -> float:
         raise _err(path, f"{key} must be a number, not {value!r}")
     if math.isnan(value) or (math.isinf(value) and not key.endswith("rejection_threshold")):
         raise _err(path, f"{key} must be a finite number, not {value!r}")
-    if key.endswith(("rejection_threshold", "timeout")) and value < 0 or key.endswith("rejection_threshold") and value == 0:
+    if (key.endswith(("rejection_threshold", "timeout")) and value < 0) or (key.endswith("rejection_threshold") and value == 0):
         raise _err(path, f"{key} must be > 0, not {value!r}")
     return float(value)
 

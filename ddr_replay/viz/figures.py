@@ -115,7 +115,6 @@ def write_sweep_figure(results, parameters: list[str], metric: str, path: str | 
 def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
     """An APE / RPE figure: the error over time, and both trajectories from above (in the plane of the
     projection, else x-y) with the estimate coloured by its error. ``ev``: a metrics ``Evaluation``."""
-    import numpy as np
 
     path = Path(path)
     fmt = fmt or (path.suffix.lstrip(".").lower() or "png")

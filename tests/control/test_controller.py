@@ -7,8 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddr_replay.control import Circle, IntelligentController, Line, fit_circle
-from ddr_replay.control import dynamics
+from ddr_replay.control import Circle, IntelligentController, Line, dynamics, fit_circle
 from ddr_replay.control.controller import saturate
 from ddr_replay.scenario.controller_config import PRESETS, controller_preset
 

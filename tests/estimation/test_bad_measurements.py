@@ -7,14 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ddr_replay.pipeline.estimating import run_ekf
 from ddr_replay.estimation.engine_common import ProcessInputs
 from ddr_replay.estimation.measurement import DROP_NON_FINITE, Measurements
 from ddr_replay.estimation.prepare import prepare_sensor
-from ddr_replay.pipeline.estimating import frames_of, resolved_config
 from ddr_replay.estimation.schedule import stamp_order
 from ddr_replay.logs import open_log
 from ddr_replay.pipeline import log_roles
+from ddr_replay.pipeline.estimating import frames_of, resolved_config, run_ekf
 from ddr_replay.scenario.robot_localization import load_robot_localization
 from tests.estimation.synth import COV6, T0, config, factory, imu_stream, odom_stream, rl_yaml, write
 

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddr_replay.pipeline.estimating import run_ekf
 from ddr_replay.logs import open_log
+from ddr_replay.pipeline.estimating import run_ekf
 from ddr_replay.scenario.robot_localization import load_robot_localization
 from tests.estimation.synth import T0, config, factory, imu_stream, odom_stream, rl_yaml, write
 

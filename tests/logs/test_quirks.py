@@ -84,8 +84,8 @@ def test_4_metadata_names_missing_storage_files(tmp_path):
 
 
 def test_5_service_event_topics_are_skipped(tmp_path):
-    from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
 
     path = tmp_path / "srv"
     ts = writer_typestore()
@@ -103,7 +103,7 @@ def test_5_service_event_topics_are_skipped(tmp_path):
             w.write(c1, T0 + i * DT, ts.serialize_cdr(f_odom.odometry_2d(T0 + i * DT, i, 0, 0, 0, 0), "nav_msgs/msg/Odometry"))
             w.write(c2, T0 + i * DT + 1, b"\x00\x01\x00\x00" + bytes(24))
     # The peer refuses the whole log because of the service-event connection ...
-    with pytest.raises(Exception):  # noqa: B017, PT011 - whichever rosbags raises
+    with pytest.raises(Exception):  # noqa: B017 - whichever rosbags raises
         with AnyReader([path]) as reader:
             list(reader.messages())
     # ... this reader reports the topic and reads the rest.

@@ -13,7 +13,6 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
-from ddr_replay import geometry
 from ddr_replay.logs import open_log
 from ddr_replay.logs.messages import MessageFactory
 from ddr_replay.logs.scans import read_scans

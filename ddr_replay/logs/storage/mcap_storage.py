@@ -74,7 +74,7 @@ def _read_metadata_records(path: Path) -> dict[str, dict[str, str]]:
         with path.open("rb") as f:
             for md in make_reader(f).iter_metadata():
                 records[md.name] = dict(md.metadata)  # the last record of a name wins (rosbag2 rewrites it)
-    except Exception:  # noqa: BLE001 - metadata is optional; damage is reported by the message reader
+    except Exception:  # metadata is optional; damage is reported by the message reader
         return {}
     return records
 
@@ -211,7 +211,7 @@ class McapStorage:
             raw = decompress(compressed, chunk.compression, chunk.uncompressed_size, crc)
         except (ReaderError, OSError, ValueError, struct.error) as err:
             raise _damaged(self.path, str(err).rstrip(".")) from None
-        except Exception as err:  # noqa: BLE001 - the codecs' own errors (zstd, lz4): damaged data
+        except Exception as err:  # the codecs' own errors (zstd, lz4): damaged data
             raise _damaged(self.path, f"a chunk at byte {chunk.chunk_start_offset} does not decompress "
                                       f"({str(err).rstrip('.')})") from None
         unpack_len, unpack_msg = struct.Struct("<Q").unpack_from, struct.Struct("<HIQ").unpack_from
@@ -243,7 +243,7 @@ def is_ros2_profile(path: Path) -> bool:
     try:
         with path.open("rb") as f:
             return make_reader(f).get_header().profile == "ros2"
-    except Exception:  # noqa: BLE001
+    except Exception:
         return True  # let the fast reader report the damage
 
 
@@ -304,7 +304,7 @@ def _decompress_chunk(compression: str, data: bytes, size: int, crc: int) -> tup
             raw = LZ4FrameDecompressor().decompress(bytes(data))
         else:
             return b"", f"unknown chunk compression {compression!r}"
-    except Exception as err:  # noqa: BLE001 - zstd / lz4 errors on damaged data
+    except Exception as err:  # zstd / lz4 errors on damaged data
         return b"", f"chunk does not decompress ({type(err).__name__})"
     if len(raw) != size:
         return raw, "chunk cut short"

@@ -13,8 +13,16 @@ from collections.abc import Collection
 from pathlib import Path
 
 from ddr_replay.errors import LogDamagedError
-from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, collect, range_of, stats_of
-from ddr_replay.logs.storage import salvage_note
+from ddr_replay.logs.storage import (
+    Channel,
+    ChannelStats,
+    MemoryStorage,
+    RawMessages,
+    collect,
+    range_of,
+    salvage_note,
+    stats_of,
+)
 from ddr_replay.logs.typesys import normalize_msgtype
 
 MAGIC = b"#ROSBAG V2.0\n"

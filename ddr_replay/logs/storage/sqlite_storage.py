@@ -15,7 +15,6 @@ from collections.abc import Collection, Sequence
 from pathlib import Path
 from urllib.parse import quote
 
-
 from ddr_replay.errors import LogDamagedError, LogError
 from ddr_replay.logs.storage import Channel, ChannelStats, MemoryStorage, RawMessages, salvage_note, sort_by_time
 from ddr_replay.logs.typesys import normalize_msgtype
@@ -135,7 +134,7 @@ class Sqlite3Storage:
             # Storage order, then a stable sort by time in numpy: 6x faster than ORDER BY timestamp,
             # which makes SQLite sort the blobs in a temporary b-tree. Ties keep storage (id) order.
             rows = self._db.execute(
-                f"SELECT topic_id, timestamp, data FROM messages WHERE {where}topic_id IN ({marks}) ORDER BY id",  # noqa: S608
+                f"SELECT topic_id, timestamp, data FROM messages WHERE {where}topic_id IN ({marks}) ORDER BY id",
                 [*params, *ids],
             ).fetchall()
         except sqlite3.DatabaseError as err:
@@ -167,7 +166,7 @@ def _read_channels(db: sqlite3.Connection, path: Path) -> list[Channel]:
                 definitions.setdefault(normalize_msgtype(name), (text, _FORMATS.get(encoding, "")))
     channels = []
     for key, name, msgtype, serialization in db.execute(
-        f"SELECT id, name, type, {fmt_col} FROM topics ORDER BY id"  # noqa: S608 - column name, not input
+        f"SELECT id, name, type, {fmt_col} FROM topics ORDER BY id"  # column name, not input
     ):
         msgtype = normalize_msgtype(msgtype)
         text, fmt = definitions.get(msgtype, ("", ""))
