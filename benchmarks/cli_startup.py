@@ -32,8 +32,10 @@ def main() -> None:
     cmd = [exe, "--help"] if exe else [sys.executable, "-m", "cli.main", "--help"]
     help_s = median_time(cmd, args.runs)
     bare_s = median_time([sys.executable, "-c", "pass"], args.runs)
-    print(f"ddr-replay --help: {help_s * 1000:.0f} ms (median of {args.runs}); python -c pass: {bare_s * 1000:.0f} ms; "
-          f"ratio {help_s / bare_s:.1f}x; goal < 500 ms: {'met' if help_s < 0.5 else 'NOT met'}")
+    print(
+        f"ddr-replay --help: {help_s * 1000:.0f} ms (median of {args.runs}); python -c pass: {bare_s * 1000:.0f} ms; "
+        f"ratio {help_s / bare_s:.1f}x; goal < 500 ms: {'met' if help_s < 0.5 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

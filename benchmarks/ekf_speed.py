@@ -37,12 +37,32 @@ def generate(path: Path, minutes: float) -> None:
             stamp = t0 + offset
             x, y, yaw = 0.5 * np.cos(0.5 * t), 0.5 * np.sin(0.5 * t), 0.5 * t + np.pi / 2
             if topic == "/imu":
-                w.write(topic, stamp + 1_000_000, f.imu(stamp, frame_id="base_link", angular_velocity=(0, 0, 0.5 + rng.normal(0, 0.01)),
-                                                      angular_velocity_covariance=np.eye(3).reshape(-1) * 1e-4))
+                w.write(
+                    topic,
+                    stamp + 1_000_000,
+                    f.imu(
+                        stamp,
+                        frame_id="base_link",
+                        angular_velocity=(0, 0, 0.5 + rng.normal(0, 0.01)),
+                        angular_velocity_covariance=np.eye(3).reshape(-1) * 1e-4,
+                    ),
+                )
             else:
                 noise = rng.normal(0, 0.01, 3)
-                w.write(topic, stamp + 2_000_000, f.odometry_2d(stamp, x + noise[0], y + noise[1], yaw + noise[2],
-                                                              0.25, 0.5, pose_covariance=cov, twist_covariance=cov))
+                w.write(
+                    topic,
+                    stamp + 2_000_000,
+                    f.odometry_2d(
+                        stamp,
+                        x + noise[0],
+                        y + noise[1],
+                        yaw + noise[2],
+                        0.25,
+                        0.5,
+                        pose_covariance=cov,
+                        twist_covariance=cov,
+                    ),
+                )
 
 
 def main() -> None:
@@ -73,8 +93,13 @@ def main() -> None:
         whole = time.perf_counter() - start
         duration = log.duration_s
     meas, sched = run.measurements, run.schedule
-    inputs = ProcessInputs(cfg.initial_state, cfg.initial_estimate_covariance, cfg.process_noise_covariance,
-                           cfg.dynamic_process_noise_covariance, cfg.gravitational_acceleration)
+    inputs = ProcessInputs(
+        cfg.initial_state,
+        cfg.initial_estimate_covariance,
+        cfg.process_noise_covariance,
+        cfg.dynamic_process_noise_covariance,
+        cfg.gravitational_acceleration,
+    )
     start = time.perf_counter()
     engine_fast.run(meas, sched, inputs)
     fast_s = time.perf_counter() - start
@@ -87,7 +112,9 @@ def main() -> None:
     ref_s = time.perf_counter() - start
     fast_rate, ref_rate = len(sched) / fast_s, n_ref / ref_s
     print(f"log: {duration:.0f} s of Create3 data, {len(meas)} measurement updates (paper preset)")
-    print(f"fast engine:     {fast_rate:>10,.0f} updates/s   goal >= 100,000: {'met' if fast_rate >= 1e5 else 'NOT met'}")
+    print(
+        f"fast engine:     {fast_rate:>10,.0f} updates/s   goal >= 100,000: {'met' if fast_rate >= 1e5 else 'NOT met'}"
+    )
     print(f"filterpy engine: {ref_rate:>10,.0f} updates/s   (fast / filterpy = {fast_rate / ref_rate:.1f}x)")
     print(f"whole replay (read, prepare, fuse): {whole:.2f} s, real-time factor {duration / whole:.0f}x")
     if tmp is not None:

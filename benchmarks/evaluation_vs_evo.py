@@ -28,13 +28,24 @@ from pathlib import Path
 import numpy as np
 
 SETTINGS = [
-    ("ape", []), ("ape", ["-a"]), ("ape", ["-a", "-s"]), ("ape", ["-s"]), ("ape", ["--align_origin"]),
-    ("ape", ["-a", "--n_to_align", "100"]), ("ape", ["-a", "-r", "full"]), ("ape", ["-a", "-r", "angle_deg"]),
-    ("ape", ["-r", "rot_part", "--t_max_diff", "0.005"]), ("ape", ["-a", "--project_to_plane", "xy"]),
-    ("ape", ["-a", "--t_offset", "0.004"]), ("ape", ["--t_start", "1700000020", "--t_end", "1700000080"]),
-    ("rpe", []), ("rpe", ["--delta", "1", "--delta_unit", "m"]), ("rpe", ["--delta", "10", "-a", "-s"]),
+    ("ape", []),
+    ("ape", ["-a"]),
+    ("ape", ["-a", "-s"]),
+    ("ape", ["-s"]),
+    ("ape", ["--align_origin"]),
+    ("ape", ["-a", "--n_to_align", "100"]),
+    ("ape", ["-a", "-r", "full"]),
+    ("ape", ["-a", "-r", "angle_deg"]),
+    ("ape", ["-r", "rot_part", "--t_max_diff", "0.005"]),
+    ("ape", ["-a", "--project_to_plane", "xy"]),
+    ("ape", ["-a", "--t_offset", "0.004"]),
+    ("ape", ["--t_start", "1700000020", "--t_end", "1700000080"]),
+    ("rpe", []),
+    ("rpe", ["--delta", "1", "--delta_unit", "m"]),
+    ("rpe", ["--delta", "10", "-a", "-s"]),
     ("rpe", ["--delta", "15", "--delta_unit", "d", "-r", "angle_deg"]),
-    ("rpe", ["--delta", "0.5", "--delta_unit", "m", "--all_pairs"]), ("rpe", ["--delta", "4", "--pairs_from_reference"]),
+    ("rpe", ["--delta", "0.5", "--delta_unit", "m", "--all_pairs"]),
+    ("rpe", ["--delta", "4", "--pairs_from_reference"]),
 ]
 
 
@@ -58,22 +69,40 @@ def write_log(path: Path) -> tuple[Path, str, str]:
             t = t0 + i * 50_000_000 + int(rng.normal(0, 2e6))
             s = (t - t0) / 1e9
             p = (2.0 * np.cos(0.3 * s), 2.0 * np.sin(0.3 * s), 0.0)
-            w.write("/ground_truth", t + 800_000, f.pose_stamped(t, p, tuple(geometry.from_rpy(0, 0, 0.3 * s + np.pi / 2)),
-                                                                 frame_id="odom"))
+            w.write(
+                "/ground_truth",
+                t + 800_000,
+                f.pose_stamped(t, p, tuple(geometry.from_rpy(0, 0, 0.3 * s + np.pi / 2)), frame_id="odom"),
+            )
     return path, "/ground_truth", "/odom"
 
 
 def ours(metric: str, log: Path, ref: str, est: str, flags: list[str]) -> dict:
     flags = [f.replace("_", "-") if f.startswith("--") else f for f in flags]
-    out = subprocess.run([*DDR, metric, str(log), ref, est, *flags, "--json"], check=True, capture_output=True, text=True)
+    out = subprocess.run(
+        [*DDR, metric, str(log), ref, est, *flags, "--json"], check=True, capture_output=True, text=True
+    )
     return json.loads(out.stdout)
 
 
 def theirs(evo_bin: Path, metric: str, log: Path, ref: str, est: str, flags: list[str]) -> tuple[dict, int]:
     with tempfile.TemporaryDirectory() as tmp:
         zipped = Path(tmp) / "r.zip"
-        subprocess.run([str(evo_bin / f"evo_{metric}"), "mcap", str(log), ref, est, *flags, "--save_results", str(zipped),
-                        "--no_warnings"], check=True, capture_output=True)
+        subprocess.run(
+            [
+                str(evo_bin / f"evo_{metric}"),
+                "mcap",
+                str(log),
+                ref,
+                est,
+                *flags,
+                "--save_results",
+                str(zipped),
+                "--no_warnings",
+            ],
+            check=True,
+            capture_output=True,
+        )
         with zipfile.ZipFile(zipped) as z:
             return json.loads(z.read("stats.json")), int(np.load(io.BytesIO(z.read("error_array.npy"))).size)
 
@@ -120,8 +149,10 @@ def main() -> None:
         print(f"ddr-replay ape -a, whole process: {t_ours:.3f} s (median of {args.runs})")
         if evo_bin is not None:
             t_evo = median_s([str(evo_bin / "evo_ape"), "mcap", str(log), ref, est, "-a"], args.runs)
-            print(f"evo_ape mcap -a, whole process:   {t_evo:.3f} s (median of {args.runs}); "
-                  f"ddr-replay is {t_evo / t_ours:.2f}x faster (goal >= 1.5x)")
+            print(
+                f"evo_ape mcap -a, whole process:   {t_evo:.3f} s (median of {args.runs}); "
+                f"ddr-replay is {t_evo / t_ours:.2f}x faster (goal >= 1.5x)"
+            )
 
 
 if __name__ == "__main__":

@@ -61,8 +61,21 @@ def main() -> None:
     exe = shutil.which("ddr-replay")
     ddr = [exe] if exe else [sys.executable, "-m", "cli.main"]
     out = Path(tmp.name) / "export"
-    export = [*ddr, "-q", "export", str(log), "--topic", "/odom", "--topic", "/imu", "-o", str(out),
-              "--format", args.format, "--force"]
+    export = [
+        *ddr,
+        "-q",
+        "export",
+        str(log),
+        "--topic",
+        "/odom",
+        "--topic",
+        "/imu",
+        "-o",
+        str(out),
+        "--format",
+        args.format,
+        "--force",
+    ]
     t_export = median_s(export, args.runs)
     t_rosbags = median_s([sys.executable, "-c", DESERIALIZE, str(log)], args.runs)
     print(f"{args.count} Odometry + {args.count} Imu (MCAP), median of {args.runs} whole processes:")

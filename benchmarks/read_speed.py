@@ -30,12 +30,23 @@ def generate(path: Path, storage: str, count: int) -> None:
         for i in range(count):
             t = t0 + i * 10_000_000
             x, y, yaw = rng.normal(size=3)
-            w.write("/odom", t + 1_000, f.odometry_2d(t, x, y, yaw, 0.3, 0.5, pose_covariance=cov, twist_covariance=cov),
-                    "nav_msgs/msg/Odometry")
-            w.write("/imu", t + 2_000, f.imu(t, angular_velocity=tuple(rng.normal(size=3)),
-                                              linear_acceleration=tuple(rng.normal(size=3)),
-                                              angular_velocity_covariance=np.eye(3).reshape(-1) * 1e-4),
-                    "sensor_msgs/msg/Imu")
+            w.write(
+                "/odom",
+                t + 1_000,
+                f.odometry_2d(t, x, y, yaw, 0.3, 0.5, pose_covariance=cov, twist_covariance=cov),
+                "nav_msgs/msg/Odometry",
+            )
+            w.write(
+                "/imu",
+                t + 2_000,
+                f.imu(
+                    t,
+                    angular_velocity=tuple(rng.normal(size=3)),
+                    linear_acceleration=tuple(rng.normal(size=3)),
+                    angular_velocity_covariance=np.eye(3).reshape(-1) * 1e-4,
+                ),
+                "sensor_msgs/msg/Imu",
+            )
 
 
 def rosbags_raw(path: Path) -> int:

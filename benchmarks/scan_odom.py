@@ -32,9 +32,13 @@ def make_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
     from ddr_replay.logs.writer import LogWriter
     from ddr_replay.simulation.lidar import LidarModel, Room, scan_messages, simulate_scans
 
-    room = Room.of(Room.polygon([(0, 0), (10, 0), (10, 7), (4, 7), (4, 5.5), (0, 5.5)]),
-                   Room.box(2.0, 1.0, 2.6, 1.5), Room.box(7.0, 5.7, 8.2, 6.2), Room.box(6.0, 0.3, 6.3, 0.6),
-                   Room.box(8.5, 1.0, 9.0, 2.5))
+    room = Room.of(
+        Room.polygon([(0, 0), (10, 0), (10, 7), (4, 7), (4, 5.5), (0, 5.5)]),
+        Room.box(2.0, 1.0, 2.6, 1.5),
+        Room.box(7.0, 5.7, 8.2, 6.2),
+        Room.box(6.0, 0.3, 6.3, 0.6),
+        Room.box(8.5, 1.0, 9.0, 2.5),
+    )
     n = int(SECONDS * RATE) + 1
     t = np.arange(n) / RATE
     s = 2 * math.pi * 2 * t / SECONDS  # two laps of a squashed loop, speed varying along it
@@ -48,8 +52,12 @@ def make_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
     f = MessageFactory(writer_typestore())
     with LogWriter(path, storage="mcap") as w:
         tr, q = model.mount_transform()
-        w.write("/tf_static", int(t_ns[0]), f.tf_message([f.transform_stamped(int(t_ns[0]), "base_link", "laser", tr, q)]),
-                "tf2_msgs/msg/TFMessage")
+        w.write(
+            "/tf_static",
+            int(t_ns[0]),
+            f.tf_message([f.transform_stamped(int(t_ns[0]), "base_link", "laser", tr, q)]),
+            "tf2_msgs/msg/TFMessage",
+        )
         for tt, msg in scan_messages(f, scans):
             w.write("/scan", tt, msg, "sensor_msgs/msg/LaserScan")
     return t_ns, poses
@@ -114,8 +122,12 @@ def timed(cmd: list[str], runs: int = 5) -> tuple[float, str]:
 
 
 def ape_pct(truth_tum: Path, est_tum: Path, distance: float) -> float:
-    done = subprocess.run([*CLI, "ape", str(truth_tum), str(est_tum), "--align-origin", "--json"],
-                          capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [*CLI, "ape", str(truth_tum), str(est_tum), "--align-origin", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return 100.0 * json.loads(done.stdout)["rmse"] / distance
 
 
@@ -127,20 +139,30 @@ def main() -> None:
         tmp = Path(tmp)
         t_ns, poses = make_log(tmp / "room")
         truth = tmp / "truth.tum"
-        write_tum(truth, t_ns, np.column_stack([poses[:, :2], np.zeros(len(poses))]),
-                  geometry.from_rpy(np.zeros(len(poses)), np.zeros(len(poses)), poses[:, 2]))
+        write_tum(
+            truth,
+            t_ns,
+            np.column_stack([poses[:, :2], np.zeros(len(poses))]),
+            geometry.from_rpy(np.zeros(len(poses)), np.zeros(len(poses)), poses[:, 2]),
+        )
         distance = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
         est = tmp / "est.tum"
-        subprocess.run([*CLI, "scan-odom", str(tmp / "room"), "-o", str(est)], check=True, capture_output=True)  # warm numba's cache
+        subprocess.run(
+            [*CLI, "scan-odom", str(tmp / "room"), "-o", str(est)], check=True, capture_output=True
+        )  # warm numba's cache
         ours_s, out = timed([*CLI, "scan-odom", str(tmp / "room"), "-o", str(est), "--force", "--json"])
         summary = json.loads(out)
         base = tmp / "base.tum"
         base_s, _ = timed([sys.executable, __file__, "--baseline", str(tmp / "room"), str(base)])
         print(f"synthetic room: {summary['scans']} scans, {SECONDS:.0f} s of log, {distance:.2f} m travelled")
-        print(f"  scan-odom  APE (origin aligned) {ape_pct(truth, est, distance):.3f} % of distance; "
-              f"process {ours_s:.2f} s = {SECONDS / ours_s:.0f}x real time (median of 5)")
-        print(f"  numpy ICP  APE (origin aligned) {ape_pct(truth, base, distance):.3f} % of distance; "
-              f"process {base_s:.2f} s = {SECONDS / base_s:.0f}x real time")
+        print(
+            f"  scan-odom  APE (origin aligned) {ape_pct(truth, est, distance):.3f} % of distance; "
+            f"process {ours_s:.2f} s = {SECONDS / ours_s:.0f}x real time (median of 5)"
+        )
+        print(
+            f"  numpy ICP  APE (origin aligned) {ape_pct(truth, base, distance):.3f} % of distance; "
+            f"process {base_s:.2f} s = {SECONDS / base_s:.0f}x real time"
+        )
         print(f"  speed ratio scan-odom / numpy ICP: {base_s / ours_s:.2f}")
         if DRIVE_SQUARE.exists():
             from ddr_replay.logs import open_log
@@ -151,9 +173,11 @@ def main() -> None:
                 odom = log.read("/odom")
                 duration = log.duration_s
             length = float(np.hypot(*np.diff(odom.position[:, :2], axis=0).T).sum())
-            print(f"drive_square (real Neato log): scans path {s['path_length_m']:.3f} m vs /odom {length:.3f} m "
-                  f"({100 * (s['path_length_m'] / length - 1):+.1f} %); {s['matched']} of {s['scans']} matched; "
-                  f"process {ds_s:.2f} s = {duration / ds_s:.0f}x real time")
+            print(
+                f"drive_square (real Neato log): scans path {s['path_length_m']:.3f} m vs /odom {length:.3f} m "
+                f"({100 * (s['path_length_m'] / length - 1):+.1f} %); {s['matched']} of {s['scans']} matched; "
+                f"process {ds_s:.2f} s = {duration / ds_s:.0f}x real time"
+            )
 
 
 if __name__ == "__main__":

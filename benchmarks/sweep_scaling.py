@@ -39,8 +39,10 @@ def main() -> None:
             summary = pipeline.sweep(logs, grid, Path(tmp) / f"w{n}", workers=n)
             elapsed = time.perf_counter() - start
             rates[n] = summary["tasks"] / elapsed * 60
-            print(f"{n} worker(s): {summary['tasks']} tasks in {elapsed:.1f} s, {rates[n]:.0f} tasks/min, "
-                  f"scaling {rates[n] / rates[counts[0]]:.2f}x ({summary['failed']} failed)")
+            print(
+                f"{n} worker(s): {summary['tasks']} tasks in {elapsed:.1f} s, {rates[n]:.0f} tasks/min, "
+                f"scaling {rates[n] / rates[counts[0]]:.2f}x ({summary['failed']} failed)"
+            )
 
 
 if __name__ == "__main__":

@@ -33,8 +33,17 @@ def simulated(path: Path, *, seed: int, duration: float, delays: tuple = ()) -> 
     from ddr_replay.simulation import SimulationConfig, simulate
 
     if not path.exists():
-        simulate(SimulationConfig(controller="intelligent", floor="rugged", duration_s=duration, seed=seed,
-                                  trajectory="figure8", delays=delays), path)
+        simulate(
+            SimulationConfig(
+                controller="intelligent",
+                floor="rugged",
+                duration_s=duration,
+                seed=seed,
+                trajectory="figure8",
+                delays=delays,
+            ),
+            path,
+        )
     return path
 
 
@@ -46,8 +55,11 @@ def accuracy(path: Path, truth: dict[str, float]) -> list[tuple[str, float, floa
 
 
 def fused_ape(log: Path, out: Path, *extra: str) -> float:
-    subprocess.run([*CLI, "-q", "run", str(log), "-o", str(out), "--no-recording", "--no-figures", "--force", *extra],
-                   check=True, cwd=ROOT)
+    subprocess.run(
+        [*CLI, "-q", "run", str(log), "-o", str(out), "--no-recording", "--no-figures", "--force", *extra],
+        check=True,
+        cwd=ROOT,
+    )
     return json.loads((out / "metrics.json").read_text())["estimation"]["sources"]["fused"]["ape_translation_rmse"]
 
 
@@ -75,7 +87,9 @@ def main() -> None:
     for k in range(args.seeds):
         d = {"/imu": round(0.01 + 0.02 * k, 3), "/odom_rf2o": round(0.08 - 0.025 * k, 3), "/visual_odom": 0.0}
         delays = tuple((t, v) for t, v in d.items() if v)
-        cases.append((f"seed {30 + k}", simulated(work / f"f8_seed{30 + k}", seed=30 + k, duration=90.0, delays=delays), d))
+        cases.append(
+            (f"seed {30 + k}", simulated(work / f"f8_seed{30 + k}", seed=30 + k, duration=90.0, delays=delays), d)
+        )
     worst = {"/imu": 0.0, "/odom_rf2o": 0.0}
     for name, path, truth in cases:
         for topic, d, est, std in accuracy(path, truth):
@@ -86,9 +100,13 @@ def main() -> None:
             err = est - d
             if topic in worst:
                 worst[topic] = max(worst[topic], abs(err))
-            print(f"  {name:34s} {topic:12s} injected {d * 1000:6.1f} ms  found {est * 1000:7.2f} +- {std * 1000:4.2f} ms"
-                  f"  error {err * 1000:+6.2f} ms")
-    print(f"  worst |error|: IMU {worst['/imu'] * 1000:.2f} ms (goal 1), lidar {worst['/odom_rf2o'] * 1000:.2f} ms (goal 3)")
+            print(
+                f"  {name:34s} {topic:12s} injected {d * 1000:6.1f} ms  found {est * 1000:7.2f} +- {std * 1000:4.2f} ms"
+                f"  error {err * 1000:+6.2f} ms"
+            )
+    print(
+        f"  worst |error|: IMU {worst['/imu'] * 1000:.2f} ms (goal 1), lidar {worst['/odom_rf2o'] * 1000:.2f} ms (goal 3)"
+    )
 
     print("2. fused APE (run; ground truth /ground_truth)")
     from ddr_replay.logs import open_log
@@ -99,15 +117,19 @@ def main() -> None:
     a_twin = fused_ape(twin, work / "run_twin")
     a_raw = fused_ape(SAMPLE, work / "run_raw")
     a_sync = fused_ape(SAMPLE, work / "run_sync", "--sync")
-    print(f"  undelayed twin {a_twin:.5f} m | delayed, plain run {a_raw:.5f} m ({a_raw / a_twin - 1:+.1%}) | "
-          f"delayed, run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}; goal within 1 %)")
+    print(
+        f"  undelayed twin {a_twin:.5f} m | delayed, plain run {a_raw:.5f} m ({a_raw / a_twin - 1:+.1%}) | "
+        f"delayed, run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}; goal within 1 %)"
+    )
 
     if not args.skip_speed:
         print("3. speed on a 10-minute log (whole process, cold, median of 5)")
         long = simulated(work / "f8_600s", seed=40, duration=600.0, delays=(("/imu", 0.03), ("/odom_rf2o", 0.05)))
         base = whole_process(["-q", "info", str(long), "--json"])
         t_sync = whole_process(["-q", "sync", str(long), "--json"])
-        print(f"  info --json (baseline) {base:.2f} s | sync --json {t_sync:.2f} s | ratio {t_sync / base:.2f} (goal: sync < 2 s)")
+        print(
+            f"  info --json (baseline) {base:.2f} s | sync --json {t_sync:.2f} s | ratio {t_sync / base:.2f} (goal: sync < 2 s)"
+        )
     if tmp is not None:
         tmp.cleanup()
 

@@ -27,9 +27,21 @@ sys.path.insert(0, str(ROOT))
 
 SMOOTH = ROOT / "sample_logs/create3_intelligent_smooth"
 RUGGED = ROOT / "sample_logs/create3_intelligent_rugged"
-NIS_LOGS = [SMOOTH, RUGGED, *(ROOT / "sample_logs" / n for n in (
-    "create3_fbl_smooth", "create3_fbl_rugged", "create3_fbl_soft.mcap", "create3_intelligent_soft.mcap",
-    "bumperbot_intelligent_rugged", "create3_intelligent_vo_failure"))]
+NIS_LOGS = [
+    SMOOTH,
+    RUGGED,
+    *(
+        ROOT / "sample_logs" / n
+        for n in (
+            "create3_fbl_smooth",
+            "create3_fbl_rugged",
+            "create3_fbl_soft.mcap",
+            "create3_intelligent_soft.mcap",
+            "bumperbot_intelligent_rugged",
+            "create3_intelligent_vo_failure",
+        )
+    ),
+]
 
 
 def grid_baseline() -> float:
@@ -39,9 +51,13 @@ def grid_baseline() -> float:
 
     log = PreparedLog.open(SMOOTH)
     base = load_ekf_config(preset="paper")
-    best = min(log.measure(with_ekf_changes(base, {"process_noise.vx": qv, "process_noise.vyaw": qw,
-                                                   "sensor.vo.covariance_scale": s}), ["ape"])["ape"]
-               for qv, qw, s in itertools.product([0.005, 0.05, 0.5], [0.005, 0.05, 0.5], [0.1, 1.0, 10.0]))
+    best = min(
+        log.measure(
+            with_ekf_changes(base, {"process_noise.vx": qv, "process_noise.vyaw": qw, "sensor.vo.covariance_scale": s}),
+            ["ape"],
+        )["ape"]
+        for qv, qw, s in itertools.product([0.005, 0.05, 0.5], [0.005, 0.05, 0.5], [0.1, 1.0, 10.0])
+    )
     log.close()
     return best
 
@@ -50,16 +66,21 @@ def tune(logs, objective, trials, holdout=(), workers=2, seed=0):
     from ddr_replay.pipeline.tuning import tune as run_tune
 
     with tempfile.TemporaryDirectory() as tmp:
-        return run_tune(logs, Path(tmp) / "out", objective=objective, trials=trials, seed=seed, workers=workers,
-                        holdout=holdout)
+        return run_tune(
+            logs, Path(tmp) / "out", objective=objective, trials=trials, seed=seed, workers=workers, holdout=holdout
+        )
 
 
 def per_trial_process(n: int = 3) -> float:
     times = []
     for _ in range(n):
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "cli.main", "-q", "ekf", str(SMOOTH), "--preset", "paper"],
-                       cwd=ROOT, check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "cli.main", "-q", "ekf", str(SMOOTH), "--preset", "paper"],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
         times.append(time.perf_counter() - start)
     return statistics.median(times)
 
@@ -68,14 +89,18 @@ def apes_and_rates(trials: int, quick: bool) -> None:
     grid = grid_baseline()
     s = tune([SMOOTH], "ape", trials, holdout=[RUGGED])
     h = s["holdout"][0]
-    print(f"APE  paper preset {s['before']:.4f} m; best of the 27-point grid {grid:.4f} m; tuned ({trials} trials) "
-          f"{s['after']:.4f} m (ratio to the grid {s['after'] / grid:.2f})")
+    print(
+        f"APE  paper preset {s['before']:.4f} m; best of the 27-point grid {grid:.4f} m; tuned ({trials} trials) "
+        f"{s['after']:.4f} m (ratio to the grid {s['after'] / grid:.2f})"
+    )
     print(f"     hold-out {RUGGED.name}: {h['before']['ape']:.4f} -> {h['after']['ape']:.4f} m")
     rates = [tune([SMOOTH], "ape", 100 if not quick else 40)["trials_per_minute"] for _ in range(3)]
     proc_s = per_trial_process()
     rate = statistics.median(rates)
-    print(f"RATE tune {rate:.0f} trials/min (median of {rates}); one process per trial {60 / proc_s:.0f} trials/min "
-          f"({proc_s:.2f} s each); ratio {rate / (60 / proc_s):.1f}x")
+    print(
+        f"RATE tune {rate:.0f} trials/min (median of {rates}); one process per trial {60 / proc_s:.0f} trials/min "
+        f"({proc_s:.2f} s each); ratio {rate / (60 / proc_s):.1f}x"
+    )
 
 
 def main() -> None:
@@ -89,10 +114,13 @@ def main() -> None:
             other = RUGGED if log != RUGGED else SMOOTH
             r = tune([log], objective, 100 if not quick else 30, holdout=[other])
             t, o = r["train"][0], r["holdout"][0]
-            print(f"{objective.upper():4} {log.name}: {objective} {r['before']:.4f} -> {r['after']:.4f}; fused APE "
-                  f"{t['before']['ape']:.4f} -> {t['after']['ape']:.4f} m; hold-out {other.name} "
-                  f"{o['before']['ape']:.4f} -> {o['after']['ape']:.4f} m", flush=True)
-            if t['after']['ape'] >= t['before']['ape'] or o['after']['ape'] >= o['before']['ape']:
+            print(
+                f"{objective.upper():4} {log.name}: {objective} {r['before']:.4f} -> {r['after']:.4f}; fused APE "
+                f"{t['before']['ape']:.4f} -> {t['after']['ape']:.4f} m; hold-out {other.name} "
+                f"{o['before']['ape']:.4f} -> {o['after']['ape']:.4f} m",
+                flush=True,
+            )
+            if t["after"]["ape"] >= t["before"]["ape"] or o["after"]["ape"] >= o["before"]["ape"]:
                 failed.append(f"{objective} {log.name}")
     print("not lowered on the log or its hold-out: " + (", ".join(failed) or "none"))
 

@@ -37,9 +37,11 @@ def main() -> None:
     info = write_recording(scene, args.dir / "replay.rrd")
     wrote = time.perf_counter() - start
     size = (args.dir / "replay.rrd").stat().st_size / 1e6
-    print(f"{args.minutes:g}-minute run: scene (read, EKF, re-simulation) {built:.2f} s; recording "
-          f"({len(info['entities'])} entities, {size:.1f} MB) written in {wrote:.3f} s; goal < 1 s: "
-          f"{'met' if wrote < 1.0 else 'NOT met'}")
+    print(
+        f"{args.minutes:g}-minute run: scene (read, EKF, re-simulation) {built:.2f} s; recording "
+        f"({len(info['entities'])} entities, {size:.1f} MB) written in {wrote:.3f} s; goal < 1 s: "
+        f"{'met' if wrote < 1.0 else 'NOT met'}"
+    )
     if tmp is not None:
         tmp.cleanup()
 

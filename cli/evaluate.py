@@ -10,35 +10,72 @@ import typer
 
 from cli.errors import handles_errors
 
-Inputs = Annotated[list[str], typer.Argument(
-    metavar="LOG REF EST | REF_FILE EST_FILE",
-    help="Two pose sources of one log (a pose topic, a TF chain /tf:PARENT.CHILD, or EKF), or two "
-         "trajectory files (TUM, or the CSV / Parquet that export writes).")]
+Inputs = Annotated[
+    list[str],
+    typer.Argument(
+        metavar="LOG REF EST | REF_FILE EST_FILE",
+        help="Two pose sources of one log (a pose topic, a TF chain /tf:PARENT.CHILD, or EKF), or two "
+        "trajectory files (TUM, or the CSV / Parquet that export writes).",
+    ),
+]
 Align = Annotated[bool, typer.Option("-a", "--align", help="SE(3) Umeyama alignment (with -s: Sim(3)).")]
-Scale = Annotated[bool, typer.Option("-s", "--correct-scale", help="Correct the scale (with -a: Sim(3); alone: scale only).")]
-AlignOrigin = Annotated[bool, typer.Option("--align-origin", help="Put the first estimate pose on the first reference pose.")]
+Scale = Annotated[
+    bool, typer.Option("-s", "--correct-scale", help="Correct the scale (with -a: Sim(3); alone: scale only).")
+]
+AlignOrigin = Annotated[
+    bool, typer.Option("--align-origin", help="Put the first estimate pose on the first reference pose.")
+]
 NToAlign = Annotated[int, typer.Option("--n-to-align", help="Align with the first N associated poses only (-1: all).")]
-Relation = Annotated[str, typer.Option("-r", "--pose-relation",
-                                       help="trans_part, rot_part, full, angle_deg, angle_rad or point_distance.")]
+Relation = Annotated[
+    str,
+    typer.Option("-r", "--pose-relation", help="trans_part, rot_part, full, angle_deg, angle_rad or point_distance."),
+]
 TMaxDiff = Annotated[float, typer.Option("--t-max-diff", help="Largest stamp difference of an associated pair (s).")]
 TOffset = Annotated[float, typer.Option("--t-offset", help="Added to the estimate's stamps for the association (s).")]
-TStart = Annotated[float | None, typer.Option("--t-start", help="Only reference poses stamped at or after this (s, their own stamps).")]
+TStart = Annotated[
+    float | None, typer.Option("--t-start", help="Only reference poses stamped at or after this (s, their own stamps).")
+]
 TEnd = Annotated[float | None, typer.Option("--t-end", help="Only reference poses stamped at or before this (s).")]
-Plane = Annotated[str | None, typer.Option("--project-to-plane", help="Project both onto xy, xz or yz after alignment.")]
+Plane = Annotated[
+    str | None, typer.Option("--project-to-plane", help="Project both onto xy, xz or yz after alignment.")
+]
 Association = Annotated[str, typer.Option("--association", help="nearest (evo's, within --t-max-diff) or interpolate.")]
-MaxGap = Annotated[float | None, typer.Option("--max-gap", help="interpolate: never across a reference gap longer than this (s; default 3 periods of the sparser source).")]
+MaxGap = Annotated[
+    float | None,
+    typer.Option(
+        "--max-gap",
+        help="interpolate: never across a reference gap longer than this (s; default 3 periods of the sparser source).",
+    ),
+]
 Time = Annotated[str, typer.Option("--time", help="Stamps of log topics: header (as evo) or log (receive time).")]
 EkfConfig = Annotated[Path | None, typer.Option("--ekf-config", help="EKF configuration for the EKF source.")]
 EkfPreset = Annotated[str | None, typer.Option("--ekf-preset", help="EKF preset for the EKF source (default paper).")]
-Role = Annotated[list[str] | None, typer.Option("--role", help="ROLE=TOPIC for the EKF source (repeatable).", show_default=False)]
+Role = Annotated[
+    list[str] | None, typer.Option("--role", help="ROLE=TOPIC for the EKF source (repeatable).", show_default=False)
+]
 AsJson = Annotated[bool, typer.Option("--json", help="Print the result as one JSON object.")]
-Plot = Annotated[Path | None, typer.Option("--plot", help="Write a figure: error over time and the trajectories coloured by error (.png/.pdf/.svg).")]
+Plot = Annotated[
+    Path | None,
+    typer.Option(
+        "--plot", help="Write a figure: error over time and the trajectories coloured by error (.png/.pdf/.svg)."
+    ),
+]
 SaveResults = Annotated[Path | None, typer.Option("--save-results", help="Folder for result.json and errors.parquet.")]
 Force = Annotated[bool, typer.Option("--force", help="Replace the files --plot and --save-results write.")]
 Distro = Annotated[str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")]
-MsgPath = Annotated[list[Path] | None, typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False)]
+MsgPath = Annotated[
+    list[Path] | None,
+    typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False),
+]
 Salvage = Annotated[bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")]
-TimeOffset = Annotated[list[str] | None, typer.Option("--time-offset", help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; `ddr-replay sync` estimates them).", show_default=False)]
+TimeOffset = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--time-offset",
+        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; `ddr-replay sync` estimates them).",
+        show_default=False,
+    ),
+]
 
 
 def _run(metric: str, params: dict) -> None:
@@ -57,12 +94,18 @@ def _run(metric: str, params: dict) -> None:
     p = params
     inputs = p["inputs"]
     ev, summary = evaluating.evaluate(
-        metric, inputs, settings, time=p["time"], ekf_config=p["ekf_config"], ekf_preset=p["ekf_preset"],
+        metric,
+        inputs,
+        settings,
+        time=p["time"],
+        ekf_config=p["ekf_config"],
+        ekf_preset=p["ekf_preset"],
         roles=parse_role_overrides(p["role"] or []),
         options=_read_options(p["distro"], p["msg_path"], p["salvage"], p["time_offset"]) if len(inputs) == 3 else None,
     )
-    files = evaluating.write_outputs(ev, summary, inputs, plot=p["plot"], save_results=p["save_results"],
-                                     force=p["force"], command=metric)
+    files = evaluating.write_outputs(
+        ev, summary, inputs, plot=p["plot"], save_results=p["save_results"], force=p["force"], command=metric
+    )
     if files:
         summary["files"] = files
     if p["as_json"]:
@@ -71,16 +114,27 @@ def _run(metric: str, params: dict) -> None:
         _print_table(summary)
     for side in ("ref", "est"):
         if summary[side]["dropped_non_finite"] and not State.quiet:
-            print(f"ddr-replay: note: {summary[side]['dropped_non_finite']} poses of {summary[side]['name']} hold "
-                  "non-finite values (NaN, inf, a zero quaternion) and were left out", file=sys.stderr)
+            print(
+                f"ddr-replay: note: {summary[side]['dropped_non_finite']} poses of {summary[side]['name']} hold "
+                "non-finite values (NaN, inf, a zero quaternion) and were left out",
+                file=sys.stderr,
+            )
     if not State.quiet and summary["association"]["dropped_in_gaps"]:
-        print(f"ddr-replay: note: {summary['association']['dropped_in_gaps']} estimate poses fell in reference gaps "
-              "longer than --max-gap and were not compared", file=sys.stderr)
+        print(
+            f"ddr-replay: note: {summary['association']['dropped_in_gaps']} estimate poses fell in reference gaps "
+            "longer than --max-gap and were not compared",
+            file=sys.stderr,
+        )
 
 
-_RELATION_TEXT = {"trans_part": "translation part", "rot_part": "rotation part", "full": "full transformation",
-                  "angle_deg": "rotation angle in degrees", "angle_rad": "rotation angle in radians",
-                  "point_distance": "point distance"}
+_RELATION_TEXT = {
+    "trans_part": "translation part",
+    "rot_part": "rotation part",
+    "full": "full transformation",
+    "angle_deg": "rotation angle in degrees",
+    "angle_rad": "rotation angle in radians",
+    "point_distance": "point distance",
+}
 
 
 def _print_table(s: dict) -> None:
@@ -90,8 +144,13 @@ def _print_table(s: dict) -> None:
         st = s["settings"]
         title += f" for delta = {st['delta']:g} ({st['delta_unit']}) using {'all' if st['all_pairs'] else 'consecutive'} pairs"
     align = s["alignment"]
-    how = {"none": "not aligned", "se3": "SE(3) Umeyama alignment", "sim3": "Sim(3) Umeyama alignment",
-           "scale": "scale corrected", "origin": "origin alignment"}[align["method"]]
+    how = {
+        "none": "not aligned",
+        "se3": "SE(3) Umeyama alignment",
+        "sim3": "Sim(3) Umeyama alignment",
+        "scale": "scale corrected",
+        "origin": "origin alignment",
+    }[align["method"]]
     if align["method"] in ("sim3", "scale"):
         how += f", scale {align['scale']:.6g}"
     print(title)
@@ -109,13 +168,30 @@ def _print_table(s: dict) -> None:
 @handles_errors
 def ape(
     inputs: Inputs,
-    align: Align = False, correct_scale: Scale = False, align_origin: AlignOrigin = False, n_to_align: NToAlign = -1,
-    pose_relation: Relation = "trans_part", t_max_diff: TMaxDiff = 0.01, t_offset: TOffset = 0.0,
-    t_start: TStart = None, t_end: TEnd = None, project_to_plane: Plane = None,
-    association: Association = "nearest", max_gap: MaxGap = None, time: Time = "header",
-    ekf_config: EkfConfig = None, ekf_preset: EkfPreset = None, role: Role = None, as_json: AsJson = False,
-    plot: Plot = None, save_results: SaveResults = None, force: Force = False,
-    distro: Distro = None, msg_path: MsgPath = None, salvage: Salvage = False, time_offset: TimeOffset = None,
+    align: Align = False,
+    correct_scale: Scale = False,
+    align_origin: AlignOrigin = False,
+    n_to_align: NToAlign = -1,
+    pose_relation: Relation = "trans_part",
+    t_max_diff: TMaxDiff = 0.01,
+    t_offset: TOffset = 0.0,
+    t_start: TStart = None,
+    t_end: TEnd = None,
+    project_to_plane: Plane = None,
+    association: Association = "nearest",
+    max_gap: MaxGap = None,
+    time: Time = "header",
+    ekf_config: EkfConfig = None,
+    ekf_preset: EkfPreset = None,
+    role: Role = None,
+    as_json: AsJson = False,
+    plot: Plot = None,
+    save_results: SaveResults = None,
+    force: Force = False,
+    distro: Distro = None,
+    msg_path: MsgPath = None,
+    salvage: Salvage = False,
+    time_offset: TimeOffset = None,
 ) -> None:
     """Absolute pose error of an estimate against a reference, as evo_ape computes it (3-D)."""
     _run("ape", dict(locals()))
@@ -124,18 +200,45 @@ def ape(
 @handles_errors
 def rpe(
     inputs: Inputs,
-    delta: Annotated[float, typer.Option("--delta", help="Distance between the poses of a pair, in --delta-unit.")] = 1.0,
-    delta_unit: Annotated[str, typer.Option("--delta-unit", help="f (frames), m (metres of path), d (degrees), r (radians).")] = "f",
-    all_pairs: Annotated[bool, typer.Option("--all-pairs", help="All pairs delta apart instead of consecutive ones.")] = False,
-    delta_tol: Annotated[float, typer.Option("--delta-tol", help="Relative tolerance of delta for --all-pairs (m, d, r).")] = 0.1,
-    pairs_from_reference: Annotated[bool, typer.Option("--pairs-from-reference", help="Choose the pairs on the reference's poses.")] = False,
-    align: Align = False, correct_scale: Scale = False, align_origin: AlignOrigin = False, n_to_align: NToAlign = -1,
-    pose_relation: Relation = "trans_part", t_max_diff: TMaxDiff = 0.01, t_offset: TOffset = 0.0,
-    t_start: TStart = None, t_end: TEnd = None, project_to_plane: Plane = None,
-    association: Association = "nearest", max_gap: MaxGap = None, time: Time = "header",
-    ekf_config: EkfConfig = None, ekf_preset: EkfPreset = None, role: Role = None, as_json: AsJson = False,
-    plot: Plot = None, save_results: SaveResults = None, force: Force = False,
-    distro: Distro = None, msg_path: MsgPath = None, salvage: Salvage = False, time_offset: TimeOffset = None,
+    delta: Annotated[
+        float, typer.Option("--delta", help="Distance between the poses of a pair, in --delta-unit.")
+    ] = 1.0,
+    delta_unit: Annotated[
+        str, typer.Option("--delta-unit", help="f (frames), m (metres of path), d (degrees), r (radians).")
+    ] = "f",
+    all_pairs: Annotated[
+        bool, typer.Option("--all-pairs", help="All pairs delta apart instead of consecutive ones.")
+    ] = False,
+    delta_tol: Annotated[
+        float, typer.Option("--delta-tol", help="Relative tolerance of delta for --all-pairs (m, d, r).")
+    ] = 0.1,
+    pairs_from_reference: Annotated[
+        bool, typer.Option("--pairs-from-reference", help="Choose the pairs on the reference's poses.")
+    ] = False,
+    align: Align = False,
+    correct_scale: Scale = False,
+    align_origin: AlignOrigin = False,
+    n_to_align: NToAlign = -1,
+    pose_relation: Relation = "trans_part",
+    t_max_diff: TMaxDiff = 0.01,
+    t_offset: TOffset = 0.0,
+    t_start: TStart = None,
+    t_end: TEnd = None,
+    project_to_plane: Plane = None,
+    association: Association = "nearest",
+    max_gap: MaxGap = None,
+    time: Time = "header",
+    ekf_config: EkfConfig = None,
+    ekf_preset: EkfPreset = None,
+    role: Role = None,
+    as_json: AsJson = False,
+    plot: Plot = None,
+    save_results: SaveResults = None,
+    force: Force = False,
+    distro: Distro = None,
+    msg_path: MsgPath = None,
+    salvage: Salvage = False,
+    time_offset: TimeOffset = None,
 ) -> None:
     """Relative pose error (drift over a delta of frames, metres or degrees), as evo_rpe computes it."""
     _run("rpe", dict(locals()))

@@ -32,12 +32,20 @@ def info_table(result: dict) -> None:
         f"{_time(result['start_ns'])} .. {_time(result['end_ns'])}"
     )
     table = Table(show_edge=False, pad_edge=False)
-    for col, justify in (("topic", "left"), ("type", "left"), ("count", "right"), ("rate Hz", "right"),
-                         ("decodes", "left"), ("problem", "left")):
+    for col, justify in (
+        ("topic", "left"),
+        ("type", "left"),
+        ("count", "right"),
+        ("rate Hz", "right"),
+        ("decodes", "left"),
+        ("problem", "left"),
+    ):
         table.add_column(col, justify=justify, overflow="fold")
     for t in result["topics"]:
         rate = "-" if t["rate_hz"] is None else f"{t['rate_hz']:.2f}"
-        table.add_row(t["name"], t["type"], str(t["count"]), rate, "yes" if t["decodable"] else "NO", t["problem"] or "")
+        table.add_row(
+            t["name"], t["type"], str(t["count"]), rate, "yes" if t["decodable"] else "NO", t["problem"] or ""
+        )
     console.print(table)
     if result["roles"]:
         roles = ", ".join(f"{role}={topic}" for role, topic in result["roles"].items())
@@ -105,11 +113,15 @@ def control_summary(summary: dict) -> None:
     console = _console()
     p = summary["parameters"]
     e = summary["cmd_error"]
-    console.print(f"[bold]{summary['log']}[/bold]  controller {p['preset']} (eta {p['eta_v']:g}/{p['eta_omega']:g}, "
-                  f"{p['conversion']} conversion), state {summary['state']}")
+    console.print(
+        f"[bold]{summary['log']}[/bold]  controller {p['preset']} (eta {p['eta_v']:g}/{p['eta_omega']:g}, "
+        f"{p['conversion']} conversion), state {summary['state']}"
+    )
     console.print(f"  {summary['ticks']} ticks at {summary['tick_rule']}")
-    console.print(f"  command vs logged: v RMSE {_num(e['v_rmse'])} (max {_num(e['v_max'])}) m/s, "
-                  f"omega RMSE {_num(e['omega_rmse'])} (max {_num(e['omega_max'])}) rad/s, lag {_num(e['lag_s'], '.3f')} s")
+    console.print(
+        f"  command vs logged: v RMSE {_num(e['v_rmse'])} (max {_num(e['v_max'])}) m/s, "
+        f"omega RMSE {_num(e['omega_rmse'])} (max {_num(e['omega_max'])}) rad/s, lag {_num(e['lag_s'], '.3f')} s"
+    )
     console.print(f"  one-step predicted tracking error: {summary['one_step_tracking_error_m']:.4f} m")
     if "sweep" in summary:
         table = Table(show_edge=False, pad_edge=False)
@@ -117,8 +129,15 @@ def control_summary(summary: dict) -> None:
             table.add_column(col, justify="right")
         for row in summary["sweep"]:
             c = row["cmd_error"]
-            table.add_row(f"{row['eta']:g}", _num(c["v_rmse"]), _num(c["omega_rmse"]), _num(c["lag_s"], ".3f"),
-                          f"{row['one_step_tracking_error_m']:.4f}", f"{row['v_tilde_rms'][0]:.4f}", f"{row['v_tilde_rms'][1]:.4f}")
+            table.add_row(
+                f"{row['eta']:g}",
+                _num(c["v_rmse"]),
+                _num(c["omega_rmse"]),
+                _num(c["lag_s"], ".3f"),
+                f"{row['one_step_tracking_error_m']:.4f}",
+                f"{row['v_tilde_rms'][0]:.4f}",
+                f"{row['v_tilde_rms'][1]:.4f}",
+            )
         console.print(table)
     _notes_and_outputs(console, summary)
 
@@ -133,7 +152,9 @@ def metrics_summary(result: dict) -> None:
     console.print(head)
     if "window" in result:
         w = result["window"]
-        console.print(f"  steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']})")
+        console.print(
+            f"  steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']})"
+        )
         table = Table(show_edge=False, pad_edge=False)
         for col in ("error", "RMSE", "mean", "max", "std"):
             table.add_column(col, justify="right" if col != "error" else "left")
@@ -144,16 +165,34 @@ def metrics_summary(result: dict) -> None:
         console.print(f"  E_v, E_omega: {result['velocity_error']}")
     est = result.get("estimation")
     if est:
-        t2 = Table(show_edge=False, pad_edge=False, title=f"against {est['ground_truth']} (alignment {est['alignment']})")
-        for col in ("source", "topic", "pairs", "dropped", "dimension", "APE RMSE m", "yaw RMSE rad", "v RMSE m/s",
-                    "omega RMSE rad/s"):
+        t2 = Table(
+            show_edge=False, pad_edge=False, title=f"against {est['ground_truth']} (alignment {est['alignment']})"
+        )
+        for col in (
+            "source",
+            "topic",
+            "pairs",
+            "dropped",
+            "dimension",
+            "APE RMSE m",
+            "yaw RMSE rad",
+            "v RMSE m/s",
+            "omega RMSE rad/s",
+        ):
             t2.add_column(col)
         for name, src in est["sources"].items():
             dropped = (src.get("association") or {}).get("dropped_in_gaps", 0)
-            t2.add_row(name, src["topic"], str(src["associated"]), str(dropped), src.get("dimension", ""),
-                       f"{src['ape_translation_rmse']:.4f}", f"{src['yaw']['rmse']:.4f}",
-                       f"{src['v']['rmse']:.4f}" if "v" in src else "-",
-                       f"{src['omega']['rmse']:.4f}" if "omega" in src else "-")
+            t2.add_row(
+                name,
+                src["topic"],
+                str(src["associated"]),
+                str(dropped),
+                src.get("dimension", ""),
+                f"{src['ape_translation_rmse']:.4f}",
+                f"{src['yaw']['rmse']:.4f}",
+                f"{src['v']['rmse']:.4f}" if "v" in src else "-",
+                f"{src['omega']['rmse']:.4f}" if "omega" in src else "-",
+            )
         console.print(t2)
     for note in result.get("notes", []):
         console.print(f"  note: {note}")

@@ -18,7 +18,8 @@ SYNC_HELP = (
     "--time-offset TOPIC=offset_s (run --sync does). An offset is printed only when observable: band-passed yaw-rate "
     "std >= 0.01 rad/s (a straight run or a steady turn is not), peak correlation >= 0.8, no other peak reaching 90 % "
     "of it, not at the search bound, standard error <= 20 ms; otherwise 'not observable' and why. Also the receive "
-    "latency (log time - header stamp: median, 95th percentile) and the clock of each topic's stamps.")
+    "latency (log time - header stamp: median, 95th percentile) and the clock of each topic's stamps."
+)
 
 
 def _fmt_ms(v) -> str:
@@ -28,37 +29,80 @@ def _fmt_ms(v) -> str:
 @handles_errors
 def sync(
     log: Annotated[Path, typer.Argument(metavar="LOG", help="The log.")],
-    reference: Annotated[str | None, typer.Option("--reference", help="Reference topic (default: the wheel_odom role).")] = None,
-    topics: Annotated[list[str] | None, typer.Option("--topics", help="Topics to compare (repeatable; default: every Imu, Odometry, TwistStamped, PoseStamped topic). A TF chain: /tf:PARENT.CHILD.", show_default=False)] = None,
+    reference: Annotated[
+        str | None, typer.Option("--reference", help="Reference topic (default: the wheel_odom role).")
+    ] = None,
+    topics: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--topics",
+            help="Topics to compare (repeatable; default: every Imu, Odometry, TwistStamped, PoseStamped topic). A TF chain: /tf:PARENT.CHILD.",
+            show_default=False,
+        ),
+    ] = None,
     max_offset: Annotated[float, typer.Option("--max-offset", help="Largest offset searched (s).")] = 0.5,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as one JSON object.")] = False,
-    time_offset: Annotated[list[str] | None, typer.Option("--time-offset", help="TOPIC=SECONDS: that topic's stamps are moved by -SECONDS first (repeatable).", show_default=False)] = None,
-    role: Annotated[list[str] | None, typer.Option("--role", help="Set a sensor role: ROLE=TOPIC (repeatable).", show_default=False)] = None,
-    distro: Annotated[str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")] = None,
-    msg_path: Annotated[list[Path] | None, typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False)] = None,
-    salvage: Annotated[bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")] = False,
+    time_offset: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--time-offset",
+            help="TOPIC=SECONDS: that topic's stamps are moved by -SECONDS first (repeatable).",
+            show_default=False,
+        ),
+    ] = None,
+    role: Annotated[
+        list[str] | None, typer.Option("--role", help="Set a sensor role: ROLE=TOPIC (repeatable).", show_default=False)
+    ] = None,
+    distro: Annotated[
+        str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")
+    ] = None,
+    msg_path: Annotated[
+        list[Path] | None,
+        typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False),
+    ] = None,
+    salvage: Annotated[
+        bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")
+    ] = False,
 ) -> None:
     from cli.main import _read_options
     from ddr_replay import jsonio
     from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.pipeline.syncing import sync as run_sync
 
-    result = run_sync(log, reference=reference, topics=topics or (), max_offset=max_offset,
-                      roles=parse_role_overrides(role or []),
-                      options=_read_options(distro, msg_path, salvage, time_offset))
+    result = run_sync(
+        log,
+        reference=reference,
+        topics=topics or (),
+        max_offset=max_offset,
+        roles=parse_role_overrides(role or []),
+        options=_read_options(distro, msg_path, salvage, time_offset),
+    )
     if as_json:
         print(jsonio.dumps(result, indent=2))
         return
-    print(f"{result['log']}: offsets against {result['reference']} (> 0: stamps late; apply with --time-offset TOPIC=S)")
+    print(
+        f"{result['log']}: offsets against {result['reference']} (> 0: stamps late; apply with --time-offset TOPIC=S)"
+    )
     rows = [("topic", "method", "offset ms", "+- ms", "corr", "latency ms (median / p95)", "clock / why not")]
     for r in result["topics"]:
         lat = r["latency_s"]
         latency = "-" if lat["median"] is None else f"{lat['median'] * 1000:.1f} / {lat['p95'] * 1000:.1f}"
-        offset = "reference" if r.get("reference") else (_fmt_ms(r["offset_s"]) if r["observable"] else "not observable")
+        offset = (
+            "reference" if r.get("reference") else (_fmt_ms(r["offset_s"]) if r["observable"] else "not observable")
+        )
         corr = "-" if r["correlation"] is None else f"{r['correlation']:.3f}"
         note = r["clock"] if r["observable"] else f"{r['reason']}; clock {r['clock']}"
-        rows.append((r["topic"], r["method"], offset, "-" if r["std_s"] is None or r.get("reference") else
-                     f"{r['std_s'] * 1000:.2f}", corr, latency, note))
+        rows.append(
+            (
+                r["topic"],
+                r["method"],
+                offset,
+                "-" if r["std_s"] is None or r.get("reference") else f"{r['std_s'] * 1000:.2f}",
+                corr,
+                latency,
+                note,
+            )
+        )
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]) - 1)]
     for row in rows:
         print("  ".join(cell.ljust(w) for cell, w in zip(row[:-1], widths, strict=True)) + "  " + row[-1])

@@ -22,9 +22,18 @@ def _describe(low, high, low_open: bool, high_open: bool, integer: bool) -> str:
     return kind
 
 
-def number(value, name: str, *, low: float | None = None, high: float | None = None, low_open: bool = False,
-           high_open: bool = False, integer: bool = False, path: str | Path | None = None,
-           error: type[ConfigError] | type[UsageError] = ConfigError) -> float:
+def number(
+    value,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+    integer: bool = False,
+    path: str | Path | None = None,
+    error: type[ConfigError] | type[UsageError] = ConfigError,
+) -> float:
     """``value`` as a float (an int with ``integer``), or an error naming ``name``: not a number (a
     string, a bool, a list), not finite, or out of [low, high] (open ends with ``low_open`` /
     ``high_open``). Strings that spell numbers are accepted (``"0.5"``: options arrive as text)."""
@@ -38,7 +47,8 @@ def number(value, name: str, *, low: float | None = None, high: float | None = N
     if not math.isfinite(number_) or (integer and number_ != int(number_)):
         raise error(f"{name} {value!r}: must be {allowed}", path=path)
     if (low is not None and (number_ <= low if low_open else number_ < low)) or (
-            high is not None and (number_ >= high if high_open else number_ > high)):
+        high is not None and (number_ >= high if high_open else number_ > high)
+    ):
         raise error(f"{name} {value!r}: must be {allowed}", path=path)
     return int(number_) if integer else number_
 
@@ -48,8 +58,14 @@ def option(value, name: str, **kwargs) -> float:
     return number(value, name, error=UsageError, **kwargs)
 
 
-def choice(value, name: str, allowed, *, path: str | Path | None = None,
-           error: type[ConfigError] | type[UsageError] = ConfigError) -> str:
+def choice(
+    value,
+    name: str,
+    allowed,
+    *,
+    path: str | Path | None = None,
+    error: type[ConfigError] | type[UsageError] = ConfigError,
+) -> str:
     if not isinstance(value, str) or value not in allowed:
         raise error(f"{name} {value!r}: must be one of {', '.join(allowed)}", path=path)
     return value
@@ -76,11 +92,22 @@ def numbers(value, name: str, *, length: int | None = None, path: str | Path | N
 
 
 # The window and error options of the metrics: CLI option name, and the check of a value.
-METRIC_OPTIONS = {"steady_from": "--steady-from", "steady_to": "--steady-to", "laps": "--laps",
-                  "auto_window": "--auto-window", "velocity_error": "--velocity-error", "alignment": "--align",
-                  "association": "--associate", "tolerance_s": "--tolerance", "max_gap_s": "--max-gap"}
-METRIC_CHOICES = {"velocity_error": ("inner", "feedforward"), "alignment": ("none", "origin", "se2", "se3"),
-                  "association": ("interpolate", "nearest")}
+METRIC_OPTIONS = {
+    "steady_from": "--steady-from",
+    "steady_to": "--steady-to",
+    "laps": "--laps",
+    "auto_window": "--auto-window",
+    "velocity_error": "--velocity-error",
+    "alignment": "--align",
+    "association": "--associate",
+    "tolerance_s": "--tolerance",
+    "max_gap_s": "--max-gap",
+}
+METRIC_CHOICES = {
+    "velocity_error": ("inner", "feedforward"),
+    "alignment": ("none", "origin", "se2", "se3"),
+    "association": ("interpolate", "nearest"),
+}
 
 
 def metric_options(values: dict, *, where: str | None = None, path: str | Path | None = None) -> dict:

@@ -69,6 +69,8 @@ def loads(text: str, where: str = "JSON", *, path: str | Path | None = None):
     except RecursionError:
         raise ConfigError(f"{where}: nested too deeply; refused", path=path) from None
     except (ValueError, TypeError) as err:
-        raise ConfigError(f"{where}: not valid JSON ({str(err).splitlines()[0] if str(err) else err})", path=path) from None
+        raise ConfigError(
+            f"{where}: not valid JSON ({str(err).splitlines()[0] if str(err) else err})", path=path
+        ) from None
     check_depth(value, where, path=path)
     return value

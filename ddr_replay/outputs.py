@@ -60,8 +60,9 @@ def check_path_text(out: Path) -> None:
     try:
         str(out).encode("utf-8")
     except UnicodeEncodeError:
-        raise OutputError("the output path is not valid UTF-8; choose a name of UTF-8 characters",
-                          path=ascii(str(out))[1:-1]) from None
+        raise OutputError(
+            "the output path is not valid UTF-8; choose a name of UTF-8 characters", path=ascii(str(out))[1:-1]
+        ) from None
 
 
 def _within(out: Path, src: Path) -> bool:
@@ -88,8 +89,17 @@ def check_replaceable(out: Path) -> None:
     if stat.S_ISDIR(st.st_mode):
         raise OutputError("output is a folder; give a file name", path=out)
     if not stat.S_ISREG(st.st_mode):
-        kind = ("a character device" if stat.S_ISCHR(st.st_mode) else "a block device" if stat.S_ISBLK(st.st_mode)
-                else "a fifo" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a file")
+        kind = (
+            "a character device"
+            if stat.S_ISCHR(st.st_mode)
+            else "a block device"
+            if stat.S_ISBLK(st.st_mode)
+            else "a fifo"
+            if stat.S_ISFIFO(st.st_mode)
+            else "a socket"
+            if stat.S_ISSOCK(st.st_mode)
+            else "not a file"
+        )
         raise OutputError(f"is {kind}, not a regular file; outputs replace regular files only", path=out)
 
 
@@ -135,8 +145,11 @@ def output_lock(lock: Path, command: str = "ddr-replay") -> Iterator[Path]:
                 pid, holder = None, []
             if pid is not None and pid != os.getpid() and _alive(pid):
                 doing = holder[1].strip() if len(holder) > 1 else "ddr-replay"
-                raise OutputError(f"is being written by process {pid} ({doing}); wait for it to finish, "
-                                  f"or remove {lock} if that process is not ddr-replay", path=lock.parent) from None
+                raise OutputError(
+                    f"is being written by process {pid} ({doing}); wait for it to finish, "
+                    f"or remove {lock} if that process is not ddr-replay",
+                    path=lock.parent,
+                ) from None
             _log.warning(f"taking over the stale lock {lock}" + (f" of process {pid}, which is gone" if pid else ""))
             with contextlib.suppress(FileNotFoundError):
                 lock.unlink()
@@ -203,8 +216,15 @@ def written_files(folder: Path | None = None, markers: Sequence[str] = ()) -> It
 
 
 @contextlib.contextmanager
-def output_dir(out: Path, *, inputs: Iterable[Path] = (), force: bool = False, command: str = "ddr-replay",
-               targets: Sequence[str] | None = None, markers: Sequence[str] = ()) -> Iterator[Path]:
+def output_dir(
+    out: Path,
+    *,
+    inputs: Iterable[Path] = (),
+    force: bool = False,
+    command: str = "ddr-replay",
+    targets: Sequence[str] | None = None,
+    markers: Sequence[str] = (),
+) -> Iterator[Path]:
     """An output folder for the block: not an input, created with its parents, locked, rid of our
     leftovers, and, without ``force``, holding none of ``targets`` (None: nothing at all). Under
     ``force`` the command replaces its own files only; the others stay. If the block fails, what it
@@ -221,18 +241,28 @@ def output_dir(out: Path, *, inputs: Iterable[Path] = (), force: bool = False, c
     with output_lock(out / LOCK_NAME, command):
         clean_leftovers(out)
         if not force:
-            present = sorted(e.name for e in out.iterdir() if not is_ours(e.name)
-                             and (targets is None or e.name in targets))
+            present = sorted(
+                e.name for e in out.iterdir() if not is_ours(e.name) and (targets is None or e.name in targets)
+            )
             if present:
-                raise OutputError(f"output folder is not empty (it holds {', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
-                                  "pass --force to replace this command's files in it", path=out)
+                raise OutputError(
+                    f"output folder is not empty (it holds {', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
+                    "pass --force to replace this command's files in it",
+                    path=out,
+                )
         with written_files(out, markers):
             yield out
 
 
 @contextlib.contextmanager
-def output_file(out: Path, *, inputs: Iterable[Path] = (), force: bool = False, command: str = "ddr-replay",
-                log_folder: bool = False) -> Iterator[Path]:
+def output_file(
+    out: Path,
+    *,
+    inputs: Iterable[Path] = (),
+    force: bool = False,
+    command: str = "ddr-replay",
+    log_folder: bool = False,
+) -> Iterator[Path]:
     """One output path (a file, or with ``log_folder`` a log that may be a folder), checked, locked by
     a sibling ``.NAME.ddr-replay.lock``, rid of its leftover temporaries. ``log_folder``: the parents
     are created, and an existing folder is replaced only if it holds nothing but a log's files."""
@@ -265,9 +295,12 @@ def check_log_target(out: Path, force: bool) -> None:
         return
     others = sorted(e.name for e in out.iterdir() if not (e.is_file() and LOG_FILE.match(e.name)))
     if others:
-        raise OutputError(f"holds files that are not part of a log ({', '.join(others[:3])}"
-                          f"{' ...' if len(others) > 3 else ''}); replacing the log would delete them: "
-                          "choose another path or move them away", path=out)
+        raise OutputError(
+            f"holds files that are not part of a log ({', '.join(others[:3])}"
+            f"{' ...' if len(others) > 3 else ''}); replacing the log would delete them: "
+            "choose another path or move them away",
+            path=out,
+        )
 
 
 def replace_with(staged: Path, out: Path, scratch: Path) -> None:

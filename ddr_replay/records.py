@@ -409,12 +409,20 @@ class ControlTrace:
 
     def columns(self) -> dict[str, np.ndarray]:
         cols: dict[str, np.ndarray] = {"t_ns": self.t_ns, "t_s": self.t_s}
-        pairs = [("state", ("x", "y", "theta", "v", "omega")), ("reference", ("x_r", "y_r", "theta_r", "v_d", "omega_d")),
-                 ("errors", ("e_x", "e_y", "e_theta")), ("v_c", ("v_c", "omega_c")), ("vr_dot", ("vr_dot_v", "vr_dot_omega")),
-                 ("v_tilde", ("v_tilde_v", "v_tilde_omega")), ("d_hat", ("d_hat_v", "d_hat_omega")),
-                 ("tau", ("tau_right", "tau_left")), ("accel", ("accel_v", "accel_omega")),
-                 ("cmd_raw", ("cmd_raw_v", "cmd_raw_omega")), ("cmd", ("cmd_v", "cmd_omega")),
-                 ("logged_cmd", ("logged_v", "logged_omega"))]
+        pairs = [
+            ("state", ("x", "y", "theta", "v", "omega")),
+            ("reference", ("x_r", "y_r", "theta_r", "v_d", "omega_d")),
+            ("errors", ("e_x", "e_y", "e_theta")),
+            ("v_c", ("v_c", "omega_c")),
+            ("vr_dot", ("vr_dot_v", "vr_dot_omega")),
+            ("v_tilde", ("v_tilde_v", "v_tilde_omega")),
+            ("d_hat", ("d_hat_v", "d_hat_omega")),
+            ("tau", ("tau_right", "tau_left")),
+            ("accel", ("accel_v", "accel_omega")),
+            ("cmd_raw", ("cmd_raw_v", "cmd_raw_omega")),
+            ("cmd", ("cmd_v", "cmd_omega")),
+            ("logged_cmd", ("logged_v", "logged_omega")),
+        ]
         for attr, names in pairs:
             value = getattr(self, attr)
             for i, name in enumerate(names):

@@ -36,8 +36,9 @@ def order_by(series: rec.TimeSeries, time: str, *, has_header: bool, where: Path
         zero = int(np.count_nonzero(series.header_ns == 0))
         static = isinstance(series, rec.TransformSamples) and bool(series.is_static.all())
         if not static:  # static transforms hold at all times: their stamp does not matter
-            log.warning("%s: %s: %d of %d header stamps are zero; ordered by log time",
-                        where, series.topic, zero, len(series))
+            log.warning(
+                "%s: %s: %d of %d header stamps are zero; ordered by log time", where, series.topic, zero, len(series)
+            )
         use_header = False
     if use_header:
         t, source = series.header_ns, "header"
@@ -84,7 +85,9 @@ def to_common_clock(series: dict[str, rec.TimeSeries], *, where: Path | None = N
         if s.time_source == "header":
             log.warning(
                 "%s: %s stamps in another clock than %s; moved onto theirs through log time",
-                where, name, ", ".join(main),
+                where,
+                name,
+                ", ".join(main),
             )
         t = s.log_ns + reference
         moved = dataclasses.replace(s, t_ns=t, time_source="log+offset")

@@ -44,8 +44,10 @@ class TransformBuffer:
 
     def set_static(self, parent: str, child: str, translation, rotation) -> None:
         self._edges[child.lstrip("/")] = _Edge(
-            parent.lstrip("/"), np.zeros(0, np.int64),
-            np.asarray(translation, float).reshape(1, 3), geometry.normalize(np.asarray(rotation, float).reshape(1, 4)),
+            parent.lstrip("/"),
+            np.zeros(0, np.int64),
+            np.asarray(translation, float).reshape(1, 3),
+            geometry.normalize(np.asarray(rotation, float).reshape(1, 4)),
             True,
         )
 

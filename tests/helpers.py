@@ -40,24 +40,52 @@ def write_create3_log(
     with LogWriter(path, storage=storage, scenario=scenario, version=version) as w:
         f = MessageFactory(w.ts)
         cov = np.diag([0.01, 0.02, 1e6, 1e6, 1e6, 0.03]).reshape(-1)
-        w.write("/tf_static", T0, f.tf_message([
-            f.transform_stamped(T0, "base_link", "imu_link", (0.05, 0.0, 0.1), tuple(geometry.from_rpy(0, 0, np.pi / 2))),
-        ]))
+        w.write(
+            "/tf_static",
+            T0,
+            f.tf_message(
+                [
+                    f.transform_stamped(
+                        T0, "base_link", "imu_link", (0.05, 0.0, 0.1), tuple(geometry.from_rpy(0, 0, np.pi / 2))
+                    ),
+                ]
+            ),
+        )
         for i in range(n):
             t = T0 + i * DT
             stamp = 0 if "/odom" in zero_stamps else t - 1_000_000 + stamp_offset_ns
             o = odom_truth(i)
-            w.write("/odom", t, f.odometry_2d(stamp, o["x"], o["y"], o["yaw"], o["vx"], o["wz"],
-                                              pose_covariance=cov, twist_covariance=cov * 2))
+            w.write(
+                "/odom",
+                t,
+                f.odometry_2d(
+                    stamp, o["x"], o["y"], o["yaw"], o["vx"], o["wz"], pose_covariance=cov, twist_covariance=cov * 2
+                ),
+            )
             for j in range(2):
                 ti = t + j * DT // 2
                 stamp_i = 0 if "/imu" in zero_stamps else ti - 1_000_000 + imu_off
-                w.write("/imu", ti + 10, f.imu(stamp_i, angular_velocity=(0.0, 0.0, 0.5 + 0.01 * (2 * i + j)),
-                                               linear_acceleration=(0.1 * j, 0.0, 9.81)))
+                w.write(
+                    "/imu",
+                    ti + 10,
+                    f.imu(
+                        stamp_i,
+                        angular_velocity=(0.0, 0.0, 0.5 + 0.01 * (2 * i + j)),
+                        linear_acceleration=(0.1 * j, 0.0, 9.81),
+                    ),
+                )
             w.write("/cmd_vel", t + 20, f.twist((0.3, 0.0, 0.0), (0.0, 0.0, 0.5 + i * 0.01)))
-            w.write("/tf", t + 30, f.tf_message([
-                f.transform_stamped(stamp, "odom", "base_link", (o["x"], o["y"], 0.0), tuple(geometry.from_rpy(0, 0, o["yaw"]))),
-            ]))
+            w.write(
+                "/tf",
+                t + 30,
+                f.tf_message(
+                    [
+                        f.transform_stamped(
+                            stamp, "odom", "base_link", (o["x"], o["y"], 0.0), tuple(geometry.from_rpy(0, 0, o["yaw"]))
+                        ),
+                    ]
+                ),
+            )
             if extra and storage != "rosbag1":
                 w.write("/wheel_vels", t + 40, f.wheel_vels(stamp, 8.0 + i, 9.0 + i))
                 w.write("/wheel_ticks", t + 50, f.wheel_ticks(stamp, 10 * i, -10 * i))

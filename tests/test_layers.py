@@ -11,8 +11,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 # Below every stage: any stage may import these; they import only each other.
-BASE = {"ddr_replay", "errors", "records", "geometry", "checks", "jsonio", "yamlio", "outputs", "memory",
-        "transforms", "timebase", "scenario"}
+BASE = {
+    "ddr_replay",
+    "errors",
+    "records",
+    "geometry",
+    "checks",
+    "jsonio",
+    "yamlio",
+    "outputs",
+    "memory",
+    "transforms",
+    "timebase",
+    "scenario",
+}
 
 # What each layer may import besides itself and BASE. ``pipeline`` wires the stages; ``cli`` sits on
 # it. ``simulation`` is the one stage that uses others: its closed loop runs the controller and the
@@ -113,16 +125,19 @@ def test_third_party_libraries_stay_in_their_stage():
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize(("source", "target", "allowed"), [
-    ("ddr_replay.estimation.replay", "ddr_replay.pipeline.log_roles", False),
-    ("ddr_replay.estimation.replay", "ddr_replay.logs.tf.TransformBuffer", False),
-    ("ddr_replay.control.references", "ddr_replay.logs.log.Log", False),
-    ("ddr_replay.scenario.native", "ddr_replay.logs.roles.ROLES", False),
-    ("ddr_replay.estimation.replay", "ddr_replay.transforms.TransformBuffer", True),
-    ("ddr_replay.simulation.simulator", "ddr_replay.logs.writer.LogWriter", True),
-    ("ddr_replay.pipeline.fusion", "ddr_replay.estimation.replay_ekf", True),
-    ("ddr_replay.metrics.table", "cli.render", False),
-])
+@pytest.mark.parametrize(
+    ("source", "target", "allowed"),
+    [
+        ("ddr_replay.estimation.replay", "ddr_replay.pipeline.log_roles", False),
+        ("ddr_replay.estimation.replay", "ddr_replay.logs.tf.TransformBuffer", False),
+        ("ddr_replay.control.references", "ddr_replay.logs.log.Log", False),
+        ("ddr_replay.scenario.native", "ddr_replay.logs.roles.ROLES", False),
+        ("ddr_replay.estimation.replay", "ddr_replay.transforms.TransformBuffer", True),
+        ("ddr_replay.simulation.simulator", "ddr_replay.logs.writer.LogWriter", True),
+        ("ddr_replay.pipeline.fusion", "ddr_replay.estimation.replay_ekf", True),
+        ("ddr_replay.metrics.table", "cli.render", False),
+    ],
+)
 def test_the_rule_table_judges_known_edges(source, target, allowed):
     mine, theirs = layer(source), layer(target)
     assert (theirs == mine or theirs == "base" or theirs in ALLOWED[mine]) is allowed

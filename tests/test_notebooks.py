@@ -37,7 +37,9 @@ def check_sensor_failure(facts: dict) -> None:
     assert facts["ape_baseline"] < 0.1 and facts["ape_failed"] < 0.1  # metres
     # differential visual odometry: losing it for 15 s costs the estimate (and the tracking) little
     assert abs(facts["ape_failed"] - facts["ape_baseline"]) < 0.01
-    assert facts["E_x_failed"] < 1.2 * facts["E_x_baseline"] and facts["E_theta_failed"] < 1.2 * facts["E_theta_baseline"]
+    assert (
+        facts["E_x_failed"] < 1.2 * facts["E_x_baseline"] and facts["E_theta_failed"] < 1.2 * facts["E_theta_baseline"]
+    )
 
 
 def check_learning_rate(facts: dict) -> None:
@@ -47,8 +49,11 @@ def check_learning_rate(facts: dict) -> None:
     assert closed["0.8"]["E_theta"] < closed["0.0"]["E_theta"] and closed["0.4"]["E_theta"] < closed["0.0"]["E_theta"]
 
 
-CHECKS = {"table1.ipynb": check_table1, "sensor_failure.ipynb": check_sensor_failure,
-          "learning_rate.ipynb": check_learning_rate}
+CHECKS = {
+    "table1.ipynb": check_table1,
+    "sensor_failure.ipynb": check_sensor_failure,
+    "learning_rate.ipynb": check_learning_rate,
+}
 
 
 def test_every_notebook_is_checked():
@@ -90,4 +95,6 @@ def test_notebooks_are_what_the_script_writes():
     for name in module.NOTEBOOKS:
         stored = nbformat.read(NOTEBOOKS / name, as_version=4)
         built = module.build(name)
-        assert [(c.cell_type, c.source, c.id) for c in stored.cells] == [(c.cell_type, c.source, c.id) for c in built.cells]
+        assert [(c.cell_type, c.source, c.id) for c in stored.cells] == [
+            (c.cell_type, c.source, c.id) for c in built.cells
+        ]

@@ -19,15 +19,27 @@ ENV = {**os.environ, "TERMINAL_WIDTH": "200", "_TYPER_FORCE_DISABLE_TERMINAL": "
 
 
 def cli(*args, umask: int | None = None, quiet: bool = True) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "cli.main", *(["-q"] if quiet else []),
-           *(a if isinstance(a, bytes) else str(a) for a in args)]
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=ENV, timeout=120,
-                          umask=-1 if umask is None else umask)
+    cmd = [
+        sys.executable,
+        "-m",
+        "cli.main",
+        *(["-q"] if quiet else []),
+        *(a if isinstance(a, bytes) else str(a) for a in args),
+    ]
+    return subprocess.run(
+        cmd, capture_output=True, text=True, cwd=ROOT, env=ENV, timeout=120, umask=-1 if umask is None else umask
+    )
 
 
 def start(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "cli.main", "-q", *map(str, args)], cwd=ROOT, env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "-q", *map(str, args)],
+        cwd=ROOT,
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def one_line_error(proc: subprocess.CompletedProcess, *words: str) -> str:
@@ -79,12 +91,17 @@ def test_simulate_force_replaces_its_own_log(tmp_path):
     one_line_error(cli("simulate", "-o", out, "--duration", "5"), "--force")
     before = (out / "metadata.yaml").stat().st_ino
     assert cli("simulate", "-o", out, "--duration", "5", "--seed", "2", "--force").returncode == 0
-    assert (out / "metadata.yaml").stat().st_ino != before and sorted(p.name for p in out.iterdir()) == ["b.mcap", "metadata.yaml"]
+    assert (out / "metadata.yaml").stat().st_ino != before and sorted(p.name for p in out.iterdir()) == [
+        "b.mcap",
+        "metadata.yaml",
+    ]
     assert temps(out.parent) == []
 
 
 def test_export_refuses_to_replace_a_device(sim, tmp_path):
-    line = one_line_error(cli("export", sim, "--topic", "/odom", "-o", "/dev/full", "--force"), "/dev/full", "character device")
+    line = one_line_error(
+        cli("export", sim, "--topic", "/odom", "-o", "/dev/full", "--force"), "/dev/full", "character device"
+    )
     assert "regular file" in line
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
     fifo = tmp_path / "pipe.csv"
@@ -174,7 +191,10 @@ def test_outputs_respect_the_umask(sim, tmp_path, umask, mode):
     out = tmp_path / "ctl"
     assert cli("control", sim, "--state", "wheel_odom", "-o", out, umask=umask).returncode == 0
     assert {p.name: stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()} == {
-        "control.parquet": mode, "control.csv": mode, "summary.json": mode}
+        "control.parquet": mode,
+        "control.csv": mode,
+        "summary.json": mode,
+    }
 
 
 # --- rule 5: SIGTERM is Ctrl-C; leftovers of SIGKILL do not block --------------------------------------
@@ -216,8 +236,13 @@ def test_failed_run_removes_what_it_wrote_and_the_old_report(sim, tmp_path):
     one_line_error(cli("run", sim, "-o", out, "--no-recording", "--force"), "trajectory.png")
     # the tables it wrote and the report that would call the folder complete are gone; what it did not
     # get to (the earlier run's config.json, metrics.json, second figure) and the user's file stay
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "extra.txt", "metrics.json", "trajectory.png",
-                                                     "velocity_errors.png"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "config.json",
+        "extra.txt",
+        "metrics.json",
+        "trajectory.png",
+        "velocity_errors.png",
+    ]
 
 
 # --- rule 7: outputs that cannot be written ----------------------------------------------------------

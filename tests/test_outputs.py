@@ -14,8 +14,13 @@ def test_parquet_rows_appear_on_close_only(tmp_path):
     assert not rows.close() and not out.exists()  # nothing written: no file
     rows = ParquetRows(out)
     for k in range(3):
-        rows.write({"t_ns": np.arange(4, dtype=np.int64) + 4 * k, "x": np.full(4, float(k)),
-                    "sensor": np.array(["odom", "imu", "odom", "predict"], dtype=object)})
+        rows.write(
+            {
+                "t_ns": np.arange(4, dtype=np.int64) + 4 * k,
+                "x": np.full(4, float(k)),
+                "sensor": np.array(["odom", "imu", "odom", "predict"], dtype=object),
+            }
+        )
         assert not out.exists()
     assert rows.close()
     table = pq.read_table(out)

@@ -19,8 +19,11 @@ from ddr_replay.scenario.controller_config import controller_preset, with_overri
 from ddr_replay.yamlio import load_toml, load_yaml
 
 SETTINGS = settings(max_examples=150, deadline=None)
-NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers(-10, 10).map(str),
-                   st.sampled_from(["nan", "inf", "-inf", "1e999", "abc", "", "1.2.3"]))
+NUMBER = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-10, 10).map(str),
+    st.sampled_from(["nan", "inf", "-inf", "1e999", "abc", "", "1.2.3"]),
+)
 
 
 def _only_our_errors(fn, *args):
@@ -49,9 +52,24 @@ def test_reference(kind, values):
 
 
 @SETTINGS
-@given(st.sampled_from(["k1", "rate_hz", "widths_v", "wheel_base", "max_speed", "conversion", "eta", "reference.r",
-                        "reference.kind", "preset", "m"]),
-       st.one_of(NUMBER, st.lists(NUMBER, min_size=1, max_size=7).map(",".join), st.text(max_size=10)))
+@given(
+    st.sampled_from(
+        [
+            "k1",
+            "rate_hz",
+            "widths_v",
+            "wheel_base",
+            "max_speed",
+            "conversion",
+            "eta",
+            "reference.r",
+            "reference.kind",
+            "preset",
+            "m",
+        ]
+    ),
+    st.one_of(NUMBER, st.lists(NUMBER, min_size=1, max_size=7).map(",".join), st.text(max_size=10)),
+)
 def test_set(key, value):
     def apply(item):
         return with_overrides(controller_preset("create3"), parse_sets([item]), where="--set")
@@ -63,8 +81,11 @@ def test_set(key, value):
 
 
 @SETTINGS
-@given(st.sampled_from(["vo", "wheel", "imu"]), st.sampled_from(["drop", "noise", "bias", "inflate", "jump", "x"]),
-       st.lists(st.one_of(NUMBER, st.sampled_from(["vx=", "@", "-", ":"])), max_size=5).map("".join))
+@given(
+    st.sampled_from(["vo", "wheel", "imu"]),
+    st.sampled_from(["drop", "noise", "bias", "inflate", "jump", "x"]),
+    st.lists(st.one_of(NUMBER, st.sampled_from(["vx=", "@", "-", ":"])), max_size=5).map("".join),
+)
 def test_fault(sensor, kind, args):
     fault = _only_our_errors(parse_fault, f"{sensor}:{kind}:{args}")
     if fault is not None:
@@ -81,9 +102,35 @@ def test_static_tf(parts):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.one_of(st.text(max_size=200),
-                 st.lists(st.sampled_from(["a: ", "&x ", "*x ", "[", "]", "{", "}", "- ", "\n", "  ", "1e-9", ", ",
-                                           "!!python/object ", "2020-13-45", "<<: ", "'", '"']), max_size=60).map("".join)))
+@given(
+    st.one_of(
+        st.text(max_size=200),
+        st.lists(
+            st.sampled_from(
+                [
+                    "a: ",
+                    "&x ",
+                    "*x ",
+                    "[",
+                    "]",
+                    "{",
+                    "}",
+                    "- ",
+                    "\n",
+                    "  ",
+                    "1e-9",
+                    ", ",
+                    "!!python/object ",
+                    "2020-13-45",
+                    "<<: ",
+                    "'",
+                    '"',
+                ]
+            ),
+            max_size=60,
+        ).map("".join),
+    )
+)
 def test_safe_yaml_loader(text):
     _only_our_errors(load_yaml, text)  # anything else (RecursionError, ValueError, ...) fails the test
 
@@ -96,8 +143,13 @@ def test_toml_and_json_loaders(text):
 
 
 @SETTINGS
-@given(st.recursive(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(), st.none(), st.text()),
-                    lambda children: st.lists(children) | st.dictionaries(st.text(), children), max_leaves=20))
+@given(
+    st.recursive(
+        st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(), st.none(), st.text()),
+        lambda children: st.lists(children) | st.dictionaries(st.text(), children),
+        max_leaves=20,
+    )
+)
 def test_json_output_is_valid_json(value):
     text = jsonio.dumps(value)
     json.loads(text, parse_constant=lambda name: (_ for _ in ()).throw(AssertionError(name)))

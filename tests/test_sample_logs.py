@@ -67,7 +67,12 @@ def test_scenario_and_commands_reproduced(name):
     assert info["storage"] == ("sqlite3" if storage == "sqlite3" else "mcap")
     assert info["format"] == ("mcap" if storage == "mcap-file" else "rosbag2")
     sc = info["scenario"]
-    assert (sc["preset"], sc["controller"], sc["floor"], sc["seed"]) == (cfg.preset, cfg.controller, cfg.floor, cfg.seed)
+    assert (sc["preset"], sc["controller"], sc["floor"], sc["seed"]) == (
+        cfg.preset,
+        cfg.controller,
+        cfg.floor,
+        cfg.seed,
+    )
     assert info["duration_s"] == pytest.approx(cfg.duration_s + 1.0, abs=0.1)
     # a log with injected delays: the loop ran on true time, so its commands come back exactly once the
     # delays are undone (--time-offset TOPIC=DELAY: the sign convention of sync, end to end)

@@ -16,8 +16,9 @@ from ddr_replay.errors import UsageError
 SCHEDULER_ENV = "DDR_REPLAY_SCHEDULER"
 
 
-def run_tasks(fn: Callable, tasks: Sequence, done: Callable[[object], None], *, workers: int | None = None,
-              scheduler=None) -> str:
+def run_tasks(
+    fn: Callable, tasks: Sequence, done: Callable[[object], None], *, workers: int | None = None, scheduler=None
+) -> str:
     """Returns a description of the executor used. ``scheduler``: a Dask scheduler address
     (``tcp://host:8786``), a ``distributed.Client``, None for ``$DDR_REPLAY_SCHEDULER`` or else
     local processes (``workers``, default the core count; 1 runs in this process), False for local
@@ -66,18 +67,25 @@ def _end_workers(pool) -> None:
             proc.kill()
 
 
-_ADDRESS = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>[A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:.]+\])(?::(?P<port>\d{1,5}))?/?$")
+_ADDRESS = re.compile(
+    r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>[A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:.]+\])(?::(?P<port>\d{1,5}))?/?$"
+)
 SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
 
 
 def check_scheduler(address: str) -> None:
     """A UsageError unless ``address`` has the form of a Dask scheduler address, tcp://HOST:PORT."""
     m = _ADDRESS.match(address.strip())
-    bad = m is None or (m.group("scheme") or "tcp") not in SCHEMES or (
-        m.group("port") is not None and not 1 <= int(m.group("port")) <= 65535)
+    bad = (
+        m is None
+        or (m.group("scheme") or "tcp") not in SCHEMES
+        or (m.group("port") is not None and not 1 <= int(m.group("port")) <= 65535)
+    )
     if bad:
-        raise UsageError(f"--scheduler {address!r}: not a scheduler address; write tcp://HOST:PORT "
-                         f"(schemes: {', '.join(SCHEMES)}; ports 1-65535)")
+        raise UsageError(
+            f"--scheduler {address!r}: not a scheduler address; write tcp://HOST:PORT "
+            f"(schemes: {', '.join(SCHEMES)}; ports 1-65535)"
+        )
 
 
 def _dask(fn: Callable, tasks: Sequence, done: Callable[[object], None], scheduler) -> str:

@@ -30,15 +30,36 @@ from ddr_replay.errors import ConfigError, did_you_mean
 
 NAMESPACES = ("ekf", "controller", "metrics", "fault", "simulate")
 SIMULATE_KEYS = ("floor", "seed", "eta", "controller", "duration_s", "preset")
-METRIC_KEYS = ("steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
-               "tolerance_s")
+METRIC_KEYS = (
+    "steady_from",
+    "steady_to",
+    "laps",
+    "auto_window",
+    "velocity_error",
+    "alignment",
+    "association",
+    "tolerance_s",
+)
 TOP_KEYS = ("grid", "points", "rank")
 MAX_POINTS = 100_000  # a grid's points are built in memory (and each is a task): bound them before building
 # The metrics a sweep's rows carry (pipeline.sweeping.metric_row), which `rank` may name.
 _SOURCES = ("fused", "wheel_odom", "lidar_odom", "visual_odom", "ground_truth", "imu")
-RANKABLE = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading", "cmd_v_rmse",
-            "cmd_omega_rmse", *(f"ape_{s}" for s in _SOURCES), *(f"yaw_rmse_{s}" for s in _SOURCES), "ekf_used",
-            "ekf_rejected")
+RANKABLE = (
+    "E_x",
+    "E_y",
+    "E_theta",
+    "E_v",
+    "E_omega",
+    "along_track",
+    "cross_track",
+    "heading",
+    "cmd_v_rmse",
+    "cmd_omega_rmse",
+    *(f"ape_{s}" for s in _SOURCES),
+    *(f"yaw_rmse_{s}" for s in _SOURCES),
+    "ekf_used",
+    "ekf_rejected",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,13 +79,17 @@ class Grid:
 def check_name(name: str, path: Path) -> None:
     head, _, rest = name.partition(".")
     if head not in NAMESPACES:
-        raise ConfigError(f"grid: {name!r} names no stage; start it with one of {', '.join(NAMESPACES)}"
-                          + did_you_mean(head, NAMESPACES), path=path)
+        raise ConfigError(
+            f"grid: {name!r} names no stage; start it with one of {', '.join(NAMESPACES)}"
+            + did_you_mean(head, NAMESPACES),
+            path=path,
+        )
     if head == "fault" and rest:
         raise ConfigError(f"grid: {name!r}: write fault (its values are fault specs)", path=path)
     if head != "fault" and not rest:
-        raise ConfigError(f"grid: {name!r}: say which parameter, e.g. {head}.{'eta' if head == 'controller' else 'x'}",
-                          path=path)
+        raise ConfigError(
+            f"grid: {name!r}: say which parameter, e.g. {head}.{'eta' if head == 'controller' else 'x'}", path=path
+        )
     if head == "metrics" and rest not in METRIC_KEYS:
         raise ConfigError(f"grid: {name!r}: the metrics take {', '.join(METRIC_KEYS)}", path=path)
 
@@ -87,15 +112,19 @@ def grid_of(doc, path: Path) -> Grid:
         names = list(grid)
         count = math.prod(len(grid[n]) for n in names)
         if count > MAX_POINTS:
-            raise ConfigError(f"grid: {' x '.join(str(len(grid[n])) for n in names)} values make {count} points, "
-                              f"more than the {MAX_POINTS} a sweep may have; split it", path=path)
+            raise ConfigError(
+                f"grid: {' x '.join(str(len(grid[n])) for n in names)} values make {count} points, "
+                f"more than the {MAX_POINTS} a sweep may have; split it",
+                path=path,
+            )
         points += [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(grid[n] for n in names))]
     listed = doc.get("points") or []
     if not isinstance(listed, list) or not all(isinstance(p, dict) for p in listed):
         raise ConfigError("points: a list of tables of parameter: value", path=path)
     if len(points) + len(listed) > MAX_POINTS:
-        raise ConfigError(f"{len(points) + len(listed)} points, more than the {MAX_POINTS} a sweep may have; split it",
-                          path=path)
+        raise ConfigError(
+            f"{len(points) + len(listed)} points, more than the {MAX_POINTS} a sweep may have; split it", path=path
+        )
     for point in listed:
         for name in point:
             check_name(str(name), path)
@@ -104,8 +133,10 @@ def grid_of(doc, path: Path) -> Grid:
         raise ConfigError("no points: give a `grid:` table or a `points:` list", path=path)
     rank = doc.get("rank")
     if rank is not None and not (isinstance(rank, str) and rank in RANKABLE):
-        raise ConfigError(f"rank: {rank!r} is not a metric of a sweep's rows{did_you_mean(rank, RANKABLE, listing='metrics')}",
-                          path=path)
+        raise ConfigError(
+            f"rank: {rank!r} is not a metric of a sweep's rows{did_you_mean(rank, RANKABLE, listing='metrics')}",
+            path=path,
+        )
     return Grid(points=tuple(points), rank=None if rank is None else str(rank), source=str(path))
 
 

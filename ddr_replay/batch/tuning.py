@@ -28,14 +28,24 @@ from ddr_replay.errors import UsageError, did_you_mean
 from ddr_replay.scenario.ekf_config import STATE_NAMES
 
 GROUPS = {
-    "position": ("x", "y", "z"), "orientation": ("roll", "pitch", "yaw"),
-    "linear_velocity": ("vx", "vy", "vz"), "angular_velocity": ("vroll", "vpitch", "vyaw"),
+    "position": ("x", "y", "z"),
+    "orientation": ("roll", "pitch", "yaw"),
+    "linear_velocity": ("vx", "vy", "vz"),
+    "angular_velocity": ("vroll", "vpitch", "vyaw"),
     "acceleration": ("ax", "ay", "az"),
 }
-RANGES = {"process_noise": (1e-5, 10.0), "initial_covariance": (1e-9, 10.0), "covariance_scale": (1e-3, 1e3),
-          "rejection_threshold": (1.0, 1e3)}
-THRESHOLDS = ("rejection_threshold", "pose_rejection_threshold", "twist_rejection_threshold",
-              "linear_acceleration_rejection_threshold")
+RANGES = {
+    "process_noise": (1e-5, 10.0),
+    "initial_covariance": (1e-9, 10.0),
+    "covariance_scale": (1e-3, 1e3),
+    "rejection_threshold": (1.0, 1e3),
+}
+THRESHOLDS = (
+    "rejection_threshold",
+    "pose_rejection_threshold",
+    "twist_rejection_threshold",
+    "linear_acceleration_rejection_threshold",
+)
 PLANAR = ("x", "y", "yaw", "vx", "vy", "vyaw", "ax", "ay")  # the states two_d_mode keeps
 BATCH = 4  # trials asked together (constant liar); fixed, so a seed gives the same search on any --workers
 MAX_TRIALS = 100_000
@@ -74,8 +84,10 @@ def _states(text: str, spec: str) -> tuple[str, ...]:
     states = tuple(text.split("+"))
     for s in states:
         if s not in STATE_NAMES:
-            raise UsageError(f"--params {spec!r}: unknown state {s!r}"
-                             + did_you_mean(s, [*STATE_NAMES, *GROUPS], listing="states and groups"))
+            raise UsageError(
+                f"--params {spec!r}: unknown state {s!r}"
+                + did_you_mean(s, [*STATE_NAMES, *GROUPS], listing="states and groups")
+            )
     if len(set(states)) != len(states):
         raise UsageError(f"--params {spec!r}: a state named twice")
     return states
@@ -86,7 +98,9 @@ def _range(text: str, spec: str) -> tuple[float, float]:
     try:
         low, high = float(lo), float(hi)
     except ValueError:
-        raise UsageError(f"--params {spec!r}: write NAME=LOW:HIGH with two numbers, e.g. process_noise.vx=1e-4:1") from None
+        raise UsageError(
+            f"--params {spec!r}: write NAME=LOW:HIGH with two numbers, e.g. process_noise.vx=1e-4:1"
+        ) from None
     if not sep or not (math.isfinite(low) and math.isfinite(high)) or not 0 < low < high:
         raise UsageError(f"--params {spec!r}: the range must be 0 < LOW < HIGH (the search is in log scale)")
     return low, high
@@ -115,8 +129,10 @@ def parse_param(spec: str, native: dict) -> Parameter:
             before = min(float(entry.get(k, math.inf)) for k in keys)
             default = RANGES["rejection_threshold"]
     else:
-        raise UsageError(f"--params {spec!r}: write process_noise.STATE[+STATE], initial_covariance.STATE, "
-                         "sensor.NAME.covariance_scale or sensor.NAME.rejection_threshold (optionally =LOW:HIGH)")
+        raise UsageError(
+            f"--params {spec!r}: write process_noise.STATE[+STATE], initial_covariance.STATE, "
+            "sensor.NAME.covariance_scale or sensor.NAME.rejection_threshold (optionally =LOW:HIGH)"
+        )
     low, high = _range(rng, spec) if eq else default
     return Parameter(name, low, high, before)
 
@@ -127,8 +143,12 @@ def parse_params(specs: Sequence[str], native: dict) -> list[Parameter]:
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise UsageError(f"--params: {dupes[0]} given twice")
-    covered = [s for p in params if p.kind in ("process_noise", "initial_covariance") for s in
-               (f"{p.kind}.{x}" for x in p.states())]
+    covered = [
+        s
+        for p in params
+        if p.kind in ("process_noise", "initial_covariance")
+        for s in (f"{p.kind}.{x}" for x in p.states())
+    ]
     if len(covered) != len(set(covered)):
         raise UsageError("--params: a state's process noise (or initial covariance) is in two parameters")
     return params
@@ -140,8 +160,17 @@ def default_params(native: dict, fused: set[str], sensors: Sequence[str]) -> lis
     the covariance scale of each sensor the logs have (``sensors``)."""
     two_d = bool(native["ekf"].get("two_d_mode"))
     states = set(fused)
-    velocity = {"vx": ("x", "y"), "vy": ("x", "y"), "vz": ("z",), "vroll": ("roll",), "vpitch": ("pitch",),
-                "vyaw": ("yaw",), "ax": ("vx",), "ay": ("vy",), "az": ("vz",)}
+    velocity = {
+        "vx": ("x", "y"),
+        "vy": ("x", "y"),
+        "vz": ("z",),
+        "vroll": ("roll",),
+        "vpitch": ("pitch",),
+        "vyaw": ("yaw",),
+        "ax": ("vx",),
+        "ay": ("vy",),
+        "az": ("vz",),
+    }
     for _ in range(2):
         for s in list(states):
             states.update(velocity.get(s, ()))
@@ -177,8 +206,15 @@ def changes_of(params: Sequence[Parameter], values: dict[str, float], native: di
     return out
 
 
-def search(evaluate: Callable[[list[dict]], list[float]], params: Sequence[Parameter], *, trials: int, seed: int,
-           done: Callable[[dict], None] | None = None, batch: int = BATCH) -> list[dict]:
+def search(
+    evaluate: Callable[[list[dict]], list[float]],
+    params: Sequence[Parameter],
+    *,
+    trials: int,
+    seed: int,
+    done: Callable[[dict], None] | None = None,
+    batch: int = BATCH,
+) -> list[dict]:
     """``trials`` points chosen by a seeded TPE sampler, ``batch`` at a time: ``evaluate`` takes the
     points ({name: value}) of a batch and returns their objective values (inf: failed). Returns one
     record per trial, in order: number, values, objective."""

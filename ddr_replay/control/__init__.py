@@ -7,5 +7,13 @@
 from ddr_replay.control.controller import ControlStep, IntelligentController
 from ddr_replay.control.references import Circle, FigureEight, Line, Path2D, fit_circle, make_reference
 
-__all__ = ["Circle", "ControlStep", "FigureEight", "IntelligentController", "Line", "Path2D", "fit_circle",
-           "make_reference"]
+__all__ = [
+    "Circle",
+    "ControlStep",
+    "FigureEight",
+    "IntelligentController",
+    "Line",
+    "Path2D",
+    "fit_circle",
+    "make_reference",
+]

@@ -128,10 +128,19 @@ class IntelligentController:
         w_v = self._running_weights(self.net_v, v_tilde[:, 0], phi_v, dt)
         w_w = self._running_weights(self.net_omega, v_tilde[:, 1], phi_w, dt)
         d_hat = np.column_stack([rbf.dot(w_v, phi_v), rbf.dot(w_w, phi_w)])
-        tau0, tau1, acc0, acc1 = self._law(v[:, 0], v[:, 1], v_tilde[:, 0], v_tilde[:, 1], vr_dot[:, 0],
-                                           vr_dot[:, 1], d_hat[:, 0], d_hat[:, 1])
-        return {"v_tilde": v_tilde, "phi_v": phi_v, "phi_omega": phi_w, "w_v": w_v, "w_omega": w_w,
-                "d_hat": d_hat, "tau": np.column_stack([tau0, tau1]), "accel": np.column_stack([acc0, acc1])}
+        tau0, tau1, acc0, acc1 = self._law(
+            v[:, 0], v[:, 1], v_tilde[:, 0], v_tilde[:, 1], vr_dot[:, 0], vr_dot[:, 1], d_hat[:, 0], d_hat[:, 1]
+        )
+        return {
+            "v_tilde": v_tilde,
+            "phi_v": phi_v,
+            "phi_omega": phi_w,
+            "w_v": w_v,
+            "w_omega": w_w,
+            "d_hat": d_hat,
+            "tau": np.column_stack([tau0, tau1]),
+            "accel": np.column_stack([acc0, acc1]),
+        }
 
     def _law(self, v0, v1, vt0, vt1, vrd0, vrd1, dh0, dh1) -> tuple:
         """Steps 5-6: tau = B^-1 C v + B^-1 M (v_r' - Lambda v~ - d^) and v' = M^-1 (B tau - C v),
@@ -178,8 +187,16 @@ class IntelligentController:
 
     # -- the entry points ------------------------------------------------------------------------------
 
-    def open_loop(self, t: np.ndarray, dt: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray,
-                  v_x: np.ndarray, omega: np.ndarray) -> dict[str, np.ndarray]:
+    def open_loop(
+        self,
+        t: np.ndarray,
+        dt: np.ndarray,
+        x: np.ndarray,
+        y: np.ndarray,
+        theta: np.ndarray,
+        v_x: np.ndarray,
+        omega: np.ndarray,
+    ) -> dict[str, np.ndarray]:
         """The law over every tick at once, for states that do not depend on the commands (the open-loop
         re-simulation). Leaves the controller as ``step`` tick by tick would."""
         t, dt = np.asarray(t, float), np.asarray(dt, float)
@@ -188,18 +205,55 @@ class IntelligentController:
         v = np.column_stack([v_x, omega]).astype(float, copy=False)
         inner = self._inner(v, v_c, vr_dot, dt)
         cmd_raw, cmd = self._command(v, inner["accel"], dt)
-        return {"reference": reference[:, :5], "errors": errors, "v_c": v_c, "vr_dot": vr_dot,
-                "v_tilde": inner["v_tilde"], "d_hat": inner["d_hat"], "tau": inner["tau"], "accel": inner["accel"],
-                "cmd_raw": cmd_raw, "cmd": cmd, "phi_v": inner["phi_v"], "phi_omega": inner["phi_omega"],
-                "w_v": inner["w_v"], "w_omega": inner["w_omega"]}
+        return {
+            "reference": reference[:, :5],
+            "errors": errors,
+            "v_c": v_c,
+            "vr_dot": vr_dot,
+            "v_tilde": inner["v_tilde"],
+            "d_hat": inner["d_hat"],
+            "tau": inner["tau"],
+            "accel": inner["accel"],
+            "cmd_raw": cmd_raw,
+            "cmd": cmd,
+            "phi_v": inner["phi_v"],
+            "phi_omega": inner["phi_omega"],
+            "w_v": inner["w_v"],
+            "w_omega": inner["w_omega"],
+        }
 
     def step(self, t: float, x: float, y: float, theta: float, v_x: float, omega: float, dt: float) -> ControlStep:
         """One tick of the law (``open_loop`` on a single tick)."""
         out = self.open_loop(*(np.array([a], float) for a in (t, dt, x, y, theta, v_x, omega)))
         (x_r, y_r, theta_r, v_d, omega_d), (e_x, e_y, e_th) = out["reference"][0].tolist(), out["errors"][0].tolist()
-        return ControlStep(float(t), x_r, y_r, theta_r, v_d, omega_d, e_x, e_y, e_th,
-                           *(out[k][0] for k in ("v_c", "vr_dot", "v_tilde", "phi_v", "phi_omega", "d_hat", "w_v",
-                                                 "w_omega", "tau", "accel", "cmd_raw", "cmd")))
+        return ControlStep(
+            float(t),
+            x_r,
+            y_r,
+            theta_r,
+            v_d,
+            omega_d,
+            e_x,
+            e_y,
+            e_th,
+            *(
+                out[k][0]
+                for k in (
+                    "v_c",
+                    "vr_dot",
+                    "v_tilde",
+                    "phi_v",
+                    "phi_omega",
+                    "d_hat",
+                    "w_v",
+                    "w_omega",
+                    "tau",
+                    "accel",
+                    "cmd_raw",
+                    "cmd",
+                )
+            ),
+        )
 
     def outer(self, t: float, x: float, y: float, theta: float) -> tuple:
         """Steps 1-2 on one tick: (reference sample, e_x, e_y, e_theta, v_c)."""

@@ -30,7 +30,7 @@ class RBFNetwork:
     def activations(self, s) -> np.ndarray:
         """(k,) for one input, (n, k) for n inputs."""
         s = np.asarray(s, float)[..., None]
-        return np.exp(-((s - self.centres) ** 2) / (2.0 * self.widths ** 2))
+        return np.exp(-((s - self.centres) ** 2) / (2.0 * self.widths**2))
 
     def estimate(self, phi: np.ndarray) -> float:
         return float(dot(self.weights, phi))

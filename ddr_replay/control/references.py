@@ -58,8 +58,15 @@ class Line:
     def at(self, t) -> ReferenceSample:
         t = np.asarray(t, float)
         one = np.ones_like(t)
-        return ReferenceSample(self.x0 + self.speed * t * np.cos(self.heading), self.y0 + self.speed * t * np.sin(self.heading),
-                               self.heading * one, self.speed * one, 0 * t, 0 * t, 0 * t)
+        return ReferenceSample(
+            self.x0 + self.speed * t * np.cos(self.heading),
+            self.y0 + self.speed * t * np.sin(self.heading),
+            self.heading * one,
+            self.speed * one,
+            0 * t,
+            0 * t,
+            0 * t,
+        )
 
 
 @dataclass(frozen=True)
@@ -79,13 +86,13 @@ class FigureEight:
         x, y = self.cx + a * np.sin(s), self.cy + 0.5 * a * np.sin(2 * s)
         dx, dy = a * w * np.cos(s), a * w * np.cos(2 * s)
         ddx, ddy = -a * w * w * np.sin(s), -2 * a * w * w * np.sin(2 * s)
-        dddx, dddy = -a * w ** 3 * np.cos(s), -4 * a * w ** 3 * np.cos(2 * s)
+        dddx, dddy = -a * w**3 * np.cos(s), -4 * a * w**3 * np.cos(2 * s)
         v = np.hypot(dx, dy)
         cross = dx * ddy - dy * ddx
         omega = cross / np.maximum(v * v, 1e-12)
         dv = (dx * ddx + dy * ddy) / np.maximum(v, 1e-12)
         dcross = dx * dddy - dy * dddx
-        domega = (dcross * v * v - cross * 2 * v * dv) / np.maximum(v ** 4, 1e-12)
+        domega = (dcross * v * v - cross * 2 * v * dv) / np.maximum(v**4, 1e-12)
         return ReferenceSample(x, y, np.arctan2(dy, dx), v, omega, dv, domega)
 
 
@@ -110,8 +117,15 @@ class Path2D:
         omega = np.gradient(heading, self.t)
         dv = np.gradient(speed, self.t)
         domega = np.gradient(omega, self.t)
-        return ReferenceSample(x, y, wrap_angle(np.interp(t, self.t, heading)), np.interp(t, self.t, speed),
-                               np.interp(t, self.t, omega), np.interp(t, self.t, dv), np.interp(t, self.t, domega))
+        return ReferenceSample(
+            x,
+            y,
+            wrap_angle(np.interp(t, self.t, heading)),
+            np.interp(t, self.t, speed),
+            np.interp(t, self.t, omega),
+            np.interp(t, self.t, dv),
+            np.interp(t, self.t, domega),
+        )
 
 
 def path_from_file(path: str | Path) -> Path2D:
@@ -123,8 +137,9 @@ def path_from_file(path: str | Path) -> Path2D:
     try:
         path2d = _read_path(path, text)
     except (ValueError, KeyError, IndexError) as err:  # pandas' / numpy's parse errors
-        raise ConfigError(f"reference file does not parse ({str(err).splitlines()[0] if str(err) else err})",
-                          path=path) from None
+        raise ConfigError(
+            f"reference file does not parse ({str(err).splitlines()[0] if str(err) else err})", path=path
+        ) from None
     t, px, py = path2d.t, path2d.px, path2d.py
     if t.size < 2 or not (np.isfinite(t).all() and np.isfinite(px).all() and np.isfinite(py).all()):
         raise ConfigError("reference file: needs at least 2 poses, every t, x, y a finite number", path=path)
@@ -173,16 +188,19 @@ def fit_circle(t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> Circle:
 FIT_MAX_RADIAL_REL = 0.15  # RMS radial distance of the path from the circle, relative to r
 FIT_MIN_REVOLUTIONS = 0.5  # angle the path sweeps about the centre, in revolutions
 FIT_MAX_HEADING_RMS = 0.35  # rad (20 deg): RMS of the heading against the circle's tangent
-FIT_RULE = (f"RMS radial residual at most {FIT_MAX_RADIAL_REL:.0%} of r, at least {FIT_MIN_REVOLUTIONS:g} revolution "
-            f"swept, heading within {FIT_MAX_HEADING_RMS:g} rad RMS of the circle's tangent")
+FIT_RULE = (
+    f"RMS radial residual at most {FIT_MAX_RADIAL_REL:.0%} of r, at least {FIT_MIN_REVOLUTIONS:g} revolution "
+    f"swept, heading within {FIT_MAX_HEADING_RMS:g} rad RMS of the circle's tangent"
+)
 
 
 class ReferenceFitError(ConfigError):
     """``--reference fit`` on a path that is not a circle."""
 
 
-def circle_fit(t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray | None = None,
-               *, source: str = "path") -> tuple[Circle, dict]:
+def circle_fit(
+    t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray | None = None, *, source: str = "path"
+) -> tuple[Circle, dict]:
     """``fit_circle`` and how well the path matches it: ``rms_residual_m`` (RMS radial distance of the
     path from the circle), ``rms_residual_rel`` (that over r), ``revolutions`` (the angle swept about the
     centre) and ``heading_rms_rad`` (the heading against the circle's tangent, where ``theta`` is given).
@@ -199,15 +217,30 @@ def circle_fit(t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray 
             tangent = angle + np.sign(fitted.omega) * np.pi / 2
             heading = float(np.sqrt(np.mean(wrap_angle(np.asarray(theta, float) - tangent) ** 2)))
         rel = rms / fitted.r if fitted.r > 0 else float("inf")
-    quality = {"cx": fitted.cx, "cy": fitted.cy, "r": fitted.r, "omega": fitted.omega, "phase": fitted.phase,
-               "rms_residual_m": rms, "rms_residual_rel": rel, "revolutions": revolutions, "heading_rms_rad": heading,
-               "source": source, "rule": FIT_RULE}
+    quality = {
+        "cx": fitted.cx,
+        "cy": fitted.cy,
+        "r": fitted.r,
+        "omega": fitted.omega,
+        "phase": fitted.phase,
+        "rms_residual_m": rms,
+        "rms_residual_rel": rel,
+        "revolutions": revolutions,
+        "heading_rms_rad": heading,
+        "source": source,
+        "rule": FIT_RULE,
+    }
     finite = all(np.isfinite(v) for v in (fitted.cx, fitted.cy, fitted.r, fitted.omega, rms, revolutions))
-    failed = [name for name, bad in (
-        ("no finite circle", not finite or fitted.omega == 0),
-        ("radial residual", not rel <= FIT_MAX_RADIAL_REL),
-        ("revolutions", not revolutions >= FIT_MIN_REVOLUTIONS),
-        ("heading", heading is not None and not heading <= FIT_MAX_HEADING_RMS)) if bad]
+    failed = [
+        name
+        for name, bad in (
+            ("no finite circle", not finite or fitted.omega == 0),
+            ("radial residual", not rel <= FIT_MAX_RADIAL_REL),
+            ("revolutions", not revolutions >= FIT_MIN_REVOLUTIONS),
+            ("heading", heading is not None and not heading <= FIT_MAX_HEADING_RMS),
+        )
+        if bad
+    ]
     if failed:
         raise ReferenceFitError(
             f"--reference fit: the {source} is not a circle ({', '.join(failed)}): the fitted circle (centre "
@@ -215,7 +248,8 @@ def circle_fit(t_s: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray 
             f"r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s) leaves an RMS radial residual of {rms:.3f} m "
             f"({rel:.1%} of r), sweeps {revolutions:.2f} revolution"
             + (f", heading {heading:.3f} rad RMS off its tangent" if heading is not None else "")
-            + f"; a fit needs {FIT_RULE}. Give the reference with --reference circle:cx,cy,r,omega, file:PATH or topic:/name")
+            + f"; a fit needs {FIT_RULE}. Give the reference with --reference circle:cx,cy,r,omega, file:PATH or topic:/name"
+        )
     return fitted, quality
 
 

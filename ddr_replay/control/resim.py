@@ -49,7 +49,9 @@ def resimulate(
     dt = np.empty(ticks.size)
     dt[0] = 1.0 / cfg.rate_hz
     dt[1:] = np.diff(ticks) / 1e9
-    x, y, theta, v, omega = (np.asarray(a, float)[idx] for a in (states.x, states.y, states.theta, states.v, states.omega))
+    x, y, theta, v, omega = (
+        np.asarray(a, float)[idx] for a in (states.x, states.y, states.theta, states.v, states.omega)
+    )
     out = ctrl.open_loop((ticks - t0_ns) / 1e9, dt, x, y, theta, v, omega)
     logged = np.full((ticks.size, 2), np.nan)
     if logged_cmd is not None and logged_cmd[0].size:
@@ -57,8 +59,9 @@ def resimulate(
         k = np.searchsorted(t_cmd, ticks, side="left")
         hit = (k < t_cmd.size) & (t_cmd[np.minimum(k, t_cmd.size - 1)] == ticks)
         logged[hit] = values[k[hit]]
-    return rec.ControlTrace(t_ns=ticks, t_s=(ticks - t0_ns) / 1e9, state=np.column_stack([x, y, theta, v, omega]),
-                            logged_cmd=logged, **out)
+    return rec.ControlTrace(
+        t_ns=ticks, t_s=(ticks - t0_ns) / 1e9, state=np.column_stack([x, y, theta, v, omega]), logged_cmd=logged, **out
+    )
 
 
 def command_error(trace: rec.ControlTrace, *, max_lag_s: float = 1.0) -> dict:

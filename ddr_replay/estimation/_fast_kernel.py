@@ -14,6 +14,7 @@ njit = nb.njit(cache=True, fastmath=False, nogil=True)
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 
+
 def _table(rows):
     out = np.full((15, max(len(r) for r in rows)), -1, np.int64)
     for i, r in enumerate(rows):
@@ -24,10 +25,25 @@ def _table(rows):
 # The entries of F and J that can be nonzero, row by row in increasing column order (the diagonal
 # included). predict writes these and only these (F and J start as the identity), and its sums skip
 # the ones that are exactly zero, as the dense loops over all 225 entries did.
-_F_ROWS = [[0, 6, 7, 8, 12, 13, 14], [1, 6, 7, 8, 12, 13, 14], [2, 6, 7, 8, 12, 13, 14], [3, 9, 10, 11], [4, 10, 11],
-           [5, 10, 11], [6, 12], [7, 13], [8, 14]] + [[i] for i in range(9, 15)]
-_J_ROWS = [[0, 3, 4, 5, 6, 7, 8, 12, 13, 14], [1, 3, 4, 5, 6, 7, 8, 12, 13, 14], [2, 3, 4, 6, 7, 8, 12, 13, 14],
-           [3, 4, 9, 10, 11], [3, 4, 10, 11], [3, 4, 5, 10, 11]] + _F_ROWS[6:]
+_F_ROWS = [
+    [0, 6, 7, 8, 12, 13, 14],
+    [1, 6, 7, 8, 12, 13, 14],
+    [2, 6, 7, 8, 12, 13, 14],
+    [3, 9, 10, 11],
+    [4, 10, 11],
+    [5, 10, 11],
+    [6, 12],
+    [7, 13],
+    [8, 14],
+] + [[i] for i in range(9, 15)]
+_J_ROWS = [
+    [0, 3, 4, 5, 6, 7, 8, 12, 13, 14],
+    [1, 3, 4, 5, 6, 7, 8, 12, 13, 14],
+    [2, 3, 4, 6, 7, 8, 12, 13, 14],
+    [3, 4, 9, 10, 11],
+    [3, 4, 10, 11],
+    [3, 4, 5, 10, 11],
+] + _F_ROWS[6:]
 F_COLS, F_N = _table(_F_ROWS)
 J_COLS, J_N = _table(_J_ROWS)
 
@@ -36,6 +52,7 @@ J_COLS, J_N = _table(_J_ROWS)
 def normalize(a):
     r = np.fmod(a + PI, TWO_PI)  # C fmod: the sign of the dividend
     return r + PI if r <= 0.0 else r - PI
+
 
 @njit
 def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
@@ -47,6 +64,7 @@ def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
         lim, gain = acc_lim, acc_gain
     a = gain * e
     return min(max(a, -lim), lim)
+
 
 @njit
 def sparse_times(J, nz, nnz, B, out):
@@ -63,8 +81,9 @@ def sparse_times(J, nz, nnz, B, out):
 
 
 @njit
-def predict(x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T, TT, U, nz, nnz,
-            uacc, xn):
+def predict(
+    x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn
+):
     for i in range(6):
         uacc[i] = 0.0
     if use_ctrl:
@@ -201,11 +220,48 @@ def invert(S, m, Sinv):
                         Sinv[r, j] -= f * Sinv[c, j]
     return logdet
 
+
 @njit
-def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, part_all, twod_all, thr2_all,
-           lever_all, grav_all, x, P, Q, dynamic, gravity, use_ctrl, ccfg, acc_lim, acc_gain, dec_lim, dec_gain,
-           initialized, last, out_t, out_x, out_pd, out_ev, out_pose, out_twist, status, nis, innov, two_d_idx,
-           two_d_var, logdet_s):
+def kernel(
+    kinds,
+    ev_index,
+    ev_t,
+    ev_output,
+    cmds,
+    z_all,
+    mask_all,
+    block_all,
+    part_all,
+    twod_all,
+    thr2_all,
+    lever_all,
+    grav_all,
+    x,
+    P,
+    Q,
+    dynamic,
+    gravity,
+    use_ctrl,
+    ccfg,
+    acc_lim,
+    acc_gain,
+    dec_lim,
+    dec_gain,
+    initialized,
+    last,
+    out_t,
+    out_x,
+    out_pd,
+    out_ev,
+    out_pose,
+    out_twist,
+    status,
+    nis,
+    innov,
+    two_d_idx,
+    two_d_var,
+    logdet_s,
+):
     F = np.eye(15)
     J = np.eye(15)
     T = np.zeros((15, 15))
@@ -231,8 +287,29 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
         t = ev_t[e]
         if kinds[e] == EVENT_PREDICT:
             if initialized and t > last:
-                predict(x, P, (t - last) * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
-                        dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn)
+                predict(
+                    x,
+                    P,
+                    (t - last) * 1e-9,
+                    Q,
+                    dynamic,
+                    use_ctrl,
+                    cmds[e],
+                    ccfg,
+                    acc_lim,
+                    acc_gain,
+                    dec_lim,
+                    dec_gain,
+                    F,
+                    J,
+                    T,
+                    TT,
+                    U,
+                    nz,
+                    nnz,
+                    uacc,
+                    xn,
+                )
                 last = t
         else:
             jm = ev_index[e]
@@ -279,8 +356,29 @@ def kernel(kinds, ev_index, ev_t, ev_output, cmds, z_all, mask_all, block_all, p
             else:
                 delta = t - last
                 if delta > 0:
-                    predict(x, P, delta * 1e-9, Q, dynamic, use_ctrl, cmds[e], ccfg, acc_lim, acc_gain,
-                            dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn)
+                    predict(
+                        x,
+                        P,
+                        delta * 1e-9,
+                        Q,
+                        dynamic,
+                        use_ctrl,
+                        cmds[e],
+                        ccfg,
+                        acc_lim,
+                        acc_gain,
+                        dec_lim,
+                        dec_gain,
+                        F,
+                        J,
+                        T,
+                        TT,
+                        U,
+                        nz,
+                        nnz,
+                        uacc,
+                        xn,
+                    )
                 m = 0
                 for i in range(15):
                     if mask_all[jm, i] and math.isfinite(z[i]):

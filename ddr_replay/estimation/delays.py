@@ -69,10 +69,17 @@ class OffsetEstimate:
 
     def to_json(self) -> dict:
         r = lambda v, d: None if v is None or not math.isfinite(v) else round(float(v), d)  # noqa: E731
-        return {"offset_s": r(self.offset_s, 6), "std_s": r(self.std_s, 6), "correlation": r(self.correlation, 4),
-                "observable": self.observable, "reason": self.reason, "peak_offset_s": r(self.raw_offset_s, 6),
-                "second_peak_ratio": r(self.second_peak, 4), "rate_std": r(self.rate_std, 5),
-                "overlap_s": round(self.overlap_s, 3)}
+        return {
+            "offset_s": r(self.offset_s, 6),
+            "std_s": r(self.std_s, 6),
+            "correlation": r(self.correlation, 4),
+            "observable": self.observable,
+            "reason": self.reason,
+            "peak_offset_s": r(self.raw_offset_s, 6),
+            "second_peak_ratio": r(self.second_peak, 4),
+            "rate_std": r(self.rate_std, 5),
+            "overlap_s": round(self.overlap_s, 3),
+        }
 
 
 def yaw_from_quaternions(q: np.ndarray) -> np.ndarray:
@@ -161,13 +168,19 @@ def estimate_offset(ref: YawRate, sig: YawRate, *, max_offset: float = DEFAULT_M
     n = total - 2 * e
     overlap = max(0.0, n * h)
     if overlap < MIN_OVERLAP_S:
-        return OffsetEstimate(None, None, None, False,
-                              f"the topics overlap {overlap:.1f} s once {TREND_S / 2 + max_offset:g} s are left at "
-                              f"either end (at least {MIN_OVERLAP_S:g} s needed)", overlap_s=overlap)
+        return OffsetEstimate(
+            None,
+            None,
+            None,
+            False,
+            f"the topics overlap {overlap:.1f} s once {TREND_S / 2 + max_offset:g} s are left at "
+            f"either end (at least {MIN_OVERLAP_S:g} s needed)",
+            overlap_s=overlap,
+        )
     grid = lo + h * np.arange(total)
-    r = band_pass(np.interp(grid, ref.t_s, ref.rate), h)[e:e + n]
-    s = band_pass(np.interp(grid, sig.t_s, sig.rate), h)[e - m:e + n + m]
-    rate_std = float(min(np.std(r), np.std(s[m:m + n])))
+    r = band_pass(np.interp(grid, ref.t_s, ref.rate), h)[e : e + n]
+    s = band_pass(np.interp(grid, sig.t_s, sig.rate), h)[e - m : e + n + m]
+    rate_std = float(min(np.std(r), np.std(s[m : m + n])))
     num = _xcorr(r, s)  # lags -m .. m
     s2 = _windowed_sums(s * s, n)
     c = num / np.sqrt(np.maximum(s2, 1e-300) * max(float(r @ r), 1e-300))
@@ -178,8 +191,10 @@ def estimate_offset(ref: YawRate, sig: YawRate, *, max_offset: float = DEFAULT_M
     est = dict(raw_offset_s=tau, second_peak=second, rate_std=rate_std, overlap_s=overlap)
     reason = None
     if rate_std < MIN_RATE_STD:
-        reason = (f"too little rotation: the yaw rate's changes (std {rate_std:.4f} rad/s, band-passed) are under "
-                  f"{MIN_RATE_STD:g} rad/s (a straight run or a steady turn)")
+        reason = (
+            f"too little rotation: the yaw rate's changes (std {rate_std:.4f} rad/s, band-passed) are under "
+            f"{MIN_RATE_STD:g} rad/s (a straight run or a steady turn)"
+        )
     elif peak < MIN_CORRELATION:
         reason = f"weak correlation: peak {peak:.2f} < {MIN_CORRELATION:g}"
     elif second >= MAX_SECOND_PEAK:
@@ -224,7 +239,7 @@ def _jackknife(r: np.ndarray, s: np.ndarray, k: int, h: float, m: int) -> float:
     edges = np.linspace(0, n, BLOCKS + 1).astype(int)
     parts = np.zeros((BLOCKS, 3, 3))  # block, lag, (r s, s s, r r)
     for j, lag in enumerate((k - 1, k, k + 1)):
-        seg = s[lag:lag + n]
+        seg = s[lag : lag + n]
         for b in range(BLOCKS):
             a, e = edges[b], edges[b + 1]
             parts[b, j] = (r[a:e] @ seg[a:e], seg[a:e] @ seg[a:e], r[a:e] @ r[a:e])
@@ -233,7 +248,10 @@ def _jackknife(r: np.ndarray, s: np.ndarray, k: int, h: float, m: int) -> float:
     for b in range(BLOCKS):
         rest = total - parts[b]
         c3 = rest[:, 0] / np.sqrt(np.maximum(rest[:, 1] * rest[:, 2], 1e-300))
-        taus.append(_parabola(c3, 1, h, 1 - (k - m))[0] if c3[1] >= max(c3[0], c3[2]) else
-                    (k - m + (-1 if c3[0] > c3[2] else 1)) * h)
+        taus.append(
+            _parabola(c3, 1, h, 1 - (k - m))[0]
+            if c3[1] >= max(c3[0], c3[2])
+            else (k - m + (-1 if c3[0] > c3[2] else 1)) * h
+        )
     v = np.asarray(taus)
     return float(math.sqrt((BLOCKS - 1) / BLOCKS * float(np.sum((v - v.mean()) ** 2))))

@@ -42,7 +42,9 @@ class EngineResult:
     output_event: np.ndarray  # (k,) events after which the node publishes
     pose_cov: np.ndarray  # (k, 6, 6)
     twist_cov: np.ndarray  # (k, 6, 6)
-    status: np.ndarray  # (m,) per measurement: a codes.Status (0 not fused, 1 used, 2 rejected, 3 initialised, 4 nothing finite)
+    status: (
+        np.ndarray
+    )  # (m,) per measurement: a codes.Status (0 not fused, 1 used, 2 rejected, 3 initialised, 4 nothing finite)
     nis: np.ndarray  # (m,) y^T S^-1 y, NaN where not computed
     innovation: np.ndarray  # (m, 15) y, NaN where not measured
     logdet_s: np.ndarray  # (m,) log det S of the innovation covariance, NaN where not computed (for the NLL)
@@ -54,15 +56,22 @@ class EngineResult:
     @staticmethod
     def allocate(events: int, measurements: int, outputs: int) -> EngineResult:
         return EngineResult(
-            t_ns=np.zeros(events, np.int64), x=np.full((events, 15), np.nan), p_diag=np.full((events, 15), np.nan),
-            output_event=np.zeros(outputs, np.int64), pose_cov=np.zeros((outputs, 6, 6)),
-            twist_cov=np.zeros((outputs, 6, 6)), status=np.zeros(measurements, np.int64),
-            nis=np.full(measurements, np.nan), innovation=np.full((measurements, 15), np.nan),
+            t_ns=np.zeros(events, np.int64),
+            x=np.full((events, 15), np.nan),
+            p_diag=np.full((events, 15), np.nan),
+            output_event=np.zeros(outputs, np.int64),
+            pose_cov=np.zeros((outputs, 6, 6)),
+            twist_cov=np.zeros((outputs, 6, 6)),
+            status=np.zeros(measurements, np.int64),
+            nis=np.full(measurements, np.nan),
+            innovation=np.full((measurements, 15), np.nan),
             logdet_s=np.full(measurements, np.nan),
         )
 
 
-def state_adjusted_measurement(meas: Measurements, j: int, x: np.ndarray, gravity: float) -> tuple[np.ndarray, np.ndarray]:
+def state_adjusted_measurement(
+    meas: Measurements, j: int, x: np.ndarray, gravity: float
+) -> tuple[np.ndarray, np.ndarray]:
     """z and mask of row ``j`` with the terms that need the filter's state (taken before predicting):
     the lever arm of a twist (v += lever x w) and gravity for an IMU without orientation."""
     z = meas.z[j].copy()

@@ -31,15 +31,46 @@ def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> Engine
         ccfg, lims = np.zeros(6, bool), [np.zeros(6)] * 4
     else:
         cmds, use_ctrl = np.ascontiguousarray(c.command, float), True
-        ccfg, lims = np.asarray(c.config, bool), [np.asarray(v, float) for v in (c.acc_lim, c.acc_gain, c.dec_lim, c.dec_gain)]
+        ccfg, lims = (
+            np.asarray(c.config, bool),
+            [np.asarray(v, float) for v in (c.acc_lim, c.acc_gain, c.dec_lim, c.dec_gain)],
+        )
     initialized, last = kernel(
-        schedule.kind, schedule.index, schedule.t_ns, schedule.output, cmds,
-        np.ascontiguousarray(meas.z), np.ascontiguousarray(meas.mask), np.ascontiguousarray(meas.block),
-        meas.part, meas.two_d, meas.threshold2, np.ascontiguousarray(meas.lever), meas.gravity_from_state,
-        x, P, np.ascontiguousarray(inputs.Q, float), bool(inputs.dynamic_q), float(inputs.gravity), use_ctrl, ccfg,
-        *lims, bool(inputs.initialized), np.int64(inputs.last_t_ns), result.t_ns, result.x, result.p_diag,
-        result.output_event, result.pose_cov, result.twist_cov, result.status, result.nis, result.innovation,
-        _TWO_D, TWO_D_VARIANCE, result.logdet_s,
+        schedule.kind,
+        schedule.index,
+        schedule.t_ns,
+        schedule.output,
+        cmds,
+        np.ascontiguousarray(meas.z),
+        np.ascontiguousarray(meas.mask),
+        np.ascontiguousarray(meas.block),
+        meas.part,
+        meas.two_d,
+        meas.threshold2,
+        np.ascontiguousarray(meas.lever),
+        meas.gravity_from_state,
+        x,
+        P,
+        np.ascontiguousarray(inputs.Q, float),
+        bool(inputs.dynamic_q),
+        float(inputs.gravity),
+        use_ctrl,
+        ccfg,
+        *lims,
+        bool(inputs.initialized),
+        np.int64(inputs.last_t_ns),
+        result.t_ns,
+        result.x,
+        result.p_diag,
+        result.output_event,
+        result.pose_cov,
+        result.twist_cov,
+        result.status,
+        result.nis,
+        result.innovation,
+        _TWO_D,
+        TWO_D_VARIANCE,
+        result.logdet_s,
     )
     result.final_x, result.final_P = x, P
     result.initialized, result.last_t_ns = bool(initialized), int(last)

@@ -83,7 +83,9 @@ def _predict(ekf, dt: float, inputs: ProcessInputs, e: int) -> None:
         u_acc = np.zeros(6)
         for i in range(6):
             if c.config[i]:
-                u_acc[i] = control_acceleration(x[6 + i], u[i], c.acc_lim[i], c.acc_gain[i], c.dec_lim[i], c.dec_gain[i])
+                u_acc[i] = control_acceleration(
+                    x[6 + i], u[i], c.acc_lim[i], c.acc_gain[i], c.dec_lim[i], c.dec_gain[i]
+                )
     F, J = transfer_and_jacobian(x, dt)
     Q = process_noise(inputs.Q, x, inputs.dynamic_q)
     if u_acc is not None:
@@ -100,7 +102,9 @@ def _predict(ekf, dt: float, inputs: ProcessInputs, e: int) -> None:
     _wrap_state(ekf.x)
 
 
-def _correct(ekf, z: np.ndarray, mask: np.ndarray, R: np.ndarray, threshold2: float, result: EngineResult, j: int) -> None:
+def _correct(
+    ekf, z: np.ndarray, mask: np.ndarray, R: np.ndarray, threshold2: float, result: EngineResult, j: int
+) -> None:
     idx = np.flatnonzero(mask & np.isfinite(z))
     if idx.size == 0:
         result.status[j] = STATUS_EMPTY

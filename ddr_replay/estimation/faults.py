@@ -31,8 +31,15 @@ from ddr_replay.errors import UsageError
 from ddr_replay.records import RoleMap
 
 KINDS = ("drop", "noise", "bias", "inflate", "jump")
-ALIASES = {"vo": "visual_odom", "lidar": "lidar_odom", "wheel": "wheel_odom", "odom": "wheel_odom",
-           "imu": "imu", "gt": "ground_truth", "cmd": "cmd_vel"}
+ALIASES = {
+    "vo": "visual_odom",
+    "lidar": "lidar_odom",
+    "wheel": "wheel_odom",
+    "odom": "wheel_odom",
+    "imu": "imu",
+    "gt": "ground_truth",
+    "cmd": "cmd_vel",
+}
 FIELDS = rec.STATE_NAMES  # a fault may touch any state
 
 
@@ -98,8 +105,9 @@ def parse_fault(spec: str) -> Fault:
 def _parse_fault(spec: str) -> Fault:
     parts = spec.split(":")
     if len(parts) < 3 or parts[1] not in KINDS:
-        raise UsageError(f"--fault {spec!r}: write SENSOR:KIND:ARGS with KIND one of {', '.join(KINDS)} "
-                         "(e.g. vo:drop:20-35)")
+        raise UsageError(
+            f"--fault {spec!r}: write SENSOR:KIND:ARGS with KIND one of {', '.join(KINDS)} (e.g. vo:drop:20-35)"
+        )
     sensor, kind, args = parts[0], parts[1], ":".join(parts[2:])
     body, _, window = args.partition("@")
     windows = _windows(window, spec) if window else ()
@@ -168,7 +176,9 @@ def _perturb(series, fault: Fault, hit: np.ndarray, rng: np.random.Generator, fu
     pairs = list(fault.values)
     if len(pairs) == 1 and pairs[0][0] == "*":  # every field the sensor fuses
         sigma = pairs[0][1]
-        pairs = [(f, sigma) for f in FIELDS if f in fused and (f in fields or (f == "yaw" and _has_orientation(series)))]
+        pairs = [
+            (f, sigma) for f in FIELDS if f in fused and (f in fields or (f == "yaw" and _has_orientation(series)))
+        ]
     changes: dict[str, np.ndarray] = {}
     yaw_delta = np.zeros(len(series))
     for name, value in pairs:
@@ -223,9 +233,17 @@ def _jump(series, fault: Fault, t_s: np.ndarray):
     return dataclasses.replace(series, position=pos, orientation=ori)
 
 
-def apply(faults, series: dict[str, rec.TimeSeries], sensors: dict[str, str], roles: RoleMap, start_ns: int,
-          *, labels: dict[str, str] | None = None, fused: dict[str, set[str]] | None = None,
-          seed: int = 0) -> dict[str, rec.TimeSeries]:
+def apply(
+    faults,
+    series: dict[str, rec.TimeSeries],
+    sensors: dict[str, str],
+    roles: RoleMap,
+    start_ns: int,
+    *,
+    labels: dict[str, str] | None = None,
+    fused: dict[str, set[str]] | None = None,
+    seed: int = 0,
+) -> dict[str, rec.TimeSeries]:
     """``sensors``: sensor name -> topic; ``fused``: topic -> the state fields its sensor fuses."""
     # The records with the faults applied: new records, the inputs are not modified.
     if not faults:

@@ -52,15 +52,39 @@ class Measurements:
         return Measurements(*(getattr(self, f)[index] for f in FIELDS))
 
 
-FIELDS = ("t_ns", "log_ns", "sensor", "part", "seq", "z", "mask", "block", "two_d", "threshold2", "lever",
-          "gravity_from_state", "drop", "nonfinite")
+FIELDS = (
+    "t_ns",
+    "log_ns",
+    "sensor",
+    "part",
+    "seq",
+    "z",
+    "mask",
+    "block",
+    "two_d",
+    "threshold2",
+    "lever",
+    "gravity_from_state",
+    "drop",
+    "nonfinite",
+)
 
 
 def empty() -> Measurements:
     return Measurements(
-        np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
-        np.zeros(0, np.int64), np.zeros((0, 15)), np.zeros((0, 15), bool), np.zeros((0, 6, 6)),
-        np.zeros(0, bool), np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(0, np.int8),
+        np.zeros(0, np.int64),
+        np.zeros(0, np.int64),
+        np.zeros(0, np.int64),
+        np.zeros(0, np.int64),
+        np.zeros(0, np.int64),
+        np.zeros((0, 15)),
+        np.zeros((0, 15), bool),
+        np.zeros((0, 6, 6)),
+        np.zeros(0, bool),
+        np.zeros(0),
+        np.zeros((0, 3)),
+        np.zeros(0, bool),
+        np.zeros(0, np.int8),
         np.zeros(0, np.int64),
     )
 

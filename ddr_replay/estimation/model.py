@@ -38,11 +38,13 @@ def transfer_and_jacobian(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndar
     tp = sp * cpi
     h = 0.5 * dt * dt
     F = np.eye(STATE_SIZE)
-    R = np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    R = np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
     F[X : Z + 1, VX : VZ + 1] = R * dt
     F[X : Z + 1, AX : AZ + 1] = R * h
     F[ROLL, VROLL] = dt

@@ -63,7 +63,7 @@ class Frames:
         except TransformError as err:
             raise EstimationError(
                 f"{why}: no transform from {source} to {target} in the log ({err}); "
-                f"give it with --static-tf \"{target} {source} X Y Z ROLL PITCH YAW\""
+                f'give it with --static-tf "{target} {source} X Y Z ROLL PITCH YAW"'
             ) from None
         return matrix_from_quaternion(np.asarray(q)[None])[0], np.asarray(t, float)
 
@@ -117,7 +117,7 @@ def _check_covariance(cov: np.ndarray, sensor: SensorConfig, topic: str) -> None
     if np.isnan(cov).all() and sensor.covariance.mode != "fixed":
         raise ConfigError(
             f"{sensor.display}: {topic} carries no covariance; give the sensor a fixed covariance "
-            "(covariance = {mode = \"fixed\", ...} in a native config)"
+            '(covariance = {mode = "fixed", ...} in a native config)'
         )
 
 
@@ -138,8 +138,11 @@ def _arrival_keep(series: rec.TimeSeries, newest_ns: int | None = None) -> np.nd
 
 def _base(n: int) -> dict:
     return {
-        "z": np.zeros((n, 15)), "mask": np.zeros((n, 15), bool), "block": np.zeros((n, 6, 6)),
-        "lever": np.zeros((n, 3)), "gravity_from_state": np.zeros(n, bool),
+        "z": np.zeros((n, 15)),
+        "mask": np.zeros((n, 15), bool),
+        "block": np.zeros((n, 6, 6)),
+        "lever": np.zeros((n, 3)),
+        "gravity_from_state": np.zeros(n, bool),
     }
 
 
@@ -156,9 +159,9 @@ def _drop_nonfinite(parts: dict, part: int, two_d: bool) -> tuple[np.ndarray, np
     used = mask | pseudo
     bad = mask & ~pseudo & ~np.isfinite(z)
     sub = block[:, :k, :k]
-    bad_entry = ~np.isfinite(sub) & used[:, o:o + k, None] & used[:, None, o:o + k]
+    bad_entry = ~np.isfinite(sub) & used[:, o : o + k, None] & used[:, None, o : o + k]
     if bad_entry.any():
-        bad[:, o:o + k] |= (bad_entry.any(axis=2) | bad_entry.any(axis=1)) & ~pseudo[o:o + k]
+        bad[:, o : o + k] |= (bad_entry.any(axis=2) | bad_entry.any(axis=1)) & ~pseudo[o : o + k]
     bad &= mask
     dropped = bad.sum(axis=1)
     mask &= ~bad
@@ -168,8 +171,9 @@ def _drop_nonfinite(parts: dict, part: int, two_d: bool) -> tuple[np.ndarray, np
     return dropped.astype(np.int64), void
 
 
-def _finish(series: rec.TimeSeries, idx: np.ndarray, sensor_index: int, part: int, threshold: float,
-            parts: dict, two_d: bool) -> Measurements:
+def _finish(
+    series: rec.TimeSeries, idx: np.ndarray, sensor_index: int, part: int, threshold: float, parts: dict, two_d: bool
+) -> Measurements:
     n = idx.size
     nonfinite, void = _drop_nonfinite(parts, part, two_d)
     if two_d:
@@ -178,10 +182,20 @@ def _finish(series: rec.TimeSeries, idx: np.ndarray, sensor_index: int, part: in
             parts["mask"][:, i] = True
     drop = np.where(void, DROP_NON_FINITE, DROP_NONE).astype(np.int8)  # counted, never fused
     return Measurements(
-        t_ns=series.t_ns[idx], log_ns=series.log_ns[idx], sensor=np.full(n, sensor_index, np.int64),
-        part=np.full(n, part, np.int64), seq=idx.astype(np.int64), z=parts["z"], mask=parts["mask"],
-        block=parts["block"], two_d=np.full(n, two_d), threshold2=np.full(n, threshold * threshold),
-        lever=parts["lever"], gravity_from_state=parts["gravity_from_state"], drop=drop, nonfinite=nonfinite,
+        t_ns=series.t_ns[idx],
+        log_ns=series.log_ns[idx],
+        sensor=np.full(n, sensor_index, np.int64),
+        part=np.full(n, part, np.int64),
+        seq=idx.astype(np.int64),
+        z=parts["z"],
+        mask=parts["mask"],
+        block=parts["block"],
+        two_d=np.full(n, two_d),
+        threshold2=np.full(n, threshold * threshold),
+        lever=parts["lever"],
+        gravity_from_state=parts["gravity_from_state"],
+        drop=drop,
+        nonfinite=nonfinite,
     )
 
 
@@ -203,9 +217,18 @@ def _pose_matrices(position: np.ndarray, orientation: np.ndarray) -> tuple[np.nd
 
 
 def prepare_pose(
-    series: rec.TimeSeries, position: np.ndarray, orientation: np.ndarray, covariance: np.ndarray,
-    sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames, *, imu: bool = False,
-    extra_flags: np.ndarray | None = None, child_frame: np.ndarray | None = None,
+    series: rec.TimeSeries,
+    position: np.ndarray,
+    orientation: np.ndarray,
+    covariance: np.ndarray,
+    sensor: SensorConfig,
+    sensor_index: int,
+    cfg: EkfConfig,
+    frames: Frames,
+    *,
+    imu: bool = False,
+    extra_flags: np.ndarray | None = None,
+    child_frame: np.ndarray | None = None,
 ) -> Measurements:
     """preparePose for one topic: absolute, relative or differential."""
     uv = np.asarray(sensor.update_vector, bool)
@@ -222,8 +245,9 @@ def prepare_pose(
         R_bi, _t = frames.lookup(cfg.base_link_frame, frame, what)
         r0, p0, y0 = rpy_from_matrix(R_bi[None])[0]
         rpy = rpy_from_matrix(R_msg)
-        v = np.stack([normalize_angle(rpy[:, 0] - r0), normalize_angle(rpy[:, 1] - p0),
-                      normalize_angle(rpy[:, 2] - y0)], axis=1)
+        v = np.stack(
+            [normalize_angle(rpy[:, 0] - r0), normalize_angle(rpy[:, 1] - p0), normalize_angle(rpy[:, 2] - y0)], axis=1
+        )
         Rz = rotation_rpy(0.0, 0.0, y0)
         v = v @ Rz.T
         R_msg = rotation_rpy_many(v)
@@ -243,8 +267,9 @@ def prepare_pose(
             R_msg = R_msg @ R_src
 
     if sensor.differential:
-        return _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index, cfg, frames,
-                             imu=imu, threshold=threshold)
+        return _differential(
+            series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index, cfg, frames, imu=imu, threshold=threshold
+        )
 
     mask = np.zeros(15, bool)
     mask[0:3] = _rotated_mask(R_target, uv[0:3])
@@ -292,13 +317,27 @@ def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index,
     mask6 = np.concatenate([_rotated_mask(R_rot, uv[0:3]), _rotated_mask(R_rot, uv[3:6])])
     idx = keep[cur]
     # ... then prepareTwist with the twist in the source frame, which is base_link here.
-    return _twist_common(series, idx, v_lin, v_ang, twist_cov, mask6, np.eye(3), np.zeros(3), sensor,
-                         sensor_index, cfg, threshold, extra_flags=None)
+    return _twist_common(
+        series,
+        idx,
+        v_lin,
+        v_ang,
+        twist_cov,
+        mask6,
+        np.eye(3),
+        np.zeros(3),
+        sensor,
+        sensor_index,
+        cfg,
+        threshold,
+        extra_flags=None,
+    )
 
 
 # -- twist --------------------------------------------------------------------------------------------
-def _twist_common(series, idx, linear, angular, cov, flags6, R, t, sensor, sensor_index, cfg, threshold,
-                  *, extra_flags):
+def _twist_common(
+    series, idx, linear, angular, cov, flags6, R, t, sensor, sensor_index, cfg, threshold, *, extra_flags
+):
     parts = _base(idx.size)
     parts["z"][:, 6:9] = _rot_vec(linear, R)
     parts["z"][:, 9:12] = _rot_vec(angular, R)
@@ -313,9 +352,19 @@ def _twist_common(series, idx, linear, angular, cov, flags6, R, t, sensor, senso
 
 
 def prepare_twist(
-    series: rec.TimeSeries, linear: np.ndarray, angular: np.ndarray, covariance: np.ndarray, frame_ids: np.ndarray,
-    sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames, *, threshold: float,
-    flags6: np.ndarray, extra_flags: np.ndarray | None,
+    series: rec.TimeSeries,
+    linear: np.ndarray,
+    angular: np.ndarray,
+    covariance: np.ndarray,
+    frame_ids: np.ndarray,
+    sensor: SensorConfig,
+    sensor_index: int,
+    cfg: EkfConfig,
+    frames: Frames,
+    *,
+    threshold: float,
+    flags6: np.ndarray,
+    extra_flags: np.ndarray | None,
 ) -> Measurements:
     """prepareTwist: into base_link, with the lever arm of the sensor's offset
     (docs/robot_localization.md 3.4)."""
@@ -323,8 +372,21 @@ def prepare_twist(
     frame = (frame_ids[keep[0]] if keep.size else "") or cfg.base_link_frame
     R, t = frames.lookup(cfg.base_link_frame, frame, f"{sensor.display} ({series.topic})")
     cov = _override(np.asarray(covariance[keep], float), sensor, slice(6, 12))
-    return _twist_common(series, keep, linear[keep], angular[keep], cov, flags6, R, t, sensor, sensor_index,
-                         cfg, threshold, extra_flags=extra_flags)
+    return _twist_common(
+        series,
+        keep,
+        linear[keep],
+        angular[keep],
+        cov,
+        flags6,
+        R,
+        t,
+        sensor,
+        sensor_index,
+        cfg,
+        threshold,
+        extra_flags=extra_flags,
+    )
 
 
 # -- IMU ----------------------------------------------------------------------------------------------
@@ -333,8 +395,9 @@ def _not_provided(cov: np.ndarray) -> np.ndarray:
     return np.abs(cov[:, 0, 0] + 1.0) < 1e-9
 
 
-def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig,
-                frames: Frames) -> list[Measurements]:
+def prepare_imu(
+    series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames
+) -> list[Measurements]:
     uv = np.asarray(sensor.update_vector, bool)
     out: list[Measurements] = []
     what = f"{sensor.display} ({series.topic})"
@@ -347,18 +410,41 @@ def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int,
         cov6 = np.zeros((len(part), 6, 6))
         cov6[:, 3:, 3:] = part.orientation_covariance
         orientation_only = dataclasses.replace(sensor, update_vector=tuple(uv[0:6]) + (False,) * 9)
-        out.append(prepare_pose(part, np.zeros((len(part), 3)), part.orientation, cov6, orientation_only,
-                                sensor_index, cfg, frames, imu=True))
+        out.append(
+            prepare_pose(
+                part,
+                np.zeros((len(part), 3)),
+                part.orientation,
+                cov6,
+                orientation_only,
+                sensor_index,
+                cfg,
+                frames,
+                imu=True,
+            )
+        )
 
     if uv[9:12].any():
         part = series.select(~_not_provided(series.angular_velocity_covariance))
         cov6 = np.zeros((len(part), 6, 6))
         cov6[:, 3:, 3:] = part.angular_velocity_covariance
         flags6 = np.concatenate([[False, False, False], uv[9:12]])
-        out.append(prepare_twist(
-            part, np.zeros((len(part), 3)), part.angular_velocity, cov6, part.frame_id, sensor, sensor_index,
-            cfg, frames, threshold=sensor.twist_rejection_threshold, flags6=flags6, extra_flags=None,
-        ))
+        out.append(
+            prepare_twist(
+                part,
+                np.zeros((len(part), 3)),
+                part.angular_velocity,
+                cov6,
+                part.frame_id,
+                sensor,
+                sensor_index,
+                cfg,
+                frames,
+                threshold=sensor.twist_rejection_threshold,
+                flags6=flags6,
+                extra_flags=None,
+            )
+        )
 
     if uv[12:15].any():
         ok = ~_not_provided(series.linear_acceleration_covariance)
@@ -384,14 +470,24 @@ def prepare_imu(series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int,
         block[:, :3, :3] = _rot_cov(R_bi, cov)
         parts["block"] = _apply_two_d_block(block, PART_ACCEL, cfg.two_d_mode)
         parts["gravity_from_state"] = gravity_from_state
-        out.append(_finish(part, keep, sensor_index, PART_ACCEL, sensor.linear_acceleration_rejection_threshold,
-                           parts, cfg.two_d_mode))
+        out.append(
+            _finish(
+                part,
+                keep,
+                sensor_index,
+                PART_ACCEL,
+                sensor.linear_acceleration_rejection_threshold,
+                parts,
+                cfg.two_d_mode,
+            )
+        )
     return out
 
 
 # -- dispatch -----------------------------------------------------------------------------------------
-def prepare_sensor(series: rec.TimeSeries, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig,
-                   frames: Frames) -> list[Measurements]:
+def prepare_sensor(
+    series: rec.TimeSeries, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames
+) -> list[Measurements]:
     """All measurement parts of one input topic."""
     uv = np.asarray(sensor.update_vector, bool)
     # odom/twist do not clear the acceleration flags (docs/robot_localization.md 3.1)
@@ -411,20 +507,48 @@ def prepare_sensor(series: rec.TimeSeries, sensor: SensorConfig, sensor_index: i
         else:
             raise ConfigError(f"{sensor.display}: {series.topic} is {series.msgtype}, which a {kind} input cannot take")
         if uv[0:6].any() or (kind == "odom" and accel_flags is not None):
-            out.append(prepare_pose(series, pos, ori, cov, sensor, sensor_index, cfg, frames,
-                                    extra_flags=accel_flags if kind == "odom" else None, child_frame=child))
+            out.append(
+                prepare_pose(
+                    series,
+                    pos,
+                    ori,
+                    cov,
+                    sensor,
+                    sensor_index,
+                    cfg,
+                    frames,
+                    extra_flags=accel_flags if kind == "odom" else None,
+                    child_frame=child,
+                )
+            )
     if kind in ("odom", "twist"):
         if isinstance(series, rec.OdometrySamples):
-            lin, ang, cov, frames_ids = series.linear_velocity, series.angular_velocity, series.twist_covariance, series.child_frame_id
+            lin, ang, cov, frames_ids = (
+                series.linear_velocity,
+                series.angular_velocity,
+                series.twist_covariance,
+                series.child_frame_id,
+            )
         elif isinstance(series, rec.TwistSamples) and kind == "twist":
             lin, ang, cov, frames_ids = series.linear, series.angular, series.covariance, series.frame_id
             _check_covariance(cov, sensor, series.topic)
         else:
             raise ConfigError(f"{sensor.display}: {series.topic} is {series.msgtype}, which a {kind} input cannot take")
         if uv[6:12].any() or accel_flags is not None:
-            out.append(prepare_twist(series, lin, ang, cov, frames_ids, sensor, sensor_index, cfg, frames,
-                                     threshold=sensor.twist_rejection_threshold, flags6=uv[6:12],
-                                     extra_flags=accel_flags))
+            out.append(
+                prepare_twist(
+                    series,
+                    lin,
+                    ang,
+                    cov,
+                    frames_ids,
+                    sensor,
+                    sensor_index,
+                    cfg,
+                    frames,
+                    threshold=sensor.twist_rejection_threshold,
+                    flags6=uv[6:12],
+                    extra_flags=accel_flags,
+                )
+            )
     return out
-
-

@@ -63,8 +63,9 @@ class Dropped:
     not_fused: int
 
     def __add__(self, other: Dropped) -> Dropped:
-        return Dropped(self.out_of_order + other.out_of_order, self.non_finite + other.non_finite,
-                       self.not_fused + other.not_fused)
+        return Dropped(
+            self.out_of_order + other.out_of_order, self.non_finite + other.non_finite, self.not_fused + other.not_fused
+        )
 
 
 @dataclass(frozen=True)
@@ -83,9 +84,15 @@ class SensorSums:
         parts = dict(self.parts)
         for name, part in other.parts.items():
             parts[name] = part if name not in parts else parts[name] + part
-        return SensorSums(self.measurements + other.measurements, self.used + other.used,
-                          self.rejected + other.rejected, self.empty + other.empty, self.dropped + other.dropped,
-                          self.non_finite_elements + other.non_finite_elements, parts)
+        return SensorSums(
+            self.measurements + other.measurements,
+            self.used + other.used,
+            self.rejected + other.rejected,
+            self.empty + other.empty,
+            self.dropped + other.dropped,
+            self.non_finite_elements + other.non_finite_elements,
+            parts,
+        )
 
 
 class PartStats(TypedDict):
@@ -145,11 +152,17 @@ class EkfRun:
         k_of = np.cumsum(out_rows) - 1
         published = keep[out_rows[keep]]
         return rec.EstimateTrace(
-            t_ns=r.t_ns[keep], state=r.x[keep], variance=r.p_diag[keep], sensor=sensor[keep], part=part[keep],
-            published=out_rows[keep], pose_covariance=r.pose_cov[k_of[published]],
+            t_ns=r.t_ns[keep],
+            state=r.x[keep],
+            variance=r.p_diag[keep],
+            sensor=sensor[keep],
+            part=part[keep],
+            published=out_rows[keep],
+            pose_covariance=r.pose_cov[k_of[published]],
             twist_covariance=r.twist_cov[k_of[published]],
             sensor_names=tuple(s.name for s in self.config.sensors),
-            world_frame=self.config.world, child_frame=self.config.base_link_frame_output or self.config.base_link_frame,
+            world_frame=self.config.world,
+            child_frame=self.config.base_link_frame_output or self.config.base_link_frame,
         )
 
     def final(self, start_ns: int | None = None) -> dict:
@@ -173,8 +186,16 @@ class EkfRun:
         """The planar state after every event: what the controller, the metrics and the views use."""
         tr = self.trace()
         x = tr.state
-        return rec.StateSamples(source=f"fused ({self.config.source})", t_ns=tr.t_ns, x=x[:, 0], y=x[:, 1],
-                                theta=x[:, 5], v=x[:, 6], omega=x[:, 11], z=x[:, 2])
+        return rec.StateSamples(
+            source=f"fused ({self.config.source})",
+            t_ns=tr.t_ns,
+            x=x[:, 0],
+            y=x[:, 1],
+            theta=x[:, 5],
+            v=x[:, 6],
+            omega=x[:, 11],
+            z=x[:, 2],
+        )
 
     def published_rows(self) -> np.ndarray:
         """Rows of ``states`` the live node would have published (once per period of ``frequency``)."""
@@ -209,8 +230,12 @@ class EkfRun:
                     measured[list(TWO_D_INDICES)] = False
                 innovation = r.innovation[rows]
                 measured &= np.isfinite(innovation).any(axis=0)
-                out[f"{sensor.display}_{pname}"] = (m.t_ns[rows], measured, innovation[:, measured].astype(np.float32),
-                                                     r.nis[rows].astype(np.float32))
+                out[f"{sensor.display}_{pname}"] = (
+                    m.t_ns[rows],
+                    measured,
+                    innovation[:, measured].astype(np.float32),
+                    r.nis[rows].astype(np.float32),
+                )
         return out
 
     def stat_sums(self) -> dict[int, SensorSums]:
@@ -237,18 +262,25 @@ class EkfRun:
                     measurements=int(sel.sum()),
                     used=int(np.count_nonzero(np.isin(r.status[sel], FUSED))),
                     rejected=int(np.count_nonzero(r.status[sel] == Status.REJECTED)),
-                    sq=(np.where(finite, innov, 0.0) ** 2).sum(axis=0), n=finite.sum(axis=0),
-                    nis=float(np.nansum(nis)), nis_n=int(np.isfinite(nis).sum()),
-                    dof=int(m.mask[sel].sum(axis=1)[judged].sum()), judged=int(judged.sum()),
+                    sq=(np.where(finite, innov, 0.0) ** 2).sum(axis=0),
+                    n=finite.sum(axis=0),
+                    nis=float(np.nansum(nis)),
+                    nis_n=int(np.isfinite(nis).sum()),
+                    dof=int(m.mask[sel].sum(axis=1)[judged].sum()),
+                    judged=int(judged.sum()),
                 )
             sums[i] = SensorSums(
-                measurements=int(rows.sum()), used=int(np.count_nonzero(np.isin(status, FUSED))),
+                measurements=int(rows.sum()),
+                used=int(np.count_nonzero(np.isin(status, FUSED))),
                 rejected=int(np.count_nonzero(status == Status.REJECTED)),
                 empty=int(np.count_nonzero(status == Status.EMPTY)),
-                dropped=Dropped(out_of_order=int(self.out_of_order.get(i, 0)),
-                                non_finite=int(np.count_nonzero(mine & (m.drop == DROP_NON_FINITE))),
-                                not_fused=int(np.count_nonzero(status == Status.PENDING))),
-                non_finite_elements=int(m.nonfinite[mine].sum()), parts=parts,
+                dropped=Dropped(
+                    out_of_order=int(self.out_of_order.get(i, 0)),
+                    non_finite=int(np.count_nonzero(mine & (m.drop == DROP_NON_FINITE))),
+                    not_fused=int(np.count_nonzero(status == Status.PENDING)),
+                ),
+                non_finite_elements=int(m.nonfinite[mine].sum()),
+                parts=parts,
             )
         return sums
 
@@ -274,17 +306,26 @@ def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict[int, S
     stats: dict[str, SensorStats] = {}
     for i, entry in sums.items():
         sensor = config.sensors[i]
-        out: SensorStats = {"label": sensor.display, "topic": topics.get(sensor.name),
-                            "measurements": entry.measurements, "used": entry.used, "rejected": entry.rejected,
-                            "empty": entry.empty, "dropped": dataclasses.asdict(entry.dropped),
-                            "non_finite_elements": entry.non_finite_elements, "parts": {}}
+        out: SensorStats = {
+            "label": sensor.display,
+            "topic": topics.get(sensor.name),
+            "measurements": entry.measurements,
+            "used": entry.used,
+            "rejected": entry.rejected,
+            "empty": entry.empty,
+            "dropped": dataclasses.asdict(entry.dropped),
+            "non_finite_elements": entry.non_finite_elements,
+            "parts": {},
+        }
         for pname in PART_NAMES:
             part = entry.parts.get(pname)
             if part is None:
                 continue
             rms = {STATE_NAMES[k]: float(np.sqrt(part.sq[k] / part.n[k])) for k in range(15) if part.n[k]}
             out["parts"][pname] = {
-                "measurements": part.measurements, "used": part.used, "rejected": part.rejected,
+                "measurements": part.measurements,
+                "used": part.used,
+                "rejected": part.rejected,
                 "innovation_rms": rms,
                 "nis_mean": part.nis / part.nis_n if part.nis_n else None,
                 "nis_dof_mean": part.dof / part.judged if part.judged else None,
@@ -296,16 +337,20 @@ def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict[int, S
 def describe_drops(sensor: SensorStats) -> str:
     """One input's ``sensor_stats`` entry: what preparation left out of it, by reason ("0": nothing)."""
     d = sensor.get("dropped") or {}
-    words = {"out_of_order": "stamped older than an earlier message", "non_finite": "with nothing finite",
-             "not_fused": "never fused"}
+    words = {
+        "out_of_order": "stamped older than an earlier message",
+        "non_finite": "with nothing finite",
+        "not_fused": "never fused",
+    }
     parts = [f"{n} {words.get(k, k)}" for k, n in d.items() if n]
     if sensor.get("non_finite_elements"):
         parts.append(f"{sensor['non_finite_elements']} NaN/inf elements left out")
     return ", ".join(parts) or "0"
 
 
-def drop_notes(config: EkfConfig, topics: dict[str, str], messages: dict[int, int],
-               sums: dict[int, SensorSums]) -> list[str]:
+def drop_notes(
+    config: EkfConfig, topics: dict[str, str], messages: dict[int, int], sums: dict[int, SensorSums]
+) -> list[str]:
     """Notes on what preparation dropped (``messages``: sensor index -> messages its topic delivered):
     one per sensor, and a loud one where most of a topic's stamps go backwards."""
     notes = []
@@ -314,19 +359,27 @@ def drop_notes(config: EkfConfig, topics: dict[str, str], messages: dict[int, in
         what = f"{sensor.display} ({topics.get(sensor.name)})"
         late, total = entry.dropped.out_of_order, messages.get(i, 0)
         if late and total and late * 2 > total:
-            notes.append(f"WARNING: {what}: {late} of {total} messages dropped because their header stamps go "
-                         "backwards (each older than an earlier message of the topic, which robot_localization "
-                         "drops); the fusion used the rest only (--time log orders by arrival instead)")
+            notes.append(
+                f"WARNING: {what}: {late} of {total} messages dropped because their header stamps go "
+                "backwards (each older than an earlier message of the topic, which robot_localization "
+                "drops); the fusion used the rest only (--time log orders by arrival instead)"
+            )
         elif late:
-            notes.append(f"{what}: {late} of {total} messages dropped, stamped older than an earlier message of "
-                         "the topic (as robot_localization drops them)")
+            notes.append(
+                f"{what}: {late} of {total} messages dropped, stamped older than an earlier message of "
+                "the topic (as robot_localization drops them)"
+            )
         void, elements = entry.dropped.non_finite, entry.non_finite_elements
         if elements:
-            notes.append(f"{what}: {elements} NaN/inf measurement elements left out"
-                         + (f"; {void} measurements had nothing finite and were dropped" if void else ""))
+            notes.append(
+                f"{what}: {elements} NaN/inf measurement elements left out"
+                + (f"; {void} measurements had nothing finite and were dropped" if void else "")
+            )
         if entry.dropped.not_fused:
-            notes.append(f"{what}: {entry.dropped.not_fused} measurements never fused (the timer emulation "
-                         "ended before their stamps)")
+            notes.append(
+                f"{what}: {entry.dropped.not_fused} measurements never fused (the timer emulation "
+                "ended before their stamps)"
+            )
     return notes
 
 
@@ -364,9 +417,14 @@ def control_inputs(cfg: EkfConfig, commands: rec.TwistSamples, schedule: Schedul
     age = np.where(valid, schedule.t_ns - t_cmd[np.maximum(j, 0)], np.iinfo(np.int64).max)
     fresh = valid & (age < int(round(c.timeout * 1e9)))
     command[fresh] = values[j[fresh]]
-    return ControlInputs(command, np.asarray(c.config, bool), np.asarray(c.acceleration_limits),
-                         np.asarray(c.acceleration_gains), np.asarray(c.deceleration_limits),
-                         np.asarray(c.deceleration_gains))
+    return ControlInputs(
+        command,
+        np.asarray(c.config, bool),
+        np.asarray(c.acceleration_limits),
+        np.asarray(c.acceleration_gains),
+        np.asarray(c.deceleration_limits),
+        np.asarray(c.deceleration_gains),
+    )
 
 
 def check_engine(engine: str) -> None:
@@ -403,8 +461,13 @@ def replay_ekf(
     for _i, s, t in resolved:
         fused.setdefault(t, set()).update(n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on)
     series = faults_mod.apply(
-        faults, series, {s.name: t for _i, s, t in resolved}, roles or RoleMap({}, {}), start_ns,
-        labels={s.label: s.name for _i, s, _t in resolved if s.label}, fused=fused,
+        faults,
+        series,
+        {s.name: t for _i, s, t in resolved},
+        roles or RoleMap({}, {}),
+        start_ns,
+        labels={s.label: s.name for _i, s, _t in resolved if s.label},
+        fused=fused,
     )
     parts: list[Measurements] = []
     for i, sensor, topic in resolved:
@@ -424,17 +487,30 @@ def replay_ekf(
         offset = offsets[0] if offsets else 0  # commands arrive on log time; stamps may be another clock
         control = control_inputs(cfg, commands, schedule, offset)
     inputs = ProcessInputs(
-        x0=np.asarray(cfg.initial_state, float), P0=np.asarray(cfg.initial_estimate_covariance, float),
-        Q=np.asarray(cfg.process_noise_covariance, float), dynamic_q=cfg.dynamic_process_noise_covariance,
-        gravity=cfg.gravitational_acceleration, control=control,
+        x0=np.asarray(cfg.initial_state, float),
+        P0=np.asarray(cfg.initial_estimate_covariance, float),
+        Q=np.asarray(cfg.process_noise_covariance, float),
+        dynamic_q=cfg.dynamic_process_noise_covariance,
+        gravity=cfg.gravitational_acceleration,
+        control=control,
     )
     if engine == "fast":
         from ddr_replay.estimation import engine_fast as eng
     else:
         from ddr_replay.estimation import engine_filterpy as eng
     result = eng.run(meas, schedule, inputs)
-    run = EkfRun(cfg, {s.name: t for _i, s, t in resolved}, meas, schedule, result, engine,
-                 time.perf_counter() - start, list(cfg.notes) + list(notes), arrival_offset,
-                 out_of_order=out_of_order, derived=tuple(t for t in topics if t in set(derived)))
+    run = EkfRun(
+        cfg,
+        {s.name: t for _i, s, t in resolved},
+        meas,
+        schedule,
+        result,
+        engine,
+        time.perf_counter() - start,
+        list(cfg.notes) + list(notes),
+        arrival_offset,
+        out_of_order=out_of_order,
+        derived=tuple(t for t in topics if t in set(derived)),
+    )
     run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
     return run

@@ -116,5 +116,6 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
             published = last
         if tick > end + 10 * int(period):  # stamps far in the future of every arrival never get fused
             break
-    return Schedule(np.asarray(kinds, np.int64), np.asarray(index, np.int64), np.asarray(times, np.int64),
-                    np.asarray(output, bool))
+    return Schedule(
+        np.asarray(kinds, np.int64), np.asarray(index, np.int64), np.asarray(times, np.int64), np.asarray(output, bool)
+    )

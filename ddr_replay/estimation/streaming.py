@@ -20,14 +20,17 @@ from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 
 
 class StreamingEkf:
-    def __init__(self, cfg: EkfConfig, inputs: list[tuple[int, SensorConfig, str]], frames: Frames,
-                 engine: str = "fast") -> None:
+    def __init__(
+        self, cfg: EkfConfig, inputs: list[tuple[int, SensorConfig, str]], frames: Frames, engine: str = "fast"
+    ) -> None:
         self.cfg = cfg
         self.inputs = inputs
         self.frames = frames
         self.state = ProcessInputs(
-            x0=np.asarray(cfg.initial_state, float).copy(), P0=np.asarray(cfg.initial_estimate_covariance, float).copy(),
-            Q=np.asarray(cfg.process_noise_covariance, float), dynamic_q=cfg.dynamic_process_noise_covariance,
+            x0=np.asarray(cfg.initial_state, float).copy(),
+            P0=np.asarray(cfg.initial_estimate_covariance, float).copy(),
+            Q=np.asarray(cfg.process_noise_covariance, float),
+            dynamic_q=cfg.dynamic_process_noise_covariance,
             gravity=cfg.gravitational_acceleration,
         )
         if engine == "fast":
@@ -83,7 +86,9 @@ class StreamingEkf:
             for m in prepare_sensor(chunk, sensor, index, self.cfg, self.frames):
                 keep = np.flatnonzero(m.seq >= c)
                 m = m.take(keep)
-                parts.append(Measurements(*(getattr(m, f) if f != "seq" else m.seq + offset for f in m.__dataclass_fields__)))
+                parts.append(
+                    Measurements(*(getattr(m, f) if f != "seq" else m.seq + offset for f in m.__dataclass_fields__))
+                )
         for topic, new in batches.items():
             context = self._context[topic]
             chunk = new if context is None else type(new).concat([context, new])
@@ -101,8 +106,9 @@ class StreamingEkf:
             # a later period) is known when it is fused.
             if self._origin is None:
                 self._origin = int(meas.t_ns.min())  # nothing later can be stamped before it
-            late = (publication_period(meas.t_ns, self._origin, self.cfg)
-                    >= publication_period(np.int64(before_ns), self._origin, self.cfg))
+            late = publication_period(meas.t_ns, self._origin, self.cfg) >= publication_period(
+                np.int64(before_ns), self._origin, self.cfg
+            )
             if late.any():
                 self._carry = meas.take(np.flatnonzero(late))
                 meas = meas.take(np.flatnonzero(~late))
@@ -111,7 +117,12 @@ class StreamingEkf:
             result = self._engine.run(meas, schedule, self.state)
             self.batch = (meas, schedule, result)
             self.state = ProcessInputs(
-                x0=result.final_x, P0=result.final_P, Q=self.state.Q, dynamic_q=self.state.dynamic_q,
-                gravity=self.state.gravity, initialized=result.initialized, last_t_ns=result.last_t_ns,
+                x0=result.final_x,
+                P0=result.final_P,
+                Q=self.state.Q,
+                dynamic_q=self.state.dynamic_q,
+                gravity=self.state.gravity,
+                initialized=result.initialized,
+                last_t_ns=result.last_t_ns,
             )
         return self.state.x0

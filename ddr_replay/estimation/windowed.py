@@ -62,8 +62,16 @@ class WindowedEkf:
     deliver (None: unknown, waited for until the end); ``pipeline.estimating.windowed_ekf`` makes one
     for a log."""
 
-    def __init__(self, cfg: EkfConfig, resolved: Resolved, frames: Frames, counts: Mapping[str, int | None], *,
-                 notes: Sequence[str] = (), engine: Engine = "fast") -> None:
+    def __init__(
+        self,
+        cfg: EkfConfig,
+        resolved: Resolved,
+        frames: Frames,
+        counts: Mapping[str, int | None],
+        *,
+        notes: Sequence[str] = (),
+        engine: Engine = "fast",
+    ) -> None:
         self.config = cfg
         self.notes = list(cfg.notes) + list(notes)
         self.topics = {s.name: t for _i, s, t in resolved}
@@ -129,8 +137,9 @@ class WindowedEkf:
         if self.stream.batch is None:
             return None
         meas, schedule, result = self.stream.batch
-        return EkfRun(self.config, self.topics, meas, schedule, result, self.engine, time.perf_counter() - start,
-                      self.notes)
+        return EkfRun(
+            self.config, self.topics, meas, schedule, result, self.engine, time.perf_counter() - start, self.notes
+        )
 
 
 STATE_FIELDS = ("t_ns", "x", "y", "theta", "v", "omega", "z")
@@ -190,16 +199,30 @@ class FusedRun:
         def make():
             parts = self._states
             cat = (lambda f: np.concatenate([getattr(p, f) for p in parts])) if parts else (lambda f: np.zeros(0))
-            return rec.StateSamples(source=f"fused ({self.config.source})", t_ns=cat("t_ns").astype(np.int64),
-                                    x=cat("x"), y=cat("y"), theta=cat("theta"), v=cat("v"), omega=cat("omega"), z=cat("z"))
+            return rec.StateSamples(
+                source=f"fused ({self.config.source})",
+                t_ns=cat("t_ns").astype(np.int64),
+                x=cat("x"),
+                y=cat("y"),
+                theta=cat("theta"),
+                v=cat("v"),
+                omega=cat("omega"),
+                z=cat("z"),
+            )
+
         return self._cached("states", make)
 
     def published_rows(self) -> np.ndarray:
         return np.concatenate(self._published) if self._published else np.zeros(0, np.int64)
 
     def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self._cached("cov", lambda: tuple(np.concatenate([c[k] for c in self._cov]) if self._cov
-                                                 else np.zeros((0,) + ((), (2,), (2, 2))[k]) for k in range(3)))
+        return self._cached(
+            "cov",
+            lambda: tuple(
+                np.concatenate([c[k] for c in self._cov]) if self._cov else np.zeros((0,) + ((), (2,), (2, 2))[k])
+                for k in range(3)
+            ),
+        )
 
     def rejected(self) -> tuple[np.ndarray, list[str]]:
         t = np.concatenate([r[0] for r in self._rejected]) if self._rejected else np.zeros(0, np.int64)
@@ -216,9 +239,14 @@ class FusedRun:
                     full = np.full((t.size, cols.size), np.nan, np.float32)
                     full[:, np.searchsorted(cols, np.flatnonzero(m))] = v
                     values.append(full)
-                out[label] = (np.concatenate([p[0] for p in parts]), measured, np.concatenate(values),
-                              np.concatenate([p[3] for p in parts]))
+                out[label] = (
+                    np.concatenate([p[0] for p in parts]),
+                    measured,
+                    np.concatenate(values),
+                    np.concatenate([p[3] for p in parts]),
+                )
             return out
+
         return self._cached("residuals", make)
 
     def _sums_with_drops(self) -> dict[int, SensorSums]:
@@ -232,8 +260,11 @@ class FusedRun:
 
     @property
     def notes(self) -> list[str]:
-        messages = {i: self._ekf.delivered[self.topics[s.name]] for i, s in enumerate(self.config.sensors)
-                    if s.name in self.topics}
+        messages = {
+            i: self._ekf.delivered[self.topics[s.name]]
+            for i, s in enumerate(self.config.sensors)
+            if s.name in self.topics
+        }
         return self._ekf.notes + drop_notes(self.config, self.topics, messages, self._sums_with_drops())
 
     def sensor_stats(self) -> dict[str, SensorStats]:
@@ -243,4 +274,3 @@ class FusedRun:
         if start_ns is None or "t_ns" not in self._final:
             return dict(self._final)
         return {**self._final, "t_from_start_s": (self._final["t_ns"] - start_ns) / 1e9}
-

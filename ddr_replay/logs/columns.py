@@ -186,7 +186,9 @@ def _decode_block(block: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:
             dtype = np.dtype(code)
             width = sum(c for _p, _f, c in members)
             # A (k, width) strided view of the run in every row, copied out row by row.
-            view = np.ndarray((k, width), dtype=dtype, buffer=flat, offset=offset, strides=(layout.size, dtype.itemsize))
+            view = np.ndarray(
+                (k, width), dtype=dtype, buffer=flat, offset=offset, strides=(layout.size, dtype.itemsize)
+            )
             values = view.copy() if dtype.isnative else view.astype(dtype.newbyteorder("="))
             for path, first, count in members:
                 if path.endswith("\0"):

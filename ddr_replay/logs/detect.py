@@ -19,7 +19,7 @@ STORAGE_SUFFIXES = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")
 
 
 def sniff(path: Path) -> str:
-    """"sqlite3", "mcap", "rosbag1", "zstd", "empty" or "unknown" for one file."""
+    """ "sqlite3", "mcap", "rosbag1", "zstd", "empty" or "unknown" for one file."""
     with path.open("rb") as f:
         head = f.read(16)
     if not head:
@@ -61,16 +61,18 @@ def _is_rosbag2_storage(path: Path) -> bool:
 
 
 def classify(path: Path) -> str:
-    """"rosbag2-folder", "sqlite3", "mcap" or "rosbag1"; raises LogError for anything else."""
+    """ "rosbag2-folder", "sqlite3", "mcap" or "rosbag1"; raises LogError for anything else."""
     if not path.exists():
         raise LogError("no such file or folder", path=path)
     if path.is_dir():
         if (path / "metadata.yaml").is_file():
             return "rosbag2-folder"
         entries = list(path.iterdir())
-        if (any(p.is_dir() and (p / "metadata.yaml").is_file() for p in entries)
-                or any(p.suffix == ".bag" for p in entries)
-                or any(p.suffix == ".mcap" and not _is_rosbag2_storage(p) for p in entries if p.is_file())):
+        if (
+            any(p.is_dir() and (p / "metadata.yaml").is_file() for p in entries)
+            or any(p.suffix == ".bag" for p in entries)
+            or any(p.suffix == ".mcap" and not _is_rosbag2_storage(p) for p in entries if p.is_file())
+        ):
             raise LogError("a folder of several logs, not one log", path=path)
         if storage_files_in(path):
             return "rosbag2-folder"  # its metadata.yaml is missing: the storage files are the log

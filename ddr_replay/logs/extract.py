@@ -116,11 +116,15 @@ EXTRACTORS: dict[str, tuple[type[rec.TimeSeries], bool, Callable[[Columns, int],
     "geometry_msgs/msg/Twist": (rec.TwistSamples, False, _twist("", None)),
     "geometry_msgs/msg/TwistStamped": (rec.TwistSamples, True, _twist("twist.", None)),
     "geometry_msgs/msg/TwistWithCovarianceStamped": (
-        rec.TwistSamples, True, _twist("twist.twist.", "twist.covariance"),
+        rec.TwistSamples,
+        True,
+        _twist("twist.twist.", "twist.covariance"),
     ),
     "geometry_msgs/msg/PoseStamped": (rec.PoseSamples, True, _pose("pose.", None)),
     "geometry_msgs/msg/PoseWithCovarianceStamped": (
-        rec.PoseSamples, True, _pose("pose.pose.", "pose.covariance"),
+        rec.PoseSamples,
+        True,
+        _pose("pose.pose.", "pose.covariance"),
     ),
     "irobot_create_msgs/msg/WheelVels": (rec.WheelVelsSamples, True, _wheel_vels),
     "irobot_create_msgs/msg/WheelTicks": (rec.WheelTicksSamples, True, _wheel_ticks),
@@ -155,8 +159,13 @@ def transform_rows(groups: list[Group]) -> tuple[np.ndarray, Columns]:
             parts["q"].append(_quat(cols, p + "transform.rotation"))
             k += 1
     if not rows:
-        empty = {"stamp": np.zeros(0, np.int64), "parent": np.zeros(0, object), "child": np.zeros(0, object),
-                 "t": np.zeros((0, 3)), "q": np.zeros((0, 4))}
+        empty = {
+            "stamp": np.zeros(0, np.int64),
+            "parent": np.zeros(0, object),
+            "child": np.zeros(0, object),
+            "t": np.zeros((0, 3)),
+            "q": np.zeros((0, 4)),
+        }
         return np.zeros(0, np.int64), empty
     position = np.concatenate(rows)
     order = np.argsort(position, kind="stable")  # message order, transforms of a message in order

@@ -134,7 +134,8 @@ class Log:
     @property
     def salvage_notes(self) -> list[str]:
         return [f"{s.path.name}: {s.salvage_note}" for s in self._storages if s.salvage_note] + [
-            f"{topic}: {n} undecodable messages skipped" for topic, n in self.skipped_messages.items()]
+            f"{topic}: {n} undecodable messages skipped" for topic, n in self.skipped_messages.items()
+        ]
 
     @property
     def scenario(self) -> dict | None:
@@ -172,8 +173,14 @@ class Log:
                     stamp_note = self._stamp_note(topic, first_raw, first_ns)
                     problem = "; ".join(p for p in (problem, stamp_note) if p) or None
                 info[name] = TopicInfo(
-                    name, topic.msgtype, count, first_ns, max(lasts) if lasts else None,
-                    decodable, problem, source,
+                    name,
+                    topic.msgtype,
+                    count,
+                    first_ns,
+                    max(lasts) if lasts else None,
+                    decodable,
+                    problem,
+                    source,
                 )
             self._info = info
             self._check_counts(info)
@@ -235,7 +242,9 @@ class Log:
             return
         self._raw.update(self._read_topics(wanted, lambda s, keys: s.read(keys)))
 
-    def _read_topics(self, names: Sequence[str], read: Callable[[Storage, list[int]], RawMessages]) -> dict[str, list[RawMessages]]:
+    def _read_topics(
+        self, names: Sequence[str], read: Callable[[Storage, list[int]], RawMessages]
+    ) -> dict[str, list[RawMessages]]:
         """``read(storage, channel keys)`` once per storage for all of ``names``, split by topic (one
         part per storage that holds the topic)."""
         by_storage: dict[int, dict[int, str]] = {}
@@ -315,8 +324,11 @@ class Log:
             groups = decode_columns(decoder, raw.data, bulk=bulk)
         except Exception as err:  # a message that does not decode names the topic
             if not self.options.salvage:
-                raise TopicError(f"topic {topic}: a message does not decode as {t.msgtype} ({err}); --salvage "
-                                 "skips such messages one by one", path=self.path) from None
+                raise TopicError(
+                    f"topic {topic}: a message does not decode as {t.msgtype} ({err}); --salvage "
+                    "skips such messages one by one",
+                    path=self.path,
+                ) from None
             raw = self._decodable_only(topic, decoder, raw, err)
             n = len(raw.data)
             groups = decode_columns(decoder, raw.data, bulk=bulk)
@@ -327,21 +339,37 @@ class Log:
         cols = (merge_groups(groups, n, ragged=entry is None) if n else None) or {}
         if entry is None:
             header_ns, frame_id = header_fields(cols, n, "header.stamp.sec" in cols)
-            fields = {k: v for k, v in cols.items() if not k.startswith("header.")} if "header.stamp.sec" in cols else cols
+            fields = (
+                {k: v for k, v in cols.items() if not k.startswith("header.")} if "header.stamp.sec" in cols else cols
+            )
             series: rec.TimeSeries = rec.GenericSamples(
-                topic=topic, msgtype=t.msgtype, time_source="log", t_ns=raw.log_ns, header_ns=header_ns,
-                log_ns=raw.log_ns, frame_id=frame_id, fields=fields,
+                topic=topic,
+                msgtype=t.msgtype,
+                time_source="log",
+                t_ns=raw.log_ns,
+                header_ns=header_ns,
+                log_ns=raw.log_ns,
+                frame_id=frame_id,
+                fields=fields,
             )
         else:
             cls, has_header, extract = entry
             header_ns, frame_id = header_fields(cols, n, has_header)
             fields = extract(cols, n) if n else _empty_fields(cls)
             series = cls(
-                topic=topic, msgtype=t.msgtype, time_source="log", t_ns=raw.log_ns, header_ns=header_ns,
-                log_ns=raw.log_ns, frame_id=frame_id, **fields,
+                topic=topic,
+                msgtype=t.msgtype,
+                time_source="log",
+                t_ns=raw.log_ns,
+                header_ns=header_ns,
+                log_ns=raw.log_ns,
+                frame_id=frame_id,
+                **fields,
             )
         series = self._offset(series)
-        return clock.order_by(series, time, has_header=entry[1] if entry else "header.stamp.sec" in cols, where=self.path)
+        return clock.order_by(
+            series, time, has_header=entry[1] if entry else "header.stamp.sec" in cols, where=self.path
+        )
 
     @property
     def can_read_windows(self) -> bool:
@@ -349,7 +377,9 @@ class Log:
         table); a ROS 1 bag or a salvaged log would be read whole for every window."""
         return bool(self._storages) and all(s.can_read_ranges for s in self._storages)
 
-    def windows(self, topics: Sequence[str], *, seconds: float = 30.0, time: str = "header") -> Iterator[dict[str, rec.TimeSeries]]:
+    def windows(
+        self, topics: Sequence[str], *, seconds: float = 30.0, time: str = "header"
+    ) -> Iterator[dict[str, rec.TimeSeries]]:
         """The messages of ``topics`` window by window of log time (``seconds`` each, from the first
         message), decoded as ``read`` decodes them but not kept: one pass over a long log in bounded
         memory. Each window's series is ordered by ``time`` within the window."""
@@ -374,8 +404,11 @@ class Log:
     def transforms(self, *, time: str = "header", static_only: bool = False) -> rec.TransformSamples | None:
         """/tf and /tf_static (any namespace) as one record, or None when the log has neither;
         ``static_only``: the /tf_static topics alone."""
-        names = [n for n, t in self._topics.items() if t.msgtype == TF_TYPE and not t.skipped
-                 and (not static_only or n.rstrip("/").endswith("tf_static"))]
+        names = [
+            n
+            for n, t in self._topics.items()
+            if t.msgtype == TF_TYPE and not t.skipped and (not static_only or n.rstrip("/").endswith("tf_static"))
+        ]
         if not names:
             return None
         parts = [self.read(n, time=time) for n in names]
@@ -387,8 +420,16 @@ class Log:
         log_ns = raw.log_ns[position] if position.size else np.zeros(0, np.int64)
         is_static = topic.rstrip("/").endswith("tf_static")
         series = rec.TransformSamples(
-            topic=topic, msgtype=TF_TYPE, time_source="log", t_ns=log_ns, header_ns=c["stamp"], log_ns=log_ns,
-            frame_id=c["parent"], child_frame_id=c["child"], translation=c["t"], rotation=c["q"],
+            topic=topic,
+            msgtype=TF_TYPE,
+            time_source="log",
+            t_ns=log_ns,
+            header_ns=c["stamp"],
+            log_ns=log_ns,
+            frame_id=c["parent"],
+            child_frame_id=c["child"],
+            translation=c["t"],
+            rotation=c["q"],
             is_static=np.full(position.size, is_static),
         )
         return clock.order_by(self._offset(series), time, has_header=True, where=self.path)
@@ -431,8 +472,10 @@ class Log:
             except Exception:  # damaged bytes fail in any way
                 continue
         bad = len(raw.data) - len(ok)
-        note = (f"topic {topic}: {bad} of {len(raw.data)} messages do not decode as {self._require(topic).msgtype} "
-                f"({type(err).__name__}); skipped (--salvage)")
+        note = (
+            f"topic {topic}: {bad} of {len(raw.data)} messages do not decode as {self._require(topic).msgtype} "
+            f"({type(err).__name__}); skipped (--salvage)"
+        )
         self._note(note)
         self.skipped_messages[topic] = bad
         log.warning("%s: %s", self.path, note)
@@ -504,8 +547,9 @@ class Log:
             self._storages[i] = salvaged
             self._info = None
             if sum(s.quick_stats()[0] for s in self._storages) == 0:
-                raise LogDamagedError(f"--salvage recovered no message: {salvaged.path.name}: {salvaged.salvage_note}",
-                                      path=self.path)
+                raise LogDamagedError(
+                    f"--salvage recovered no message: {salvaged.path.name}: {salvaged.salvage_note}", path=self.path
+                )
             log.warning("%s: --salvage %s: %s", self.path, salvaged.path.name, salvaged.salvage_note)
             return fn(salvaged)
 
@@ -518,10 +562,21 @@ class Log:
 def _empty_fields(cls: type[rec.TimeSeries]) -> dict:
     import dataclasses
 
-    shapes = {"position": (0, 3), "orientation": (0, 4), "linear_velocity": (0, 3), "angular_velocity": (0, 3),
-              "linear": (0, 3), "angular": (0, 3), "linear_acceleration": (0, 3), "pose_covariance": (0, 6, 6),
-              "twist_covariance": (0, 6, 6), "covariance": (0, 6, 6), "orientation_covariance": (0, 3, 3),
-              "angular_velocity_covariance": (0, 3, 3), "linear_acceleration_covariance": (0, 3, 3)}
+    shapes = {
+        "position": (0, 3),
+        "orientation": (0, 4),
+        "linear_velocity": (0, 3),
+        "angular_velocity": (0, 3),
+        "linear": (0, 3),
+        "angular": (0, 3),
+        "linear_acceleration": (0, 3),
+        "pose_covariance": (0, 6, 6),
+        "twist_covariance": (0, 6, 6),
+        "covariance": (0, 6, 6),
+        "orientation_covariance": (0, 3, 3),
+        "angular_velocity_covariance": (0, 3, 3),
+        "linear_acceleration_covariance": (0, 3, 3),
+    }
     base = {f.name for f in dataclasses.fields(rec.TimeSeries)}
     out = {}
     for f in dataclasses.fields(cls):
@@ -534,13 +589,17 @@ def _empty_fields(cls: type[rec.TimeSeries]) -> dict:
 def _concat_transforms(parts: list[rec.TransformSamples]) -> rec.TransformSamples:
     if len(parts) == 1:
         return parts[0]
-    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in (
-        "t_ns", "header_ns", "log_ns", "frame_id", "child_frame_id", "translation", "rotation", "is_static")}
+    cat = {
+        k: np.concatenate([getattr(p, k) for p in parts])
+        for k in ("t_ns", "header_ns", "log_ns", "frame_id", "child_frame_id", "translation", "rotation", "is_static")
+    }
     order = np.argsort(cat["t_ns"], kind="stable")
     sources = {p.time_source for p in parts}
     return rec.TransformSamples(
-        topic=",".join(p.topic for p in parts), msgtype=TF_TYPE,
-        time_source=sources.pop() if len(sources) == 1 else "mixed", **{k: v[order] for k, v in cat.items()},
+        topic=",".join(p.topic for p in parts),
+        msgtype=TF_TYPE,
+        time_source=sources.pop() if len(sources) == 1 else "mixed",
+        **{k: v[order] for k, v in cat.items()},
     )
 
 
@@ -631,8 +690,9 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
         files = folder_info.files
         if not files:
             why = [p for p in folder_info.problems if p.startswith("metadata.yaml names storage file")]
-            raise LogError("rosbag2 folder holds no storage file (.db3 or .mcap)" + "".join(f"; {w}" for w in why),
-                           path=folder)
+            raise LogError(
+                "rosbag2 folder holds no storage file (.db3 or .mcap)" + "".join(f"; {w}" for w in why), path=folder
+            )
         if folder_info.compression_mode == "file":
             tmp = make_tmpdir()
             files = decompress_files(files, Path(tmp.name))
@@ -670,9 +730,17 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
             )
 
     result = Log(
-        path=path, format=fmt, storage=storage_kind, files=list(files), options=options, problems=problems,
-        custom_data=custom, ros_distro=folder_info.ros_distro if folder_info else None,
-        _storages=storages, _folder=folder_info, _tmp=tmp,
+        path=path,
+        format=fmt,
+        storage=storage_kind,
+        files=list(files),
+        options=options,
+        problems=problems,
+        custom_data=custom,
+        ros_distro=folder_info.ros_distro if folder_info else None,
+        _storages=storages,
+        _folder=folder_info,
+        _tmp=tmp,
         _compressed_messages=bool(folder_info and folder_info.compression_mode == "message"),
     )
     result._topics = _group_topics(storages)
@@ -681,8 +749,11 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
     missing = [spec for spec, _s in options.time_offsets if topic_of(spec) not in result._topics]
     if missing:
         result.close()
-        raise TopicError(f"--time-offset {missing[0]}: no topic {topic_of(missing[0])} in this log (topics: "
-                         f"{', '.join(sorted(result._topics)) or 'none'})", path=path)
+        raise TopicError(
+            f"--time-offset {missing[0]}: no topic {topic_of(missing[0])} in this log (topics: "
+            f"{', '.join(sorted(result._topics)) or 'none'})",
+            path=path,
+        )
     notes = result.salvage_notes
     if notes and result.quick_summary()[0] == 0:
         result.close()

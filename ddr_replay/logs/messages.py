@@ -41,7 +41,9 @@ class MessageFactory:
         return self._t("geometry_msgs/msg/Quaternion")(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
     def pose(self, position: Sequence[float], orientation: Sequence[float]):
-        return self._t("geometry_msgs/msg/Pose")(position=self.point(position), orientation=self.quaternion(orientation))
+        return self._t("geometry_msgs/msg/Pose")(
+            position=self.point(position), orientation=self.quaternion(orientation)
+        )
 
     def twist(self, linear: Sequence[float], angular: Sequence[float]):
         return self._t("geometry_msgs/msg/Twist")(linear=self.vector3(linear), angular=self.vector3(angular))
@@ -51,10 +53,17 @@ class MessageFactory:
         return np.zeros(k * k) if values is None else np.asarray(values, dtype=float).reshape(k * k)
 
     def odometry(
-        self, stamp_ns: int, *, frame_id: str = "odom", child_frame_id: str = "base_link",
-        position: Sequence[float] = (0, 0, 0), orientation: Sequence[float] = (0, 0, 0, 1),
-        linear: Sequence[float] = (0, 0, 0), angular: Sequence[float] = (0, 0, 0),
-        pose_covariance: Sequence[float] | None = None, twist_covariance: Sequence[float] | None = None,
+        self,
+        stamp_ns: int,
+        *,
+        frame_id: str = "odom",
+        child_frame_id: str = "base_link",
+        position: Sequence[float] = (0, 0, 0),
+        orientation: Sequence[float] = (0, 0, 0, 1),
+        linear: Sequence[float] = (0, 0, 0),
+        angular: Sequence[float] = (0, 0, 0),
+        pose_covariance: Sequence[float] | None = None,
+        twist_covariance: Sequence[float] | None = None,
     ):
         return self._t("nav_msgs/msg/Odometry")(
             header=self.header(stamp_ns, frame_id),
@@ -69,13 +78,22 @@ class MessageFactory:
 
     def odometry_2d(self, stamp_ns: int, x: float, y: float, yaw: float, vx: float, wz: float, **kw):
         return self.odometry(
-            stamp_ns, position=(x, y, 0.0), orientation=tuple(geometry.from_rpy(0.0, 0.0, yaw)),
-            linear=(vx, 0.0, 0.0), angular=(0.0, 0.0, wz), **kw,
+            stamp_ns,
+            position=(x, y, 0.0),
+            orientation=tuple(geometry.from_rpy(0.0, 0.0, yaw)),
+            linear=(vx, 0.0, 0.0),
+            angular=(0.0, 0.0, wz),
+            **kw,
         )
 
     def imu(
-        self, stamp_ns: int, *, frame_id: str = "imu_link", orientation: Sequence[float] = (0, 0, 0, 1),
-        angular_velocity: Sequence[float] = (0, 0, 0), linear_acceleration: Sequence[float] = (0, 0, 9.80665),
+        self,
+        stamp_ns: int,
+        *,
+        frame_id: str = "imu_link",
+        orientation: Sequence[float] = (0, 0, 0, 1),
+        angular_velocity: Sequence[float] = (0, 0, 0),
+        linear_acceleration: Sequence[float] = (0, 0, 9.80665),
         orientation_covariance: Sequence[float] | None = None,
         angular_velocity_covariance: Sequence[float] | None = None,
         linear_acceleration_covariance: Sequence[float] | None = None,
@@ -91,54 +109,95 @@ class MessageFactory:
         )
 
     def twist_stamped(self, stamp_ns: int, linear, angular, frame_id: str = "base_link"):
-        return self._t("geometry_msgs/msg/TwistStamped")(header=self.header(stamp_ns, frame_id), twist=self.twist(linear, angular))
+        return self._t("geometry_msgs/msg/TwistStamped")(
+            header=self.header(stamp_ns, frame_id), twist=self.twist(linear, angular)
+        )
 
-    def twist_with_covariance_stamped(self, stamp_ns: int, linear, angular, covariance=None, frame_id: str = "base_link"):
+    def twist_with_covariance_stamped(
+        self, stamp_ns: int, linear, angular, covariance=None, frame_id: str = "base_link"
+    ):
         return self._t("geometry_msgs/msg/TwistWithCovarianceStamped")(
             header=self.header(stamp_ns, frame_id),
-            twist=self._t("geometry_msgs/msg/TwistWithCovariance")(twist=self.twist(linear, angular), covariance=self._cov(covariance, 6)),
+            twist=self._t("geometry_msgs/msg/TwistWithCovariance")(
+                twist=self.twist(linear, angular), covariance=self._cov(covariance, 6)
+            ),
         )
 
     def pose_stamped(self, stamp_ns: int, position, orientation, frame_id: str = "map"):
-        return self._t("geometry_msgs/msg/PoseStamped")(header=self.header(stamp_ns, frame_id), pose=self.pose(position, orientation))
+        return self._t("geometry_msgs/msg/PoseStamped")(
+            header=self.header(stamp_ns, frame_id), pose=self.pose(position, orientation)
+        )
 
-    def pose_with_covariance_stamped(self, stamp_ns: int, position, orientation, covariance=None, frame_id: str = "map"):
+    def pose_with_covariance_stamped(
+        self, stamp_ns: int, position, orientation, covariance=None, frame_id: str = "map"
+    ):
         return self._t("geometry_msgs/msg/PoseWithCovarianceStamped")(
             header=self.header(stamp_ns, frame_id),
-            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(pose=self.pose(position, orientation), covariance=self._cov(covariance, 6)),
+            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(
+                pose=self.pose(position, orientation), covariance=self._cov(covariance, 6)
+            ),
         )
 
     def transform_stamped(self, stamp_ns: int, parent: str, child: str, translation, rotation):
         return self._t("geometry_msgs/msg/TransformStamped")(
             header=self.header(stamp_ns, parent),
             child_frame_id=child,
-            transform=self._t("geometry_msgs/msg/Transform")(translation=self.vector3(translation), rotation=self.quaternion(rotation)),
+            transform=self._t("geometry_msgs/msg/Transform")(
+                translation=self.vector3(translation), rotation=self.quaternion(rotation)
+            ),
         )
 
     def tf_message(self, transforms: list):
         return self._t("tf2_msgs/msg/TFMessage")(transforms=transforms)
 
     def wheel_vels(self, stamp_ns: int, left: float, right: float, frame_id: str = "base_link"):
-        return self._t("irobot_create_msgs/msg/WheelVels")(header=self.header(stamp_ns, frame_id), velocity_left=float(left), velocity_right=float(right))
+        return self._t("irobot_create_msgs/msg/WheelVels")(
+            header=self.header(stamp_ns, frame_id), velocity_left=float(left), velocity_right=float(right)
+        )
 
     def wheel_ticks(self, stamp_ns: int, left: int, right: int, frame_id: str = "base_link"):
-        return self._t("irobot_create_msgs/msg/WheelTicks")(header=self.header(stamp_ns, frame_id), ticks_left=int(left), ticks_right=int(right))
+        return self._t("irobot_create_msgs/msg/WheelTicks")(
+            header=self.header(stamp_ns, frame_id), ticks_left=int(left), ticks_right=int(right)
+        )
 
     def mouse(self, stamp_ns: int, x: float, y: float, frame: int, squal: int, frame_id: str = "mouse"):
         return self._t("irobot_create_msgs/msg/Mouse")(
-            header=self.header(stamp_ns, frame_id), integrated_x=float(x), integrated_y=float(y), frame_id=int(frame), last_squal=int(squal)
+            header=self.header(stamp_ns, frame_id),
+            integrated_x=float(x),
+            integrated_y=float(y),
+            frame_id=int(frame),
+            last_squal=int(squal),
         )
 
-    def laser_scan(self, stamp_ns: int, *, frame_id: str = "laser", angle_min: float = -np.pi, angle_max: float = np.pi,
-                   angle_increment: float = 0.0, time_increment: float = 0.0, scan_time: float = 0.0,
-                   range_min: float = 0.0, range_max: float = 0.0, ranges: Sequence[float] = (),
-                   intensities: Sequence[float] = ()):
+    def laser_scan(
+        self,
+        stamp_ns: int,
+        *,
+        frame_id: str = "laser",
+        angle_min: float = -np.pi,
+        angle_max: float = np.pi,
+        angle_increment: float = 0.0,
+        time_increment: float = 0.0,
+        scan_time: float = 0.0,
+        range_min: float = 0.0,
+        range_max: float = 0.0,
+        ranges: Sequence[float] = (),
+        intensities: Sequence[float] = (),
+    ):
         return self._t("sensor_msgs/msg/LaserScan")(
-            header=self.header(stamp_ns, frame_id), angle_min=float(angle_min), angle_max=float(angle_max),
-            angle_increment=float(angle_increment), time_increment=float(time_increment), scan_time=float(scan_time),
-            range_min=float(range_min), range_max=float(range_max), ranges=np.asarray(ranges, np.float32),
+            header=self.header(stamp_ns, frame_id),
+            angle_min=float(angle_min),
+            angle_max=float(angle_max),
+            angle_increment=float(angle_increment),
+            time_increment=float(time_increment),
+            scan_time=float(scan_time),
+            range_min=float(range_min),
+            range_max=float(range_max),
+            ranges=np.asarray(ranges, np.float32),
             intensities=np.asarray(intensities, np.float32),
         )
 
     def slip_status(self, stamp_ns: int, slipping: bool, frame_id: str = "base_link"):
-        return self._t("irobot_create_msgs/msg/SlipStatus")(header=self.header(stamp_ns, frame_id), is_slipping=bool(slipping))
+        return self._t("irobot_create_msgs/msg/SlipStatus")(
+            header=self.header(stamp_ns, frame_id), is_slipping=bool(slipping)
+        )

@@ -38,9 +38,10 @@ def offsets_of(value, where: str, path=None) -> tuple[tuple[str, float], ...]:
     if value is None:
         return ()
     if not isinstance(value, Mapping):
-        raise ConfigError(f"{where} {value!r}: a table of topic = seconds, e.g. {{ \"/imu\" = 0.03 }}", path=path)
-    return tuple((str(k), number(v, f"{where}.{k}", low=-MAX_OFFSET_S, high=MAX_OFFSET_S, path=path))
-                 for k, v in value.items())
+        raise ConfigError(f'{where} {value!r}: a table of topic = seconds, e.g. {{ "/imu" = 0.03 }}', path=path)
+    return tuple(
+        (str(k), number(v, f"{where}.{k}", low=-MAX_OFFSET_S, high=MAX_OFFSET_S, path=path)) for k, v in value.items()
+    )
 
 
 def topic_of(spec: str) -> str:

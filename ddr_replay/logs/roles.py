@@ -124,8 +124,9 @@ def detect_roles(
             if role in chosen:
                 continue
             for candidate in candidates:
-                hits = sorted(t for t in topics if _matches(t, candidate) and t not in taken
-                              and topics[t] in ROLE_TYPES[role])
+                hits = sorted(
+                    t for t in topics if _matches(t, candidate) and t not in taken and topics[t] in ROLE_TYPES[role]
+                )
                 if hits:
                     chosen[role], how[role] = hits[0], f"profile {profile}"
                     taken.add(hits[0])
@@ -137,8 +138,12 @@ def detect_roles(
             continue
         fits = [t for t in sorted(topics) if t not in taken and topics[t] in ROLE_TYPES[role]]
         if role == "wheel_odom":
-            fits = [t for t in fits if not (_words(t) & set(_NOT_WHEEL))
-                    and not any(_words(t) & set(_HINTS[r]) for r in ("ground_truth", "lidar_odom", "visual_odom"))]
+            fits = [
+                t
+                for t in fits
+                if not (_words(t) & set(_NOT_WHEEL))
+                and not any(_words(t) & set(_HINTS[r]) for r in ("ground_truth", "lidar_odom", "visual_odom"))
+            ]
         hinted = [t for t in fits if _words(t) & set(_HINTS.get(role, ()))]
         pick = None
         if hinted:

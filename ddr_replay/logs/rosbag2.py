@@ -49,7 +49,9 @@ def read_folder(folder: Path) -> FolderInfo:
             doc = load_yaml(read_text(meta_path), where="metadata.yaml", path=meta_path)
             meta = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
             if not isinstance(meta, dict) or not meta:
-                info.problems.append("metadata.yaml has no rosbag2_bagfile_information; reading the storage files directly")
+                info.problems.append(
+                    "metadata.yaml has no rosbag2_bagfile_information; reading the storage files directly"
+                )
                 meta = {}
         except ConfigError as err:  # not YAML, or beyond the loader's bounds (an alias bomb, deep nesting)
             what = f"is {err.message}" if err.message.startswith("not valid") else f"unusable ({err.message})"
@@ -61,7 +63,9 @@ def read_folder(folder: Path) -> FolderInfo:
     if isinstance(version, int):
         info.version = version
         if version not in SUPPORTED_VERSIONS:
-            info.problems.append(f"metadata.yaml version {version} is newer than the known 1-9; reading the storage directly")
+            info.problems.append(
+                f"metadata.yaml version {version} is newer than the known 1-9; reading the storage directly"
+            )
     if isinstance(meta.get("storage_identifier"), str):
         info.storage_identifier = meta["storage_identifier"]
     if isinstance(meta.get("ros_distro"), str) and meta["ros_distro"]:
@@ -82,9 +86,18 @@ def read_folder(folder: Path) -> FolderInfo:
     listed = [folder / PurePath(str(p)).name for p in meta.get("relative_file_paths") or []]
     missing = [p for p in listed if not p.is_file()]
     for p in missing:
-        what = ("a folder, not a file" if p.is_dir() else "a broken symbolic link" if p.is_symlink()
-                else "not a regular file" if p.exists() else "does not exist")
-        info.problems.append(f"metadata.yaml names storage file {p.name}, which " + ("is " if what[0] != "d" else "") + what)
+        what = (
+            "a folder, not a file"
+            if p.is_dir()
+            else "a broken symbolic link"
+            if p.is_symlink()
+            else "not a regular file"
+            if p.exists()
+            else "does not exist"
+        )
+        info.problems.append(
+            f"metadata.yaml names storage file {p.name}, which " + ("is " if what[0] != "d" else "") + what
+        )
     if listed and not missing:
         info.files = listed
     else:

@@ -57,7 +57,9 @@ def to_scan_samples(series: rec.GenericSamples) -> rec.ScanSamples:
         k = min(intensities.shape[1], ranges.shape[1])
         padded[:, :k] = intensities[:, :k]
         intensities = padded
-    base = {k: getattr(series, k) for k in ("topic", "msgtype", "time_source", "t_ns", "header_ns", "log_ns", "frame_id")}
+    base = {
+        k: getattr(series, k) for k in ("topic", "msgtype", "time_source", "t_ns", "header_ns", "log_ns", "frame_id")
+    }
     return rec.ScanSamples(**base, **scalars, beams=beams, ranges=ranges, intensities=intensities)
 
 

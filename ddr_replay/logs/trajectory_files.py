@@ -36,8 +36,9 @@ def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             continue
         fields = line.replace(",", " ").split()
         if len(fields) != 8:
-            raise UsageError(f"line {lineno} has {len(fields)} fields; TUM rows are 'timestamp tx ty tz qx qy qz qw' (8)",
-                             path=path)
+            raise UsageError(
+                f"line {lineno} has {len(fields)} fields; TUM rows are 'timestamp tx ty tz qx qy qz qw' (8)", path=path
+            )
         try:
             rows.append([float(f) for f in fields])
         except ValueError:
@@ -62,12 +63,18 @@ def read_table(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     try:
         frame = pd.read_parquet(path) if path.suffix.lower() == ".parquet" else pd.read_csv(path)
     except Exception as err:  # pandas and pyarrow raise many types for a file that is not a table
-        raise UsageError(f"not a readable {'Parquet' if path.suffix.lower() == '.parquet' else 'CSV'} table "
-                         f"({type(err).__name__}: {str(err).splitlines()[0][:80] if str(err) else ''})", path=path) from None
+        raise UsageError(
+            f"not a readable {'Parquet' if path.suffix.lower() == '.parquet' else 'CSV'} table "
+            f"({type(err).__name__}: {str(err).splitlines()[0][:80] if str(err) else ''})",
+            path=path,
+        ) from None
     missing = [c for c in ("t_ns", *TABLE_COLUMNS) if c not in frame.columns]
     if missing:
-        raise UsageError(f"columns {', '.join(missing)} missing; a pose table has t_ns, x, y, z, qx, qy, qz, qw "
-                         "(as `ddr-replay export` writes it)", path=path)
+        raise UsageError(
+            f"columns {', '.join(missing)} missing; a pose table has t_ns, x, y, z, qx, qy, qz, qw "
+            "(as `ddr-replay export` writes it)",
+            path=path,
+        )
     try:
         t_ns = frame["t_ns"].to_numpy(dtype=np.int64)
         values = frame[list(TABLE_COLUMNS)].to_numpy(dtype=float)

@@ -115,7 +115,6 @@ def _parse_definitions(text: str, msgtype: str, fmt: str):  # -> rosbags Typesdi
     return get_types_from_msg(text, msgtype)
 
 
-
 class TypeResolver:
     """Finds a working decoder for each (type, stored definition) of one log."""
 

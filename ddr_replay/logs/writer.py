@@ -142,7 +142,9 @@ def copy_with_topics(log, out: Path, extra: dict[str, tuple[str, list[tuple[int,
                 store = ros2
             raw = log.read_raw(topic)
             msgdef, _ = store.generate_msgdef(decoder.msgtype, ros_version=2)
-            conn = w._writer.add_connection(topic, decoder.msgtype, msgdef=msgdef, rihs01=store.hash_rihs01(decoder.msgtype))
+            conn = w._writer.add_connection(
+                topic, decoder.msgtype, msgdef=msgdef, rihs01=store.hash_rihs01(decoder.msgtype)
+            )
             data = raw.data
             if decoder.ros1:
                 data = [bytes(store.ros1_to_cdr(d, decoder.msgtype)) for d in data]

@@ -29,8 +29,13 @@ class Alignment:
     poses_used: int  # poses the alignment was estimated from (0 for none)
 
     def to_json(self) -> dict:
-        return {"method": self.method, "rotation": self.rotation.tolist(), "translation": self.translation.tolist(),
-                "scale": self.scale, "poses_used": self.poses_used}
+        return {
+            "method": self.method,
+            "rotation": self.rotation.tolist(),
+            "translation": self.translation.tolist(),
+            "scale": self.scale,
+            "poses_used": self.poses_used,
+        }
 
 
 def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
@@ -56,8 +61,15 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool = False) -> tuple[np.
     return R, t, c
 
 
-def align(ref: PoseTrajectory, est: PoseTrajectory, *, se3: bool = False, correct_scale: bool = False,
-          origin: bool = False, n_to_align: int = -1) -> tuple[PoseTrajectory, Alignment]:
+def align(
+    ref: PoseTrajectory,
+    est: PoseTrajectory,
+    *,
+    se3: bool = False,
+    correct_scale: bool = False,
+    origin: bool = False,
+    n_to_align: int = -1,
+) -> tuple[PoseTrajectory, Alignment]:
     """The estimate moved onto the reference (evo's ``-a``, ``-s``, ``--align_origin``, ``--n_to_align``):
     ``-a`` an SE(3) Umeyama fit, ``-a -s`` Sim(3), ``-s`` alone the scale only."""
     if n_to_align == 0 or n_to_align < -1:

@@ -72,8 +72,9 @@ def matching_indices(short: np.ndarray, long: np.ndarray, max_diff: float) -> tu
     return np.flatnonzero(keep), best[keep].astype(np.int64)
 
 
-def associate_nearest(ref: PoseTrajectory, est: PoseTrajectory, *, max_diff: float = 0.01,
-                      offset: float = 0.0) -> Association:
+def associate_nearest(
+    ref: PoseTrajectory, est: PoseTrajectory, *, max_diff: float = 0.01, offset: float = 0.0
+) -> Association:
     if not (np.isfinite(max_diff) and max_diff >= 0):
         raise UsageError(f"--t-max-diff {max_diff}: give a finite number of seconds >= 0")
     if not np.isfinite(offset):
@@ -88,12 +89,14 @@ def associate_nearest(ref: PoseTrajectory, est: PoseTrajectory, *, max_diff: flo
             f"no poses of {est.name} ({_time_range(est)}) within {max_diff:g} s of {ref.name} "
             f"({_time_range(ref)}) with time offset {offset:g} s; check --t-max-diff, --t-offset and --time"
         )
-    return Association(ref.select(i_ref), est.select(i_est), "nearest", min(len(ref), len(est)),
-                       est_index=i_est, ref_index=i_ref)
+    return Association(
+        ref.select(i_ref), est.select(i_est), "nearest", min(len(ref), len(est)), est_index=i_est, ref_index=i_ref
+    )
 
 
-def associate_interpolated(ref: PoseTrajectory, est: PoseTrajectory, *, max_gap: float,
-                           offset: float = 0.0) -> Association:
+def associate_interpolated(
+    ref: PoseTrajectory, est: PoseTrajectory, *, max_gap: float, offset: float = 0.0
+) -> Association:
     """The reference interpolated at the estimate's stamps (plus ``offset``), never across a gap
     longer than ``max_gap`` seconds."""
     if not (np.isfinite(max_gap) and max_gap > 0):
@@ -118,7 +121,10 @@ def associate_interpolated(ref: PoseTrajectory, est: PoseTrajectory, *, max_gap:
             f"without a gap over {max_gap:g} s; check --max-gap, --t-offset and --time"
         )
     if tr.size == 1:
-        pos, quat = np.repeat(ref.position[order], rows.size, axis=0), np.repeat(ref.orientation[order], rows.size, axis=0)
+        pos, quat = (
+            np.repeat(ref.position[order], rows.size, axis=0),
+            np.repeat(ref.orientation[order], rows.size, axis=0),
+        )
     else:
         k = j[rows]
         s = np.where(span[rows] > 0, (t[rows] - tr[k]) / np.where(span[rows] > 0, span[rows], 1.0), 0.0)
@@ -131,9 +137,11 @@ def associate_interpolated(ref: PoseTrajectory, est: PoseTrajectory, *, max_gap:
 
 def default_max_gap(ref: PoseTrajectory, est: PoseTrajectory, periods: float = 3.0) -> float:
     """A few median sample periods of the sparser trajectory: what interpolation may bridge by default."""
+
     def period(traj: PoseTrajectory) -> float:
         d = np.diff(np.sort(traj.t_s))
         d = d[d > 0]
         return float(np.median(d)) if d.size else np.inf
+
     p = max(period(ref), period(est))
     return periods * p if np.isfinite(p) else 1.0

@@ -43,8 +43,12 @@ class Trajectory:
     def poses(self, name: str) -> PoseTrajectory:
         z = np.zeros_like(self.x, dtype=float) if self.z is None else self.z
         zero = np.zeros_like(self.yaw, dtype=float)
-        return PoseTrajectory(name, stamps_s(self.t_ns), np.column_stack([self.x, self.y, z]).astype(float),
-                              geometry.from_rpy(zero, zero, np.asarray(self.yaw, float)).reshape(-1, 4))
+        return PoseTrajectory(
+            name,
+            stamps_s(self.t_ns),
+            np.column_stack([self.x, self.y, z]).astype(float),
+            geometry.from_rpy(zero, zero, np.asarray(self.yaw, float)).reshape(-1, 4),
+        )
 
 
 def _finite_rows(traj: Trajectory) -> np.ndarray:
@@ -56,12 +60,20 @@ def _finite_rows(traj: Trajectory) -> np.ndarray:
 
 def _take(traj: Trajectory, rows: np.ndarray) -> Trajectory:
     pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
-    return Trajectory(traj.t_ns[rows], traj.x[rows], traj.y[rows], traj.yaw[rows], pick(traj.v), pick(traj.omega),
-                      pick(traj.z))
+    return Trajectory(
+        traj.t_ns[rows], traj.x[rows], traj.y[rows], traj.yaw[rows], pick(traj.v), pick(traj.omega), pick(traj.z)
+    )
 
 
-def estimation_errors(est: Trajectory, gt: Trajectory, *, association: AssociationName = "interpolate",
-                      tolerance_s: float = 0.02, alignment: EstimationAlignment = "none", max_gap_s: float | None = None) -> dict:
+def estimation_errors(
+    est: Trajectory,
+    gt: Trajectory,
+    *,
+    association: AssociationName = "interpolate",
+    tolerance_s: float = 0.02,
+    alignment: EstimationAlignment = "none",
+    max_gap_s: float | None = None,
+) -> dict:
     if association not in ASSOCIATIONS:
         raise UsageError(f"association {association!r}: choose interpolate or nearest")
     if alignment not in ALIGNMENTS:
@@ -70,16 +82,27 @@ def estimation_errors(est: Trajectory, gt: Trajectory, *, association: Associati
     ref_p, est_p = gt.poses("ground truth"), est.poses("estimate")
     if alignment == "se2":
         ref_p, est_p = ref_p.projected("xy"), est_p.projected("xy")
-    settings = Settings(association=association, t_max_diff=tolerance_s, max_gap=max_gap_s,
-                        align=alignment in ("se2", "se3"), align_origin=alignment == "origin")
+    settings = Settings(
+        association=association,
+        t_max_diff=tolerance_s,
+        max_gap=max_gap_s,
+        align=alignment in ("se2", "se3"),
+        align_origin=alignment == "origin",
+    )
     try:
         ev = evaluate_ape(ref_p, est_p, settings)
     except UsageError as err:
         if "no poses" not in err.message and "no stamps" not in err.message:
             raise
-        return {"associated": 0, "alignment": alignment, "dimension": "none associated", "note": err.message,
-                "ape_translation_rmse": float("nan"), "position": Stats.of(np.zeros(0)).to_json(),
-                "yaw": Stats.of(np.zeros(0)).to_json()}
+        return {
+            "associated": 0,
+            "alignment": alignment,
+            "dimension": "none associated",
+            "note": err.message,
+            "ape_translation_rmse": float("nan"),
+            "position": Stats.of(np.zeros(0)).to_json(),
+            "yaw": Stats.of(np.zeros(0)).to_json(),
+        }
     a = ev.association
     rows = a.est_index
     angle = float(np.arctan2(ev.alignment.rotation[1, 0], ev.alignment.rotation[0, 0]))
@@ -97,9 +120,15 @@ def estimation_errors(est: Trajectory, gt: Trajectory, *, association: Associati
         "associated": int(a.pairs),
         "alignment": alignment,
         "dimension": ev.dimension,
-        "association": {"method": a.method, "dropped_in_gaps": a.dropped_in_gaps,
-                        **({"max_gap_s": settings.max_gap if settings.max_gap is not None else _gap(ref_p, est_p)}
-                           if a.method == "interpolate" else {"t_max_diff_s": tolerance_s})},
+        "association": {
+            "method": a.method,
+            "dropped_in_gaps": a.dropped_in_gaps,
+            **(
+                {"max_gap_s": settings.max_gap if settings.max_gap is not None else _gap(ref_p, est_p)}
+                if a.method == "interpolate"
+                else {"t_max_diff_s": tolerance_s}
+            ),
+        },
         "ape_translation_rmse": ev.errors.stats.rmse,
         "position": Stats.of(ev.errors.errors).to_json(),
         "yaw": Stats.of(geometry.wrap_angle(est.yaw[rows] + angle - ref_yaw)).to_json(),

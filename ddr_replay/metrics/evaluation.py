@@ -70,12 +70,18 @@ class Evaluation:
     def to_json(self) -> dict:
         s = self.errors.stats
         return {
-            "metric": self.errors.metric, "pose_relation": self.errors.relation, "unit": self.errors.unit,
+            "metric": self.errors.metric,
+            "pose_relation": self.errors.relation,
+            "unit": self.errors.unit,
             **s.to_json(),
             "pairs": int(self.errors.errors.size),
             "associated_poses": self.association.pairs,
-            "association": {"method": self.association.method, "candidates": self.association.candidates,
-                            "pairs": self.association.pairs, "dropped_in_gaps": self.association.dropped_in_gaps},
+            "association": {
+                "method": self.association.method,
+                "candidates": self.association.candidates,
+                "pairs": self.association.pairs,
+                "dropped_in_gaps": self.association.dropped_in_gaps,
+            },
             "alignment": self.alignment.to_json(),
             "dimension": self.dimension,
             "settings": self.settings.to_json(),
@@ -94,12 +100,16 @@ def _restrict(ref: PoseTrajectory, t_start: float | None, t_end: float | None) -
         raise UsageError(f"--t-start {lo} is after --t-end {hi}")
     keep = (ref.t_s >= lo) & (ref.t_s <= hi)
     if not keep.any():
-        raise UsageError(f"no pose of {ref.name} between --t-start {lo} and --t-end {hi} "
-                         f"(its stamps run from {ref.t_s.min():.6f} to {ref.t_s.max():.6f} s)")
+        raise UsageError(
+            f"no pose of {ref.name} between --t-start {lo} and --t-end {hi} "
+            f"(its stamps run from {ref.t_s.min():.6f} to {ref.t_s.max():.6f} s)"
+        )
     return ref.select(np.flatnonzero(keep))
 
 
-def prepare(ref: PoseTrajectory, est: PoseTrajectory, settings: Settings) -> tuple[Association, Alignment, PoseTrajectory, PoseTrajectory, str]:
+def prepare(
+    ref: PoseTrajectory, est: PoseTrajectory, settings: Settings
+) -> tuple[Association, Alignment, PoseTrajectory, PoseTrajectory, str]:
     """Steps 1-4: (association, alignment, reference, estimate, dimension)."""
     for traj in (ref, est):
         if len(traj) == 0:
@@ -112,11 +122,20 @@ def prepare(ref: PoseTrajectory, est: PoseTrajectory, settings: Settings) -> tup
         assoc = associate_interpolated(ref, est, max_gap=gap, offset=settings.t_offset)
     else:
         raise UsageError(f"--association {settings.association!r}: choose nearest or interpolate")
-    est_aligned, alignment = align(assoc.ref, assoc.est, se3=settings.align, correct_scale=settings.correct_scale,
-                                   origin=settings.align_origin, n_to_align=settings.n_to_align)
+    est_aligned, alignment = align(
+        assoc.ref,
+        assoc.est,
+        se3=settings.align,
+        correct_scale=settings.correct_scale,
+        origin=settings.align_origin,
+        n_to_align=settings.n_to_align,
+    )
     ref_p = assoc.ref
     if settings.project_to_plane:
-        ref_p, est_aligned = ref_p.projected(settings.project_to_plane), est_aligned.projected(settings.project_to_plane)
+        ref_p, est_aligned = (
+            ref_p.projected(settings.project_to_plane),
+            est_aligned.projected(settings.project_to_plane),
+        )
         dimension = f"projected to the {settings.project_to_plane} plane"
     elif max(ref_p.z_span(), est_aligned.z_span()) <= PLANAR_Z_SPAN_M:
         dimension = "3-D (the data are planar)"
@@ -132,7 +151,14 @@ def evaluate_ape(ref: PoseTrajectory, est: PoseTrajectory, settings: Settings = 
 
 def evaluate_rpe(ref: PoseTrajectory, est: PoseTrajectory, settings: Settings = Settings()) -> Evaluation:
     assoc, alignment, r, e, dim = prepare(ref, est, settings)
-    errors = rpe(r, e, settings.pose_relation, delta=settings.delta, delta_unit=settings.delta_unit,
-                 all_pairs=settings.all_pairs, delta_tol=settings.delta_tol,
-                 pairs_from_reference=settings.pairs_from_reference)
+    errors = rpe(
+        r,
+        e,
+        settings.pose_relation,
+        delta=settings.delta,
+        delta_unit=settings.delta_unit,
+        all_pairs=settings.all_pairs,
+        delta_tol=settings.delta_tol,
+        pairs_from_reference=settings.pairs_from_reference,
+    )
     return Evaluation(errors, assoc, alignment, r, e, settings, dim)

@@ -36,7 +36,7 @@ class Gate:
 def parse_gate(text: str) -> Gate:
     m = _GATE.match(text)
     if not m:
-        raise UsageError(f"--fail-if {text!r}: write METRIC OP NUMBER, e.g. \"E_x>0.05\" (OP: > >= < <= ==)")
+        raise UsageError(f'--fail-if {text!r}: write METRIC OP NUMBER, e.g. "E_x>0.05" (OP: > >= < <= ==)')
     try:
         bound = float(m.group(3))
     except ValueError:

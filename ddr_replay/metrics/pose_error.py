@@ -43,8 +43,15 @@ class ErrorStats:
             nan = float("nan")
             return ErrorStats(nan, nan, nan, nan, nan, nan, nan)
         sq = e * e
-        return ErrorStats(float(np.sqrt(np.mean(sq))), float(np.mean(e)), float(np.median(e)), float(np.std(e)),
-                          float(np.min(e)), float(np.max(e)), float(np.sum(sq)))
+        return ErrorStats(
+            float(np.sqrt(np.mean(sq))),
+            float(np.mean(e)),
+            float(np.median(e)),
+            float(np.std(e)),
+            float(np.min(e)),
+            float(np.max(e)),
+            float(np.sum(sq)),
+        )
 
     def to_json(self) -> dict:
         return dict(vars(self))
@@ -124,7 +131,7 @@ def _pairs_by_path(traj: PoseTrajectory, delta: float, tol: float, all_pairs: bo
     d = traj.distances()
     pairs = []
     for i in range(d.size - 1):  # the later pose whose path distance from i is nearest delta
-        ahead = d[i + 1:] - d[i]
+        ahead = d[i + 1 :] - d[i]
         k = int(np.argmin(np.abs(ahead - delta)))
         if abs(ahead[k] - delta) <= tol:
             pairs.append((i, i + 1 + k))
@@ -142,14 +149,15 @@ def _pairs_by_angle(traj: PoseTrajectory, delta: float, tol: float, degrees: boo
         return _consecutive_by_accumulation(steps, delta_r)
     pairs = []
     for i in range(len(traj) - 1):  # the direct angle between pose i and every later pose
-        ang = rotation_angles(np.einsum("ji,njk->nik", R[i], R[i + 1:]))
+        ang = rotation_angles(np.einsum("ji,njk->nik", R[i], R[i + 1 :]))
         j = np.flatnonzero((ang >= delta_r - tol_r) & (ang <= delta_r + tol_r)) + i + 1
         pairs.extend((i, int(k)) for k in j)
     return np.asarray(pairs, np.int64).reshape(-1, 2)
 
 
-def rpe_pairs(traj: PoseTrajectory, delta: float, unit: str = "f", *, all_pairs: bool = False,
-              delta_tol: float = 0.1) -> np.ndarray:
+def rpe_pairs(
+    traj: PoseTrajectory, delta: float, unit: str = "f", *, all_pairs: bool = False, delta_tol: float = 0.1
+) -> np.ndarray:
     """(k, 2) pose index pairs ``delta`` apart in ``unit``: frames, metres of path, degrees or radians."""
     if unit not in DELTA_UNITS:
         raise UsageError(f"--delta-unit {unit!r}: choose f (frames), m (metres), d (degrees) or r (radians)")
@@ -166,14 +174,24 @@ def rpe_pairs(traj: PoseTrajectory, delta: float, unit: str = "f", *, all_pairs:
     else:
         pairs = _pairs_by_angle(traj, delta, delta * delta_tol, unit == "d", all_pairs)
     if pairs.shape[0] == 0:
-        raise UsageError(f"--delta {delta:g} ({unit}) gives no pose pairs among {len(traj)} poses; "
-                         "try a smaller delta or a larger --delta-tol")
+        raise UsageError(
+            f"--delta {delta:g} ({unit}) gives no pose pairs among {len(traj)} poses; "
+            "try a smaller delta or a larger --delta-tol"
+        )
     return pairs
 
 
-def rpe(ref: PoseTrajectory, est: PoseTrajectory, relation: str = "trans_part", *, delta: float = 1,
-        delta_unit: str = "f", all_pairs: bool = False, delta_tol: float = 0.1,
-        pairs_from_reference: bool = False) -> PoseErrors:
+def rpe(
+    ref: PoseTrajectory,
+    est: PoseTrajectory,
+    relation: str = "trans_part",
+    *,
+    delta: float = 1,
+    delta_unit: str = "f",
+    all_pairs: bool = False,
+    delta_tol: float = 0.1,
+    pairs_from_reference: bool = False,
+) -> PoseErrors:
     """RPE of associated (and aligned) trajectories of equal length."""
     _check_relation(relation)
     if len(ref) != len(est):

@@ -14,7 +14,13 @@ import numpy as np
 
 from ddr_replay.metrics.tracking import ROWS
 
-LABELS = {"E_x": "E_x (m)", "E_y": "E_y (m)", "E_theta": "E_theta (rad)", "E_v": "E_v (m/s)", "E_omega": "E_omega (rad/s)"}
+LABELS = {
+    "E_x": "E_x (m)",
+    "E_y": "E_y (m)",
+    "E_theta": "E_theta (rad)",
+    "E_v": "E_v (m/s)",
+    "E_omega": "E_omega (rad/s)",
+}
 FORMATS = ("markdown", "csv", "latex", "json")
 
 
@@ -25,15 +31,24 @@ def build_table(baseline: list[dict], candidate: list[dict], *, labels=("FBL", "
         b = np.array([r[name] for r in baseline], float)
         c = np.array([r[name] for r in candidate], float)
         bm, cm = float(np.mean(b)), float(np.mean(c))
-        rows.append({
-            "metric": name, "baseline": bm, "candidate": cm,
-            "change_pct": 100.0 * (bm - cm) / bm if bm else None,
-            "baseline_std": float(np.std(b)), "candidate_std": float(np.std(c)),
-            "n_baseline": int(b.size), "n_candidate": int(c.size),
-        })
+        rows.append(
+            {
+                "metric": name,
+                "baseline": bm,
+                "candidate": cm,
+                "change_pct": 100.0 * (bm - cm) / bm if bm else None,
+                "baseline_std": float(np.std(b)),
+                "candidate_std": float(np.std(c)),
+                "n_baseline": int(b.size),
+                "n_candidate": int(c.size),
+            }
+        )
     windows = sorted({json.dumps(r["window"], sort_keys=True) for r in baseline + candidate})
-    return {"labels": {"baseline": labels[0], "candidate": labels[1]}, "rows": rows,
-            "window": json.loads(windows[0]) if len(windows) == 1 else [json.loads(w) for w in windows]}
+    return {
+        "labels": {"baseline": labels[0], "candidate": labels[1]},
+        "rows": rows,
+        "window": json.loads(windows[0]) if len(windows) == 1 else [json.loads(w) for w in windows],
+    }
 
 
 def _cell(mean: float, std: float, n: int, digits: int = 4) -> str:
@@ -46,17 +61,29 @@ def render(table: dict, fmt: str) -> str:
         from ddr_replay import jsonio
 
         return jsonio.dumps(table, indent=2)
-    body = [(LABELS[r["metric"]], _cell(r["baseline"], r["baseline_std"], r["n_baseline"]),
-             _cell(r["candidate"], r["candidate_std"], r["n_candidate"]),
-             "-" if r["change_pct"] is None else f"{r['change_pct']:.2f}") for r in table["rows"]]
+    body = [
+        (
+            LABELS[r["metric"]],
+            _cell(r["baseline"], r["baseline_std"], r["n_baseline"]),
+            _cell(r["candidate"], r["candidate_std"], r["n_candidate"]),
+            "-" if r["change_pct"] is None else f"{r['change_pct']:.2f}",
+        )
+        for r in table["rows"]
+    ]
     head = ("Metric", lb, lc, "Change (%)")
     if fmt == "csv":
         out = io.StringIO()
         writer = csv.writer(out)
         writer.writerow(["metric", "baseline", "candidate", "change_pct"])
         for r in table["rows"]:
-            writer.writerow([r["metric"], f"{r['baseline']:.6g}", f"{r['candidate']:.6g}",
-                             "" if r["change_pct"] is None else f"{r['change_pct']:.4g}"])
+            writer.writerow(
+                [
+                    r["metric"],
+                    f"{r['baseline']:.6g}",
+                    f"{r['candidate']:.6g}",
+                    "" if r["change_pct"] is None else f"{r['change_pct']:.4g}",
+                ]
+            )
         return out.getvalue()
     if fmt == "latex":
         lines = ["\\begin{tabular}{lccc}", "\\hline", " & ".join(head) + " \\\\", "\\hline"]

@@ -31,7 +31,9 @@ class Stats:
         e = e[np.isfinite(e)]
         if e.size == 0:
             return Stats(float("nan"), float("nan"), float("nan"), float("nan"), 0)
-        return Stats(float(np.sqrt(np.mean(e * e))), float(np.mean(e)), float(np.max(np.abs(e))), float(np.std(e)), int(e.size))
+        return Stats(
+            float(np.sqrt(np.mean(e * e))), float(np.mean(e)), float(np.max(np.abs(e))), float(np.std(e)), int(e.size)
+        )
 
     def to_json(self) -> dict:
         return {"rmse": self.rmse, "mean": self.mean, "max": self.max, "std": self.std, "n": self.n}
@@ -55,8 +57,9 @@ def tracking_errors(state: np.ndarray, reference: np.ndarray, velocity_error: np
     }
 
 
-def tracking_metrics(t_s: np.ndarray, state: np.ndarray, reference: np.ndarray, velocity_error: np.ndarray,
-                     window) -> dict[str, Stats]:
+def tracking_metrics(
+    t_s: np.ndarray, state: np.ndarray, reference: np.ndarray, velocity_error: np.ndarray, window
+) -> dict[str, Stats]:
     """Stats of every error over ``window``."""
     m = window.mask(np.asarray(t_s, float))
     errors = tracking_errors(state, reference, velocity_error)

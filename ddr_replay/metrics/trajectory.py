@@ -30,7 +30,9 @@ class PoseTrajectory:
     def __post_init__(self) -> None:
         n = self.t_s.shape[0]
         if self.position.shape != (n, 3) or self.orientation.shape != (n, 4):
-            raise ValueError(f"{self.name}: {n} stamps, positions {self.position.shape}, orientations {self.orientation.shape}")
+            raise ValueError(
+                f"{self.name}: {n} stamps, positions {self.position.shape}, orientations {self.orientation.shape}"
+            )
 
     @classmethod
     def of(cls, name: str, t_s, position, orientation) -> PoseTrajectory:
@@ -47,8 +49,9 @@ class PoseTrajectory:
         return int(self.t_s.shape[0])
 
     def select(self, index) -> PoseTrajectory:
-        return dataclasses.replace(self, t_s=self.t_s[index], position=self.position[index],
-                                   orientation=self.orientation[index])
+        return dataclasses.replace(
+            self, t_s=self.t_s[index], position=self.position[index], orientation=self.orientation[index]
+        )
 
     def with_times(self, t_s: np.ndarray) -> PoseTrajectory:
         return dataclasses.replace(self, t_s=np.asarray(t_s, dtype=float))
@@ -95,11 +98,14 @@ class PoseTrajectory:
 def rotation_matrices(q: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotation matrices of unit quaternions (x, y, z, w)."""
     x, y, z, w = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-    ], axis=-2)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
 
 
 def homogeneous(traj: PoseTrajectory) -> np.ndarray:

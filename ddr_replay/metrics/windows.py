@@ -62,7 +62,9 @@ def steady_state_window(
     if rule not in RULES:
         raise UsageError(f"steady-state rule {rule!r}: choose one of {', '.join(RULES)}")
     if rule == "explicit":
-        window = Window(start_s if start_s is not None else float(t_s[0]), end_s if end_s is not None else last, "explicit")
+        window = Window(
+            start_s if start_s is not None else float(t_s[0]), end_s if end_s is not None else last, "explicit"
+        )
     elif rule in ("revolution", "laps"):
         k = 1.0 if rule == "revolution" else float(laps)
         if omega:
@@ -88,5 +90,6 @@ def steady_state_window(
         raise EmptyWindowError(
             f"steady-state window [{window.start_s:.3f}, {window.end_s:.3f}] s ({window.rule}) is empty: the run "
             f"covers [{float(t_s[0]):.3f}, {last:.3f}] s after the controller start; choose a window inside it "
-            "with --steady-from/--steady-to")
+            "with --steady-from/--steady-to"
+        )
     return window

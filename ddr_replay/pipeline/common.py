@@ -23,7 +23,7 @@ def parse_static_tf(text: str) -> tuple[str, str, np.ndarray, np.ndarray]:
 
     parts = text.split()
     if len(parts) != 8:
-        raise UsageError(f"--static-tf {text!r}: write \"PARENT CHILD X Y Z ROLL PITCH YAW\" (metres, radians)")
+        raise UsageError(f'--static-tf {text!r}: write "PARENT CHILD X Y Z ROLL PITCH YAW" (metres, radians)')
     try:
         x, y, z, roll, pitch, yaw = (float(v) for v in parts[2:])
     except ValueError:
@@ -52,4 +52,3 @@ def parse_sets(items: Sequence[str]) -> dict:
                 parsed = value  # text: the parameter's own check names it (a choice, or not a number)
         out[key.strip()] = parsed
     return out
-

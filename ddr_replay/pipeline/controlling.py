@@ -16,9 +16,11 @@ from ddr_replay.pipeline.common import log_roles
 from ddr_replay.pipeline.fusion import state_stream
 
 MAX_TICKS = 1_000_000  # controller ticks of one re-simulation (each keeps its state, command and weights)
-NO_REFERENCE = ("no reference is known (the log carries no scenario with one); give one with --reference "
-                "circle:cx,cy,r,omega, --reference file:PATH (CSV or TUM), --reference topic:/path, or --reference fit "
-                "(a circle fitted to the driven path, refused when the path is not one)")
+NO_REFERENCE = (
+    "no reference is known (the log carries no scenario with one); give one with --reference "
+    "circle:cx,cy,r,omega, --reference file:PATH (CSV or TUM), --reference topic:/path, or --reference fit "
+    "(a circle fitted to the driven path, refused when the path is not one)"
+)
 
 
 def parse_reference(text: str):
@@ -45,8 +47,14 @@ def _parse_reference(text: str):
     except ValueError:
         raise UsageError(f"--reference {text!r}: the values must be numbers") from None
     if kind == "circle" and len(values) in (4, 5):
-        return ReferenceConfig(kind="circle", cx=values[0], cy=values[1], r=values[2], omega=values[3],
-                               phase=values[4] if len(values) == 5 else 0.0)
+        return ReferenceConfig(
+            kind="circle",
+            cx=values[0],
+            cy=values[1],
+            r=values[2],
+            omega=values[3],
+            phase=values[4] if len(values) == 5 else 0.0,
+        )
     if kind == "line" and len(values) == 4:
         return ReferenceConfig(kind="line", x0=values[0], y0=values[1], heading=values[2], speed=values[3])
     if kind == "figure8" and len(values) == 4:
@@ -57,12 +65,15 @@ def _parse_reference(text: str):
         return ReferenceConfig(kind="path", path=f"topic:{args}")
     if text == "fit":
         return "fit"
-    raise UsageError(f"--reference {text!r}: write circle:cx,cy,r,omega, line:x0,y0,heading,speed, "
-                     "figure8:cx,cy,a,omega, file:PATH, topic:/name or fit")
+    raise UsageError(
+        f"--reference {text!r}: write circle:cx,cy,r,omega, line:x0,y0,heading,speed, "
+        "figure8:cx,cy,a,omega, file:PATH, topic:/name or fit"
+    )
 
 
-def controller_config(scenario: dict | None, *, preset: str | None = None, config: str | Path | None = None,
-                      overrides: dict | None = None):
+def controller_config(
+    scenario: dict | None, *, preset: str | None = None, config: str | Path | None = None, overrides: dict | None = None
+):
     """Preset (given, else the log's scenario's, else create3), then the scenario's controller values,
     then a config file's [controller] table, then command-line overrides."""
     from ddr_replay.scenario.controller_config import PRESETS, controller_preset, with_overrides
@@ -70,25 +81,44 @@ def controller_config(scenario: dict | None, *, preset: str | None = None, confi
 
     scenario = scenario or {}
     if preset is None and "preset" in scenario and scenario["preset"] not in PRESETS:
-        raise ConfigError(f"the log's scenario: preset {scenario['preset']!r} is unknown (presets: {', '.join(PRESETS)}); "
-                          "choose one with --preset")
+        raise ConfigError(
+            f"the log's scenario: preset {scenario['preset']!r} is unknown (presets: {', '.join(PRESETS)}); "
+            "choose one with --preset"
+        )
     if "controller" in scenario and scenario["controller"] not in ("fbl", "intelligent"):
-        raise ConfigError(f"the log's scenario: controller {scenario['controller']!r} is unknown (controllers: fbl, "
-                          "intelligent)")
+        raise ConfigError(
+            f"the log's scenario: controller {scenario['controller']!r} is unknown (controllers: fbl, intelligent)"
+        )
     name = preset or scenario.get("preset") or "create3"
     cfg = controller_preset(name)
     from_scenario: dict = {}
     if scenario.get("controller") in ("fbl", "intelligent"):
         from_scenario["eta"] = 0.0 if scenario["controller"] == "fbl" else scenario.get("eta", cfg.eta_v)
-    for key in ("eta_v", "eta_omega", "lambda_v", "lambda_omega", "k1", "k2", "k3", "conversion", "rbf_input",
-                "vr_dot", "rate_hz", "d", "max_speed"):
+    for key in (
+        "eta_v",
+        "eta_omega",
+        "lambda_v",
+        "lambda_omega",
+        "k1",
+        "k2",
+        "k3",
+        "conversion",
+        "rbf_input",
+        "vr_dot",
+        "rate_hz",
+        "d",
+        "max_speed",
+    ):
         params = scenario.get("controller_params")
         if isinstance(params, dict) and key in params:
             from_scenario[key] = params[key]
     ref = scenario.get("reference")
     if isinstance(ref, dict):
-        from_scenario["reference"] = {k: v for k, v in ref.items() if k in ("kind", "cx", "cy", "r", "omega", "phase", "t0_ns",
-                                                                    "a", "x0", "y0", "heading", "speed")}
+        from_scenario["reference"] = {
+            k: v
+            for k, v in ref.items()
+            if k in ("kind", "cx", "cy", "r", "omega", "phase", "t0_ns", "a", "x0", "y0", "heading", "speed")
+        }
     cfg = with_overrides(cfg, from_scenario, where="the log's scenario")
     if config is not None:
         path = Path(config)
@@ -141,11 +171,16 @@ def control_trace(
     out = Path(out_dir) if out_dir is not None else None
     if out is None:
         with open_log(log_path, options) as log:
-            return _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate,
-                               reference, etas)
-    with output_dir(out, inputs=[log_path], force=force, command="control", markers=("summary.json",)), \
-            open_log(log_path, options) as log:
-        result = _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas)
+            return _control_of(
+                log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas
+            )
+    with (
+        output_dir(out, inputs=[log_path], force=force, command="control", markers=("summary.json",)),
+        open_log(log_path, options) as log,
+    ):
+        result = _control_of(
+            log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas
+        )
         frame = result.trace.to_dataframe()
         with atomic_path(out / "control.parquet") as tmp:
             frame.to_parquet(tmp, index=False)
@@ -153,16 +188,29 @@ def control_trace(
             frame.to_csv(tmp, index=False)
         with atomic_path(out / "summary.json") as tmp:
             tmp.write_text(jsonio.dumps(result.summary, indent=2))
-        result.summary["outputs"] = {"control_parquet": str(out / "control.parquet"),
-                                     "control_csv": str(out / "control.csv"), "summary": str(out / "summary.json")}
+        result.summary["outputs"] = {
+            "control_parquet": str(out / "control.parquet"),
+            "control_csv": str(out / "control.csv"),
+            "summary": str(out / "summary.json"),
+        }
     return result
 
 
 def _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas):
     role_map = log_roles(log, roles=roles)
     states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-    return resimulate_log(log, role_map, states, ekf_run, preset=preset, config=config, overrides=overrides,
-                          rate=rate, reference=reference, etas=etas)
+    return resimulate_log(
+        log,
+        role_map,
+        states,
+        ekf_run,
+        preset=preset,
+        config=config,
+        overrides=overrides,
+        rate=rate,
+        reference=reference,
+        etas=etas,
+    )
 
 
 def resimulate_log(
@@ -215,18 +263,33 @@ def resimulate_log(
         return None
     fit = None
     if ref_cfg == "fit":
-        fitted, fit = circle_fit((states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y, states.theta,
-                                 source=f"{states.source} path")
-        ref_cfg = ReferenceConfig(kind="circle", cx=fitted.cx, cy=fitted.cy, r=fitted.r, omega=fitted.omega,
-                                  phase=fitted.phase, t0_ns=int(states.t_ns[0]))
-        notes.append(f"reference: a circle fitted to the {states.source} path (centre ({fitted.cx:.3f}, "
-                     f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s; RMS radial residual "
-                     f"{fit['rms_residual_m']:.3f} m, {fit['rms_residual_rel']:.1%} of r)")
+        fitted, fit = circle_fit(
+            (states.t_ns - states.t_ns[0]) / 1e9, states.x, states.y, states.theta, source=f"{states.source} path"
+        )
+        ref_cfg = ReferenceConfig(
+            kind="circle",
+            cx=fitted.cx,
+            cy=fitted.cy,
+            r=fitted.r,
+            omega=fitted.omega,
+            phase=fitted.phase,
+            t0_ns=int(states.t_ns[0]),
+        )
+        notes.append(
+            f"reference: a circle fitted to the {states.source} path (centre ({fitted.cx:.3f}, "
+            f"{fitted.cy:.3f}), r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s; RMS radial residual "
+            f"{fit['rms_residual_m']:.3f} m, {fit['rms_residual_rel']:.1%} of r)"
+        )
     t0 = ref_cfg.t0_ns
     if t0 is None:
-        t0 = int((scenario or {}).get("controller_start_ns") or (logged[0][0] if logged and logged[0].size else states.t_ns[0]))
+        t0 = int(
+            (scenario or {}).get("controller_start_ns")
+            or (logged[0][0] if logged and logged[0].size else states.t_ns[0])
+        )
     cfg = dataclasses.replace(cfg, reference=dataclasses.replace(ref_cfg, t0_ns=t0))
-    ref_topic = cfg.reference.path[6:] if cfg.reference.kind == "path" and cfg.reference.path.startswith("topic:") else None
+    ref_topic = (
+        cfg.reference.path[6:] if cfg.reference.kind == "path" and cfg.reference.path.startswith("topic:") else None
+    )
     ref = make_reference(cfg.reference, poses=log.read(ref_topic) if ref_topic else None, t0_ns=t0)
     if rate is None and logged is not None and logged[0].size:
         ticks = logged[0]
@@ -237,8 +300,10 @@ def resimulate_log(
         if count > MAX_TICKS:  # bound the trace before allocating it
             name = "--rate" if rate else "rate_hz"
             span = max(0.0, (float(states.t_ns[-1]) - t0) / 1e9)
-            raise UsageError(f"{name} {hz:g}: {count:.3g} ticks over the {span:.1f} s from the controller start, more "
-                             f"than the {MAX_TICKS} allowed (at most {MAX_TICKS / max(span, 1e-9):.4g} Hz for this log)")
+            raise UsageError(
+                f"{name} {hz:g}: {count:.3g} ticks over the {span:.1f} s from the controller start, more "
+                f"than the {MAX_TICKS} allowed (at most {MAX_TICKS / max(span, 1e-9):.4g} Hz for this log)"
+            )
         period = 1e9 / hz
         ticks = np.arange(t0, states.t_ns[-1] + 1, period).astype(np.int64)
         tick_rule = f"{rate or cfg.rate_hz:g} Hz from the controller start"
@@ -261,8 +326,13 @@ def resimulate_log(
         for eta in etas:
             c = dataclasses.replace(cfg, eta_v=float(eta), eta_omega=float(eta))
             tr = resimulate(states, ticks, c, ref, t0, logged_cmd=logged)
-            sweep.append({"eta": float(eta), "cmd_error": command_error(tr),
-                          "one_step_tracking_error_m": one_step_tracking_error(tr, ref),
-                          "v_tilde_rms": [float(np.sqrt(np.mean(tr.v_tilde[:, i] ** 2))) for i in range(2)]})
+            sweep.append(
+                {
+                    "eta": float(eta),
+                    "cmd_error": command_error(tr),
+                    "one_step_tracking_error_m": one_step_tracking_error(tr, ref),
+                    "v_tilde_rms": [float(np.sqrt(np.mean(tr.v_tilde[:, i] ** 2))) for i in range(2)],
+                }
+            )
         summary["sweep"] = sweep
     return ControlResult(summary, trace, states, ekf_run, ref, role_map)

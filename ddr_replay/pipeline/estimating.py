@@ -45,7 +45,9 @@ def _resolve(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[Resolved, list[
             role = topic[5:]
             found = roles.get(role)
             if found is None:
-                notes.append(f"{sensor.display}: the log has no {role} topic; sensor skipped (set it with --role {role}=TOPIC)")
+                notes.append(
+                    f"{sensor.display}: the log has no {role} topic; sensor skipped (set it with --role {role}=TOPIC)"
+                )
                 continue
             resolved.append((i, sensor, found))
             continue
@@ -60,8 +62,9 @@ def _resolve(cfg: EkfConfig, log_: Log, roles: RoleMap) -> tuple[Resolved, list[
             notes.append(f"{sensor.name}: topic {topic} read as {suffix[0]}")
             resolved.append((i, sensor, suffix[0]))
         else:
-            raise ConfigError(f"{sensor.name}: topic {topic} is not in the log (topics: {', '.join(names)})",
-                              path=log_.path)
+            raise ConfigError(
+                f"{sensor.name}: topic {topic} is not in the log (topics: {', '.join(names)})", path=log_.path
+            )
     return resolved, notes
 
 
@@ -93,6 +96,7 @@ def read_commands(cfg: EkfConfig, log_: Log, roles: RoleMap) -> rec.TwistSamples
 
 def frames_of(log_: Log, cfg: EkfConfig, static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()) -> Frames:
     """Static transforms first; the dynamic /tf is read only if a sensor frame needs it."""
+
     def with_user_tfs(buffer: TransformBuffer) -> TransformBuffer:
         for parent, child, t, q in static_tfs:
             buffer.set_static(parent, child, t, q)
@@ -124,13 +128,26 @@ def run_ekf(
     extra = dict(extra_series or {})
     cfg, resolved, notes = resolved_config(cfg, log_, roles, extra)
     topics = sorted({t for _i, _s, t in resolved})
-    series = {**log_.read_many([t for t in topics if t not in extra], time=time_source),
-              **{t: extra[t] for t in topics if t in extra}}
+    series = {
+        **log_.read_many([t for t in topics if t not in extra], time=time_source),
+        **{t: extra[t] for t in topics if t in extra},
+    }
     frames = frames_of(log_, cfg, static_tfs)
     commands = read_commands(cfg, log_, roles) if cfg.control.enabled else None
-    return replay_ekf(cfg, resolved, series, frames, engine=engine, commands=commands, faults=faults, roles=roles,
-                      start_ns=log_.quick_summary()[1] or 0, notes=notes,
-                      derived=[t for t in topics if t in extra], started=start)
+    return replay_ekf(
+        cfg,
+        resolved,
+        series,
+        frames,
+        engine=engine,
+        commands=commands,
+        faults=faults,
+        roles=roles,
+        start_ns=log_.quick_summary()[1] or 0,
+        notes=notes,
+        derived=[t for t in topics if t in extra],
+        started=start,
+    )
 
 
 def windowed_ekf(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: Engine = "fast") -> WindowedEkf:
@@ -139,8 +156,15 @@ def windowed_ekf(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: Engine = 
     return WindowedEkf(cfg, resolved, frames_of(log_, cfg), log_.message_counts(), notes=notes, engine=engine)
 
 
-def run_ekf_windowed(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: Engine = "fast", seconds: float = 30.0,
-                     on_trace: Callable[[rec.EstimateTrace], None] | None = None) -> FusedRun:
+def run_ekf_windowed(
+    log_: Log,
+    cfg: EkfConfig,
+    *,
+    roles: RoleMap,
+    engine: Engine = "fast",
+    seconds: float = 30.0,
+    on_trace: Callable[[rec.EstimateTrace], None] | None = None,
+) -> FusedRun:
     """The windowed replay of ``log_`` on its own (the run pipeline feeds its windows itself, so that
     one pass serves every stage)."""
     ekf = windowed_ekf(log_, cfg, roles=roles, engine=engine)

@@ -22,10 +22,21 @@ from ddr_replay.metrics.trajectory import PoseTrajectory
 from ddr_replay.pipeline.common import log_roles
 
 EKF_SOURCE = "EKF"
-POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped",
-              "geometry_msgs/msg/PoseWithCovarianceStamped", "geometry_msgs/msg/TransformStamped")
-_TRANSFORM_FIELDS = ("transform.translation.x", "transform.translation.y", "transform.translation.z",
-                     "transform.rotation.x", "transform.rotation.y", "transform.rotation.z", "transform.rotation.w")
+POSE_TYPES = (
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "geometry_msgs/msg/TransformStamped",
+)
+_TRANSFORM_FIELDS = (
+    "transform.translation.x",
+    "transform.translation.y",
+    "transform.translation.z",
+    "transform.rotation.x",
+    "transform.rotation.y",
+    "transform.rotation.z",
+    "transform.rotation.w",
+)
 
 
 def parse_tf_source(spec: str) -> tuple[str, str, str] | None:
@@ -39,14 +50,17 @@ def parse_tf_source(spec: str) -> tuple[str, str, str] | None:
     return topic, parent, child
 
 
-def tf_chain(log: Log, topic: str, parent: str, child: str, *, time: str = "header") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def tf_chain(
+    log: Log, topic: str, parent: str, child: str, *, time: str = "header"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(stamps ns, translations, quaternions) of ``child`` in ``parent`` from the TF topic ``topic``
     and every static TF topic of the log."""
     from ddr_replay.logs.tf import TransformBuffer
 
     if log.msgtype(topic) != "tf2_msgs/msg/TFMessage":
-        raise TopicError(f"{topic}:{parent}.{child}: {topic} is {log.msgtype(topic)}, not tf2_msgs/msg/TFMessage",
-                         path=log.path)
+        raise TopicError(
+            f"{topic}:{parent}.{child}: {topic} is {log.msgtype(topic)}, not tf2_msgs/msg/TFMessage", path=log.path
+        )
     tf = log.read(topic, time=time)
     static = log.transforms(time=time, static_only=True)
     if static is not None and static.topic != topic:
@@ -66,8 +80,11 @@ def _topic_trajectory(log: Log, topic: str, time: str) -> PoseTrajectory:
     if isinstance(series, rec.GenericSamples) and all(f in series.fields for f in _TRANSFORM_FIELDS):
         v = np.column_stack([np.asarray(series.fields[f], float) for f in _TRANSFORM_FIELDS])
         return PoseTrajectory.of(topic, rec.stamps_s(series.t_ns), v[:, :3], v[:, 3:])
-    raise TopicError(f"{topic} is {series.msgtype}; a pose source is one of {', '.join(POSE_TYPES)}, "
-                     "a TF chain /tf:PARENT.CHILD, or EKF", path=log.path)
+    raise TopicError(
+        f"{topic} is {series.msgtype}; a pose source is one of {', '.join(POSE_TYPES)}, "
+        "a TF chain /tf:PARENT.CHILD, or EKF",
+        path=log.path,
+    )
 
 
 def _ekf_trajectory(log: Log, *, ekf_config, ekf_preset, roles, time: str) -> PoseTrajectory:
@@ -80,12 +97,20 @@ def _ekf_trajectory(log: Log, *, ekf_config, ekf_preset, roles, time: str) -> Po
     tr = run.trace()
     rows = np.flatnonzero(tr.published)
     x = tr.state[rows]
-    return PoseTrajectory.of(f"EKF ({cfg.source})", rec.stamps_s(tr.t_ns[rows]), x[:, 0:3],
-                             geometry.from_rpy(x[:, 3], x[:, 4], x[:, 5]))
+    return PoseTrajectory.of(
+        f"EKF ({cfg.source})", rec.stamps_s(tr.t_ns[rows]), x[:, 0:3], geometry.from_rpy(x[:, 3], x[:, 4], x[:, 5])
+    )
 
 
-def pose_source(log: Log, spec: str, *, time: str = "header", ekf_config=None, ekf_preset: str | None = None,
-                roles: dict[str, str] | None = None) -> PoseTrajectory:
+def pose_source(
+    log: Log,
+    spec: str,
+    *,
+    time: str = "header",
+    ekf_config=None,
+    ekf_preset: str | None = None,
+    roles: dict[str, str] | None = None,
+) -> PoseTrajectory:
     """The trajectory of one pose source of ``log`` (a topic, ``/tf:PARENT.CHILD`` or ``EKF``)."""
     if spec == EKF_SOURCE:
         return _ekf_trajectory(log, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, time=time)
@@ -101,9 +126,15 @@ def trajectory_file(path: str | Path) -> PoseTrajectory:
     return PoseTrajectory.of(str(path), *read_trajectory_file(path))
 
 
-def load_pair(inputs: Sequence[str | Path], *, time: str = "header", ekf_config=None, ekf_preset: str | None = None,
-              roles: dict[str, str] | None = None, options: ReadOptions | None = None,
-              ) -> tuple[PoseTrajectory, PoseTrajectory]:
+def load_pair(
+    inputs: Sequence[str | Path],
+    *,
+    time: str = "header",
+    ekf_config=None,
+    ekf_preset: str | None = None,
+    roles: dict[str, str] | None = None,
+    options: ReadOptions | None = None,
+) -> tuple[PoseTrajectory, PoseTrajectory]:
     """(reference, estimate) from ``LOG REF EST`` or ``REF_FILE EST_FILE``."""
     if len(inputs) == 3:
         with open_log(Path(inputs[0]), options) as log:
@@ -115,8 +146,9 @@ def load_pair(inputs: Sequence[str | Path], *, time: str = "header", ekf_config=
         if first.is_dir() or first.suffix.lower() in (".mcap", ".db3", ".bag", ".yaml"):
             raise UsageError(f"{first} is a log: give LOG REF EST (two pose sources of it), or REF_FILE EST_FILE")
         return trajectory_file(inputs[0]), trajectory_file(inputs[1])
-    raise UsageError(f"give LOG REF EST (two pose sources of one log) or REF_FILE EST_FILE; got {len(inputs)} "
-                     "argument(s)")
+    raise UsageError(
+        f"give LOG REF EST (two pose sources of one log) or REF_FILE EST_FILE; got {len(inputs)} argument(s)"
+    )
 
 
 def evaluate(metric: str, inputs: Sequence[str | Path], settings: Settings, **load) -> tuple[Evaluation, dict]:
@@ -131,8 +163,16 @@ def evaluate(metric: str, inputs: Sequence[str | Path], settings: Settings, **lo
     return ev, out
 
 
-def write_outputs(ev: Evaluation, summary: dict, inputs: Sequence[str | Path], *, plot: Path | None = None,
-                  save_results: Path | None = None, force: bool = False, command: str = "ape") -> dict:
+def write_outputs(
+    ev: Evaluation,
+    summary: dict,
+    inputs: Sequence[str | Path],
+    *,
+    plot: Path | None = None,
+    save_results: Path | None = None,
+    force: bool = False,
+    command: str = "ape",
+) -> dict:
     """``--save-results DIR`` (``result.json``, ``errors.parquet``: error, stamp, distance of each value)
     and ``--plot FILE``; returns the paths written."""
     from ddr_replay import jsonio
@@ -146,8 +186,9 @@ def write_outputs(ev: Evaluation, summary: dict, inputs: Sequence[str | Path], *
         with output_file(Path(plot), inputs=sources, force=force, command=command) as path:
             files["plot"] = write_error_figure(ev, path)
     if save_results is not None:
-        with output_dir(Path(save_results), inputs=sources, force=force, command=command,
-                        targets=("result.json", "errors.parquet")) as out:
+        with output_dir(
+            Path(save_results), inputs=sources, force=force, command=command, targets=("result.json", "errors.parquet")
+        ) as out:
             columns = {"error": ev.errors.errors, "t_s": ev.errors.t_s, "distance_m": ev.errors.distances}
             if ev.errors.pair_index is not None:
                 columns["pose_i"], columns["pose_j"] = ev.errors.pair_index[:, 0], ev.errors.pair_index[:, 1]

@@ -51,18 +51,30 @@ def ekf(
     out = Path(out_dir) if out_dir is not None else None
     if write_log and out is None:
         raise UsageError("--write-log needs -o DIR for the new log")
-    writing = (output_dir(out, inputs=[log_path], force=force, command="ekf", markers=("summary.json",))
-               if out is not None else contextlib.nullcontext())
+    writing = (
+        output_dir(out, inputs=[log_path], force=force, command="ekf", markers=("summary.json",))
+        if out is not None
+        else contextlib.nullcontext()
+    )
     with writing, open_log(log_path, options) as log:
         role_map = log_roles(log, roles=roles)
         from ddr_replay.pipeline.scanning import lidar_from_scans
 
-        role_map, derived, scan_info = lidar_from_scans(log, cfg, role_map, enabled=scan_odom, static_tfs=tfs,
-                                                        time_source=time)
+        role_map, derived, scan_info = lidar_from_scans(
+            log, cfg, role_map, enabled=scan_odom, static_tfs=tfs, time_source=time
+        )
         if write_log:
             check_log_target(_filtered_target(log, out), force)
-        run = run_ekf(log, cfg, engine=engine, roles=role_map, static_tfs=tfs, faults=fault_list, time_source=time,
-                      extra_series=derived)
+        run = run_ekf(
+            log,
+            cfg,
+            engine=engine,
+            roles=role_map,
+            static_tfs=tfs,
+            faults=fault_list,
+            time_source=time,
+            extra_series=derived,
+        )
         trace = run.trace()
         summary = {
             "log": str(log.path),
@@ -88,8 +100,11 @@ def ekf(
                 frame.to_csv(tmp, index=False)
             with atomic_path(out / "config.json") as tmp:
                 tmp.write_text(jsonio.dumps(run.config.to_json(), indent=2))
-            summary["outputs"] = {"fused_parquet": str(out / "fused.parquet"), "fused_csv": str(out / "fused.csv"),
-                                  "config": str(out / "config.json")}
+            summary["outputs"] = {
+                "fused_parquet": str(out / "fused.parquet"),
+                "fused_csv": str(out / "fused.csv"),
+                "config": str(out / "config.json"),
+            }
             if write_log:
                 summary["outputs"]["log"] = _write_filtered_log(log, run, trace, out)
             with atomic_path(out / "summary.json") as tmp:
@@ -121,9 +136,15 @@ def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
         stamp = int(trace.t_ns[i])
         q = geometry.from_rpy(x[3], x[4], x[5])
         msg = f.odometry(
-            stamp, frame_id=trace.world_frame, child_frame_id=trace.child_frame,
-            position=x[0:3], orientation=q, linear=x[6:9], angular=x[9:12],
-            pose_covariance=trace.pose_covariance[k].reshape(-1), twist_covariance=trace.twist_covariance[k].reshape(-1),
+            stamp,
+            frame_id=trace.world_frame,
+            child_frame_id=trace.child_frame,
+            position=x[0:3],
+            orientation=q,
+            linear=x[6:9],
+            angular=x[9:12],
+            pose_covariance=trace.pose_covariance[k].reshape(-1),
+            twist_covariance=trace.twist_covariance[k].reshape(-1),
         )
         messages.append((stamp - run.arrival_offset_ns, msg))
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=out))
@@ -154,15 +175,27 @@ def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | No
         raise UsageError(f"--state {source}: the log has no {source} topic (set it with --role {source}=TOPIC)")
     series = log.read(topic)
     if isinstance(series, rec.OdometrySamples):
-        return rec.StateSamples(source=topic, t_ns=series.t_ns, x=series.position[:, 0], y=series.position[:, 1],
-                                theta=series.yaw_rad, v=series.linear_velocity[:, 0],
-                                omega=series.angular_velocity[:, 2]), None
+        return rec.StateSamples(
+            source=topic,
+            t_ns=series.t_ns,
+            x=series.position[:, 0],
+            y=series.position[:, 1],
+            theta=series.yaw_rad,
+            v=series.linear_velocity[:, 0],
+            omega=series.angular_velocity[:, 2],
+        ), None
     if isinstance(series, rec.PoseSamples):
         t = (series.t_ns - series.t_ns[0]) / 1e9
         yaw = np.unwrap(series.yaw_rad)
         vx = np.gradient(series.position[:, 0], t)
         vy = np.gradient(series.position[:, 1], t)
-        return rec.StateSamples(source=f"{topic} (velocities by differences)", t_ns=series.t_ns,
-                                x=series.position[:, 0], y=series.position[:, 1], theta=series.yaw_rad,
-                                v=np.cos(yaw) * vx + np.sin(yaw) * vy, omega=np.gradient(yaw, t)), None
+        return rec.StateSamples(
+            source=f"{topic} (velocities by differences)",
+            t_ns=series.t_ns,
+            x=series.position[:, 0],
+            y=series.position[:, 1],
+            theta=series.yaw_rad,
+            v=np.cos(yaw) * vx + np.sin(yaw) * vy,
+            omega=np.gradient(yaw, t),
+        ), None
     raise UsageError(f"--state {source}: {topic} is {series.msgtype}; give an Odometry or pose topic")

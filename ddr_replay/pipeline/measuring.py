@@ -14,8 +14,10 @@ from ddr_replay.pipeline.common import log_roles
 from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_log
 from ddr_replay.pipeline.fusion import state_stream
 
-NO_TRUTH = ("estimation errors: no ground-truth topic; name a pose topic to compare against with --truth TOPIC "
-            "(motion capture, AMCL, a map-based localizer)")
+NO_TRUTH = (
+    "estimation errors: no ground-truth topic; name a pose topic to compare against with --truth TOPIC "
+    "(motion capture, AMCL, a map-based localizer)"
+)
 
 
 def _trajectory(track):
@@ -64,16 +66,40 @@ def metrics(
     with open_log(Path(path), options) as log:
         role_map = log_roles(log, roles=roles)
         states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-        res = resimulate_log(log, role_map, states, ekf_run, preset=preset, config=config, overrides=overrides,
-                             reference=reference, required=False)
+        res = resimulate_log(
+            log,
+            role_map,
+            states,
+            ekf_run,
+            preset=preset,
+            config=config,
+            overrides=overrides,
+            reference=reference,
+            required=False,
+        )
         if res is None:
             skipped.append(f"tracking metrics: {NO_REFERENCE}")
             out: dict = {"log": str(log.path), "state": states.source}
         else:
-            out = tracking_or_skipped(res, skipped, steady_from=steady_from, steady_to=steady_to, laps=laps,
-                                      auto_window=auto_window, velocity_error=velocity_error)
-        est = estimation_of(log, role_map, ekf_run, truth=truth, association=association, tolerance_s=tolerance_s,
-                            alignment=alignment, max_gap_s=max_gap_s)
+            out = tracking_or_skipped(
+                res,
+                skipped,
+                steady_from=steady_from,
+                steady_to=steady_to,
+                laps=laps,
+                auto_window=auto_window,
+                velocity_error=velocity_error,
+            )
+        est = estimation_of(
+            log,
+            role_map,
+            ekf_run,
+            truth=truth,
+            association=association,
+            tolerance_s=tolerance_s,
+            alignment=alignment,
+            max_gap_s=max_gap_s,
+        )
     if est is not None:
         out["estimation"] = est
     else:
@@ -92,16 +118,27 @@ def tracking_or_skipped(res, skipped: list[str], **options) -> dict:
     except EmptyWindowError as err:
         skipped.append(f"tracking metrics: {err.message}")
     p = res.summary["parameters"]
-    out = {"log": res.summary["log"], "state": res.states.source,
-           "controller": {k: p[k] for k in ("preset", "eta_v", "eta_omega", "conversion")}, "reference": p["reference"]}
+    out = {
+        "log": res.summary["log"],
+        "state": res.states.source,
+        "controller": {k: p[k] for k in ("preset", "eta_v", "eta_omega", "conversion")},
+        "reference": p["reference"],
+    }
     if "reference_fit" in res.summary:
         out["reference_fit"] = res.summary["reference_fit"]
     out["notes"] = res.summary["notes"]
     return out
 
 
-def tracking_of(res, *, steady_from: float | None = None, steady_to: float | None = None, laps: float | None = None,
-                auto_window: bool = False, velocity_error: str = "inner") -> dict:
+def tracking_of(
+    res,
+    *,
+    steady_from: float | None = None,
+    steady_to: float | None = None,
+    laps: float | None = None,
+    auto_window: bool = False,
+    velocity_error: str = "inner",
+) -> dict:
     """The tracking metrics of a re-simulation (``ControlResult``) over its steady-state window."""
     from ddr_replay.metrics.tracking import ROWS, tracking_errors, tracking_metrics
     from ddr_replay.metrics.windows import steady_state_window
@@ -117,8 +154,13 @@ def tracking_of(res, *, steady_from: float | None = None, steady_to: float | Non
     omega = res.summary["parameters"]["reference"].get("omega")
     err = tracking_errors(pose, ref, vel)
     window = steady_state_window(
-        tr.t_s, omega=omega, start_s=steady_from, end_s=steady_to, laps=laps,
-        auto_error=np.hypot(err["E_x"], err["E_y"]), rule="auto" if auto_window else None,
+        tr.t_s,
+        omega=omega,
+        start_s=steady_from,
+        end_s=steady_to,
+        laps=laps,
+        auto_error=np.hypot(err["E_x"], err["E_y"]),
+        rule="auto" if auto_window else None,
     )
     stats = tracking_metrics(tr.t_s, pose, ref, vel, window)
     out: dict = {"log": res.summary["log"], "state": res.states.source}
@@ -136,9 +178,18 @@ def tracking_of(res, *, steady_from: float | None = None, steady_to: float | Non
     return out
 
 
-def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, association: str = "interpolate",
-                  tolerance_s: float = 0.02, alignment: str = "none", max_gap_s: float | None = None,
-                  tracks=None) -> dict | None:
+def estimation_of(
+    log: Log,
+    role_map,
+    ekf_run,
+    *,
+    truth: str | None = None,
+    association: str = "interpolate",
+    tolerance_s: float = 0.02,
+    alignment: str = "none",
+    max_gap_s: float | None = None,
+    tracks=None,
+) -> dict | None:
     """Every odometry source and the EKF against ground truth (the ground_truth role, or the pose
     topic ``truth``); None when the log has no such topic."""
     from ddr_replay.metrics.estimation import Trajectory, estimation_errors
@@ -161,16 +212,24 @@ def estimation_of(log: Log, role_map, ekf_run, *, truth: str | None = None, asso
         s = ekf_run.states()
         sources["fused"] = ("EKF", Trajectory(s.t_ns, s.x, s.y, s.theta, s.v, s.omega, s.z))
     return {
-        "ground_truth": gt_topic, "association": association, "alignment": alignment,
-        "sources": {name: {"topic": topic, **estimation_errors(traj, gt, association=association,
-                                                              tolerance_s=tolerance_s, alignment=alignment,
-                                                              max_gap_s=max_gap_s)}
-                    for name, (topic, traj) in sources.items()},
+        "ground_truth": gt_topic,
+        "association": association,
+        "alignment": alignment,
+        "sources": {
+            name: {
+                "topic": topic,
+                **estimation_errors(
+                    traj, gt, association=association, tolerance_s=tolerance_s, alignment=alignment, max_gap_s=max_gap_s
+                ),
+            }
+            for name, (topic, traj) in sources.items()
+        },
     }
 
 
-def table(baseline: Sequence[str | Path], candidate: Sequence[str | Path], *, labels=("FBL", "Intelligent"),
-          **metric_options) -> dict:
+def table(
+    baseline: Sequence[str | Path], candidate: Sequence[str | Path], *, labels=("FBL", "Intelligent"), **metric_options
+) -> dict:
     """Table I from runs of each side (each run's own metrics; several runs give mean and spread)."""
     from ddr_replay.metrics.table import build_table
 

@@ -95,14 +95,15 @@ def export(
         raise UsageError(f"--topic: {', '.join(topics)} would share file names in {out}")
     from ddr_replay.outputs import output_dir
 
-    with output_dir(out, inputs=[log_path], force=force, command="export", targets=tuple(names.values())) as folder, \
-            open_log(log_path, options) as log:
+    with (
+        output_dir(out, inputs=[log_path], force=force, command="export", targets=tuple(names.values())) as folder,
+        open_log(log_path, options) as log,
+    ):
         from ddr_replay.pipeline.evaluating import parse_tf_source
 
         log.prefetch([t for t in topics if parse_tf_source(t) is None])  # one pass over the storage
         files = [_export(log, t, folder / names[t], fmt, time) | {"topic": t} for t in topics]
-    return {"out": str(out), "format": fmt, "rows": sum(f["rows"] for f in files), "files": files,
-            "time_source": time}
+    return {"out": str(out), "format": fmt, "rows": sum(f["rows"] for f in files), "files": files, "time_source": time}
 
 
 def _file_stem(topic: str) -> str:
@@ -132,8 +133,13 @@ def _export(log, topic: str, out: Path, fmt: str, time: str) -> dict:
     columns = series.columns()
     with atomic_path(out) as tmp:
         write_table(columns, tmp, fmt)
-    return {"out": str(out), "format": fmt, "rows": len(series), "columns": list(columns),
-            "time_source": series.time_source}
+    return {
+        "out": str(out),
+        "format": fmt,
+        "rows": len(series),
+        "columns": list(columns),
+        "time_source": series.time_source,
+    }
 
 
 def write_table(columns: dict[str, np.ndarray], path: Path, fmt: str) -> None:
@@ -164,9 +170,13 @@ def _export_tf(log, tf: tuple[str, str, str], out: Path, fmt: str, time: str) ->
 
     topic, parent, child = tf
     t_ns, trans, rot = tf_chain(log, topic, parent, child, time=time)
-    columns = {"t_ns": t_ns, "frame_id": np.full(t_ns.size, parent, dtype=object),
-               "child_frame_id": np.full(t_ns.size, child, dtype=object),
-               **dict(zip(("x", "y", "z"), trans.T, strict=True)), **dict(zip(("qx", "qy", "qz", "qw"), rot.T, strict=True))}
+    columns = {
+        "t_ns": t_ns,
+        "frame_id": np.full(t_ns.size, parent, dtype=object),
+        "child_frame_id": np.full(t_ns.size, child, dtype=object),
+        **dict(zip(("x", "y", "z"), trans.T, strict=True)),
+        **dict(zip(("qx", "qy", "qz", "qw"), rot.T, strict=True)),
+    }
     with atomic_path(out) as tmp:
         if fmt == "tum":
             _write_tum(tmp, t_ns, trans, rot)

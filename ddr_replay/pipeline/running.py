@@ -42,10 +42,33 @@ from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_parquet, written_files
 from ddr_replay.pipeline.common import log_roles
 
-RUN_KEYS = {"ekf_preset", "ekf_config", "controller_preset", "reference", "truth", "engine", "recording", "figures",
-            "figure_format", "faults", "salvage", "sync", "time_offsets", "scan_odom"}
-METRIC_KEYS = {"steady_from", "steady_to", "laps", "auto_window", "velocity_error", "alignment", "association",
-               "tolerance_s", "max_gap_s"}
+RUN_KEYS = {
+    "ekf_preset",
+    "ekf_config",
+    "controller_preset",
+    "reference",
+    "truth",
+    "engine",
+    "recording",
+    "figures",
+    "figure_format",
+    "faults",
+    "salvage",
+    "sync",
+    "time_offsets",
+    "scan_odom",
+}
+METRIC_KEYS = {
+    "steady_from",
+    "steady_to",
+    "laps",
+    "auto_window",
+    "velocity_error",
+    "alignment",
+    "association",
+    "tolerance_s",
+    "max_gap_s",
+}
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
 
 
@@ -82,7 +105,7 @@ def _faults(value, path: Path) -> tuple[str, ...]:
 
     specs = [value] if isinstance(value, str) else value
     if not isinstance(specs, list | tuple) or not all(isinstance(f, str) for f in specs):
-        raise ConfigError("run.faults: a list of fault specs such as \"vo:drop:20-35\"", path=path)
+        raise ConfigError('run.faults: a list of fault specs such as "vo:drop:20-35"', path=path)
     for spec in specs:
         parse_fault(spec)  # a bad spec is reported now, not in the middle of a run
     return tuple(specs)
@@ -116,8 +139,9 @@ def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
             raise ConfigError(f"run.{err.message.lstrip('-')}", path=path) from None
     if doc.get("controller"):
         try:
-            with_overrides(controller_preset(run.get("controller_preset") or "create3"), doc["controller"],
-                           where="controller")
+            with_overrides(
+                controller_preset(run.get("controller_preset") or "create3"), doc["controller"], where="controller"
+            )
         except ConfigError as err:
             raise ConfigError(err.message, path=path) from None
     metric_options(metrics, where="metrics", path=path)
@@ -142,14 +166,24 @@ def load_run_config(path: str | Path | None) -> RunConfig:
     if ekf_config is not None and not Path(ekf_config).is_absolute():
         ekf_config = str((path.parent / ekf_config).resolve())
     return RunConfig(
-        ekf_config=ekf_config, ekf_preset=run.get("ekf_preset"),
+        ekf_config=ekf_config,
+        ekf_preset=run.get("ekf_preset"),
         ekf_inline={"ekf": doc["ekf"]} if isinstance(doc.get("ekf"), dict) else None,
-        controller_preset=run.get("controller_preset"), controller=dict(doc.get("controller") or {}),
-        reference=run.get("reference"), truth=run.get("truth"), engine=str(run.get("engine", "fast")),
-        metrics=dict(metrics), recording=bool(run.get("recording", True)), figures=bool(run.get("figures", True)),
-        figure_format=str(run.get("figure_format", "png")), faults=_faults(run.get("faults", ()), path),
-        salvage=bool(run.get("salvage", False)), sync=bool(run.get("sync", False)),
-        time_offsets=_offsets(run.get("time_offsets"), path), scan_odom=bool(run.get("scan_odom", True)), source=str(path),
+        controller_preset=run.get("controller_preset"),
+        controller=dict(doc.get("controller") or {}),
+        reference=run.get("reference"),
+        truth=run.get("truth"),
+        engine=str(run.get("engine", "fast")),
+        metrics=dict(metrics),
+        recording=bool(run.get("recording", True)),
+        figures=bool(run.get("figures", True)),
+        figure_format=str(run.get("figure_format", "png")),
+        faults=_faults(run.get("faults", ()), path),
+        salvage=bool(run.get("salvage", False)),
+        sync=bool(run.get("sync", False)),
+        time_offsets=_offsets(run.get("time_offsets"), path),
+        scan_odom=bool(run.get("scan_odom", True)),
+        source=str(path),
     )
 
 
@@ -212,9 +246,16 @@ class Replayed:
 WINDOW_S = 30.0  # the windowed pass reads this much log time at once
 
 
-def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set: dict | None = None,
-           say: Callable[[str], None] | None = None, lap: Callable[[str], None] | None = None,
-           on_trace: Callable | None = None) -> Replayed:
+def replay(
+    log,
+    cfg: RunConfig,
+    *,
+    roles: dict[str, str] | None = None,
+    ekf_set: dict | None = None,
+    say: Callable[[str], None] | None = None,
+    lap: Callable[[str], None] | None = None,
+    on_trace: Callable | None = None,
+) -> Replayed:
     """EKF, controller re-simulation and metrics of an opened log, each stage skipped (with the
     reason and the option that would enable it) where the log does not allow it. ``ekf_set``:
     parameter changes applied to the resolved EKF configuration (see ``with_ekf_changes``);
@@ -241,13 +282,22 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     messages, _first, _last, duration = log.quick_summary()
     if not messages:
         raise LogError("the log holds no message: nothing to replay", path=log.path)
-    info = {"path": str(log.path), "format": log.format, "storage": log.storage, "duration_s": duration,
-            "messages": messages, "roles": dict(role_map.topics), "start_ns": _first}
+    info = {
+        "path": str(log.path),
+        "format": log.format,
+        "storage": log.storage,
+        "duration_s": duration,
+        "messages": messages,
+        "roles": dict(role_map.topics),
+        "start_ns": _first,
+    }
     ekf_cfg = ekf_config_of(cfg, scenario)
     if ekf_set:
         ekf_cfg = with_ekf_changes(ekf_cfg, ekf_set)
     faults = [parse_fault(f) for f in cfg.faults]
-    track_topics = [role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu", "cmd_vel")]
+    track_topics = [
+        role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu", "cmd_vel")
+    ]
     tracks = Tracks(log, track_topics + [cfg.truth])
     ekf_run = None
     from ddr_replay.pipeline.scanning import lidar_from_scans
@@ -280,9 +330,17 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
         say("controller")
         try:
             cmd_topic = role_map.get("cmd_vel")
-            control = resimulate_log(log, role_map, ekf_run.states(), ekf_run, preset=cfg.controller_preset,
-                                     overrides=cfg.controller, reference=cfg.reference, required=False,
-                                     commands=tracks.get(cmd_topic) if cmd_topic else None)
+            control = resimulate_log(
+                log,
+                role_map,
+                ekf_run.states(),
+                ekf_run,
+                preset=cfg.controller_preset,
+                overrides=cfg.controller,
+                reference=cfg.reference,
+                required=False,
+                commands=tracks.get(cmd_topic) if cmd_topic else None,
+            )
         except ReferenceFitError:
             raise  # --reference fit on a path that is not a circle: refused, as the option was asked for
         except DdrReplayError as err:
@@ -293,10 +351,25 @@ def replay(log, cfg: RunConfig, *, roles: dict[str, str] | None = None, ekf_set:
     say("metrics")
     metrics: dict = {"log": str(log.path)}
     if control is not None:
-        metrics.update(tracking_or_skipped(control, skipped, **{k: v for k, v in cfg.metrics.items() if k in
-                                                                ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")}))
-    est = estimation_of(log, role_map, ekf_run, truth=cfg.truth, tracks=tracks,
-                        **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment", "max_gap_s")})
+        metrics.update(
+            tracking_or_skipped(
+                control,
+                skipped,
+                **{
+                    k: v
+                    for k, v in cfg.metrics.items()
+                    if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")
+                },
+            )
+        )
+    est = estimation_of(
+        log,
+        role_map,
+        ekf_run,
+        truth=cfg.truth,
+        tracks=tracks,
+        **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment", "max_gap_s")},
+    )
     if est is not None:
         metrics["estimation"] = est
     elif ekf_run is not None:
@@ -331,8 +404,15 @@ def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
     return run
 
 
-def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None, *, options: ReadOptions | None = None,
-            roles: dict[str, str] | None = None, stage: Callable[[str], None] | None = None) -> dict:
+def run_one(
+    path: str | Path,
+    out_dir: str | Path,
+    cfg: RunConfig | None = None,
+    *,
+    options: ReadOptions | None = None,
+    roles: dict[str, str] | None = None,
+    stage: Callable[[str], None] | None = None,
+) -> dict:
     """The whole way for one log into ``out_dir`` (created; the caller checked it may be written)."""
     from ddr_replay.pipeline.views import scene_of
     from ddr_replay.scenario.native import to_native
@@ -360,7 +440,11 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         with open_log(Path(path), options) as log:
             r = replay(log, cfg, roles=roles, say=say, lap=lap, on_trace=lambda trace: fused.write(trace.columns()))
             r.info["salvage"] = log.salvage_notes  # read with --salvage: what it recovered (the report says it)
-            scene = scene_of(log, r.role_map, r.ekf_run, r.control, tracks=r.tracks) if cfg.recording or cfg.figures else None
+            scene = (
+                scene_of(log, r.role_map, r.ekf_run, r.control, tracks=r.tracks)
+                if cfg.recording or cfg.figures
+                else None
+            )
     except BaseException:
         fused.discard()
         raise
@@ -370,16 +454,27 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     info["windowed"] = r.windowed
     # What the summary needs of the EKF, now: its arrays can go before the outputs (long logs).
     ekf_native = to_native(_with_found_topics(ekf_cfg, r.ekf_run))["ekf"]
-    ekf_summary = None if r.ekf_run is None else {
-        "config": ekf_cfg.source, "engine": r.ekf_run.engine, "measurements": r.ekf_run.n_measurements,
-        "sensors": r.ekf_run.sensor_stats(), "final": r.ekf_run.final(info["start_ns"]), "notes": r.ekf_run.notes}
+    ekf_summary = (
+        None
+        if r.ekf_run is None
+        else {
+            "config": ekf_cfg.source,
+            "engine": r.ekf_run.engine,
+            "measurements": r.ekf_run.n_measurements,
+            "sensors": r.ekf_run.sensor_stats(),
+            "final": r.ekf_run.final(info["start_ns"]),
+            "notes": r.ekf_run.notes,
+        }
+    )
     del r
     lap("scene")
+
     def timed(job: Callable[[], None]) -> Callable[[], float]:
         def run() -> float:
             t0 = time.perf_counter()
             job()
             return time.perf_counter() - t0
+
         return run
 
     def figures_job() -> None:
@@ -407,8 +502,11 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
 
     # One after the other: in threads they slowed each other down, and their peaks of memory added
     # up. What each one freed goes back before the next (``release_freed``).
-    for name, job in (("tables", tables_job), ("recording", recording_job if cfg.recording else None),
-                      ("figures", figures_job if cfg.figures else None)):
+    for name, job in (
+        ("tables", tables_job),
+        ("recording", recording_job if cfg.recording else None),
+        ("figures", figures_job if cfg.figures else None),
+    ):
         if job is not None:
             output_s[name] = round(timed(job)(), 4)
             release_freed()
@@ -419,13 +517,18 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     files = {k: files[k] for k in ordered}
     resolved = {
         "ddr_replay": __version__,
-        "run": {"engine": cfg.engine, "recording": cfg.recording, "figures": cfg.figures,
-                "figure_format": cfg.figure_format, **({"truth": cfg.truth} if cfg.truth else {}),
-                **({"faults": list(cfg.faults)} if cfg.faults else {}),
-                **({"salvage": True} if cfg.salvage or (options is not None and options.salvage) else {}),
-                **({} if cfg.scan_odom else {"scan_odom": False}),
-                # the offsets applied (sync's estimates included): config.json repeats them without --sync
-                **({"time_offsets": dict(options.time_offsets)} if options.time_offsets else {})},
+        "run": {
+            "engine": cfg.engine,
+            "recording": cfg.recording,
+            "figures": cfg.figures,
+            "figure_format": cfg.figure_format,
+            **({"truth": cfg.truth} if cfg.truth else {}),
+            **({"faults": list(cfg.faults)} if cfg.faults else {}),
+            **({"salvage": True} if cfg.salvage or (options is not None and options.salvage) else {}),
+            **({} if cfg.scan_odom else {"scan_odom": False}),
+            # the offsets applied (sync's estimates included): config.json repeats them without --sync
+            **({"time_offsets": dict(options.time_offsets)} if options.time_offsets else {}),
+        },
         "ekf": ekf_native,
         "metrics": dict(cfg.metrics),
     }
@@ -437,8 +540,14 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
         tmp.write_text(json.dumps(resolved, indent=2))
     files["config"] = "config.json"
     summary = {
-        "log": info, "scenario": scenario, "ekf": None, "control": None, "metrics": metrics, "skipped": skipped,
-        "files": files, "out_dir": str(out),
+        "log": info,
+        "scenario": scenario,
+        "ekf": None,
+        "control": None,
+        "metrics": metrics,
+        "skipped": skipped,
+        "files": files,
+        "out_dir": str(out),
     }
     summary["ekf"] = ekf_summary
     summary["time_offsets"] = dict(options.time_offsets)
@@ -447,7 +556,9 @@ def run_one(path: str | Path, out_dir: str | Path, cfg: RunConfig | None = None,
     if control_summary is not None:
         s = control_summary
         summary["control"] = {k: s[k] for k in ("ticks", "tick_rule", "state", "cmd_error", "final_weights", "notes")}
-        summary["control"]["controller"] = {k: s["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")}
+        summary["control"]["controller"] = {
+            k: s["parameters"][k] for k in ("preset", "eta_v", "eta_omega", "conversion")
+        }
     metrics["skipped"] = skipped
     with atomic_path(out / "metrics.json") as tmp:
         tmp.write_text(json.dumps(metrics, indent=2))
@@ -468,9 +579,12 @@ def _with_found_topics(cfg, ekf_run):
     if ekf_run is None:
         return cfg
     # The run's own configuration: there "auto" sensors carry the kind their topic's type gave them.
-    sensors = tuple(dataclasses.replace(s, topic=ekf_run.topics[s.name])
-                    if s.name in ekf_run.topics and ekf_run.topics[s.name] not in getattr(ekf_run, "derived", ()) else s
-                    for s in ekf_run.config.sensors)
+    sensors = tuple(
+        dataclasses.replace(s, topic=ekf_run.topics[s.name])
+        if s.name in ekf_run.topics and ekf_run.topics[s.name] not in getattr(ekf_run, "derived", ())
+        else s
+        for s in ekf_run.config.sensors
+    )
     return dataclasses.replace(cfg, sensors=sensors)
 
 
@@ -495,73 +609,117 @@ def report(s: dict) -> str:
 
     lines = [f"# ddr-replay run: {Path(s['log']['path']).name}", ""]
     i = s["log"]
-    lines += [f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages, "
-              + ("read once in windows (bounded memory)" if i.get("windowed") else "read whole"),
-              "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected")]
+    lines += [
+        f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages, "
+        + ("read once in windows (bounded memory)" if i.get("windowed") else "read whole"),
+        "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected"),
+    ]
     lines += [f"- SALVAGED (read with --salvage): {note}" for note in i.get("salvage") or []]
     lines += [f"- {i['scan_odom']['note']}"] if i.get("scan_odom") else []
     if s["scenario"]:
         sc = s["scenario"]
-        lines.append(f"- scenario: {sc.get('preset')} robot, {sc.get('controller')} controller (eta {sc.get('eta')}), "
-                     f"{sc.get('floor')} floor, seed {sc.get('seed')}")
+        lines.append(
+            f"- scenario: {sc.get('preset')} robot, {sc.get('controller')} controller (eta {sc.get('eta')}), "
+            f"{sc.get('floor')} floor, seed {sc.get('seed')}"
+        )
     lines.append("")
     if s["ekf"]:
         e = s["ekf"]
         f = e["final"]
-        lines += ["## State estimation (EKF replay)", "",
-                  f"{e['config']}, {e['engine']} engine, {e['measurements']} measurements; final state x {f['x']:.4f} m, "
-                  f"y {f['y']:.4f} m, yaw {f['yaw']:.4f} rad, vx {f['vx']:.4f} m/s, vyaw {f['vyaw']:.4f} rad/s.", "",
-                  "| input | topic | used | rejected | dropped before the filter |", "|---|---|---|---|---|"]
-        lines += [f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} | {describe_drops(st)} |"
-                  for name, st in e["sensors"].items()]
+        lines += [
+            "## State estimation (EKF replay)",
+            "",
+            f"{e['config']}, {e['engine']} engine, {e['measurements']} measurements; final state x {f['x']:.4f} m, "
+            f"y {f['y']:.4f} m, yaw {f['yaw']:.4f} rad, vx {f['vx']:.4f} m/s, vyaw {f['vyaw']:.4f} rad/s.",
+            "",
+            "| input | topic | used | rejected | dropped before the filter |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} | {describe_drops(st)} |"
+            for name, st in e["sensors"].items()
+        ]
         lines += [""] + [f"- note: {n}" for n in e["notes"]] + ([""] if e["notes"] else [])
     lines += _sync_section(s)
     m = s["metrics"]
     if s["control"]:
         c = s["control"]
         err = c["cmd_error"]
-        lines += ["## Controller re-simulation", "",
-                  f"{c['controller']['preset']} preset, eta {c['controller']['eta_v']:g}, {c['controller']['conversion']} "
-                  f"conversion, {c['ticks']} ticks at {c['tick_rule']}, on the {c['state']} state.", "",
-                  f"Command reconstruction against the logged commands: v RMSE {_fmt(err['v_rmse'], 6)} m/s (max "
-                  f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max {_fmt(err['omega_max'], 6)}), "
-                  f"lag {_fmt(err['lag_s'], 3)} s.", ""]
+        lines += [
+            "## Controller re-simulation",
+            "",
+            f"{c['controller']['preset']} preset, eta {c['controller']['eta_v']:g}, {c['controller']['conversion']} "
+            f"conversion, {c['ticks']} ticks at {c['tick_rule']}, on the {c['state']} state.",
+            "",
+            f"Command reconstruction against the logged commands: v RMSE {_fmt(err['v_rmse'], 6)} m/s (max "
+            f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max {_fmt(err['omega_max'], 6)}), "
+            f"lag {_fmt(err['lag_s'], 3)} s.",
+            "",
+        ]
         if m.get("reference_fit"):
             f = m["reference_fit"]
-            lines += [f"Reference: a circle fitted to the {f['source']}: centre ({f['cx']:.3f}, {f['cy']:.3f}) m, r "
-                      f"{f['r']:.3f} m, omega {f['omega']:.4f} rad/s; RMS radial residual {f['rms_residual_m']:.4f} m "
-                      f"({f['rms_residual_rel']:.1%} of r), {f['revolutions']:.2f} revolutions swept.", ""]
+            lines += [
+                f"Reference: a circle fitted to the {f['source']}: centre ({f['cx']:.3f}, {f['cy']:.3f}) m, r "
+                f"{f['r']:.3f} m, omega {f['omega']:.4f} rad/s; RMS radial residual {f['rms_residual_m']:.4f} m "
+                f"({f['rms_residual_rel']:.1%} of r), {f['revolutions']:.2f} revolutions swept.",
+                "",
+            ]
     if s["control"] and "window" in m:
         w = m["window"]
-        lines += ["## Tracking metrics (Table I rows)", "",
-                  f"Steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']}); "
-                  f"E_v, E_omega: {m['velocity_error']}.", "", "| error | RMSE | mean | max | std |", "|---|---|---|---|---|"]
+        lines += [
+            "## Tracking metrics (Table I rows)",
+            "",
+            f"Steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']}); "
+            f"E_v, E_omega: {m['velocity_error']}.",
+            "",
+            "| error | RMSE | mean | max | std |",
+            "|---|---|---|---|---|",
+        ]
         for name in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading"):
             st = m["stats"][name]
             lines.append(f"| {name} | {st['rmse']:.4f} | {st['mean']:+.4f} | {st['max']:.4f} | {st['std']:.4f} |")
         lines.append("")
     if "estimation" in m:
         est = m["estimation"]
-        lines += [f"## Estimation errors against `{est['ground_truth']}`", "",
-                  f"Association {est['association']}, alignment {est['alignment']}. APE translation RMSE over the "
-                  "positions in 3-D (evo's definition; `ddr-replay ape` gives evo's pairs too); the dimension column "
-                  "says whether the data were planar or projected. Estimates inside a ground-truth gap longer than "
-                  "the gap limit are not compared (dropped column).",
-                  "", "| source | topic | pairs | dropped | dimension | APE RMSE (m) | yaw RMSE (rad) | v RMSE (m/s) | "
-                  "omega RMSE (rad/s) |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"## Estimation errors against `{est['ground_truth']}`",
+            "",
+            f"Association {est['association']}, alignment {est['alignment']}. APE translation RMSE over the "
+            "positions in 3-D (evo's definition; `ddr-replay ape` gives evo's pairs too); the dimension column "
+            "says whether the data were planar or projected. Estimates inside a ground-truth gap longer than "
+            "the gap limit are not compared (dropped column).",
+            "",
+            "| source | topic | pairs | dropped | dimension | APE RMSE (m) | yaw RMSE (rad) | v RMSE (m/s) | "
+            "omega RMSE (rad/s) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for name, src in est["sources"].items():
             dropped = (src.get("association") or {}).get("dropped_in_gaps", 0)
-            lines.append(f"| {name} | `{src['topic']}` | {src['associated']} | {dropped} | {src.get('dimension', '')} | "
-                         f"{_fmt(src['ape_translation_rmse'])} | {_fmt(src['yaw']['rmse'])} | "
-                         f"{_fmt(src.get('v', {}).get('rmse'))} | {_fmt(src.get('omega', {}).get('rmse'))} |")
+            lines.append(
+                f"| {name} | `{src['topic']}` | {src['associated']} | {dropped} | {src.get('dimension', '')} | "
+                f"{_fmt(src['ape_translation_rmse'])} | {_fmt(src['yaw']['rmse'])} | "
+                f"{_fmt(src.get('v', {}).get('rmse'))} | {_fmt(src.get('omega', {}).get('rmse'))} |"
+            )
         lines.append("")
     if s["skipped"]:
         lines += ["## Skipped", ""] + [f"- {x}" for x in s["skipped"]] + [""]
-    lines += ["## Files", ""] + [f"- `{name}`: {FILE_WHAT.get(what, what)}" for what, name in s["files"].items()] + [
-        "", f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR"
-        + (" --salvage" if i.get("salvage") else "") + "`",
-        "", "Stage times (s): " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items())
-        + " (outputs side by side: " + ", ".join(f"{k} {v:.3f}" for k, v in s["output_s"].items()) + ")", ""]
+    lines += (
+        ["## Files", ""]
+        + [f"- `{name}`: {FILE_WHAT.get(what, what)}" for what, name in s["files"].items()]
+        + [
+            "",
+            f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR"
+            + (" --salvage" if i.get("salvage") else "")
+            + "`",
+            "",
+            "Stage times (s): "
+            + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items())
+            + " (outputs side by side: "
+            + ", ".join(f"{k} {v:.3f}" for k, v in s["output_s"].items())
+            + ")",
+            "",
+        ]
+    )
     return "\n".join(lines)
 
 
@@ -570,12 +728,16 @@ def _sync_section(s: dict) -> list[str]:
     lines = []
     sync = s.get("sync")
     if sync:
-        lines += ["## Sensor time offsets (`ddr-replay sync`)", "",
-                  f"Against `{sync['reference']}` by yaw-rate cross-correlation; > 0: the topic's stamps are late. "
-                  "Applied (moved by -offset): the observable ones at least 2 standard errors from zero, except "
-                  "the ground truth's.", "",
-                  "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "## Sensor time offsets (`ddr-replay sync`)",
+            "",
+            f"Against `{sync['reference']}` by yaw-rate cross-correlation; > 0: the topic's stamps are late. "
+            "Applied (moved by -offset): the observable ones at least 2 standard errors from zero, except "
+            "the ground truth's.",
+            "",
+            "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in sync["topics"]:
             lat = r["latency_s"]
             latency = "-" if lat["median"] is None else f"{lat['median'] * 1000:.1f} / {lat['p95'] * 1000:.1f}"
@@ -584,12 +746,16 @@ def _sync_section(s: dict) -> list[str]:
             note = r["clock"] if r["observable"] else f"not observable: {r['reason']}"
             corr = "-" if r["correlation"] is None else f"{r['correlation']:.3f}"
             std = "-" if r["std_s"] is None else f"{r['std_s'] * 1000:.2f}"
-            lines.append(f"| `{r['topic']}` | {r['method']} | {ms(r['offset_s']) if r['observable'] else '-'} | "
-                         f"{std} | {corr} | {latency} | {applied} | {note} |")
+            lines.append(
+                f"| `{r['topic']}` | {r['method']} | {ms(r['offset_s']) if r['observable'] else '-'} | "
+                f"{std} | {corr} | {latency} | {applied} | {note} |"
+            )
         lines.append("")
     if s.get("time_offsets"):
-        lines += ["Time offsets applied: " + ", ".join(f"`{k}` {v * 1000:+.2f} ms" for k, v in s["time_offsets"].items()),
-                  ""]
+        lines += [
+            "Time offsets applied: " + ", ".join(f"`{k}` {v * 1000:+.2f} ms" for k, v in s["time_offsets"].items()),
+            "",
+        ]
     return lines
 
 
@@ -602,9 +768,16 @@ def _worker(args):
         return {"error": str(err), "log": {"path": str(path)}, "out_dir": str(out)}
 
 
-def run_many(paths: Sequence[Path], out_root: Path, cfg: RunConfig, *, workers: int | None = None,
-             options: ReadOptions | None = None, roles: dict[str, str] | None = None,
-             done: Callable[[dict], None] | None = None) -> dict:
+def run_many(
+    paths: Sequence[Path],
+    out_root: Path,
+    cfg: RunConfig,
+    *,
+    workers: int | None = None,
+    options: ReadOptions | None = None,
+    roles: dict[str, str] | None = None,
+    done: Callable[[dict], None] | None = None,
+) -> dict:
     """Several logs in parallel processes, each into ``out_root/<log name>``, and a summary table."""
     from ddr_replay.batch import run_tasks
 
@@ -622,31 +795,45 @@ def run_many(paths: Sequence[Path], out_root: Path, cfg: RunConfig, *, workers: 
         if done:
             done(result)
 
-    run_tasks(_worker, jobs, finished, workers=workers, scheduler=False)  # local processes, whatever $DDR_REPLAY_SCHEDULER says
+    run_tasks(
+        _worker, jobs, finished, workers=workers, scheduler=False
+    )  # local processes, whatever $DDR_REPLAY_SCHEDULER says
     results = [by_out[str(out)] for _p, out, *_rest in jobs]  # in the order of the logs, not of completion
     rows = []
     for r in results:
         m = r.get("metrics", {})
-        rows.append({
-            "log": r["log"]["path"], "out_dir": r.get("out_dir"), "error": r.get("error"),
-            "controller": (r.get("scenario") or {}).get("controller"), "floor": (r.get("scenario") or {}).get("floor"),
-            **{k: m.get(k) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega")},
-            "cmd_v_max": ((r.get("control") or {}).get("cmd_error") or {}).get("v_max"),
-            "fused_ape": (((m.get("estimation") or {}).get("sources") or {}).get("fused") or {}).get("ape_translation_rmse"),
-        })
+        rows.append(
+            {
+                "log": r["log"]["path"],
+                "out_dir": r.get("out_dir"),
+                "error": r.get("error"),
+                "controller": (r.get("scenario") or {}).get("controller"),
+                "floor": (r.get("scenario") or {}).get("floor"),
+                **{k: m.get(k) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega")},
+                "cmd_v_max": ((r.get("control") or {}).get("cmd_error") or {}).get("v_max"),
+                "fused_ape": (((m.get("estimation") or {}).get("sources") or {}).get("fused") or {}).get(
+                    "ape_translation_rmse"
+                ),
+            }
+        )
     summary = {"runs": rows, "workers": workers}
     with atomic_path(out_root / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2))
-    lines = ["# ddr-replay runs", "", "| log | controller | floor | E_x | E_y | E_theta | E_v | E_omega | fused APE | report |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# ddr-replay runs",
+        "",
+        "| log | controller | floor | E_x | E_y | E_theta | E_v | E_omega | fused APE | report |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for row, (_p, out, *_rest) in zip(rows, jobs, strict=True):
         if row["error"]:
             lines.append(f"| `{Path(row['log']).name}` | failed: {row['error']} |  |  |  |  |  |  |  |  |")
             continue
-        lines.append(f"| `{Path(row['log']).name}` | {row['controller'] or '-'} | {row['floor'] or '-'} | "
-                     + " | ".join(_fmt(row[k]) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "fused_ape"))
-                     + f" | [{out.name}/report.md]({out.name}/report.md) |")
+        lines.append(
+            f"| `{Path(row['log']).name}` | {row['controller'] or '-'} | {row['floor'] or '-'} | "
+            + " | ".join(_fmt(row[k]) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "fused_ape"))
+            + f" | [{out.name}/report.md]({out.name}/report.md) |"
+        )
     with atomic_path(out_root / "summary.md") as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return summary
-

@@ -17,11 +17,14 @@ from ddr_replay.pipeline.common import parse_static_tf
 SCAN_ODOM_FORMATS = ("tum", "csv", "parquet")
 SCAN_ODOM_TOPIC = "/odom_scan"
 MAX_FAILED_FRACTION = 0.1  # ekf / run fuse derived lidar odometry only if at most this share of its scans failed
-MAX_COVARIANCE_SCALE = 3.0  # ... and only if its poses scatter at most this much more (variance) than their covariance says
+MAX_COVARIANCE_SCALE = (
+    3.0  # ... and only if its poses scatter at most this much more (variance) than their covariance says
+)
 
 
-def laser_mount(log: Log, frame: str, base_frame: str,
-                static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()) -> tuple[np.ndarray, np.ndarray] | None:
+def laser_mount(
+    log: Log, frame: str, base_frame: str, static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()
+) -> tuple[np.ndarray, np.ndarray] | None:
     """(translation, quaternion) of base <- laser from the log's static TF (and ``--static-tf``), the
     dynamic /tf only if the static tree does not connect them; None when the scans are in the base frame."""
     from ddr_replay.logs import TransformBuffer
@@ -42,8 +45,10 @@ def laser_mount(log: Log, frame: str, base_frame: str,
         try:
             t, q = with_user(TransformBuffer(log.transforms(time="log"))).lookup(base_frame, frame)
         except TransformError as err:
-            raise TransformError(f"the scans are in {frame}, and the log has no transform to {base_frame} ({err}); "
-                                 f"give it with --static-tf \"{base_frame} {frame} X Y Z ROLL PITCH YAW\"") from None
+            raise TransformError(
+                f"the scans are in {frame}, and the log has no transform to {base_frame} ({err}); "
+                f'give it with --static-tf "{base_frame} {frame} X Y Z ROLL PITCH YAW"'
+            ) from None
     return np.asarray(t, float), np.asarray(q, float)
 
 
@@ -53,8 +58,11 @@ def pick_scan_topic(log: Log, scan: str | None) -> str:
     types = log.topic_types()
     if scan is not None:
         if scan not in types:
-            raise TopicError(f"--scan {scan}: the log has no such topic (LaserScan topics: "
-                             f"{', '.join(scan_topics(types)) or 'none'})", path=log.path)
+            raise TopicError(
+                f"--scan {scan}: the log has no such topic (LaserScan topics: "
+                f"{', '.join(scan_topics(types)) or 'none'})",
+                path=log.path,
+            )
         if types[scan] != LASER_SCAN:
             raise TopicError(f"--scan {scan}: it is {types[scan]}, not {LASER_SCAN}", path=log.path)
         return scan
@@ -64,9 +72,17 @@ def pick_scan_topic(log: Log, scan: str | None) -> str:
     return found[0]
 
 
-def derive(log: Log, scan: str | None = None, *, topic: str = SCAN_ODOM_TOPIC, base_frame: str = "base_link",
-           world_frame: str = "odom", static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
-           time_source: str = "header", config=None):
+def derive(
+    log: Log,
+    scan: str | None = None,
+    *,
+    topic: str = SCAN_ODOM_TOPIC,
+    base_frame: str = "base_link",
+    world_frame: str = "odom",
+    static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
+    time_source: str = "header",
+    config=None,
+):
     """(ScanOdometryResult, scan topic) of the log's LaserScan topic (``scan``, or the first found)."""
     from ddr_replay.logs.scans import read_scans
     from ddr_replay.scan_odometry import scan_odometry
@@ -75,8 +91,9 @@ def derive(log: Log, scan: str | None = None, *, topic: str = SCAN_ODOM_TOPIC, b
     scans = read_scans(log, name, time=time_source)
     frames = [f for f in dict.fromkeys(scans.frame_id.tolist()) if f]
     mount = laser_mount(log, frames[0], base_frame, static_tfs) if frames else None
-    result = scan_odometry(scans, mount=mount, config=config, topic=topic, world_frame=world_frame,
-                           base_frame=base_frame)
+    result = scan_odometry(
+        scans, mount=mount, config=config, topic=topic, world_frame=world_frame, base_frame=base_frame
+    )
     return result, name
 
 
@@ -111,13 +128,15 @@ def scan_odom(
     with contextlib.ExitStack() as stack:
         stack.enter_context(output_file(out, inputs=[log_path], force=force, command="scan-odom"))
         if write_log is not None:
-            stack.enter_context(output_file(Path(write_log), inputs=[log_path], force=force, command="scan-odom",
-                                            log_folder=True))
+            stack.enter_context(
+                output_file(Path(write_log), inputs=[log_path], force=force, command="scan-odom", log_folder=True)
+            )
         log = stack.enter_context(open_log(log_path, options))
         if write_log is not None and topic in log.topic_names:
             raise UsageError(f"--topic {topic}: the log has that topic already; choose another name")
-        result, name = derive(log, scan, topic=topic, base_frame=base_frame, world_frame=world_frame,
-                              static_tfs=tfs, time_source=time)
+        result, name = derive(
+            log, scan, topic=topic, base_frame=base_frame, world_frame=world_frame, static_tfs=tfs, time_source=time
+        )
         odo = result.odometry
         with atomic_path(out) as tmp:
             if fmt == "tum":
@@ -128,8 +147,13 @@ def scan_odom(
                 odo.to_dataframe().to_csv(tmp, index=False)
             else:
                 odo.to_dataframe().to_parquet(tmp, index=False)
-        summary = {"log": str(log.path), "topic": name, **result.summary(), "registration_s": round(result.elapsed_s, 4),
-                   "outputs": {"trajectory": str(out), "format": fmt}}
+        summary = {
+            "log": str(log.path),
+            "topic": name,
+            **result.summary(),
+            "registration_s": round(result.elapsed_s, 4),
+            "outputs": {"trajectory": str(out), "format": fmt},
+        }
         if write_log is not None:
             summary["outputs"]["log"] = _write_log(log, odo, Path(write_log), topic)
     summary["elapsed_s"] = round(_now() - start, 4)
@@ -149,11 +173,17 @@ def _write_log(log: Log, odo, target: Path, topic: str) -> str:
     f = MessageFactory(writer_typestore())
     messages = []
     for i in range(len(odo)):
-        msg = f.odometry(int(odo.header_ns[i] or odo.t_ns[i]), frame_id=str(odo.frame_id[i]),
-                         child_frame_id=str(odo.child_frame_id[i]), position=odo.position[i],
-                         orientation=odo.orientation[i], linear=odo.linear_velocity[i], angular=odo.angular_velocity[i],
-                         pose_covariance=odo.pose_covariance[i].reshape(-1),
-                         twist_covariance=odo.twist_covariance[i].reshape(-1))
+        msg = f.odometry(
+            int(odo.header_ns[i] or odo.t_ns[i]),
+            frame_id=str(odo.frame_id[i]),
+            child_frame_id=str(odo.child_frame_id[i]),
+            position=odo.position[i],
+            orientation=odo.orientation[i],
+            linear=odo.linear_velocity[i],
+            angular=odo.angular_velocity[i],
+            pose_covariance=odo.pose_covariance[i].reshape(-1),
+            twist_covariance=odo.twist_covariance[i].reshape(-1),
+        )
         messages.append((int(odo.log_ns[i]), msg))
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
@@ -168,8 +198,15 @@ def _now() -> float:
     return time.perf_counter()
 
 
-def lidar_from_scans(log: Log, cfg, role_map, *, enabled: bool = True,
-                     static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (), time_source: str = "header"):
+def lidar_from_scans(
+    log: Log,
+    cfg,
+    role_map,
+    *,
+    enabled: bool = True,
+    static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
+    time_source: str = "header",
+):
     """For ekf and run: when the EKF configuration fuses the lidar_odom role, the log has no topic for
     it and has a LaserScan topic, the lidar odometry is derived from the scans. Returns (roles with
     lidar_odom pointing at the derived topic, {topic: OdometrySamples} for ``run_ekf(extra_series=)``,
@@ -190,26 +227,62 @@ def lidar_from_scans(log: Log, cfg, role_map, *, enabled: bool = True,
         topic += "_derived"
     start = _now()
     try:
-        result, name = derive(log, scans[0], topic=topic, base_frame=cfg.base_link_frame, world_frame=cfg.world,
-                              static_tfs=static_tfs, time_source=time_source)
+        result, name = derive(
+            log,
+            scans[0],
+            topic=topic,
+            base_frame=cfg.base_link_frame,
+            world_frame=cfg.world,
+            static_tfs=static_tfs,
+            time_source=time_source,
+        )
     except DdrReplayError as err:
-        return role_map, {}, {"from": scans[0], "fused": False,
-                              "note": f"lidar odometry from {scans[0]} not derived: {err.message} (--no-scan-odom: don't try)"}
+        return (
+            role_map,
+            {},
+            {
+                "from": scans[0],
+                "fused": False,
+                "note": f"lidar odometry from {scans[0]} not derived: {err.message} (--no-scan-odom: don't try)",
+            },
+        )
     if len(result.odometry) < 2 or result.failed > MAX_FAILED_FRACTION * max(result.scans, 1):
-        return role_map, {}, {"from": name, "fused": False, **result.summary(),
-                              "note": f"lidar odometry derived from {name} NOT fused: {result.failed} of {result.scans} "
-                                      f"scans failed to register (more than {MAX_FAILED_FRACTION:.0%}); "
-                                      "`ddr-replay scan-odom` writes it for a look"}
+        return (
+            role_map,
+            {},
+            {
+                "from": name,
+                "fused": False,
+                **result.summary(),
+                "note": f"lidar odometry derived from {name} NOT fused: {result.failed} of {result.scans} "
+                f"scans failed to register (more than {MAX_FAILED_FRACTION:.0%}); "
+                "`ddr-replay scan-odom` writes it for a look",
+            },
+        )
     if result.covariance_scale > MAX_COVARIANCE_SCALE:
         # Scaled up, the covariance is honest for the poses, not for their differences (the twist the EKF
         # fuses): the scatter of a weakly constrained direction is correlated from scan to scan.
-        return role_map, {}, {"from": name, "fused": False, **result.summary(),
-                              "note": f"lidar odometry derived from {name} NOT fused: its poses scatter "
-                                      f"{result.covariance_scale:.1f}x the variance their registration covariance "
-                                      f"allows (more than {MAX_COVARIANCE_SCALE:g}x: a weakly constrained scene or "
-                                      "unmodelled scan skew); `ddr-replay scan-odom` writes it for a look"}
+        return (
+            role_map,
+            {},
+            {
+                "from": name,
+                "fused": False,
+                **result.summary(),
+                "note": f"lidar odometry derived from {name} NOT fused: its poses scatter "
+                f"{result.covariance_scale:.1f}x the variance their registration covariance "
+                f"allows (more than {MAX_COVARIANCE_SCALE:g}x: a weakly constrained scene or "
+                "unmodelled scan skew); `ddr-replay scan-odom` writes it for a look",
+            },
+        )
     roles = RoleMap({**role_map.topics, "lidar_odom": topic}, {**role_map.how, "lidar_odom": f"derived from {name}"})
-    info = {"from": name, "topic": topic, "fused": True, **result.summary(), "elapsed_s": round(_now() - start, 4),
-            "note": f"lidar odometry derived from the scans of {name} (scan-to-map registration: {result.matched} of "
-                    f"{result.scans} scans matched) and fused in the lidar_odom role as {topic}; --no-scan-odom turns it off"}
+    info = {
+        "from": name,
+        "topic": topic,
+        "fused": True,
+        **result.summary(),
+        "elapsed_s": round(_now() - start, 4),
+        "note": f"lidar odometry derived from the scans of {name} (scan-to-map registration: {result.matched} of "
+        f"{result.scans} scans matched) and fused in the lidar_odom role as {topic}; --no-scan-odom turns it off",
+    }
     return roles, {topic: result.odometry}, info

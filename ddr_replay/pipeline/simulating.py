@@ -47,9 +47,18 @@ def simulate(
             raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start") from None
         if not sep or failures[-1].end_s <= failures[-1].start_s:
             raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start")
-    cfg = SimulationConfig(preset=preset, controller=controller, eta=eta, floor=floor, duration_s=duration_s, seed=seed,
-                           vo_failures=tuple(failures), controller_overrides=overrides or {}, trajectory=trajectory,
-                           delays=_delays(delays))
+    cfg = SimulationConfig(
+        preset=preset,
+        controller=controller,
+        eta=eta,
+        floor=floor,
+        duration_s=duration_s,
+        seed=seed,
+        vo_failures=tuple(failures),
+        controller_overrides=overrides or {},
+        trajectory=trajectory,
+        delays=_delays(delays),
+    )
     cfg.check()
     out = Path(out)
     with output_file(out, force=force, command="simulate", log_folder=True):

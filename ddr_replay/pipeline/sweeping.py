@@ -72,9 +72,11 @@ def evaluate(task: SweepTask) -> dict:
     try:
         parts = split_point(task.point)
         cfg = dataclasses.replace(
-            task.base, controller={**task.base.controller, **parts["controller"]},
+            task.base,
+            controller={**task.base.controller, **parts["controller"]},
             metrics={**task.base.metrics, **parts["metrics"]},
-            faults=task.base.faults + tuple(parts["fault"].get("fault", ())))
+            faults=task.base.faults + tuple(parts["fault"].get("fault", ())),
+        )
         with tempfile.TemporaryDirectory(prefix="ddr-sweep-") as tmp:
             path = Path(task.log)
             if parts["simulate"]:
@@ -99,8 +101,10 @@ def _resimulated(path: Path, changes: dict, tmp: Path, options) -> Path:
     with open_log(path, options) as log:
         scenario = log.scenario
     if not scenario:
-        raise ConfigError("simulate.*: the log carries no scenario; only logs the simulator wrote can be run "
-                          "again in closed loop", path=path)
+        raise ConfigError(
+            "simulate.*: the log carries no scenario; only logs the simulator wrote can be run again in closed loop",
+            path=path,
+        )
     out = tmp / "resimulated"
     sim = config_of_scenario(scenario, **{k: v for k, v in changes.items() if k in SIMULATE_KEYS})
     gains = {k: v for k, v in changes.items() if k not in SIMULATE_KEYS}  # controller parameters, closed loop
@@ -110,12 +114,16 @@ def _resimulated(path: Path, changes: dict, tmp: Path, options) -> Path:
     return out
 
 
-def plan(logs: Sequence[Path], grid: Grid, base: RunConfig, *, options: ReadOptions | None = None,
-         roles: dict | None = None) -> list[SweepTask]:
+def plan(
+    logs: Sequence[Path], grid: Grid, base: RunConfig, *, options: ReadOptions | None = None, roles: dict | None = None
+) -> list[SweepTask]:
     """Every (log, point) task; ids depend on the log, the point and the base configuration."""
     base_key = dataclasses.asdict(dataclasses.replace(base, source=""))
-    return [SweepTask(task_id(str(Path(log).resolve()), point, base_key), str(log), point, base, options, roles)
-            for log in logs for point in grid.points]
+    return [
+        SweepTask(task_id(str(Path(log).resolve()), point, base_key), str(log), point, base, options, roles)
+        for log in logs
+        for point in grid.points
+    ]
 
 
 def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None) -> None:
@@ -148,10 +156,21 @@ def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadO
             raise ConfigError(err.message, path=grid.source) from None
 
 
-def sweep(logs: Sequence[str | Path], grid: str | Path | Grid, out_dir: str | Path, *, base: RunConfig | None = None,
-          workers: int | None = None, scheduler=None, retry_failed: bool = False, force: bool = False,
-          options: ReadOptions | None = None, roles: dict | None = None,
-          done: Callable[[dict], None] | None = None, planned: Callable[[int, int], None] | None = None) -> dict:
+def sweep(
+    logs: Sequence[str | Path],
+    grid: str | Path | Grid,
+    out_dir: str | Path,
+    *,
+    base: RunConfig | None = None,
+    workers: int | None = None,
+    scheduler=None,
+    retry_failed: bool = False,
+    force: bool = False,
+    options: ReadOptions | None = None,
+    roles: dict | None = None,
+    done: Callable[[dict], None] | None = None,
+    planned: Callable[[int, int], None] | None = None,
+) -> dict:
     """Run the sweep into ``out_dir`` (resuming what ``tasks.jsonl`` there records); returns a summary."""
     from ddr_replay.logs.detect import expand_logs
 
@@ -164,8 +183,9 @@ def sweep(logs: Sequence[str | Path], grid: str | Path | Grid, out_dir: str | Pa
     # tasks.jsonl stays on failure (it is what a rerun resumes); results and summary go
     with output_dir(out, inputs=[*logs, *paths], force=True, command="sweep", markers=("summary.md",)):
         if not force and not store_path.exists() and any(not is_ours(e.name) for e in out.iterdir()):
-            raise OutputError("output folder holds something else than a sweep; choose another or pass --force",
-                              path=out)
+            raise OutputError(
+                "output folder holds something else than a sweep; choose another or pass --force", path=out
+            )
         store = TaskStore(store_path)
         if store.garbled:
             notes.append(f"{store_path}: {store.garbled} line(s) are no task's record; those tasks run again")
@@ -181,15 +201,26 @@ def sweep(logs: Sequence[str | Path], grid: str | Path | Grid, out_dir: str | Pa
                 done(row)
 
         start = time.perf_counter()
-        executor = run_tasks(evaluate, todo, finished, workers=workers, scheduler=scheduler) if todo else "nothing to run"
+        executor = (
+            run_tasks(evaluate, todo, finished, workers=workers, scheduler=scheduler) if todo else "nothing to run"
+        )
         elapsed = time.perf_counter() - start
         pairs = [(t.point, store.rows[t.id]) for t in tasks]
         rows = [row for _point, row in pairs]
         rank = grid.rank or default_rank(grid, rows)
         write_results(out, pairs, grid, rank)
-        return {"tasks": len(tasks), "ran": len(todo), "resumed": len(tasks) - len(todo),
-                "failed": sum(1 for r in rows if r.get("error")), "executor": executor, "elapsed_s": round(elapsed, 3),
-                "rank": rank, "out_dir": str(out), "notes": notes, "ranking": ranked(pairs, rank)}
+        return {
+            "tasks": len(tasks),
+            "ran": len(todo),
+            "resumed": len(tasks) - len(todo),
+            "failed": sum(1 for r in rows if r.get("error")),
+            "executor": executor,
+            "elapsed_s": round(elapsed, 3),
+            "rank": rank,
+            "out_dir": str(out),
+            "notes": notes,
+            "ranking": ranked(pairs, rank),
+        }
 
 
 def check_same_sweep(store: TaskStore, tasks: Sequence[SweepTask], force: bool, out: Path) -> None:
@@ -198,9 +229,12 @@ def check_same_sweep(store: TaskStore, tasks: Sequence[SweepTask], force: bool, 
     ids = {t.id for t in tasks}
     other = sum(1 for task in store.rows if task not in ids)
     if other and not force:
-        raise OutputError(f"holds another sweep ({other} of its {len(store.rows)} tasks are not in this grid, "
-                          "with these logs and this configuration); its results would be replaced: pass --force "
-                          "to replace them (tasks.jsonl keeps its rows), or choose another folder", path=out)
+        raise OutputError(
+            f"holds another sweep ({other} of its {len(store.rows)} tasks are not in this grid, "
+            "with these logs and this configuration); its results would be replaced: pass --force "
+            "to replace them (tasks.jsonl keeps its rows), or choose another folder",
+            path=out,
+        )
 
 
 def default_rank(grid: Grid, rows: list[dict]) -> str:
@@ -217,15 +251,23 @@ def ranked(pairs: list[tuple[dict, dict]], rank: str) -> list[dict]:
     A failed task, or one without that metric, counts as failed."""
     by_point: dict[str, dict] = {}
     for point, row in pairs:
-        entry = by_point.setdefault(json.dumps(point, sort_keys=True, default=str),
-                                    {"point": point, "values": [], "failed": 0})
+        entry = by_point.setdefault(
+            json.dumps(point, sort_keys=True, default=str), {"point": point, "values": [], "failed": 0}
+        )
         value = row.get(rank)
         if row.get("error") or value is None or not math.isfinite(value):
             entry["failed"] += 1
         else:
             entry["values"].append(value)
-    out = [{"point": e["point"], "mean": sum(e["values"]) / len(e["values"]) if e["values"] else None,
-            "logs": len(e["values"]), "failed": e["failed"]} for e in by_point.values()]
+    out = [
+        {
+            "point": e["point"],
+            "mean": sum(e["values"]) / len(e["values"]) if e["values"] else None,
+            "logs": len(e["values"]),
+            "failed": e["failed"],
+        }
+        for e in by_point.values()
+    ]
     return sorted(out, key=lambda e: (e["mean"] is None, e["mean"] if e["mean"] is not None else 0.0))
 
 
@@ -238,17 +280,24 @@ def write_results(out: Path, pairs: list[tuple[dict, dict]], grid: Grid, rank: s
         frame.to_parquet(tmp, index=False)
     order = ranked(pairs, rank)
     names = grid.parameters
-    lines = [f"# ddr-replay sweep: {len(rows)} tasks ({len(order)} points, {len({r['log'] for r in rows})} logs)",
-             "", f"Points ranked by the mean {rank} over the logs (lower is better); grid `{grid.source}`.", "",
-             "| rank | " + " | ".join(f"`{n}`" for n in names) + f" | mean {rank} | logs | failed |",
-             "|---|" + "---|" * len(names) + "---|---|---|"]
+    lines = [
+        f"# ddr-replay sweep: {len(rows)} tasks ({len(order)} points, {len({r['log'] for r in rows})} logs)",
+        "",
+        f"Points ranked by the mean {rank} over the logs (lower is better); grid `{grid.source}`.",
+        "",
+        "| rank | " + " | ".join(f"`{n}`" for n in names) + f" | mean {rank} | logs | failed |",
+        "|---|" + "---|" * len(names) + "---|---|---|",
+    ]
     for i, entry in enumerate(order, 1):
         cells = [json.dumps(entry["point"][n]) if n in entry["point"] else "-" for n in names]
         mean = "-" if entry["mean"] is None else f"{entry['mean']:.4f}"
         lines.append(f"| {i} | " + " | ".join(cells) + f" | {mean} | {entry['logs']} | {entry['failed']} |")
     if any(n.startswith("controller.") for n in names):
-        lines += ["", "In open loop (`controller.*`) only the re-simulated commands change (`cmd_*` in results.parquet); "
-                  "the tracking errors are the logged run's. Sweep `simulate.*` to see the closed loop."]
+        lines += [
+            "",
+            "In open loop (`controller.*`) only the re-simulated commands change (`cmd_*` in results.parquet); "
+            "the tracking errors are the logged run's. Sweep `simulate.*` to see the closed loop.",
+        ]
     failed = [r for r in rows if r.get("error")]
     if failed:
         lines += ["", "## Failed tasks", ""] + [f"- `{Path(r['log']).name}` {r['task']}: {r['error']}" for r in failed]

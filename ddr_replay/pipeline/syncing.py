@@ -21,9 +21,14 @@ from ddr_replay.logs.log import Log
 from ddr_replay.pipeline.common import log_roles
 
 SIGNIFICANT = 2.0  # run --sync applies an offset this many standard errors from zero, or more
-RATE_TYPES = ("sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry", "geometry_msgs/msg/TwistStamped",
-              "geometry_msgs/msg/TwistWithCovarianceStamped", "geometry_msgs/msg/PoseStamped",
-              "geometry_msgs/msg/PoseWithCovarianceStamped")
+RATE_TYPES = (
+    "sensor_msgs/msg/Imu",
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/TwistStamped",
+    "geometry_msgs/msg/TwistWithCovarianceStamped",
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+)
 
 
 def yaw_rate(series: rec.TimeSeries, base_ns: int, *, prefer_poses: bool = False) -> delays.YawRate:
@@ -52,8 +57,10 @@ def yaw_rate(series: rec.TimeSeries, base_ns: int, *, prefer_poses: bool = False
         return delays.rate_from_poses(t, delays.yaw_from_quaternions(series.orientation))
     if isinstance(series, rec.PoseSamples):
         return delays.rate_from_poses(t, delays.yaw_from_quaternions(series.orientation))
-    raise TopicError(f"{series.topic} is {series.msgtype}: sync needs an angular rate (Imu, Odometry, TwistStamped) "
-                     "or poses (PoseStamped, a TF chain /tf:PARENT.CHILD)")
+    raise TopicError(
+        f"{series.topic} is {series.msgtype}: sync needs an angular rate (Imu, Odometry, TwistStamped) "
+        "or poses (PoseStamped, a TF chain /tf:PARENT.CHILD)"
+    )
 
 
 def _stamps(series: rec.TimeSeries) -> dict:
@@ -65,8 +72,10 @@ def _stamps(series: rec.TimeSeries) -> dict:
         return {"latency_s": {"median": None, "p95": None}, "clock": "none: no header stamps (log time)"}
     lat = (series.log_ns[stamped] - series.header_ns[stamped]) / 1e9
     note = clock.domain_note(clock.median_ns(series.header_ns[stamped] - series.log_ns[stamped]))
-    return {"latency_s": {"median": round(float(np.median(lat)), 6), "p95": round(float(np.percentile(lat, 95)), 6)},
-            "clock": "log" if note is None else f"other: {note}; compared through log times"}
+    return {
+        "latency_s": {"median": round(float(np.median(lat)), 6), "p95": round(float(np.percentile(lat, 95)), 6)},
+        "clock": "log" if note is None else f"other: {note}; compared through log times",
+    }
 
 
 def _tf_series(log: Log, spec: str, parent: str, child: str, topic: str) -> rec.PoseSamples:
@@ -74,9 +83,18 @@ def _tf_series(log: Log, spec: str, parent: str, child: str, topic: str) -> rec.
 
     t_ns, trans, rot = tf_chain(log, topic, parent, child)
     raw = log.read(topic)
-    return rec.PoseSamples(topic=spec, msgtype=raw.msgtype, time_source="header", t_ns=t_ns, header_ns=t_ns.copy(),
-                           log_ns=t_ns.copy(), frame_id=np.full(t_ns.size, parent, dtype=object), position=trans,
-                           orientation=rot, covariance=np.zeros((t_ns.size, 6, 6)))
+    return rec.PoseSamples(
+        topic=spec,
+        msgtype=raw.msgtype,
+        time_source="header",
+        t_ns=t_ns,
+        header_ns=t_ns.copy(),
+        log_ns=t_ns.copy(),
+        frame_id=np.full(t_ns.size, parent, dtype=object),
+        position=trans,
+        orientation=rot,
+        covariance=np.zeros((t_ns.size, 6, 6)),
+    )
 
 
 def candidate_topics(log: Log) -> list[str]:
@@ -84,8 +102,14 @@ def candidate_topics(log: Log) -> list[str]:
     return [name for name, msgtype in types.items() if msgtype in RATE_TYPES]
 
 
-def estimate(log: Log, *, reference: str | None = None, topics: Sequence[str] = (),
-             max_offset: float = delays.DEFAULT_MAX_OFFSET_S, roles: dict[str, str] | None = None) -> dict:
+def estimate(
+    log: Log,
+    *,
+    reference: str | None = None,
+    topics: Sequence[str] = (),
+    max_offset: float = delays.DEFAULT_MAX_OFFSET_S,
+    roles: dict[str, str] | None = None,
+) -> dict:
     """The JSON object ``ddr-replay sync --json`` prints, for an open log."""
     from ddr_replay.checks import option
     from ddr_replay.pipeline.evaluating import parse_tf_source
@@ -101,8 +125,11 @@ def estimate(log: Log, *, reference: str | None = None, topics: Sequence[str] = 
     plain = [s for s, tf in tf_specs.items() if tf is None]
     for name in plain:
         if log.msgtype(name) not in RATE_TYPES:
-            raise TopicError(f"{name} is {log.msgtype(name)}: sync needs an angular rate (Imu, Odometry, TwistStamped) "
-                             "or poses (PoseStamped, a TF chain /tf:PARENT.CHILD)", path=log.path)
+            raise TopicError(
+                f"{name} is {log.msgtype(name)}: sync needs an angular rate (Imu, Odometry, TwistStamped) "
+                "or poses (PoseStamped, a TF chain /tf:PARENT.CHILD)",
+                path=log.path,
+            )
     series = log.read_many(plain) if plain else {}
     for spec, tf in tf_specs.items():
         if tf is not None:
@@ -112,26 +139,61 @@ def estimate(log: Log, *, reference: str | None = None, topics: Sequence[str] = 
         raise TopicError(f"reference {reference} holds {len(ref)} messages", path=log.path)
     base = int(ref.t_ns[0])
     ref_rate = yaw_rate(ref, base, prefer_poses=True)
-    rows = [{"topic": reference, "type": ref.msgtype, "offset_s": 0.0, "std_s": 0.0, "correlation": 1.0,
-             "observable": True, "method": ref_rate.method, "reference": True, "reason": "the reference",
-             "messages": len(ref), **_stamps(log.read(tf_specs[reference][0]) if tf_specs[reference] else ref)}]
+    rows = [
+        {
+            "topic": reference,
+            "type": ref.msgtype,
+            "offset_s": 0.0,
+            "std_s": 0.0,
+            "correlation": 1.0,
+            "observable": True,
+            "method": ref_rate.method,
+            "reference": True,
+            "reason": "the reference",
+            "messages": len(ref),
+            **_stamps(log.read(tf_specs[reference][0]) if tf_specs[reference] else ref),
+        }
+    ]
     for name in wanted:
         s = series[name]
         rate = yaw_rate(s, base)
         est = delays.estimate_offset(ref_rate, rate, max_offset=max_offset)
         stamp_source = log.read(tf_specs[name][0]) if tf_specs[name] else s
-        rows.append({"topic": name, "type": s.msgtype, **est.to_json(), "method": rate.method, "messages": len(s),
-                     **_stamps(stamp_source)})
-    return {"log": str(log.path), "reference": reference, "max_offset_s": max_offset,
-            "thresholds": {"min_rate_std": delays.MIN_RATE_STD, "min_correlation": delays.MIN_CORRELATION,
-                           "max_second_peak_ratio": delays.MAX_SECOND_PEAK, "max_std_s": delays.MAX_STD_S,
-                           "band_pass_s": [delays.SMOOTH_S, delays.TREND_S], "grid_s": delays.GRID_S},
-            "topics": rows}
+        rows.append(
+            {
+                "topic": name,
+                "type": s.msgtype,
+                **est.to_json(),
+                "method": rate.method,
+                "messages": len(s),
+                **_stamps(stamp_source),
+            }
+        )
+    return {
+        "log": str(log.path),
+        "reference": reference,
+        "max_offset_s": max_offset,
+        "thresholds": {
+            "min_rate_std": delays.MIN_RATE_STD,
+            "min_correlation": delays.MIN_CORRELATION,
+            "max_second_peak_ratio": delays.MAX_SECOND_PEAK,
+            "max_std_s": delays.MAX_STD_S,
+            "band_pass_s": [delays.SMOOTH_S, delays.TREND_S],
+            "grid_s": delays.GRID_S,
+        },
+        "topics": rows,
+    }
 
 
-def sync(path: str | Path, *, reference: str | None = None, topics: Sequence[str] = (),
-         max_offset: float = delays.DEFAULT_MAX_OFFSET_S, roles: dict[str, str] | None = None,
-         options: ReadOptions | None = None) -> dict:
+def sync(
+    path: str | Path,
+    *,
+    reference: str | None = None,
+    topics: Sequence[str] = (),
+    max_offset: float = delays.DEFAULT_MAX_OFFSET_S,
+    roles: dict[str, str] | None = None,
+    options: ReadOptions | None = None,
+) -> dict:
     """``ddr-replay sync LOG``: open the log and estimate every sensor's offset."""
     with open_log(Path(path), options) as log:
         return estimate(log, reference=reference, topics=topics, max_offset=max_offset, roles=roles)
@@ -146,8 +208,13 @@ def observable_offsets(result: dict, *, skip: Sequence[str] = ()) -> tuple[tuple
 
     out = []
     for r in result["topics"]:
-        use = (r["observable"] and not r.get("reference") and r["offset_s"] is not None and r["topic"] not in skip
-               and abs(r["offset_s"]) >= SIGNIFICANT * (r["std_s"] or 0.0))
+        use = (
+            r["observable"]
+            and not r.get("reference")
+            and r["offset_s"] is not None
+            and r["topic"] not in skip
+            and abs(r["offset_s"]) >= SIGNIFICANT * (r["std_s"] or 0.0)
+        )
         r["applied"] = bool(use)
         if use:
             out.append((topic_of(r["topic"]), float(r["offset_s"])))

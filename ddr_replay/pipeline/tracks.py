@@ -59,18 +59,36 @@ class CommandTrack:
 def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | CommandTrack | None:
     """The track of a decoded series (None for types without poses, rates or commands)."""
     if isinstance(series, rec.TwistSamples):
-        return CommandTrack(series.topic, series.t_ns, series.log_ns, series.linear[:, 0].copy(), series.angular[:, 2].copy())
+        return CommandTrack(
+            series.topic, series.t_ns, series.log_ns, series.linear[:, 0].copy(), series.angular[:, 2].copy()
+        )
     if isinstance(series, rec.OdometrySamples | rec.PoseSamples):
         p = series.position
-        common = dict(topic=series.topic, msgtype=series.msgtype, t_ns=series.t_ns, log_ns=series.log_ns,
-                      x=p[:, 0].copy(), y=p[:, 1].copy(), z=p[:, 2].copy(), yaw=np.asarray(series.yaw_rad))
+        common = dict(
+            topic=series.topic,
+            msgtype=series.msgtype,
+            t_ns=series.t_ns,
+            log_ns=series.log_ns,
+            x=p[:, 0].copy(),
+            y=p[:, 1].copy(),
+            z=p[:, 2].copy(),
+            yaw=np.asarray(series.yaw_rad),
+        )
         if isinstance(series, rec.OdometrySamples):
-            return PoseTrack(**common, v=series.linear_velocity[:, 0].copy(), omega=series.angular_velocity[:, 2].copy(),
-                             twist_variance=series.twist_covariance[:, [0, 5], [0, 5]])
+            return PoseTrack(
+                **common,
+                v=series.linear_velocity[:, 0].copy(),
+                omega=series.angular_velocity[:, 2].copy(),
+                twist_variance=series.twist_covariance[:, [0, 5], [0, 5]],
+            )
         return PoseTrack(**common)
     if isinstance(series, rec.ImuSamples):  # for the views only: float32 is plenty
-        return ImuTrack(series.topic, series.t_ns, series.angular_velocity.astype(np.float32),
-                        series.linear_acceleration.astype(np.float32))
+        return ImuTrack(
+            series.topic,
+            series.t_ns,
+            series.angular_velocity.astype(np.float32),
+            series.linear_acceleration.astype(np.float32),
+        )
     return None
 
 
@@ -78,8 +96,10 @@ def _concat(parts: list):
     first = parts[0]
     if len(parts) == 1:
         return first
-    fields = {k: (np.concatenate([getattr(p, k) for p in parts]) if isinstance(v, np.ndarray) else v)
-              for k, v in vars(first).items()}
+    fields = {
+        k: (np.concatenate([getattr(p, k) for p in parts]) if isinstance(v, np.ndarray) else v)
+        for k, v in vars(first).items()
+    }
     return type(first)(**fields)
 
 

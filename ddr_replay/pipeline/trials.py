@@ -178,5 +178,7 @@ def measure_many(task: MeasureTask) -> list[dict[str, float]]:
 
     log = prepared(task.log, options=task.options, roles=task.roles, truth=task.truth)
     base = _base(task.base)
-    return [log.measure(with_ekf_changes(base, changes, where="tune") if changes else base, task.objectives)
-            for changes in task.changes]
+    return [
+        log.measure(with_ekf_changes(base, changes, where="tune") if changes else base, task.objectives)
+        for changes in task.changes
+    ]

@@ -62,8 +62,10 @@ def _survey(paths, cfg, options, roles, truth):
             for _i, s, _t in found:
                 names = [n for n, on in zip(_STATES, s.update_vector, strict=True) if on]
                 if s.differential:  # a differential pose is fused as the velocity it implies
-                    names = [{"x": "vx", "y": "vy", "z": "vz", "roll": "vroll", "pitch": "vpitch",
-                              "yaw": "vyaw"}.get(n, n) for n in names]
+                    names = [
+                        {"x": "vx", "y": "vy", "z": "vz", "roll": "vroll", "pitch": "vpitch", "yaw": "vyaw"}.get(n, n)
+                        for n in names
+                    ]
                 fused.update(names)
             out.append({"log": str(path), "truth": log.truth, "topics": topics, "resolved": resolved, "fused": fused})
         finally:
@@ -74,11 +76,25 @@ def _survey(paths, cfg, options, roles, truth):
 from ddr_replay.scenario.ekf_config import STATE_NAMES as _STATES  # noqa: E402
 
 
-def tune(logs: Sequence[str | Path], out_dir: str | Path, *, truth: str | None = None, ekf_config=None,
-         ekf_preset: str | None = None, params: Sequence[str] = (), objective: str | None = None, trials: int = 100,
-         seed: int = 0, workers: int | None = None, scheduler=None, holdout: Sequence[str | Path] = (),
-         force: bool = False, options=None, roles: dict | None = None,
-         done: Callable[[dict], None] | None = None) -> dict:
+def tune(
+    logs: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    truth: str | None = None,
+    ekf_config=None,
+    ekf_preset: str | None = None,
+    params: Sequence[str] = (),
+    objective: str | None = None,
+    trials: int = 100,
+    seed: int = 0,
+    workers: int | None = None,
+    scheduler=None,
+    holdout: Sequence[str | Path] = (),
+    force: bool = False,
+    options=None,
+    roles: dict | None = None,
+    done: Callable[[dict], None] | None = None,
+) -> dict:
     from ddr_replay.logs.detect import expand_logs
     from ddr_replay.scenario.native import to_native, with_ekf_changes
 
@@ -100,8 +116,10 @@ def tune(logs: Sequence[str | Path], out_dir: str | Path, *, truth: str | None =
     objective = objective or ("ape" if with_truth else "nis")
     if objective in NEEDS_TRUTH and not with_truth:
         missing = next(s["log"] for s in survey if not s["truth"])
-        raise UsageError(f"--objective {objective} needs ground truth, and {Path(missing).name} has none: name a pose "
-                         "topic with --truth TOPIC, or tune without it: --objective nis (or nll)")
+        raise UsageError(
+            f"--objective {objective} needs ground truth, and {Path(missing).name} has none: name a pose "
+            "topic with --truth TOPIC, or tune without it: --objective nis (or nll)"
+        )
     sensors = [s["name"] for i, s in enumerate(native["ekf"]["sensor"]) if any(i in v["topics"] for v in survey)]
     if params:
         space = parse_params(params, native)
@@ -112,21 +130,30 @@ def tune(logs: Sequence[str | Path], out_dir: str | Path, *, truth: str | None =
             space = [p for p in space if p.kind == "covariance_scale"]
     out = Path(out_dir)
     store_path = out / "tasks.jsonl"
-    key = task_id([str(Path(p).resolve()) for p in paths], native, [dataclasses.astuple(p) for p in space],
-                  objective, seed, truth)
+    key = task_id(
+        [str(Path(p).resolve()) for p in paths], native, [dataclasses.astuple(p) for p in space], objective, seed, truth
+    )
     inputs = [*logs, *paths, *holdout, *held]
     with output_dir(out, inputs=inputs, force=True, command="tune", markers=("report.md",)):
         if not force and not store_path.exists() and any(not is_ours(e.name) for e in out.iterdir()):
-            raise OutputError("output folder holds something else than a tune; choose another or pass --force", path=out)
+            raise OutputError(
+                "output folder holds something else than a tune; choose another or pass --force", path=out
+            )
         store = TaskStore(store_path)
         other = sum(1 for r in store.rows.values() if r.get("key") != key)
         if other and not force:
-            raise OutputError(f"holds another tune ({other} recorded evaluations with other logs, settings or seed); "
-                              "pass --force to tune anew here, or choose another folder", path=out)
+            raise OutputError(
+                f"holds another tune ({other} recorded evaluations with other logs, settings or seed); "
+                "pass --force to tune anew here, or choose another folder",
+                path=out,
+            )
         start = time.perf_counter()
         evaluated = [0]
         with TaskPool(workers, scheduler) as pool:
-            def measure(points: list[dict], logs_: Sequence, objectives: tuple[str, ...], record: bool) -> list[list[dict]]:
+
+            def measure(
+                points: list[dict], logs_: Sequence, objectives: tuple[str, ...], record: bool
+            ) -> list[list[dict]]:
                 """Per point, per log: the objectives (from the store where recorded)."""
                 table = [[None] * len(logs_) for _ in points]
                 todo: dict[int, list[int]] = {}
@@ -141,17 +168,32 @@ def tune(logs: Sequence[str | Path], out_dir: str | Path, *, truth: str | None =
                 per = max(1, math.ceil(len(points) / max(1, pool.workers // max(1, len(todo)))))
                 for j, rows in todo.items():
                     for k in range(0, len(rows), per):
-                        chunk = rows[k:k + per]
-                        tasks.append(MeasureTask(str(logs_[j]), native,
-                                                 tuple(changes_of(space, points[i], native) for i in chunk),
-                                                 objectives, options, roles, truth))
+                        chunk = rows[k : k + per]
+                        tasks.append(
+                            MeasureTask(
+                                str(logs_[j]),
+                                native,
+                                tuple(changes_of(space, points[i], native) for i in chunk),
+                                objectives,
+                                options,
+                                roles,
+                                truth,
+                            )
+                        )
                         where.append((j, chunk))
                 for (j, chunk), results in zip(where, pool.map(measure_many, tasks), strict=True):
                     for i, value in zip(chunk, results, strict=True):
                         table[i][j] = value
                         if record:
-                            store.add({"task": _row_id(key, logs_[j], points[i]), "key": key, "log": str(logs_[j]),
-                                       "values": points[i], "objective": _json_number(value[objective])})
+                            store.add(
+                                {
+                                    "task": _row_id(key, logs_[j], points[i]),
+                                    "key": key,
+                                    "log": str(logs_[j]),
+                                    "values": points[i],
+                                    "objective": _json_number(value[objective]),
+                                }
+                            )
                             evaluated[0] += 1
                 return table
 
@@ -162,13 +204,28 @@ def tune(logs: Sequence[str | Path], out_dir: str | Path, *, truth: str | None =
             records = search(evaluate, space, trials=trials, seed=seed, done=done)
             chosen = best(records)
             search_s = time.perf_counter() - start
-            extra = tuple(dict.fromkeys((objective, "ape"))) if any(s["truth"] for s in survey + held_survey) \
+            extra = (
+                tuple(dict.fromkeys((objective, "ape")))
+                if any(s["truth"] for s in survey + held_survey)
                 else (objective,)
+            )
             start_point = {p.name: p.before for p in space}
             both = _before_after(pool, native, space, chosen["values"], [*paths, *held], extra, options, roles, truth)
         tuned_cfg = with_ekf_changes(base_cfg, changes_of(space, chosen["values"], native), where="tune")
-        result = _summary(objective, space, records, chosen, both, paths, held, start_point, search_s, evaluated[0],
-                          pool.description, notes)
+        result = _summary(
+            objective,
+            space,
+            records,
+            chosen,
+            both,
+            paths,
+            held,
+            start_point,
+            search_s,
+            evaluated[0],
+            pool.description,
+            notes,
+        )
         result.update(_write(out, base_cfg, tuned_cfg, survey, result, records, space))
     return result
 
@@ -196,8 +253,10 @@ def _before_after(pool, native, space, values, logs_, objectives, options, roles
 def _summary(objective, space, records, chosen, both, paths, held, start_point, search_s, evaluated, executor, notes):
     n = len(paths)
     train, hold = both[:n], both[n:]
-    per_log = lambda pairs, logs_: [{"log": str(p), "before": _clean(b), "after": _clean(a)}  # noqa: E731
-                                    for p, (b, a) in zip(logs_, pairs, strict=True)]
+    per_log = lambda pairs, logs_: [
+        {"log": str(p), "before": _clean(b), "after": _clean(a)}  # noqa: E731
+        for p, (b, a) in zip(logs_, pairs, strict=True)
+    ]
     return {
         "objective": objective,
         "before": _mean([b[objective] for b, _a in train]),
@@ -210,8 +269,9 @@ def _summary(objective, space, records, chosen, both, paths, held, start_point, 
         "executor": executor,
         "elapsed_s": round(search_s, 3),
         "trials_per_minute": round(len(records) / search_s * 60, 1) if search_s > 0 else None,
-        "parameters": {p.name: {"before": p.before, "after": chosen["values"][p.name], "low": p.low, "high": p.high}
-                       for p in space},
+        "parameters": {
+            p.name: {"before": p.before, "after": chosen["values"][p.name], "low": p.low, "high": p.high} for p in space
+        },
         "notes": notes,
     }
 
@@ -236,18 +296,23 @@ def _write(out: Path, base_cfg, tuned_cfg, survey, result, records, space) -> di
             kinds.setdefault(i, s["resolved"].sensors[i].kind)
 
     def with_kinds(cfg):  # the kinds the logs' topics gave the "auto" sensors
-        return dataclasses.replace(cfg, sensors=tuple(dataclasses.replace(s, kind=kinds.get(i, s.kind))
-                                                      for i, s in enumerate(cfg.sensors)))
+        return dataclasses.replace(
+            cfg, sensors=tuple(dataclasses.replace(s, kind=kinds.get(i, s.kind)) for i, s in enumerate(cfg.sensors))
+        )
 
     ros_tuned, ros_base = with_kinds(tuned_cfg), with_kinds(base_cfg)
     topics = {ros_tuned.sensors[i].name: t for i, t in by_index.items()}
-    header = (f"robot_localization parameters tuned by ddr-replay tune ({result['objective']}: "
-              f"{result['before']:.6g} -> {result['after']:.6g} on the training logs)\nfrom {base_cfg.source}")
+    header = (
+        f"robot_localization parameters tuned by ddr-replay tune ({result['objective']}: "
+        f"{result['before']:.6g} -> {result['after']:.6g} on the training logs)\nfrom {base_cfg.source}"
+    )
     with atomic_path(out / "tuned.yaml") as tmp:
         tmp.write_text(to_robot_localization(ros_tuned, topics, ros_base, header=header))
     missing = inexpressible(ros_tuned, topics)
-    native_text = "# Everything ddr-replay tune tuned (covariance scales included):\n# ddr-replay run LOG --ekf-config THIS\n" \
+    native_text = (
+        "# Everything ddr-replay tune tuned (covariance scales included):\n# ddr-replay run LOG --ekf-config THIS\n"
         + yaml.safe_dump(to_native(tuned_cfg), sort_keys=False, default_flow_style=None, width=120)
+    )
     with atomic_path(out / "tuned_native.yaml") as tmp:
         tmp.write_text(native_text)
     frame = pd.DataFrame([{"trial": r["number"], **r["values"], "objective": r["objective"]} for r in records])
@@ -258,8 +323,12 @@ def _write(out: Path, base_cfg, tuned_cfg, survey, result, records, space) -> di
     result["driver_changes"] = missing
     with atomic_path(out / "report.md") as tmp:
         tmp.write_text(_report(result))
-    return {"config": str(out / "tuned_native.yaml"), "ros_config": str(out / "tuned.yaml"),
-            "files": {name: str(out / name) for name in FILES}, "driver_changes": missing}
+    return {
+        "config": str(out / "tuned_native.yaml"),
+        "ros_config": str(out / "tuned.yaml"),
+        "files": {name: str(out / name) for name in FILES},
+        "driver_changes": missing,
+    }
 
 
 def _fmt(v) -> str:
@@ -268,11 +337,17 @@ def _fmt(v) -> str:
 
 def _report(r: dict) -> str:
     obj = r["objective"]
-    lines = [f"# ddr-replay tune: {obj}", "",
-             f"{r['trials']} trials ({r['executor']}, {r['elapsed_s']:.1f} s, {r['trials_per_minute']} trials/min); "
-             f"best trial {r['best_trial']}. Mean {obj} over the training logs: {_fmt(r['before'])} -> {_fmt(r['after'])}.",
-             "", "## Per log", "", "| set | log | " + " | ".join(f"{k} before | {k} after" for k in _keys(r)) + " |",
-             "|---|---|" + "---|---|" * len(_keys(r))]
+    lines = [
+        f"# ddr-replay tune: {obj}",
+        "",
+        f"{r['trials']} trials ({r['executor']}, {r['elapsed_s']:.1f} s, {r['trials_per_minute']} trials/min); "
+        f"best trial {r['best_trial']}. Mean {obj} over the training logs: {_fmt(r['before'])} -> {_fmt(r['after'])}.",
+        "",
+        "## Per log",
+        "",
+        "| set | log | " + " | ".join(f"{k} before | {k} after" for k in _keys(r)) + " |",
+        "|---|---|" + "---|---|" * len(_keys(r)),
+    ]
     for name, rows in (("train", r["train"]), ("hold-out", r["holdout"])):
         for row in rows:
             cells = " | ".join(f"{_fmt(row['before'].get(k))} | {_fmt(row['after'].get(k))}" for k in _keys(r))
@@ -280,12 +355,20 @@ def _report(r: dict) -> str:
     lines += ["", "## Parameters", "", "| parameter | before | after | range |", "|---|---|---|---|"]
     for name, p in r["parameters"].items():
         lines.append(f"| `{name}` | {_fmt(p['before'])} | {_fmt(p['after'])} | {p['low']:g} .. {p['high']:g} |")
-    lines += ["", "`tuned.yaml` holds robot_localization's parameters; `tuned_native.yaml` everything tuned "
-              "(`ddr-replay run LOG --ekf-config tuned_native.yaml`)."]
+    lines += [
+        "",
+        "`tuned.yaml` holds robot_localization's parameters; `tuned_native.yaml` everything tuned "
+        "(`ddr-replay run LOG --ekf-config tuned_native.yaml`).",
+    ]
     if r["driver_changes"]:
-        lines += ["", "## What robot_localization cannot express", "",
-                  "Change these in the drivers (or their covariance parameters) to get the tuned behaviour with "
-                  "`tuned.yaml`:", ""] + [f"- {item}" for item in r["driver_changes"]]
+        lines += [
+            "",
+            "## What robot_localization cannot express",
+            "",
+            "Change these in the drivers (or their covariance parameters) to get the tuned behaviour with "
+            "`tuned.yaml`:",
+            "",
+        ] + [f"- {item}" for item in r["driver_changes"]]
     return "\n".join(lines) + "\n"
 
 

@@ -17,8 +17,15 @@ from ddr_replay.pipeline.controlling import resimulate_log
 from ddr_replay.pipeline.fusion import state_stream
 
 
-def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, roles: dict[str, str] | None = None,
-          options: ReadOptions | None = None, name: str | None = None):
+def scene(
+    path: str | Path,
+    *,
+    ekf_config=None,
+    ekf_preset: str | None = None,
+    roles: dict[str, str] | None = None,
+    options: ReadOptions | None = None,
+    name: str | None = None,
+):
     """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
     the controller re-simulation where the reference is known, sensor series and dropouts."""
     from ddr_replay.pipeline.estimating import run_ekf
@@ -32,7 +39,9 @@ def scene(path: str | Path, *, ekf_config=None, ekf_preset: str | None = None, r
         if role_map.get("wheel_odom") is not None or role_map.get("imu") is not None:
             try:
                 if log.scenario:
-                    states, ekf_run = state_stream(log, "fused", ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
+                    states, ekf_run = state_stream(
+                        log, "fused", ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map
+                    )
                     control = resimulate_log(log, role_map, states, ekf_run, required=False)
                 else:
                     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
@@ -53,8 +62,11 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
     from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
 
     tracks = tracks or Tracks(log, [])
-    sc = Scene(name=name or log.path.name.removesuffix(".mcap"), start_ns=int(log.quick_summary()[1] or 0),
-               labels=dict(role_map.topics))
+    sc = Scene(
+        name=name or log.path.name.removesuffix(".mcap"),
+        start_ns=int(log.quick_summary()[1] or 0),
+        labels=dict(role_map.topics),
+    )
     if log.scenario and log.scenario.get("controller"):
         sc.labels["controller"] = str(log.scenario["controller"])
     for role in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom"):
@@ -87,10 +99,14 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
         t_rej, labels = ekf_run.rejected()
         if t_rej.size:
             rx, ry = np.interp(t_rej, st.t_ns, st.x), np.interp(t_rej, st.t_ns, st.y)
-            sc.rejected = [(int(t), float(a), float(b), label) for t, a, b, label in zip(t_rej, rx, ry, labels, strict=True)]
+            sc.rejected = [
+                (int(t), float(a), float(b), label) for t, a, b, label in zip(t_rej, rx, ry, labels, strict=True)
+            ]
         for label, (t, measured, innovation, nis) in ekf_run.residuals().items():
             if innovation.shape[1]:
-                sc.series[f"innovation/{label}"] = Series(t, innovation, tuple(STATE_NAMES[k] for k in np.flatnonzero(measured)))
+                sc.series[f"innovation/{label}"] = Series(
+                    t, innovation, tuple(STATE_NAMES[k] for k in np.flatnonzero(measured))
+                )
             sc.series[f"nis/{label}"] = Series(t, nis)
     if control is not None:
         ct = control.trace
@@ -99,10 +115,16 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
         sc.series["errors/pose"] = Series(ct.t_ns, ct.reference[:, :3] - ct.state[:, :3], ("x", "y", "theta"))
         sc.series["errors/pose"].values[:, 2] = wrap_angle(sc.series["errors/pose"].values[:, 2])
         sc.series["errors/velocity"] = Series(ct.t_ns, ct.v_tilde, ("v", "omega"))
-        sc.series["velocity/v"] = Series(ct.t_ns, np.column_stack([ct.state[:, 3], ct.v_c[:, 0], ct.cmd[:, 0], ct.logged_cmd[:, 0]]),
-                                         ("measured", "reference", "command", "logged"))
-        sc.series["yaw_rate/omega"] = Series(ct.t_ns, np.column_stack([ct.state[:, 4], ct.v_c[:, 1], ct.cmd[:, 1], ct.logged_cmd[:, 1]]),
-                                             ("measured", "reference", "command", "logged"))
+        sc.series["velocity/v"] = Series(
+            ct.t_ns,
+            np.column_stack([ct.state[:, 3], ct.v_c[:, 0], ct.cmd[:, 0], ct.logged_cmd[:, 0]]),
+            ("measured", "reference", "command", "logged"),
+        )
+        sc.series["yaw_rate/omega"] = Series(
+            ct.t_ns,
+            np.column_stack([ct.state[:, 4], ct.v_c[:, 1], ct.cmd[:, 1], ct.logged_cmd[:, 1]]),
+            ("measured", "reference", "command", "logged"),
+        )
         sc.series["rbf/d_hat"] = Series(ct.t_ns, ct.d_hat, ("v", "omega"))
         sc.series["rbf/w_v"] = Series(ct.t_ns, ct.w_v, tuple(f"w{i}" for i in range(ct.w_v.shape[1])))
         sc.series["rbf/w_omega"] = Series(ct.t_ns, ct.w_omega, tuple(f"w{i}" for i in range(ct.w_omega.shape[1])))
@@ -135,8 +157,9 @@ def view(path: str | Path, *, save: str | Path | None = None, force: bool = Fals
         return write_recording(scene(source, **scene_options), out)
 
 
-def figures(paths: Sequence[str | Path], out_dir: str | Path, *, fmt: str = "png", force: bool = False,
-            **scene_options) -> list[str]:
+def figures(
+    paths: Sequence[str | Path], out_dir: str | Path, *, fmt: str = "png", force: bool = False, **scene_options
+) -> list[str]:
     """The paper's figures of one run, or of two runs side by side (FBL, intelligent)."""
     from ddr_replay.viz.figures import FORMATS, write_figures
 

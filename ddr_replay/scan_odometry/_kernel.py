@@ -11,8 +11,9 @@ njit = nb.njit(cache=True, fastmath=False, nogil=True)
 
 
 @njit
-def normal_equations(P, x, y, map_points, dist, idx, max_distance, kernel, H, g, r_out, w_out, point_fallback,
-                     flatness):
+def normal_equations(
+    P, x, y, map_points, dist, idx, max_distance, kernel, H, g, r_out, w_out, point_fallback, flatness
+):
     """Fill H (3, 3) and g (3,) for the points ``P`` (m, 2) at pose translation (x, y); returns how many
     residuals there are (``r_out`` / ``w_out`` get them and their weights, sized 2 m). A point whose
     three or more neighbours make no line (a corner, clutter) counts point-to-point (two residuals) with

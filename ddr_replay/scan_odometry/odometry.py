@@ -37,7 +37,9 @@ class ScanOdometryConfig:
     max_range: float | None = None  # m; None: the scans' range_max, at most 30
     source_voxel_factor: float = 1.5  # the registered points: one per voxel of this many map voxels (KISS-ICP: 1.5)
     dense_points: int = 150  # the coarser source grid only while it leaves this many points
-    points_per_voxel: int = 1  # more makes noisy bands along walls whose line fits tilt (a corridor then looks constrained)
+    points_per_voxel: int = (
+        1  # more makes noisy bands along walls whose line fits tilt (a corridor then looks constrained)
+    )
     initial_sigma: float = 0.3  # m: the correspondence scale before any motion was seen
     min_sigma: float | None = None  # m; None: the voxel size (the threshold never collapses on clean data)
     min_motion: float = 0.01  # m: registrations that moved less than this teach the threshold nothing
@@ -100,7 +102,9 @@ class LocalMap:
         start = np.flatnonzero(np.concatenate([[True], sk[1:] != sk[:-1]]))
         rank = np.arange(sk.size) - np.repeat(start, np.diff(np.append(start, sk.size)))
         self.points = pts[np.sort(order[rank < self.per_voxel])]
-        self.tree = cKDTree(self.points, balanced_tree=False, compact_nodes=False) if self.points.shape[0] else None  # faster to build, as fast to query
+        self.tree = (
+            cKDTree(self.points, balanced_tree=False, compact_nodes=False) if self.points.shape[0] else None
+        )  # faster to build, as fast to query
 
 
 @dataclass
@@ -116,8 +120,9 @@ class ScanOdometry:
     def __post_init__(self) -> None:
         c = self.config
         self.map = LocalMap(self.voxel, c.points_per_voxel, self.max_range)
-        self.threshold = _Threshold(c.initial_sigma, c.min_sigma if c.min_sigma is not None else self.voxel,
-                                    c.min_motion)
+        self.threshold = _Threshold(
+            c.initial_sigma, c.min_sigma if c.min_sigma is not None else self.voxel, c.min_motion
+        )
         self._velocity = np.zeros(3)  # body-frame motion per second of the last step
         self._last_t: int | None = None
         self._last_dt: float | None = None
@@ -155,11 +160,27 @@ class ScanOdometry:
         step = self._velocity * dt if dt <= c.max_gap_s else np.zeros(3)
         guess = compose(self.pose, step)
         sigma = self.threshold.sigma()
-        match = register(source, self.map.tree, self.map.points, guess, max_distance=3.0 * sigma, kernel=sigma / 3.0,
-                         max_iterations=c.max_iterations, min_inliers=c.min_inliers)
+        match = register(
+            source,
+            self.map.tree,
+            self.map.points,
+            guess,
+            max_distance=3.0 * sigma,
+            kernel=sigma / 3.0,
+            max_iterations=c.max_iterations,
+            min_inliers=c.min_inliers,
+        )
         if not match.ok and sigma < c.initial_sigma:  # lost: once more with the wide start threshold
-            match = register(source, self.map.tree, self.map.points, guess, max_distance=3.0 * c.initial_sigma,
-                             kernel=c.initial_sigma / 3.0, max_iterations=c.max_iterations, min_inliers=c.min_inliers)
+            match = register(
+                source,
+                self.map.tree,
+                self.map.points,
+                guess,
+                max_distance=3.0 * c.initial_sigma,
+                kernel=c.initial_sigma / 3.0,
+                max_iterations=c.max_iterations,
+                min_inliers=c.min_inliers,
+            )
         if not match.ok:
             self.stats["failed"] += 1
             return match
@@ -172,7 +193,9 @@ class ScanOdometry:
             delta[2] = wrap_angle(delta[2])
             for d in match.degenerate:
                 delta -= d * float(d @ delta)
-            match = dataclasses.replace(match, pose=np.array([*(self.pose[:2] + delta[:2]), wrap_angle(self.pose[2] + delta[2])]))
+            match = dataclasses.replace(
+                match, pose=np.array([*(self.pose[:2] + delta[:2]), wrap_angle(self.pose[2] + delta[2])])
+            )
         self.threshold.update(between(guess, match.pose), self.max_range)
         motion = between(self.pose, match.pose)
         self._velocity = motion / dt
@@ -209,15 +232,31 @@ class ScanOdometryResult:
     covariance_scale: float = 1.0
 
     def summary(self) -> dict:
-        return {"scans": self.scans, "matched": self.matched, "failed": self.failed, "skipped": self.skipped,
-                "gaps": self.gaps, "degenerate": self.degenerate, "invalid_beams": self.invalid_beams, "poses": len(self.odometry),
-                "path_length_m": round(self.path_length_m, 6), "voxel_m": self.voxel, "max_range_m": self.max_range,
-                "covariance_scale": round(self.covariance_scale, 3)}
+        return {
+            "scans": self.scans,
+            "matched": self.matched,
+            "failed": self.failed,
+            "skipped": self.skipped,
+            "gaps": self.gaps,
+            "degenerate": self.degenerate,
+            "invalid_beams": self.invalid_beams,
+            "poses": len(self.odometry),
+            "path_length_m": round(self.path_length_m, 6),
+            "voxel_m": self.voxel,
+            "max_range_m": self.max_range,
+            "covariance_scale": round(self.covariance_scale, 3),
+        }
 
 
-def scan_odometry(scans: rec.ScanSamples, *, mount: tuple[np.ndarray, np.ndarray] | None = None,
-                  config: ScanOdometryConfig | None = None, topic: str = "/odom_scan", world_frame: str = "odom",
-                  base_frame: str = "base_link") -> ScanOdometryResult:
+def scan_odometry(
+    scans: rec.ScanSamples,
+    *,
+    mount: tuple[np.ndarray, np.ndarray] | None = None,
+    config: ScanOdometryConfig | None = None,
+    topic: str = "/odom_scan",
+    world_frame: str = "odom",
+    base_frame: str = "base_link",
+) -> ScanOdometryResult:
     """Odometry of ``base_frame`` from ``scans``; ``mount`` is base <- laser (translation, quaternion).
 
     The first registered scan's base pose is the origin of ``world_frame``."""
@@ -237,9 +276,21 @@ def scan_odometry(scans: rec.ScanSamples, *, mount: tuple[np.ndarray, np.ndarray
     xy = record.position[:, :2]
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(record) > 1 else 0.0
     total = int(np.count_nonzero(np.arange(valid.shape[1])[None, :] < scans.beams[:, None])) if n else 0
-    return ScanOdometryResult(record, n, odo.stats["matched"], odo.stats["failed"], odo.stats["skipped"],
-                              odo.stats["gaps"], odo.stats["degenerate"], total - int(valid.sum()), length, time.perf_counter() - start,
-                              voxel, max_range, scale)
+    return ScanOdometryResult(
+        record,
+        n,
+        odo.stats["matched"],
+        odo.stats["failed"],
+        odo.stats["skipped"],
+        odo.stats["gaps"],
+        odo.stats["degenerate"],
+        total - int(valid.sum()),
+        length,
+        time.perf_counter() - start,
+        voxel,
+        max_range,
+        scale,
+    )
 
 
 CHI2_3_MEDIAN = 2.366  # the median of a chi-square with 3 degrees of freedom
@@ -274,8 +325,14 @@ def consistency_scale(poses: list[tuple[int, np.ndarray, np.ndarray]]) -> float:
     return float(np.median(chi2) / CHI2_3_MEDIAN) if chi2.size else 1.0
 
 
-def odometry_record(poses: list[tuple[int, np.ndarray, np.ndarray]], scans: rec.ScanSamples, *, topic: str,
-                    world_frame: str, base_frame: str) -> rec.OdometrySamples:
+def odometry_record(
+    poses: list[tuple[int, np.ndarray, np.ndarray]],
+    scans: rec.ScanSamples,
+    *,
+    topic: str,
+    world_frame: str,
+    base_frame: str,
+) -> rec.OdometrySamples:
     """The registered poses as nav_msgs/Odometry rows (stamped as their scans)."""
     k = len(poses)
     t_ns = np.array([p[0] for p in poses], np.int64)
@@ -305,10 +362,18 @@ def odometry_record(poses: list[tuple[int, np.ndarray, np.ndarray]], scans: rec.
             twist_cov[j, ix[:, None], ix[None, :]] = np.minimum(c, UNCONSTRAINED_VAR)
     yaw_q = geometry.from_rpy(np.zeros(k), np.zeros(k), pose[:, 2]) if k else np.zeros((0, 4))
     return rec.OdometrySamples(
-        topic=topic, msgtype=ODOMETRY_TYPE, time_source=scans.time_source, t_ns=t_ns,
+        topic=topic,
+        msgtype=ODOMETRY_TYPE,
+        time_source=scans.time_source,
+        t_ns=t_ns,
         header_ns=scans.header_ns[rows] if k else np.zeros(0, np.int64),
         log_ns=scans.log_ns[rows] if k else np.zeros(0, np.int64),
-        frame_id=np.full(k, world_frame, dtype=object), child_frame_id=np.full(k, base_frame, dtype=object),
-        position=np.column_stack([pose[:, :2], np.zeros(k)]), orientation=np.asarray(yaw_q).reshape(k, 4),
-        pose_covariance=pose_cov, linear_velocity=linear, angular_velocity=angular, twist_covariance=twist_cov,
+        frame_id=np.full(k, world_frame, dtype=object),
+        child_frame_id=np.full(k, base_frame, dtype=object),
+        position=np.column_stack([pose[:, :2], np.zeros(k)]),
+        orientation=np.asarray(yaw_q).reshape(k, 4),
+        pose_covariance=pose_cov,
+        linear_velocity=linear,
+        angular_velocity=angular,
+        twist_covariance=twist_cov,
     )

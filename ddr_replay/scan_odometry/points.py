@@ -21,8 +21,9 @@ def valid_beams(scans: ScanSamples) -> np.ndarray:
     return ok
 
 
-def scan_points(scans: ScanSamples, i: int, valid: np.ndarray, mount: tuple[np.ndarray, np.ndarray] | None,
-                with_times: bool = False):
+def scan_points(
+    scans: ScanSamples, i: int, valid: np.ndarray, mount: tuple[np.ndarray, np.ndarray] | None, with_times: bool = False
+):
     """(m, 2) points of scan ``i`` in the base frame (with ``with_times`` also each beam's time after the
     scan's stamp, s). ``mount`` is (translation (3,), quaternion (4,)) of base <- laser; the laser may be
     tilted or upside down: points are turned in 3-D, then projected."""

@@ -41,9 +41,20 @@ def rotation(yaw: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def register(points: np.ndarray, tree: cKDTree, map_points: np.ndarray, guess: np.ndarray, *, max_distance: float,
-             kernel: float, max_iterations: int = 30, tolerance: float = 1e-4, min_inliers: int = 20,
-             sigma_floor: float = 0.002, point_fallback: bool = True) -> Match:
+def register(
+    points: np.ndarray,
+    tree: cKDTree,
+    map_points: np.ndarray,
+    guess: np.ndarray,
+    *,
+    max_distance: float,
+    kernel: float,
+    max_iterations: int = 30,
+    tolerance: float = 1e-4,
+    min_inliers: int = 20,
+    sigma_floor: float = 0.002,
+    point_fallback: bool = True,
+) -> Match:
     """The pose of ``points`` (m, 2, base frame) in the map, starting at ``guess``."""
     from ddr_replay.scan_odometry._kernel import normal_equations
 
@@ -60,8 +71,9 @@ def register(points: np.ndarray, tree: cKDTree, map_points: np.ndarray, guess: n
         c, s = np.cos(x[2]), np.sin(x[2])
         P = points @ np.array([[c, s], [-s, c]]) + x[:2]
         dist, idx = tree.query(P, k=NEIGHBOURS, distance_upper_bound=max_distance)
-        used = normal_equations(P, x[0], x[1], map_points, dist, idx, max_distance, kernel, H, g, r_all, w_all,
-                                point_fallback, FLATNESS)
+        used = normal_equations(
+            P, x[0], x[1], map_points, dist, idx, max_distance, kernel, H, g, r_all, w_all, point_fallback, FLATNESS
+        )
         if used < 3:
             H[:] = 0.0
             break

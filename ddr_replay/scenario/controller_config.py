@@ -36,8 +36,12 @@ class ReferenceConfig:
 
     def to_json(self) -> dict:
         """The fields this kind of reference uses."""
-        used = {"circle": ("cx", "cy", "r", "omega", "phase"), "line": ("x0", "y0", "heading", "speed"),
-                "figure8": ("cx", "cy", "a", "omega"), "path": ("path",)}[self.kind]
+        used = {
+            "circle": ("cx", "cy", "r", "omega", "phase"),
+            "line": ("x0", "y0", "heading", "speed"),
+            "figure8": ("cx", "cy", "a", "omega"),
+            "path": ("path",),
+        }[self.kind]
         return {"kind": self.kind, **{k: getattr(self, k) for k in used}, "t0_ns": self.t0_ns}
 
 
@@ -62,7 +66,9 @@ class ControllerConfig:
     w0_v: tuple[float, ...] = (0.0,) * 6
     w0_omega: tuple[float, ...] = (0.0,) * 6
     rbf_input: str = "v"  # option: "v" (the measured velocity, as the paper writes) or "v_tilde"
-    vr_dot: str = "backward"  # option: "backward" difference of v_r, or "feedforward" (the reference's analytic derivative)
+    vr_dot: str = (
+        "backward"  # option: "backward" difference of v_r, or "feedforward" (the reference's analytic derivative)
+    )
     # outer loop (section 4)
     k1: float = 0.5
     k2: float = 1.0
@@ -88,12 +94,26 @@ class ControllerConfig:
 PRESETS = {
     "create3": ControllerConfig(),
     "bumperbot": ControllerConfig(
-        preset="bumperbot", m=0.10054, I_z=0.003, R=0.034, L=0.17, lambda_v=3.0, lambda_omega=3.0,
-        eta_v=10.0, eta_omega=10.0, max_speed=1.0, max_yaw_rate=3.0, wheel_base=0.17,
+        preset="bumperbot",
+        m=0.10054,
+        I_z=0.003,
+        R=0.034,
+        L=0.17,
+        lambda_v=3.0,
+        lambda_omega=3.0,
+        eta_v=10.0,
+        eta_omega=10.0,
+        max_speed=1.0,
+        max_yaw_rate=3.0,
+        wheel_base=0.17,
         reference=ReferenceConfig(r=1.0, omega=0.4),
     ),
 }
-CHOICES = {"rbf_input": ("v", "v_tilde"), "vr_dot": ("backward", "feedforward"), "conversion": ("measured", "integrate")}
+CHOICES = {
+    "rbf_input": ("v", "v_tilde"),
+    "vr_dot": ("backward", "feedforward"),
+    "conversion": ("measured", "integrate"),
+}
 REFERENCE_KINDS = ("circle", "line", "figure8", "path")
 
 
@@ -122,8 +142,9 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
             for k, v in value.items():
                 ref_changes[str(k)] = v
         elif key == "reference":
-            raise ConfigError(f"{where}: reference {value!r}: must be a table of reference parameters "
-                              f"(kind, cx, cy, r, omega, ...)")
+            raise ConfigError(
+                f"{where}: reference {value!r}: must be a table of reference parameters (kind, cx, cy, r, omega, ...)"
+            )
         elif key.startswith("reference."):
             ref_changes[key.split(".", 1)[1]] = value
         elif key in names and key != "reference":
@@ -183,8 +204,10 @@ def check_controller(cfg: ControllerConfig, where: str = "controller") -> None:
     for axis in ("v", "omega"):
         centres, widths, w0 = (getattr(cfg, f"{n}_{axis}") for n in ("centres", "widths", "w0"))
         if not centres or len(centres) != len(widths) or len(centres) != len(w0):
-            raise ConfigError(f"{where}: centres_{axis}, widths_{axis} and w0_{axis} must be lists of one length "
-                              f"(not {len(centres)}, {len(widths)}, {len(w0)})")
+            raise ConfigError(
+                f"{where}: centres_{axis}, widths_{axis} and w0_{axis} must be lists of one length "
+                f"(not {len(centres)}, {len(widths)}, {len(w0)})"
+            )
         numbers(list(centres), f"{where}: centres_{axis}")
         numbers(list(widths), f"{where}: widths_{axis}", low=0, low_open=True)
         numbers(list(w0), f"{where}: w0_{axis}")
@@ -207,5 +230,3 @@ def check_reference(ref: ReferenceConfig, where: str = "reference") -> None:
     number(ref.speed, f"{where}.speed", low=0, low_open=ref.kind == "line")
     if ref.kind == "path" and not ref.path:
         raise ConfigError(f"{where}.path: a path reference needs a file or topic:/name")
-
-

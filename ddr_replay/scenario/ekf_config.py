@@ -31,8 +31,9 @@ def check_covariance(matrix: np.ndarray, key: str, path=None) -> np.ndarray:
         raise ConfigError(f"{key}: every value must be a finite number", path=path)
     if (np.diag(matrix) < 0).any():
         bad = int(np.flatnonzero(np.diag(matrix) < 0)[0])
-        raise ConfigError(f"{key}: the variance of {STATE_NAMES[bad]} is {np.diag(matrix)[bad]:g}; variances must be "
-                          ">= 0", path=path)
+        raise ConfigError(
+            f"{key}: the variance of {STATE_NAMES[bad]} is {np.diag(matrix)[bad]:g}; variances must be >= 0", path=path
+        )
     return matrix
 
 
@@ -122,22 +123,34 @@ class EkfConfig:
 
     def to_json(self) -> dict:
         """Everything needed to repeat the run (written beside the outputs)."""
+
         def sensor(s: SensorConfig) -> dict:
             return {
-                "name": s.name, "label": s.label, "topic": s.topic,
+                "name": s.name,
+                "label": s.label,
+                "topic": s.topic,
                 "fuse": [n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on],
-                "differential": s.differential, "relative": s.relative, "pose_use_child_frame": s.pose_use_child_frame,
+                "differential": s.differential,
+                "relative": s.relative,
+                "pose_use_child_frame": s.pose_use_child_frame,
                 "pose_rejection_threshold": _finite(s.pose_rejection_threshold),
                 "twist_rejection_threshold": _finite(s.twist_rejection_threshold),
                 "linear_acceleration_rejection_threshold": _finite(s.linear_acceleration_rejection_threshold),
                 "remove_gravitational_acceleration": s.remove_gravitational_acceleration,
-                "covariance": {"mode": s.covariance.mode, "diagonal": list(s.covariance.diagonal), "scale": s.covariance.scale},
+                "covariance": {
+                    "mode": s.covariance.mode,
+                    "diagonal": list(s.covariance.diagonal),
+                    "scale": s.covariance.scale,
+                },
             }
 
         return {
             "source": self.source,
-            "frequency": self.frequency, "sensor_timeout": self.timeout_s, "two_d_mode": self.two_d_mode,
-            "world_frame": self.world, "base_link_frame": self.base_link_frame,
+            "frequency": self.frequency,
+            "sensor_timeout": self.timeout_s,
+            "two_d_mode": self.two_d_mode,
+            "world_frame": self.world,
+            "base_link_frame": self.base_link_frame,
             "process_noise_covariance": self.process_noise_covariance.tolist(),
             "initial_estimate_covariance": self.initial_estimate_covariance.tolist(),
             "initial_state": self.initial_state.tolist(),
@@ -145,8 +158,14 @@ class EkfConfig:
             "predict_to_current_time": self.predict_to_current_time,
             "gravitational_acceleration": self.gravitational_acceleration,
             "emulate_timer": self.emulate_timer,
-            "control": {"enabled": self.control.enabled, "topic": self.control.topic, "timeout": self.control.timeout,
-                        "config": list(self.control.config)} if self.control.enabled else {"enabled": False},
+            "control": {
+                "enabled": self.control.enabled,
+                "topic": self.control.topic,
+                "timeout": self.control.timeout,
+                "config": list(self.control.config),
+            }
+            if self.control.enabled
+            else {"enabled": False},
             "sensors": [sensor(s) for s in self.sensors],
             "notes": list(self.notes),
         }

@@ -42,19 +42,53 @@ from ddr_replay.scenario.ekf_config import (
 from ddr_replay.yamlio import load_config_file
 
 EKF_KEYS = {
-    "frequency", "sensor_timeout", "two_d_mode", "map_frame", "odom_frame", "base_link_frame", "world_frame",
-    "base_link_frame_output", "process_noise", "initial_covariance", "initial_state", "dynamic_process_noise",
-    "predict_to_current_time", "gravity", "emulate_timer", "sensor", "control",
+    "frequency",
+    "sensor_timeout",
+    "two_d_mode",
+    "map_frame",
+    "odom_frame",
+    "base_link_frame",
+    "world_frame",
+    "base_link_frame_output",
+    "process_noise",
+    "initial_covariance",
+    "initial_state",
+    "dynamic_process_noise",
+    "predict_to_current_time",
+    "gravity",
+    "emulate_timer",
+    "sensor",
+    "control",
 }
 SENSOR_KEYS = {
-    "name", "role", "topic", "type", "fuse", "update_vector", "differential", "relative", "pose_use_child_frame",
-    "rejection_threshold", "pose_rejection_threshold", "twist_rejection_threshold",
-    "linear_acceleration_rejection_threshold", "covariance", "remove_gravity",
+    "name",
+    "role",
+    "topic",
+    "type",
+    "fuse",
+    "update_vector",
+    "differential",
+    "relative",
+    "pose_use_child_frame",
+    "rejection_threshold",
+    "pose_rejection_threshold",
+    "twist_rejection_threshold",
+    "linear_acceleration_rejection_threshold",
+    "covariance",
+    "remove_gravity",
 }
-CONTROL_KEYS = {"enabled", "topic", "role", "timeout", "axes", "acceleration_limits", "deceleration_limits",
-                "acceleration_gains", "deceleration_gains"}
-ROLE_KINDS = {"wheel_odom": "odom", "lidar_odom": "auto", "visual_odom": "auto", "ground_truth": "auto",
-              "imu": "imu"}
+CONTROL_KEYS = {
+    "enabled",
+    "topic",
+    "role",
+    "timeout",
+    "axes",
+    "acceleration_limits",
+    "deceleration_limits",
+    "acceleration_gains",
+    "deceleration_gains",
+}
+ROLE_KINDS = {"wheel_odom": "odom", "lidar_odom": "auto", "visual_odom": "auto", "ground_truth": "auto", "imu": "imu"}
 
 
 def _unknown(keys, valid: set[str], where: str, path: Path) -> None:
@@ -72,8 +106,9 @@ def _matrix(value, key: str, path: Path) -> np.ndarray:
         if len(value) == 15:
             return np.diag(np.asarray(numbers(value, f"ekf.{key}", low=0, path=path), float))
         if len(value) == 225:
-            return check_covariance(np.asarray(numbers(value, f"ekf.{key}", path=path), float).reshape(15, 15),
-                                    f"ekf.{key}", path)
+            return check_covariance(
+                np.asarray(numbers(value, f"ekf.{key}", path=path), float).reshape(15, 15), f"ekf.{key}", path
+            )
     raise ConfigError(f"ekf.{key}: give a number (the diagonal), 15 values or 225", path=path)
 
 
@@ -85,11 +120,12 @@ def _fuse(entry: dict, where: str, path: Path) -> tuple[bool, ...]:
         return tuple(uv)
     names = entry.get("fuse")
     if not isinstance(names, list) or not names:
-        raise ConfigError(f"{where}: say what to fuse, e.g. fuse = [\"vx\", \"vyaw\"]", path=path)
+        raise ConfigError(f'{where}: say what to fuse, e.g. fuse = ["vx", "vyaw"]', path=path)
     for n in names:
         if n not in STATE_NAMES:
-            raise ConfigError(f"{where}.fuse: unknown state {n!r}{did_you_mean(n, STATE_NAMES, listing='states')}",
-                              path=path)
+            raise ConfigError(
+                f"{where}.fuse: unknown state {n!r}{did_you_mean(n, STATE_NAMES, listing='states')}", path=path
+            )
     return tuple(name in names for name in STATE_NAMES)
 
 
@@ -97,19 +133,22 @@ def _covariance(value, where: str, path: Path) -> CovarianceOverride:
     if value is None or value == "message":
         return CovarianceOverride()
     if isinstance(value, dict) and set(value) == {"scale"}:
-        return CovarianceOverride(mode="scale", scale=number(value["scale"], f"{where}.covariance.scale", low=0,
-                                                             low_open=True, path=path))
+        return CovarianceOverride(
+            mode="scale", scale=number(value["scale"], f"{where}.covariance.scale", low=0, low_open=True, path=path)
+        )
     if isinstance(value, dict) and set(value) == {"fixed"}:
         fixed = value["fixed"]
         if isinstance(fixed, dict):
             _unknown(fixed, set(STATE_NAMES), f"{where}.covariance.fixed", path)
-            diag = tuple(number(fixed.get(n, 0.0), f"{where}.covariance.fixed.{n}", low=0, path=path) for n in STATE_NAMES)
+            diag = tuple(
+                number(fixed.get(n, 0.0), f"{where}.covariance.fixed.{n}", low=0, path=path) for n in STATE_NAMES
+            )
         elif isinstance(fixed, list) and len(fixed) == 15:
             diag = numbers(fixed, f"{where}.covariance.fixed", low=0, path=path)
         else:
             raise ConfigError(f"{where}.covariance.fixed: a table of state = variance, or 15 values", path=path)
         return CovarianceOverride(mode="fixed", diagonal=diag)
-    raise ConfigError(f"{where}.covariance: \"message\", {{ fixed = ... }} or {{ scale = ... }}", path=path)
+    raise ConfigError(f'{where}.covariance: "message", {{ fixed = ... }} or {{ scale = ... }}', path=path)
 
 
 def _threshold(entry: dict, key: str, where: str = "ekf.sensor", path: Path | None = None) -> float:
@@ -131,14 +170,21 @@ def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
     if kind not in (*SENSOR_KINDS, "auto"):
         raise ConfigError(f"{where}.type: one of {', '.join(SENSOR_KINDS)}", path=path)
     return SensorConfig(
-        kind=kind, index=i, topic=f"role:{role}" if role else str(topic), update_vector=_fuse(entry, where, path),
+        kind=kind,
+        index=i,
+        topic=f"role:{role}" if role else str(topic),
+        update_vector=_fuse(entry, where, path),
         differential=flag(entry.get("differential", False), f"{where}.differential", path=path),
         relative=flag(entry.get("relative", False), f"{where}.relative", path=path),
         pose_use_child_frame=flag(entry.get("pose_use_child_frame", False), f"{where}.pose_use_child_frame", path=path),
         pose_rejection_threshold=_threshold(entry, "pose_rejection_threshold", where, path),
         twist_rejection_threshold=_threshold(entry, "twist_rejection_threshold", where, path),
-        linear_acceleration_rejection_threshold=_threshold(entry, "linear_acceleration_rejection_threshold", where, path),
-        remove_gravitational_acceleration=flag(entry.get("remove_gravity", False), f"{where}.remove_gravity", path=path),
+        linear_acceleration_rejection_threshold=_threshold(
+            entry, "linear_acceleration_rejection_threshold", where, path
+        ),
+        remove_gravitational_acceleration=flag(
+            entry.get("remove_gravity", False), f"{where}.remove_gravity", path=path
+        ),
         covariance=_covariance(entry.get("covariance"), where, path),
         label=text(entry.get("name", ""), f"{where}.name", path=path),
     )
@@ -164,8 +210,10 @@ def _control(value, path: Path) -> ControlConfig:
         topic=text(topic, "ekf.control.topic", path=path) if topic else f"role:{value.get('role', 'cmd_vel')}",
         timeout=number(value.get("timeout", 0.2), "ekf.control.timeout", low=0, path=path),
         config=tuple(n in axes for n in names),
-        acceleration_limits=acc_lim, deceleration_limits=six("deceleration_limits", acc_lim),
-        acceleration_gains=acc_gain, deceleration_gains=six("deceleration_gains", acc_gain),
+        acceleration_limits=acc_lim,
+        deceleration_limits=six("deceleration_limits", acc_lim),
+        acceleration_gains=acc_gain,
+        deceleration_gains=six("deceleration_gains", acc_gain),
     )
 
 
@@ -202,9 +250,11 @@ def from_mapping(doc: dict, path: Path, *, source: str | None = None) -> EkfConf
         frequency=frequency,
         sensor_timeout=timeout,
         two_d_mode=bool(ekf.get("two_d_mode", False)),
-        map_frame=str(ekf.get("map_frame", "map")), odom_frame=str(ekf.get("odom_frame", "odom")),
+        map_frame=str(ekf.get("map_frame", "map")),
+        odom_frame=str(ekf.get("odom_frame", "odom")),
         base_link_frame=str(ekf.get("base_link_frame", "base_link")),
-        world_frame=ekf.get("world_frame"), base_link_frame_output=ekf.get("base_link_frame_output"),
+        world_frame=ekf.get("world_frame"),
+        base_link_frame_output=ekf.get("base_link_frame_output"),
         dynamic_process_noise_covariance=bool(ekf.get("dynamic_process_noise", False)),
         predict_to_current_time=bool(ekf.get("predict_to_current_time", False)),
         gravitational_acceleration=number(ekf.get("gravity", 9.80665), "ekf.gravity", path=path),
@@ -249,7 +299,9 @@ def to_native(cfg: EkfConfig) -> dict:
     ekf = {
         "frequency": cfg.frequency,
         "two_d_mode": cfg.two_d_mode,
-        "map_frame": cfg.map_frame, "odom_frame": cfg.odom_frame, "base_link_frame": cfg.base_link_frame,
+        "map_frame": cfg.map_frame,
+        "odom_frame": cfg.odom_frame,
+        "base_link_frame": cfg.base_link_frame,
         "process_noise": np.asarray(cfg.process_noise_covariance, float).reshape(-1).tolist(),
         "initial_covariance": np.asarray(cfg.initial_estimate_covariance, float).reshape(-1).tolist(),
         "initial_state": np.asarray(cfg.initial_state, float).tolist(),
@@ -268,9 +320,15 @@ def to_native(cfg: EkfConfig) -> dict:
     c = cfg.control
     if c.enabled:
         names = ("vx", "vy", "vz", "vroll", "vpitch", "vyaw")
-        control = {"enabled": True, "timeout": c.timeout, "axes": [n for n, on in zip(names, c.config, strict=True) if on],
-                   "acceleration_limits": list(c.acceleration_limits), "deceleration_limits": list(c.deceleration_limits),
-                   "acceleration_gains": list(c.acceleration_gains), "deceleration_gains": list(c.deceleration_gains)}
+        control = {
+            "enabled": True,
+            "timeout": c.timeout,
+            "axes": [n for n, on in zip(names, c.config, strict=True) if on],
+            "acceleration_limits": list(c.acceleration_limits),
+            "deceleration_limits": list(c.deceleration_limits),
+            "acceleration_gains": list(c.acceleration_gains),
+            "deceleration_gains": list(c.deceleration_gains),
+        }
         control["role" if c.topic.startswith("role:") else "topic"] = c.topic.removeprefix("role:")
         ekf["control"] = control
     return {"ekf": ekf}
@@ -293,8 +351,9 @@ def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str =
         parts = name.split(".")
         if parts[0] in ("process_noise", "initial_covariance") and len(parts) == 2:
             if parts[1] not in STATE_NAMES:
-                raise ConfigError(f"ekf.{name}: unknown state {parts[1]!r}{did_you_mean(parts[1], STATE_NAMES)}",
-                                  path=path)
+                raise ConfigError(
+                    f"ekf.{name}: unknown state {parts[1]!r}{did_you_mean(parts[1], STATE_NAMES)}", path=path
+                )
             i = STATE_NAMES.index(parts[1])
             matrix = list(ekf[parts[0]])
             matrix[i * 15 + i] = number(value, f"ekf.{name}", low=0, path=path)
@@ -321,6 +380,7 @@ def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str =
             _unknown([name], EKF_KEYS - {"sensor"}, "ekf", path)
             ekf[name] = value
         else:
-            raise ConfigError(f"ekf.{name}: write KEY, process_noise.STATE, initial_covariance.STATE or "
-                              "sensor.NAME.KEY", path=path)
+            raise ConfigError(
+                f"ekf.{name}: write KEY, process_noise.STATE, initial_covariance.STATE or sensor.NAME.KEY", path=path
+            )
     return from_mapping(doc, path, source=f"{cfg.source} with {', '.join(f'{k}={v}' for k, v in changes.items())}")

@@ -21,33 +21,91 @@ from ddr_replay.scenario.ekf_config import MAX_FREQUENCY, ControlConfig, EkfConf
 from ddr_replay.yamlio import load_config_file
 
 GLOBAL_KEYS = {
-    "frequency", "sensor_timeout", "two_d_mode", "transform_time_offset", "transform_timeout",
-    "print_diagnostics", "debug", "debug_out_file", "permit_corrected_publication", "publish_acceleration",
-    "publish_tf", "map_frame", "odom_frame", "base_link_frame", "base_link_frame_output", "world_frame",
-    "use_control", "stamped_control", "control_timeout", "control_config", "acceleration_limits",
-    "deceleration_limits", "acceleration_gains", "deceleration_gains", "process_noise_covariance",
-    "initial_estimate_covariance", "dynamic_process_noise_covariance", "smooth_lagged_data", "history_length",
-    "predict_to_current_time", "reset_on_time_jump", "initial_state", "disabled_at_startup",
-    "gravitational_acceleration", "tf_prefix",
+    "frequency",
+    "sensor_timeout",
+    "two_d_mode",
+    "transform_time_offset",
+    "transform_timeout",
+    "print_diagnostics",
+    "debug",
+    "debug_out_file",
+    "permit_corrected_publication",
+    "publish_acceleration",
+    "publish_tf",
+    "map_frame",
+    "odom_frame",
+    "base_link_frame",
+    "base_link_frame_output",
+    "world_frame",
+    "use_control",
+    "stamped_control",
+    "control_timeout",
+    "control_config",
+    "acceleration_limits",
+    "deceleration_limits",
+    "acceleration_gains",
+    "deceleration_gains",
+    "process_noise_covariance",
+    "initial_estimate_covariance",
+    "dynamic_process_noise_covariance",
+    "smooth_lagged_data",
+    "history_length",
+    "predict_to_current_time",
+    "reset_on_time_jump",
+    "initial_state",
+    "disabled_at_startup",
+    "gravitational_acceleration",
+    "tf_prefix",
     # node and launch-file parameters that robot_localization's own test files carry
-    "use_sim_time", "clear_params", "filter_type", "qos_overrides",
+    "use_sim_time",
+    "clear_params",
+    "filter_type",
+    "qos_overrides",
 }
 SENSOR_SUFFIXES = {
-    "odom": ("", "_config", "_differential", "_relative", "_pose_use_child_frame", "_pose_rejection_threshold",
-             "_twist_rejection_threshold", "_queue_size", "_nodelay"),
-    "pose": ("", "_config", "_differential", "_relative", "_rejection_threshold", "_queue_size", "_nodelay",
-             "_pose_use_child_frame"),
+    "odom": (
+        "",
+        "_config",
+        "_differential",
+        "_relative",
+        "_pose_use_child_frame",
+        "_pose_rejection_threshold",
+        "_twist_rejection_threshold",
+        "_queue_size",
+        "_nodelay",
+    ),
+    "pose": (
+        "",
+        "_config",
+        "_differential",
+        "_relative",
+        "_rejection_threshold",
+        "_queue_size",
+        "_nodelay",
+        "_pose_use_child_frame",
+    ),
     "twist": ("", "_config", "_rejection_threshold", "_queue_size", "_nodelay"),
-    "imu": ("", "_config", "_differential", "_relative", "_pose_rejection_threshold", "_twist_rejection_threshold",
-            "_linear_acceleration_rejection_threshold", "_remove_gravitational_acceleration", "_queue_size",
-            "_nodelay", "_angular_velocity_rejection_threshold"),
+    "imu": (
+        "",
+        "_config",
+        "_differential",
+        "_relative",
+        "_pose_rejection_threshold",
+        "_twist_rejection_threshold",
+        "_linear_acceleration_rejection_threshold",
+        "_remove_gravitational_acceleration",
+        "_queue_size",
+        "_nodelay",
+        "_angular_velocity_rejection_threshold",
+    ),
 }
 # Read, but meaningless offline: said once in notes, never silently dropped.
 NO_OFFLINE_MEANING = {
     "transform_time_offset": "future-dating of the published TF",
     "transform_timeout": "waiting for TF (the log's transforms are all there)",
     "print_diagnostics": "diagnostics only",
-    "debug": "debug output", "debug_out_file": "debug output",
+    "debug": "debug output",
+    "debug_out_file": "debug output",
     "permit_corrected_publication": "republication of corrected data",
     "publish_acceleration": "publication of accel/filtered",
     "publish_tf": "TF broadcasting",
@@ -56,13 +114,24 @@ NO_OFFLINE_MEANING = {
     "disabled_at_startup": "the enable service",
     "tf_prefix": "frame prefixes",
     "use_sim_time": "the node clock (the replay runs on the log's stamps)",
-    "clear_params": "a launch-file option", "filter_type": "the tester's filter choice", "qos_overrides": "QoS",
+    "clear_params": "a launch-file option",
+    "filter_type": "the tester's filter choice",
+    "qos_overrides": "QoS",
     "smooth_lagged_data": "lagged-data smoothing (measurements are fused in stamp order)",
     "history_length": "lagged-data smoothing (measurements are fused in stamp order)",
     "_queue_size": "subscriber queue depth (an offline replay sees every message)",
     "_nodelay": "ROS 1 transport option",
 }
-FILTER_HINTS = ("odom0", "imu0", "pose0", "twist0", "frequency", "two_d_mode", "process_noise_covariance", "world_frame")
+FILTER_HINTS = (
+    "odom0",
+    "imu0",
+    "pose0",
+    "twist0",
+    "frequency",
+    "two_d_mode",
+    "process_noise_covariance",
+    "world_frame",
+)
 _SENSOR_KEY = re.compile(r"^(odom|pose|twist|imu)(\d+)(.*)$")
 
 
@@ -111,7 +180,9 @@ def _float(params: dict, key: str, default: float, path: Path) -> float:
         raise _err(path, f"{key} must be a number, not {value!r}")
     if math.isnan(value) or (math.isinf(value) and not key.endswith("rejection_threshold")):
         raise _err(path, f"{key} must be a finite number, not {value!r}")
-    if (key.endswith(("rejection_threshold", "timeout")) and value < 0) or (key.endswith("rejection_threshold") and value == 0):
+    if (key.endswith(("rejection_threshold", "timeout")) and value < 0) or (
+        key.endswith("rejection_threshold") and value == 0
+    ):
         raise _err(path, f"{key} must be > 0, not {value!r}")
     return float(value)
 
@@ -136,7 +207,11 @@ def _floats(params: dict, key: str, n: int, path: Path, default=None) -> tuple[f
     if key not in params:
         return default
     value = params[key]
-    if not isinstance(value, list) or len(value) != n or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
         raise _err(path, f"{key} must be a list of {n} numbers")
     if not all(math.isfinite(v) for v in value):
         raise _err(path, f"{key} must be a list of {n} finite numbers")
@@ -189,7 +264,10 @@ def _sensors(params: dict, path: Path, notes: list[str]) -> list[SensorConfig]:
             p = f"{kind}{i}"
             uv = _bools(params, f"{p}_config", 15, path, default=[False] * 15)
             common = {
-                "kind": kind, "index": i, "topic": _topic(params[p], p, path), "update_vector": uv,
+                "kind": kind,
+                "index": i,
+                "topic": _topic(params[p], p, path),
+                "update_vector": uv,
                 "differential": _bool(params, f"{p}_differential", False, path) if kind != "twist" else False,
                 "relative": _bool(params, f"{p}_relative", False, path) if kind != "twist" else False,
             }
@@ -207,11 +285,15 @@ def _sensors(params: dict, path: Path, notes: list[str]) -> list[SensorConfig]:
                     pose_rejection_threshold=_float(params, f"{p}_rejection_threshold", math.inf, path),
                 )
             elif kind == "twist":
-                sensor = SensorConfig(**common, twist_rejection_threshold=_float(params, f"{p}_rejection_threshold", math.inf, path))
+                sensor = SensorConfig(
+                    **common, twist_rejection_threshold=_float(params, f"{p}_rejection_threshold", math.inf, path)
+                )
             else:
                 if f"{p}_angular_velocity_rejection_threshold" in params:
-                    notes.append(f"{p}_angular_velocity_rejection_threshold: not read by robot_localization "
-                                 f"(it reads {p}_twist_rejection_threshold); ignored here too")
+                    notes.append(
+                        f"{p}_angular_velocity_rejection_threshold: not read by robot_localization "
+                        f"(it reads {p}_twist_rejection_threshold); ignored here too"
+                    )
                 if any(uv[0:3]) or any(uv[6:9]):
                     notes.append(f"{p}_config: position and linear velocity of an IMU are ignored (as the node does)")
                 common["update_vector"] = tuple(False if j in (0, 1, 2, 6, 7, 8) else v for j, v in enumerate(uv))
@@ -220,15 +302,21 @@ def _sensors(params: dict, path: Path, notes: list[str]) -> list[SensorConfig]:
                     pose_rejection_threshold=_float(params, f"{p}_pose_rejection_threshold", math.inf, path),
                     twist_rejection_threshold=_float(params, f"{p}_twist_rejection_threshold", math.inf, path),
                     linear_acceleration_rejection_threshold=_float(
-                        params, f"{p}_linear_acceleration_rejection_threshold", math.inf, path),
-                    remove_gravitational_acceleration=_bool(params, f"{p}_remove_gravitational_acceleration", False, path),
+                        params, f"{p}_linear_acceleration_rejection_threshold", math.inf, path
+                    ),
+                    remove_gravitational_acceleration=_bool(
+                        params, f"{p}_remove_gravitational_acceleration", False, path
+                    ),
                 )
             if sensor.differential and sensor.relative:
                 notes.append(f"{p}: both _differential and _relative are true; differential wins (as in the node)")
             sensors.append(sensor)
             i += 1
-        skipped = sorted(int(m.group(2)) for k in params if (m := _SENSOR_KEY.match(k)) and m.group(1) == kind
-                         and m.group(3) == "" and int(m.group(2)) > i)
+        skipped = sorted(
+            int(m.group(2))
+            for k in params
+            if (m := _SENSOR_KEY.match(k)) and m.group(1) == kind and m.group(3) == "" and int(m.group(2)) > i
+        )
         for j in skipped:
             notes.append(f"{kind}{j}: ignored, because {kind}{i} is missing (inputs are enumerated without gaps)")
     return sensors

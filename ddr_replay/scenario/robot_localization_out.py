@@ -46,11 +46,15 @@ def inexpressible(cfg: EkfConfig, topics: dict[str, str]) -> list[str]:
         if s.name not in topics:
             continue
         if s.covariance.mode == "scale" and s.covariance.scale != 1.0:
-            out.append(f"{s.display} ({topics[s.name]}): covariance scaled by {s.covariance.scale:.4g}: multiply the "
-                       "covariance the driver publishes by it")
+            out.append(
+                f"{s.display} ({topics[s.name]}): covariance scaled by {s.covariance.scale:.4g}: multiply the "
+                "covariance the driver publishes by it"
+            )
         elif s.covariance.mode == "fixed":
-            out.append(f"{s.display} ({topics[s.name]}): a fixed covariance (diagonal {list(s.covariance.diagonal)}): "
-                       "make the driver publish it")
+            out.append(
+                f"{s.display} ({topics[s.name]}): a fixed covariance (diagonal {list(s.covariance.diagonal)}): "
+                "make the driver publish it"
+            )
     return out
 
 
@@ -66,21 +70,26 @@ def _ros_names(cfg: EkfConfig, topics: dict[str, str]) -> list[tuple[str, Sensor
 
 def _thresholds(prefix: str, s: SensorConfig) -> list[tuple[str, float]]:
     if s.kind == "odom":
-        pairs = [("_pose_rejection_threshold", s.pose_rejection_threshold),
-                 ("_twist_rejection_threshold", s.twist_rejection_threshold)]
+        pairs = [
+            ("_pose_rejection_threshold", s.pose_rejection_threshold),
+            ("_twist_rejection_threshold", s.twist_rejection_threshold),
+        ]
     elif s.kind == "pose":
         pairs = [("_rejection_threshold", s.pose_rejection_threshold)]
     elif s.kind == "twist":
         pairs = [("_rejection_threshold", s.twist_rejection_threshold)]
     else:
-        pairs = [("_pose_rejection_threshold", s.pose_rejection_threshold),
-                 ("_twist_rejection_threshold", s.twist_rejection_threshold),
-                 ("_linear_acceleration_rejection_threshold", s.linear_acceleration_rejection_threshold)]
+        pairs = [
+            ("_pose_rejection_threshold", s.pose_rejection_threshold),
+            ("_twist_rejection_threshold", s.twist_rejection_threshold),
+            ("_linear_acceleration_rejection_threshold", s.linear_acceleration_rejection_threshold),
+        ]
     return [(prefix + k, v) for k, v in pairs]
 
 
-def to_robot_localization(cfg: EkfConfig, topics: dict[str, str], before: EkfConfig | None = None,
-                          *, node: str = NODE, header: str = "") -> str:
+def to_robot_localization(
+    cfg: EkfConfig, topics: dict[str, str], before: EkfConfig | None = None, *, node: str = NODE, header: str = ""
+) -> str:
     """The parameter file's text (``topics``: sensor name -> the topic it was fed from)."""
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
     lines += [f"{node}:", "  ros__parameters:"]
@@ -116,8 +125,10 @@ def to_robot_localization(cfg: EkfConfig, topics: dict[str, str], before: EkfCon
         put("control_config", list(c.config))
         for key in ("acceleration_limits", "deceleration_limits", "acceleration_gains", "deceleration_gains"):
             put(key, [float(v) for v in getattr(c, key)])
-    for key, attr in (("process_noise_covariance", "process_noise_covariance"),
-                      ("initial_estimate_covariance", "initial_estimate_covariance")):
+    for key, attr in (
+        ("process_noise_covariance", "process_noise_covariance"),
+        ("initial_estimate_covariance", "initial_estimate_covariance"),
+    ):
         matrix = np.asarray(getattr(cfg, attr), float)
         prev = np.asarray(getattr(before, attr), float) if before is not None else matrix
         lines.append(f"    {key}: [")

@@ -38,10 +38,15 @@ class Scene:
 
     def for_figures(self) -> Scene:
         """The part the static figures draw (the reference, three paths, the velocity errors)."""
-        return Scene(self.name, self.start_ns, self.controller_start_ns,
-                     paths={k: v for k, v in self.paths.items() if k in ("ground_truth", "fused", "wheel_odom")},
-                     reference=self.reference,
-                     series={k: v for k, v in self.series.items() if k == "errors/velocity"}, labels=dict(self.labels))
+        return Scene(
+            self.name,
+            self.start_ns,
+            self.controller_start_ns,
+            paths={k: v for k, v in self.paths.items() if k in ("ground_truth", "fused", "wheel_odom")},
+            reference=self.reference,
+            series={k: v for k, v in self.series.items() if k == "errors/velocity"},
+            labels=dict(self.labels),
+        )
 
     def origin(self) -> tuple[float, float]:
         """A local origin: positions are stored as float32, so large coordinates are shifted."""

@@ -16,8 +16,14 @@ def write_convergence_figure(trials, objective: str, path: str | Path) -> str:
     y = trials["objective"].to_numpy(float)
     ok = np.isfinite(y)
     ax.plot(trials["trial"].to_numpy()[ok], y[ok], "o", ms=3, alpha=0.5, color="0.4", label="trial")
-    ax.step(trials["trial"].to_numpy(), trials["best_so_far"].to_numpy(float), where="post", color="C0", lw=1.8,
-            label="best so far")
+    ax.step(
+        trials["trial"].to_numpy(),
+        trials["best_so_far"].to_numpy(float),
+        where="post",
+        color="C0",
+        lw=1.8,
+        label="best so far",
+    )
     if ok.any() and np.all(y[ok] > 0) and y[ok].max() / y[ok].min() >= 20:
         ax.set_yscale("log")
     ax.set_xlabel("trial")

@@ -26,8 +26,14 @@ def same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
 
 
 def test_grid_is_the_product_then_the_listed_points(tmp_path):
-    grid = grid_of({"grid": {"controller.eta": [0.0, 0.4, 0.8], "ekf.process_noise.vx": [0.01, 0.1]},
-                    "points": [{"fault": "vo:drop:20-35"}], "rank": "E_x"}, tmp_path / "g.yaml")
+    grid = grid_of(
+        {
+            "grid": {"controller.eta": [0.0, 0.4, 0.8], "ekf.process_noise.vx": [0.01, 0.1]},
+            "points": [{"fault": "vo:drop:20-35"}],
+            "rank": "E_x",
+        },
+        tmp_path / "g.yaml",
+    )
     assert len(grid.points) == 3 * 2 + 1
     assert grid.points[0] == {"controller.eta": 0.0, "ekf.process_noise.vx": 0.01}
     assert grid.points[1] == {"controller.eta": 0.0, "ekf.process_noise.vx": 0.1}
@@ -35,14 +41,17 @@ def test_grid_is_the_product_then_the_listed_points(tmp_path):
     assert grid.parameters == ["controller.eta", "ekf.process_noise.vx", "fault"] and grid.rank == "E_x"
 
 
-@pytest.mark.parametrize("doc, message", [
-    ({"grid": {"eta": [0.1]}}, "names no stage"),
-    ({"grid": {"controler.eta": [0.1]}}, "did you mean controller"),
-    ({"grid": {"controller.eta": []}}, "non-empty list"),
-    ({"grid": {"metrics.window": [1]}}, "the metrics take"),
-    ({"grids": {}}, "did you mean grid"),
-    ({}, "no points"),
-])
+@pytest.mark.parametrize(
+    "doc, message",
+    [
+        ({"grid": {"eta": [0.1]}}, "names no stage"),
+        ({"grid": {"controler.eta": [0.1]}}, "did you mean controller"),
+        ({"grid": {"controller.eta": []}}, "non-empty list"),
+        ({"grid": {"metrics.window": [1]}}, "the metrics take"),
+        ({"grids": {}}, "did you mean grid"),
+        ({}, "no points"),
+    ],
+)
 def test_bad_grids_name_the_file(tmp_path, doc, message):
     path = tmp_path / "g.yaml"
     path.write_text(json.dumps(doc))  # JSON is YAML
@@ -53,8 +62,15 @@ def test_bad_grids_name_the_file(tmp_path, doc, message):
 
 def test_ekf_changes():
     paper = load_preset("paper")
-    changed = with_ekf_changes(paper, {"process_noise.vx": 0.5, "sensor.vo.fuse": ["vx", "vyaw"],
-                                       "sensor.lidar.enabled": False, "sensor.wheel.covariance_scale": 4.0})
+    changed = with_ekf_changes(
+        paper,
+        {
+            "process_noise.vx": 0.5,
+            "sensor.vo.fuse": ["vx", "vyaw"],
+            "sensor.lidar.enabled": False,
+            "sensor.wheel.covariance_scale": 4.0,
+        },
+    )
     assert np.asarray(changed.process_noise_covariance)[6, 6] == 0.5
     assert np.asarray(changed.process_noise_covariance)[0, 0] == np.asarray(paper.process_noise_covariance)[0, 0]
     assert [s.label for s in changed.sensors] == ["wheel", "vo", "imu"]
@@ -71,8 +87,10 @@ def test_ekf_changes():
 def local_sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
     grid = root / "grid.yaml"
-    grid.write_text("grid:\n  ekf.sensor.vo.enabled: [true, false]\n  controller.eta: [0.0, 0.8]\n"
-                    "points:\n  - {fault: 'vo:drop:20-35'}\n")
+    grid.write_text(
+        "grid:\n  ekf.sensor.vo.enabled: [true, false]\n  controller.eta: [0.0, 0.8]\n"
+        "points:\n  - {fault: 'vo:drop:20-35'}\n"
+    )
     summary = pipeline.sweep([RUGGED_IC, RUGGED_FBL], grid, root / "out", workers=2)
     return root, grid, summary, pd.read_parquet(root / "out" / "results.parquet")
 
@@ -82,8 +100,22 @@ def test_sweep_results_table(local_sweep):
     assert summary["tasks"] == 10 and summary["ran"] == 10 and summary["failed"] == 0
     assert summary["executor"] == "2 local processes"
     assert len(results) == 10 and results["error"].isna().all()
-    for column in ("log", "task", "ekf.sensor.vo.enabled", "controller.eta", "fault", "E_x", "E_theta", "E_omega",
-                   "cmd_v_rmse", "ape_fused", "ape_visual_odom", "ekf_used", "ekf_rejected", "elapsed_s"):
+    for column in (
+        "log",
+        "task",
+        "ekf.sensor.vo.enabled",
+        "controller.eta",
+        "fault",
+        "E_x",
+        "E_theta",
+        "E_omega",
+        "cmd_v_rmse",
+        "ape_fused",
+        "ape_visual_odom",
+        "ekf_used",
+        "ekf_rejected",
+        "elapsed_s",
+    ):
         assert column in results, column
     ic = results[results["log"] == RUGGED_IC]
     base = ic[(ic["ekf.sensor.vo.enabled"] == True) & (ic["controller.eta"] == 0.8)].iloc[0]  # noqa: E712
@@ -133,8 +165,10 @@ def test_a_failing_task_does_not_stop_the_sweep(tmp_path):
 def test_dask_gives_what_local_processes_give(local_sweep, tmp_path):
     distributed = pytest.importorskip("distributed")
     _root, grid, _summary, local = local_sweep
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         summary = pipeline.sweep([RUGGED_IC, RUGGED_FBL], grid, tmp_path / "out", scheduler=client)
     assert summary["executor"].startswith("Dask at ") and summary["ran"] == 10
     same_rows(pd.read_parquet(tmp_path / "out" / "results.parquet"), local)

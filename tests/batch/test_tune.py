@@ -36,8 +36,10 @@ def test_improves_and_writes_every_file(tuned):
     assert s["objective"] == "ape" and s["trials"] == 8
     assert s["after"] < s["before"]
     assert [h["log"] for h in s["holdout"]] == [HOLDOUT] and {"before", "after"} <= set(s["holdout"][0])
-    assert all(name in s["parameters"] and {"before", "after"} <= set(s["parameters"][name])
-               for name in ("process_noise.vx", "sensor.vo.covariance_scale"))
+    assert all(
+        name in s["parameters"] and {"before", "after"} <= set(s["parameters"][name])
+        for name in ("process_noise.vx", "sensor.vo.covariance_scale")
+    )
     for name in FILES:
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     trials = pd.read_parquet(out / "trials.parquet")
@@ -60,8 +62,9 @@ def test_ros_file_loads_and_holds_only_robot_localization_keys(tuned):
 
 def test_native_file_repeats_the_reported_ape_through_run(tuned, tmp_path):
     out, s = tuned
-    result = run("run", LOG, "--ekf-config", out / "tuned_native.yaml", "-o", tmp_path / "run", "--no-recording",
-                 "--no-figures")
+    result = run(
+        "run", LOG, "--ekf-config", out / "tuned_native.yaml", "-o", tmp_path / "run", "--no-recording", "--no-figures"
+    )
     assert result.exit_code == 0, result.stderr
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["estimation"]["sources"]["fused"]["ape_translation_rmse"] == pytest.approx(s["after"], rel=1e-9)
@@ -88,13 +91,16 @@ def test_innovation_objective_without_truth(tmp_path, objective):
     assert s["after"] <= s["before"] and all(n.startswith("sensor.") for n in s["parameters"])
 
 
-@pytest.mark.parametrize("args, words", [
-    (("--params", "process_noise.vxx"), "unknown state"),
-    (("--params", "process_noise.vx=1:0"), "LOW < HIGH"),
-    (("--params", "sensor.nope.covariance_scale"), "no sensor named"),
-    (("--params", "frequency"), "--params"),
-    (("--objective", "mse"), "--objective"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("--params", "process_noise.vxx"), "unknown state"),
+        (("--params", "process_noise.vx=1:0"), "LOW < HIGH"),
+        (("--params", "sensor.nope.covariance_scale"), "no sensor named"),
+        (("--params", "frequency"), "--params"),
+        (("--objective", "mse"), "--objective"),
+    ],
+)
 def test_bad_options_are_one_line(tmp_path, args, words):
     result = run("tune", LOG, "-o", tmp_path / "x", "--trials", 2, "--workers", 1, *args)
     assert result.exit_code == 2, result.output
@@ -123,7 +129,11 @@ def test_nis_objective_is_log_consistency():
     status = np.ones(n, np.int64)
     status[10:20] = 2  # rejected: left out
     meas = SimpleNamespace(mask=mask, two_d=np.zeros(n, bool), sensor=np.zeros(n, np.int64), part=np.ones(n, np.int64))
-    consistent = innovation_consistency(SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis)))
+    consistent = innovation_consistency(
+        SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis))
+    )
     assert consistent < 0.03
-    scaled = innovation_consistency(SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis / 4)))
+    scaled = innovation_consistency(
+        SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis / 4))
+    )
     assert abs(scaled - np.log(4)) < 0.03

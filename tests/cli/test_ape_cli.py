@@ -42,7 +42,11 @@ def tf_log(tmp_path_factory):
     path = tmp_path_factory.mktemp("tf") / "log"
     with LogWriter(path, storage="mcap") as w:
         f = MessageFactory(w.ts)
-        w.write("/tf_static", T0, f.tf_message([f.transform_stamped(T0, "base_footprint", "base_link", (0, 0, LIFT), (0, 0, 0, 1))]))
+        w.write(
+            "/tf_static",
+            T0,
+            f.tf_message([f.transform_stamped(T0, "base_footprint", "base_link", (0, 0, LIFT), (0, 0, 0, 1))]),
+        )
         for i in range(N):
             t = T0 + i * 50_000_000
             m = motion(i)
@@ -91,17 +95,20 @@ def test_no_match_is_one_line_naming_both_sources_and_ranges(tf_log):
     assert "\n" not in message and "/truth" in message and "/odom" in message and "1700000000.0" in message
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (("/truth", "/imu"), "no topic /imu"),
-    (("/truth", "/tf:odom"), "TOPIC:PARENT.CHILD"),
-    (("/truth", "/tf:odom.nowhere"), "'nowhere' is not in the TF tree"),
-    (("/truth", "/tf_static:base_footprint.base_link"), "static"),
-    (("/truth", "/odom", "-r", "bogus"), "--pose-relation 'bogus'"),
-    (("/truth", "/odom", "-a", "--align-origin"), "--align-origin cannot be combined"),
-    (("/truth", "/odom", "--project-to-plane", "ab"), "--project-to-plane 'ab'"),
-    (("/truth", "/odom", "--t-max-diff", "nan"), "--t-max-diff nan"),
-    (("/truth",), "give LOG REF EST"),
-])
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (("/truth", "/imu"), "no topic /imu"),
+        (("/truth", "/tf:odom"), "TOPIC:PARENT.CHILD"),
+        (("/truth", "/tf:odom.nowhere"), "'nowhere' is not in the TF tree"),
+        (("/truth", "/tf_static:base_footprint.base_link"), "static"),
+        (("/truth", "/odom", "-r", "bogus"), "--pose-relation 'bogus'"),
+        (("/truth", "/odom", "-a", "--align-origin"), "--align-origin cannot be combined"),
+        (("/truth", "/odom", "--project-to-plane", "ab"), "--project-to-plane 'ab'"),
+        (("/truth", "/odom", "--t-max-diff", "nan"), "--t-max-diff nan"),
+        (("/truth",), "give LOG REF EST"),
+    ],
+)
 def test_bad_sources_and_options_exit_2_with_one_line(tf_log, args, fragment):
     result = run("ape", tf_log, *args)
     assert result.exit_code == 2, result.output
@@ -143,12 +150,17 @@ EVO_APE = shutil.which("evo_ape")
 
 
 @pytest.mark.skipif(EVO_APE is None, reason="evo is not installed here (it is GPL-3.0: never a dependency)")
-@pytest.mark.parametrize("flags", [[], ["-a"], ["-a", "-s"], ["--align_origin", "-r", "angle_deg"],
-                                   ["-a", "--project_to_plane", "xy", "-r", "full"]])
+@pytest.mark.parametrize(
+    "flags",
+    [[], ["-a"], ["-a", "-s"], ["--align_origin", "-r", "angle_deg"], ["-a", "--project_to_plane", "xy", "-r", "full"]],
+)
 def test_same_numbers_as_evo_ape(tf_log, tmp_path, flags):
     zipped = tmp_path / "evo.zip"
-    subprocess.run([EVO_APE, "mcap", str(tf_log), "/truth", "/odom", *flags, "--save_results", str(zipped),
-                    "--no_warnings"], check=True, capture_output=True)
+    subprocess.run(
+        [EVO_APE, "mcap", str(tf_log), "/truth", "/odom", *flags, "--save_results", str(zipped), "--no_warnings"],
+        check=True,
+        capture_output=True,
+    )
     import zipfile
 
     with zipfile.ZipFile(zipped) as z:
@@ -159,11 +171,13 @@ def test_same_numbers_as_evo_ape(tf_log, tmp_path, flags):
         assert out[key] == pytest.approx(stats[key], rel=1e-6, abs=1e-12), key
 
 
-
 def test_ekf_source_is_what_the_node_publishes_on_a_real_3d_log(shared_data, tmp_path):
     """robot_localization's test2.bag (ROS 1, a Jackal climbing 0.74 m): the EKF source equals the
     /odometry/filtered that `ekf --write-log` writes, and evo (where installed) gives the same numbers."""
-    bag, yaml = shared_data / "robot_localization" / "test2.bag", shared_data / "robot_localization" / "test_ekf_localization_node_bag2.yaml"
+    bag, yaml = (
+        shared_data / "robot_localization" / "test2.bag",
+        shared_data / "robot_localization" / "test_ekf_localization_node_bag2.yaml",
+    )
     odom = "/jackal_velocity_controller/odom"
     direct = ape_json(bag, odom, "EKF", "--ekf-config", yaml)
     assert direct["pairs"] == 3060 and direct["dimension"] == "3-D"
@@ -174,8 +188,21 @@ def test_ekf_source_is_what_the_node_publishes_on_a_real_3d_log(shared_data, tmp
     assert via_log["pairs"] == direct["pairs"] and via_log["rmse"] == pytest.approx(direct["rmse"], rel=1e-12)
     if EVO_APE is not None:
         zipped = tmp_path / "evo.zip"
-        subprocess.run([EVO_APE, "mcap", str(filtered), odom, "/odometry/filtered", "-a", "--save_results", str(zipped),
-                        "--no_warnings"], check=True, capture_output=True)
+        subprocess.run(
+            [
+                EVO_APE,
+                "mcap",
+                str(filtered),
+                odom,
+                "/odometry/filtered",
+                "-a",
+                "--save_results",
+                str(zipped),
+                "--no_warnings",
+            ],
+            check=True,
+            capture_output=True,
+        )
         import zipfile
 
         with zipfile.ZipFile(zipped) as z:
@@ -184,7 +211,12 @@ def test_ekf_source_is_what_the_node_publishes_on_a_real_3d_log(shared_data, tmp
 
 
 def test_non_finite_poses_are_left_out_and_said(tmp_path):
-    rows = ["1.0 0 0 0 0 0 0 1", "2.0 nan 0 0 0 0 0 1", "3.0 2 0 0 0 0 0 1", "4.0 3 0 0 0 0 0 0"]  # NaN; zero quaternion
+    rows = [
+        "1.0 0 0 0 0 0 0 1",
+        "2.0 nan 0 0 0 0 0 1",
+        "3.0 2 0 0 0 0 0 1",
+        "4.0 3 0 0 0 0 0 0",
+    ]  # NaN; zero quaternion
     (tmp_path / "a.tum").write_text("\n".join(rows) + "\n")
     (tmp_path / "b.tum").write_text("1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 2 0 0 0 0 0 1\n4.0 3 0 0 0 0 0 1\n")
     result = run("ape", tmp_path / "a.tum", tmp_path / "b.tum", "--json")

@@ -22,12 +22,17 @@ from tests.helpers import write_create3_log
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "sample_logs" / "create3_fbl_smooth"  # read-only
 
-BOMB = "".join(f"{a}: &{a} [{', '.join([f'*{p}'] * 9 if p else ['x'] * 9)}]\n"
-               for p, a in zip(["", "a", "b", "c", "d", "e", "f", "g"], "abcdefgh", strict=True))
+BOMB = "".join(
+    f"{a}: &{a} [{', '.join([f'*{p}'] * 9 if p else ['x'] * 9)}]\n"
+    for p, a in zip(["", "a", "b", "c", "d", "e", "f", "g"], "abcdefgh", strict=True)
+)
 
 FILES = {
-    "big_grid.yaml": "grid:\n" + "".join(f"  ekf.process_noise.{s}: [{', '.join(str(0.01 * k) for k in range(1, 11))}]\n"
-                                         for s in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy")),
+    "big_grid.yaml": "grid:\n"
+    + "".join(
+        f"  ekf.process_noise.{s}: [{', '.join(str(0.01 * k) for k in range(1, 11))}]\n"
+        for s in ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy")
+    ),
     "string_grid.yaml": "grid:\n  controller.eta: [fast]\n",
     "rank_grid.yaml": "grid:\n  controller.eta: [0.1]\nrank: bogus\n",
     "ok_grid.yaml": "grid:\n  controller.eta: [0.1]\n",
@@ -38,8 +43,8 @@ FILES = {
     "deep.toml": "a = " + "[" * 500 + "]" * 500 + "\n",
     "bomb.yaml": BOMB,
     "rl_nan.yaml": "ekf_node:\n  ros__parameters:\n    frequency: .nan\n    odom0: /odom\n"
-                   "    odom0_config: [false, false, false, false, false, false, true, false, false, false, false, false,"
-                   " false, false, false]\n",
+    "    odom0_config: [false, false, false, false, false, false, true, false, false, false, false, false,"
+    " false, false, false]\n",
     "fmt.toml": '[run]\nfigure_format = "bmp"\n',
     "ref.toml": "[run]\nreference = 5\n",
     "refnan.toml": '[run]\nreference = "circle:0,0,nan,1"\n',
@@ -99,8 +104,11 @@ CASES = [
     (["sweep", "{log}", "--grid", "{tmp}/big_grid.yaml", "-o", "{tmp}/sw1"], 2, "100000000 points"),
     (["sweep", "{log}", "--grid", "{tmp}/string_grid.yaml", "-o", "{tmp}/sw2"], 2, "eta 'fast'"),
     (["sweep", "{log}", "--grid", "{tmp}/rank_grid.yaml", "-o", "{tmp}/sw3"], 2, "rank: 'bogus'"),
-    (["sweep", "{log}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw4", "--scheduler", "tcp//host:1"], 2,
-     "--scheduler 'tcp//host:1'"),
+    (
+        ["sweep", "{log}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw4", "--scheduler", "tcp//host:1"],
+        2,
+        "--scheduler 'tcp//host:1'",
+    ),
     (["sweep", "{log}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw5", "--workers", "0"], 2, "--workers 0"),
     (["info", "{bomblog}"], 0, "metadata.yaml unusable"),
 ]
@@ -118,16 +126,18 @@ def outcomes(tmp_path_factory):
     log = write_create3_log(tmp / "log", "mcap", n=30, scenario={"preset": "create3", "seed": 3})
     badscenario = write_create3_log(tmp / "badscenario", "mcap", n=30, scenario={"preset": "nope"})
     bomblog = write_create3_log(tmp / "bomblog", "sqlite3", n=5)
-    (bomblog / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 9\n  custom_data:\n    "
-                                           + BOMB.replace("\n", "\n    ") + "\n")
+    (bomblog / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  version: 9\n  custom_data:\n    " + BOMB.replace("\n", "\n    ") + "\n"
+    )
     fill = {"log": log, "sample": SAMPLE, "tmp": tmp, "badscenario": badscenario, "bomblog": bomblog}
     env = {**os.environ, "COLUMNS": "200"}
     env.pop("DDR_REPLAY_SCHEDULER", None)
 
     def one(case):
         args = [a.format(**fill) for a in case[0]]
-        proc = subprocess.run([sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, cwd=tmp,
-                              env=env, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, cwd=tmp, env=env, timeout=120
+        )
         return proc
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=4) as pool:

@@ -65,17 +65,20 @@ def test_info_role_override(log_path):
     assert roles["ground_truth"] == "/odom" and "wheel_odom" not in roles
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (["info", "/no/such/log"], "/no/such/log: no such file or folder"),
-    (["info", "{log}", "--distro", "rolling2"], "--distro 'rolling2' is not a ROS distribution"),
-    (["info", "{log}", "--role", "wheel=/odom"], "unknown role 'wheel'"),
-    (["info", "{log}", "--msg-path", "/no/such/dir"], "--msg-path /no/such/dir: not a directory"),
-    (["export", "{log}", "--topic", "/nope", "-o", "{tmp}/x.csv"], "no topic /nope in this log"),
-    (["export", "{log}", "--topic", "/cmd_vel", "-o", "{tmp}/x.tum"], "TUM needs poses"),
-    (["export", "{log}", "--topic", "/odom", "-o", "{tmp}/x.csv", "--time", "sim"], "--time 'sim'"),
-    (["export", "{log}", "--topic", "/odom", "-o", "{log}/inside.csv"], "into the input log"),
-    (["export", "{log}", "--topic", "/odom", "-o", "{tmp}/missing_dir/x.csv"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["info", "/no/such/log"], "/no/such/log: no such file or folder"),
+        (["info", "{log}", "--distro", "rolling2"], "--distro 'rolling2' is not a ROS distribution"),
+        (["info", "{log}", "--role", "wheel=/odom"], "unknown role 'wheel'"),
+        (["info", "{log}", "--msg-path", "/no/such/dir"], "--msg-path /no/such/dir: not a directory"),
+        (["export", "{log}", "--topic", "/nope", "-o", "{tmp}/x.csv"], "no topic /nope in this log"),
+        (["export", "{log}", "--topic", "/cmd_vel", "-o", "{tmp}/x.tum"], "TUM needs poses"),
+        (["export", "{log}", "--topic", "/odom", "-o", "{tmp}/x.csv", "--time", "sim"], "--time 'sim'"),
+        (["export", "{log}", "--topic", "/odom", "-o", "{log}/inside.csv"], "into the input log"),
+        (["export", "{log}", "--topic", "/odom", "-o", "{tmp}/missing_dir/x.csv"], "does not exist"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(log_path, tmp_path, args, message):
     args = [a.format(log=log_path, tmp=tmp_path) for a in args]
     result = run(*args)
@@ -165,7 +168,10 @@ def test_console_script_exit_code_without_traceback(tmp_path):
     garbage.write_bytes(b"not sqlite" * 20)
     proc = subprocess.run([sys.executable, "-m", "cli.main", "info", str(garbage)], capture_output=True, text=True)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == f"ddr-replay: error: {garbage}: not a ROS log: unknown file signature (expected rosbag2, MCAP or ROS 1 bag)"
+    assert (
+        proc.stderr.strip()
+        == f"ddr-replay: error: {garbage}: not a ROS log: unknown file signature (expected rosbag2, MCAP or ROS 1 bag)"
+    )
 
 
 def test_usage_error_exit_2():
@@ -177,5 +183,7 @@ def test_quiet_after_the_command(tmp_path):
     """Users write `ddr-replay run LOG -q`: the console script accepts the global flags anywhere."""
     garbage = tmp_path / "garbage.db3"
     garbage.write_bytes(b"not sqlite" * 20)
-    proc = subprocess.run([sys.executable, "-m", "cli.main", "info", str(garbage), "-q"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cli.main", "info", str(garbage), "-q"], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and "not a ROS log" in proc.stderr and "No such option" not in proc.stderr

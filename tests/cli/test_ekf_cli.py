@@ -68,15 +68,18 @@ def test_outputs_and_filtered_log(case):
     assert run("ekf", log, "--config", cfg, "-o", out, "--force").exit_code == 0
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    ([], "give either --config FILE or --preset NAME"),
-    (["--preset", "papr"], "unknown preset 'papr'"),
-    (["--config", "{cfg}", "--engine", "gpu"], "--engine 'gpu'"),
-    (["--config", "{cfg}", "--static-tf", "a b 1 2"], "PARENT CHILD X Y Z ROLL PITCH YAW"),
-    (["--config", "{cfg}", "--fault", "odom0:melt:1"], "KIND one of"),
-    (["--config", "{cfg}", "--write-log"], "--write-log needs -o DIR"),
-    (["--config", "{bad}"], "unknown parameter 'odom0_confg'; did you mean odom0_config"),
-])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ([], "give either --config FILE or --preset NAME"),
+        (["--preset", "papr"], "unknown preset 'papr'"),
+        (["--config", "{cfg}", "--engine", "gpu"], "--engine 'gpu'"),
+        (["--config", "{cfg}", "--static-tf", "a b 1 2"], "PARENT CHILD X Y Z ROLL PITCH YAW"),
+        (["--config", "{cfg}", "--fault", "odom0:melt:1"], "KIND one of"),
+        (["--config", "{cfg}", "--write-log"], "--write-log needs -o DIR"),
+        (["--config", "{bad}"], "unknown parameter 'odom0_confg'; did you mean odom0_config"),
+    ],
+)
 def test_errors(case, args, message):
     tmp, log, cfg, _t = case
     bad = rl_yaml(tmp / "bad.yaml", f"odom0: /odom\nodom0_confg: {config(['vx'])}")

@@ -30,8 +30,16 @@ def rugged_run(tmp_path_factory):
 
 def test_run_writes_every_output(rugged_run):
     names = {p.name for p in rugged_run.iterdir()}
-    assert names >= {"report.md", "metrics.json", "fused.parquet", "control.parquet", "replay.rrd", "config.json",
-                     "trajectory.png", "velocity_errors.png"}
+    assert names >= {
+        "report.md",
+        "metrics.json",
+        "fused.parquet",
+        "control.parquet",
+        "replay.rrd",
+        "config.json",
+        "trajectory.png",
+        "velocity_errors.png",
+    }
     assert not [n for n in names if n.startswith(".")], "no temporary files left behind"
     metrics = json.loads((rugged_run / "metrics.json").read_text())
     for key in ("E_x", "E_y", "E_theta", "E_v", "E_omega"):
@@ -50,8 +58,13 @@ def test_run_writes_every_output(rugged_run):
 
 def test_report_says_what_was_replayed(rugged_run):
     report = (rugged_run / "report.md").read_text()
-    for heading in ("## State estimation (EKF replay)", "## Controller re-simulation", "## Tracking metrics",
-                    "## Estimation errors against `/ground_truth`", "## Files"):
+    for heading in (
+        "## State estimation (EKF replay)",
+        "## Controller re-simulation",
+        "## Tracking metrics",
+        "## Estimation errors against `/ground_truth`",
+        "## Files",
+    ):
         assert heading in report
     assert "intelligent controller (eta 0.8), rugged floor" in report
     assert "v RMSE 0.000000 m/s" in report  # the command reconstruction error
@@ -65,8 +78,9 @@ def test_config_json_repeats_the_run(rugged_run, tmp_path):
     assert config["controller"]["eta_v"] == 0.8 and config["controller"]["reference"]["kind"] == "circle"
     assert {s.get("topic") for s in config["ekf"]["sensor"]} == {"/odom", "/imu", "/odom_rf2o", "/visual_odom"}
     again = tmp_path / "again"
-    result = run("run", RUGGED_IC, "--config", rugged_run / "config.json", "-o", again, "-q", "--no-recording",
-                 "--no-figures")
+    result = run(
+        "run", RUGGED_IC, "--config", rugged_run / "config.json", "-o", again, "-q", "--no-recording", "--no-figures"
+    )
     assert result.exit_code == 0, result.stderr
     first, second = (json.loads((d / "metrics.json").read_text()) for d in (rugged_run, again))
     for key in ("E_x", "E_y", "E_theta", "E_v", "E_omega"):
@@ -77,7 +91,7 @@ def test_config_json_repeats_the_run(rugged_run, tmp_path):
 
 def test_run_config_overrides_the_learning_rate(rugged_run, tmp_path):
     cfg = tmp_path / "run.toml"
-    cfg.write_text('[run]\nrecording = false\nfigures = false\n\n[controller]\neta = 0.2\n')
+    cfg.write_text("[run]\nrecording = false\nfigures = false\n\n[controller]\neta = 0.2\n")
     result = run("run", RUGGED_IC, "--config", cfg, "-o", tmp_path / "slow", "-q")
     assert result.exit_code == 0, result.stderr
     config = json.loads((tmp_path / "slow" / "config.json").read_text())
@@ -138,9 +152,20 @@ def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
 
 def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_path):
     out = tmp_path / "square"
-    result = run("run", shared_data / "comprobo24" / "drive_square", "-o", out, "--truth", "/odom",
-                 "--reference", "circle:0.382,0.420,0.594,0.176", "--no-recording", "--no-figures", "-q",
-                 "--no-scan-odom")  # /odom alone: no lidar odometry derived from /scan
+    result = run(
+        "run",
+        shared_data / "comprobo24" / "drive_square",
+        "-o",
+        out,
+        "--truth",
+        "/odom",
+        "--reference",
+        "circle:0.382,0.420,0.594,0.176",
+        "--no-recording",
+        "--no-figures",
+        "-q",
+        "--no-scan-odom",
+    )  # /odom alone: no lidar odometry derived from /scan
     assert result.exit_code == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["estimation"]["ground_truth"] == "/odom"
@@ -153,20 +178,37 @@ def test_plain_recording_with_a_truth_topic_and_a_reference(shared_data, tmp_pat
 
 def test_plain_recording_of_a_square_refuses_a_fitted_circle(shared_data, tmp_path):
     """The square is no circle: ``--reference fit`` is refused with the fit's numbers, exit 2."""
-    result = run("run", shared_data / "comprobo24" / "drive_square", "-o", tmp_path / "square", "--reference", "fit",
-                 "--no-recording", "--no-figures", "-q")
+    result = run(
+        "run",
+        shared_data / "comprobo24" / "drive_square",
+        "-o",
+        tmp_path / "square",
+        "--reference",
+        "fit",
+        "--no-recording",
+        "--no-figures",
+        "-q",
+    )
     assert result.exit_code == 2
     line = result.stderr.strip()
-    assert "\n" not in line and "is not a circle" in line and "RMS radial residual" in line and "Traceback" not in result.output
+    assert (
+        "\n" not in line
+        and "is not a circle" in line
+        and "RMS radial residual" in line
+        and "Traceback" not in result.output
+    )
 
 
-@pytest.mark.parametrize("command, option, name, text, message", [
-    ("run", "--config", "run.toml", "[run\n", "not valid TOML"),
-    ("run", "--config", "run.yaml", "run: [1, 2\n", "not valid YAML"),
-    ("run", "--ekf-config", "ekf.yaml", "ekf: {sensor: [\n", "not valid YAML"),
-    ("control", "--config", "c.toml", "[controller\n", "not valid TOML"),
-    ("control", "--config", "c.yaml", "controller: {eta: [\n", "not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "command, option, name, text, message",
+    [
+        ("run", "--config", "run.toml", "[run\n", "not valid TOML"),
+        ("run", "--config", "run.yaml", "run: [1, 2\n", "not valid YAML"),
+        ("run", "--ekf-config", "ekf.yaml", "ekf: {sensor: [\n", "not valid YAML"),
+        ("control", "--config", "c.toml", "[controller\n", "not valid TOML"),
+        ("control", "--config", "c.yaml", "controller: {eta: [\n", "not valid YAML"),
+    ],
+)
 def test_malformed_config_files_are_one_line(tmp_path, command, option, name, text, message):
     path = tmp_path / name
     path.write_text(text)

@@ -20,8 +20,9 @@ def test_sweep_json_and_files(tmp_path):
     grid = tmp_path / "grid.toml"
     grid.write_text('rank = "ape_fused"\n\n[grid]\n"ekf.sensor.lidar.covariance_scale" = [1.0, 1000.0]\n')
     out = tmp_path / "out"
-    result = run("sweep", "sample_logs/create3_intelligent_rugged", "--grid", grid, "-o", out, "--workers", "1",
-                 "--json")
+    result = run(
+        "sweep", "sample_logs/create3_intelligent_rugged", "--grid", grid, "-o", out, "--workers", "1", "--json"
+    )
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
     assert {"tasks", "ran", "resumed", "failed", "executor", "elapsed_s", "rank", "out_dir", "ranking"} <= set(summary)
@@ -46,7 +47,15 @@ def test_bad_grid_is_one_line(tmp_path):
 def test_unreachable_scheduler_is_one_line(tmp_path):
     grid = tmp_path / "grid.yaml"
     grid.write_text("grid:\n  controller.eta: [0.1]\n")
-    result = run("sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", tmp_path / "out",
-                 "--scheduler", "tcp://127.0.0.1:1")
+    result = run(
+        "sweep",
+        "sample_logs/create3_fbl_rugged",
+        "--grid",
+        grid,
+        "-o",
+        tmp_path / "out",
+        "--scheduler",
+        "tcp://127.0.0.1:1",
+    )
     assert result.exit_code == 2
     assert "cannot connect" in result.stderr and "Traceback" not in result.output

@@ -89,8 +89,9 @@ def test_lyapunov_function_does_not_increase(rbf_input):
     for _ in range(60000):
         s = v - v_r if rbf_input == "v_tilde" else v
         d = np.array([w_star_v @ ctrl.net_v.activations(s[0]), w_star_w @ ctrl.net_omega.activations(s[1])])
-        w_tilde = (np.sum((w_star_v - ctrl.net_v.weights) ** 2) / (2 * cfg.eta_v)
-                   + np.sum((w_star_w - ctrl.net_omega.weights) ** 2) / (2 * cfg.eta_omega))
+        w_tilde = np.sum((w_star_v - ctrl.net_v.weights) ** 2) / (2 * cfg.eta_v) + np.sum(
+            (w_star_w - ctrl.net_omega.weights) ** 2
+        ) / (2 * cfg.eta_omega)
         V.append(0.5 * np.sum((v - v_r) ** 2) + w_tilde)
         dissipated += dt * float(lam @ (v - v_r) ** 2)
         out = ctrl.inner(v, v_r, np.zeros(2), dt)
@@ -133,8 +134,16 @@ def test_fit_circle_recovers_the_reference():
     assert fitted.phase == pytest.approx(1.0, abs=0.02)
 
 
-@pytest.mark.parametrize("options", [{}, {"rbf_input": "v_tilde"}, {"vr_dot": "feedforward"}, {"conversion": "integrate"},
-                                     {"d": 0.05, "conversion": "integrate", "rbf_input": "v_tilde"}])
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"rbf_input": "v_tilde"},
+        {"vr_dot": "feedforward"},
+        {"conversion": "integrate"},
+        {"d": 0.05, "conversion": "integrate", "rbf_input": "v_tilde"},
+    ],
+)
 def test_open_loop_is_step_tick_by_tick_bit_for_bit(options):
     """The re-simulation runs every tick at once; the closed-loop simulator steps. Both must give the
     same numbers, so that a simulated log is reproduced exactly (including a zero and a long dt)."""
@@ -143,9 +152,9 @@ def test_open_loop_is_step_tick_by_tick_bit_for_bit(options):
     t = np.arange(n) * 0.05
     dt = np.full(n, 0.05)
     dt[100], dt[200] = 0.0, 0.11
-    x, y = 0.5 * np.cos(0.5 * t) + rng.normal(0, .02, n), 0.5 * np.sin(0.5 * t) + rng.normal(0, .02, n)
-    th = 0.5 * t + np.pi / 2 + rng.normal(0, .05, n)
-    v, w = 0.25 + rng.normal(0, .05, n), 0.5 + rng.normal(0, 1.0, n)
+    x, y = 0.5 * np.cos(0.5 * t) + rng.normal(0, 0.02, n), 0.5 * np.sin(0.5 * t) + rng.normal(0, 0.02, n)
+    th = 0.5 * t + np.pi / 2 + rng.normal(0, 0.05, n)
+    v, w = 0.25 + rng.normal(0, 0.05, n), 0.5 + rng.normal(0, 1.0, n)
     cfg = dataclasses.replace(CREATE3, **options)
     ref = Circle(0.0, 0.0, 0.5, 0.5)
     stepped, batched = IntelligentController(cfg, ref), IntelligentController(cfg, ref)

@@ -21,11 +21,17 @@ pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:Runtim
 NAN, INF = float("nan"), float("inf")
 T_ODOM = np.arange(0.0, 8.0, 0.05)
 T_IMU = np.arange(0.0, 8.0, 0.02)
-BODY = "\n".join([
-    "frequency: 20.0", "two_d_mode: true",
-    "odom0: /odom", f"odom0_config: {config(['x', 'y', 'yaw', 'vx', 'vyaw'])}",
-    "imu0: /imu", f"imu0_config: {config(['vyaw', 'ax'])}", "imu0_remove_gravitational_acceleration: true",
-])
+BODY = "\n".join(
+    [
+        "frequency: 20.0",
+        "two_d_mode: true",
+        "odom0: /odom",
+        f"odom0_config: {config(['x', 'y', 'yaw', 'vx', 'vyaw'])}",
+        "imu0: /imu",
+        f"imu0_config: {config(['vyaw', 'ax'])}",
+        "imu0_remove_gravitational_acceleration: true",
+    ]
+)
 
 
 def _truth():
@@ -44,9 +50,20 @@ def _log(path, odom_edits=None, imu_edits=None, inf_cov_at=None, skip_odom=(), s
         cov = COV6.copy()
         cov[0] = INF
         stamp = T0 + int(round(T_ODOM[inf_cov_at] * 1e9))
-        odom[inf_cov_at] = (odom[inf_cov_at][0], factory().odometry_2d(
-            stamp, v["x"][inf_cov_at], v["y"][inf_cov_at], v["yaw"][inf_cov_at], v["vx"][inf_cov_at],
-            v["vyaw"][inf_cov_at], pose_covariance=cov, twist_covariance=COV6), "nav_msgs/msg/Odometry")
+        odom[inf_cov_at] = (
+            odom[inf_cov_at][0],
+            factory().odometry_2d(
+                stamp,
+                v["x"][inf_cov_at],
+                v["y"][inf_cov_at],
+                v["yaw"][inf_cov_at],
+                v["vx"][inf_cov_at],
+                v["vyaw"][inf_cov_at],
+                pose_covariance=cov,
+                twist_covariance=COV6,
+            ),
+            "nav_msgs/msg/Odometry",
+        )
     wz = np.full(T_IMU.size, 0.1)
     accel = np.tile([0.02, 0.0, 9.80665], (T_IMU.size, 1))
     for i, value in (imu_edits or {}).get("wz", {}).items():
@@ -66,13 +83,26 @@ def cfg(tmp_path_factory):
 
 # (sensor 0 = odom0, 1 = imu0; part 0 pose, 1 twist, 2 acceleration; message; elements left out or None: all)
 DIRTY = {
-    "odom_edits": {"x": {20: NAN, 60: NAN}, "y": {60: NAN}, "yaw": {40: INF, 60: NAN}, "vx": {80: INF, 100: NAN},
-                   "vyaw": {100: NAN}},
+    "odom_edits": {
+        "x": {20: NAN, 60: NAN},
+        "y": {60: NAN},
+        "yaw": {40: INF, 60: NAN},
+        "vx": {80: INF, 100: NAN},
+        "vyaw": {100: NAN},
+    },
     "imu_edits": {"wz": {30: NAN}, "ax": {50: INF}},
     "inf_cov_at": 120,
 }
-ABSENT = [(0, 0, 20, [0]), (0, 0, 40, [5]), (0, 0, 60, None), (0, 1, 80, [6]), (0, 1, 100, None), (0, 0, 120, [0]),
-          (1, 1, 30, None), (1, 2, 50, None)]
+ABSENT = [
+    (0, 0, 20, [0]),
+    (0, 0, 40, [5]),
+    (0, 0, 60, None),
+    (0, 1, 80, [6]),
+    (0, 1, 100, None),
+    (0, 0, 120, [0]),
+    (1, 1, 30, None),
+    (1, 2, 50, None),
+]
 
 
 def _reference(path, cfg, engine):
@@ -91,9 +121,13 @@ def _reference(path, cfg, engine):
         else:
             meas.mask[row, elements] = False
     schedule = stamp_order(meas, c)
-    inputs = ProcessInputs(x0=np.asarray(c.initial_state, float), P0=np.asarray(c.initial_estimate_covariance, float),
-                           Q=np.asarray(c.process_noise_covariance, float), dynamic_q=c.dynamic_process_noise_covariance,
-                           gravity=c.gravitational_acceleration)
+    inputs = ProcessInputs(
+        x0=np.asarray(c.initial_state, float),
+        P0=np.asarray(c.initial_estimate_covariance, float),
+        Q=np.asarray(c.process_noise_covariance, float),
+        dynamic_q=c.dynamic_process_noise_covariance,
+        gravity=c.gravitational_acceleration,
+    )
     return (engine_fast if engine == "fast" else engine_filterpy).run(meas, schedule, inputs)
 
 
@@ -123,8 +157,11 @@ def test_non_finite_elements_are_left_out_identically(tmp_path, cfg):
 
 
 def test_a_message_with_nothing_finite_is_as_if_absent(tmp_path, cfg):
-    dirty = _log(tmp_path / "dirty", odom_edits={k: {70: NAN} for k in ("x", "y", "yaw", "vx", "vyaw")},
-                 imu_edits={"wz": {90: NAN}, "ax": {90: NAN}})
+    dirty = _log(
+        tmp_path / "dirty",
+        odom_edits={k: {70: NAN} for k in ("x", "y", "yaw", "vx", "vyaw")},
+        imu_edits={"wz": {90: NAN}, "ax": {90: NAN}},
+    )
     absent = _log(tmp_path / "absent", skip_odom={70}, skip_imu={90})
     for engine in ("fast", "filterpy"):
         with open_log(dirty) as log:
@@ -146,9 +183,13 @@ def test_stamps_going_backwards_are_counted_and_said(tmp_path, cfg):
     odom = []
     for i, t in enumerate(T_ODOM):
         stamp = T0 + int(round((10.0 - t) * 1e9))
-        odom.append((T0 + int(round(t * 1e9)), f.odometry_2d(stamp, 0.0, 0.0, 0.0, 0.2, 0.0,
-                                                             pose_covariance=COV6, twist_covariance=COV6),
-                     "nav_msgs/msg/Odometry"))
+        odom.append(
+            (
+                T0 + int(round(t * 1e9)),
+                f.odometry_2d(stamp, 0.0, 0.0, 0.0, 0.2, 0.0, pose_covariance=COV6, twist_covariance=COV6),
+                "nav_msgs/msg/Odometry",
+            )
+        )
     path = write(tmp_path / "backwards", {"/odom": odom})
     body = "\n".join(["frequency: 20.0", "two_d_mode: true", "odom0: /odom", f"odom0_config: {config(['vx'])}"])
     c = load_robot_localization(rl_yaml(tmp_path / "ekf.yaml", body))
@@ -169,7 +210,9 @@ def test_ekf_cli_shows_the_drops_and_the_time_from_the_start(tmp_path):
     dirty = _log(tmp_path / "dirty", **DIRTY)
     cfg_path = rl_yaml(tmp_path / "ekf.yaml", BODY)
     data = json.loads(cli("ekf", dirty, "--config", cfg_path, "--json").stdout)
-    assert data["sensors"]["odom0"]["non_finite_elements"] == 9 and data["sensors"]["imu0"]["dropped"]["non_finite"] == 2
+    assert (
+        data["sensors"]["odom0"]["non_finite_elements"] == 9 and data["sensors"]["imu0"]["dropped"]["non_finite"] == 2
+    )
     assert data["final"]["t_from_start_s"] == pytest.approx(T_ODOM[-1], abs=0.05)
     text = cli("ekf", dirty, "--config", cfg_path).stdout
     assert f"final at {data['final']['t_from_start_s']:.3f} s from the log start" in text

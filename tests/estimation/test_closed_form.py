@@ -32,8 +32,12 @@ def final(run, name):
 @pytest.mark.parametrize("engine", ENGINES)
 def test_constant_velocity_odometry_integrates_to_position(tmp_path, engine):
     t = np.arange(0, 10.0001, 0.05)
-    run = replay(tmp_path, {"/odom": odom_stream(t, vx=0.5)}, f"odom0: /odom\nodom0_config: {config(['vx', 'vy', 'vyaw'])}",
-                 engine=engine)
+    run = replay(
+        tmp_path,
+        {"/odom": odom_stream(t, vx=0.5)},
+        f"odom0: /odom\nodom0_config: {config(['vx', 'vy', 'vyaw'])}",
+        engine=engine,
+    )
     assert final(run, "x") == pytest.approx(0.5 * 10.0, abs=1e-6)
     assert final(run, "vx") == pytest.approx(0.5, abs=1e-9)
     assert final(run, "y") == pytest.approx(0.0, abs=1e-12)
@@ -43,8 +47,12 @@ def test_constant_velocity_odometry_integrates_to_position(tmp_path, engine):
 def test_turning_robot_follows_the_circle(tmp_path, engine):
     # v = 0.25 m/s, w = 0.5 rad/s from the origin facing +x: a circle of radius 0.5 about (0, 0.5).
     t = np.arange(0, 6.0001, 0.01)
-    run = replay(tmp_path, {"/odom": odom_stream(t, vx=0.25, vyaw=0.5)},
-                 f"odom0: /odom\nodom0_config: {config(['vx', 'vy', 'vyaw'])}\ntwo_d_mode: true", engine=engine)
+    run = replay(
+        tmp_path,
+        {"/odom": odom_stream(t, vx=0.25, vyaw=0.5)},
+        f"odom0: /odom\nodom0_config: {config(['vx', 'vy', 'vyaw'])}\ntwo_d_mode: true",
+        engine=engine,
+    )
     w, v, T, dt = 0.5, 0.25, 6.0, 0.01
     # The motion model is explicit Euler on the previous state: x_N = v dt sum(cos(k w dt)), exactly.
     k = np.arange(t.size - 1)
@@ -64,8 +72,11 @@ def test_differential_pose_becomes_velocity(tmp_path):
     step = np.cumsum(np.concatenate([[0], 0.1 * np.cos(yaw[:-1] + 0.0)]))
     x = 5 + step
     y = 5 + np.cumsum(np.concatenate([[0], 0.1 * np.sin(yaw[:-1])]))
-    run = replay(tmp_path, {"/vo": odom_stream(t, x=x, y=y, yaw=yaw)},
-                 f"odom0: /vo\nodom0_config: {config(['x', 'y', 'yaw'])}\nodom0_differential: true")
+    run = replay(
+        tmp_path,
+        {"/vo": odom_stream(t, x=x, y=y, yaw=yaw)},
+        f"odom0: /vo\nodom0_config: {config(['x', 'y', 'yaw'])}\nodom0_differential: true",
+    )
     m = run.measurements
     assert len(m) == t.size - 1  # the first message is only remembered
     np.testing.assert_allclose(m.z[:, 6], 1.0, atol=1e-9)
@@ -78,8 +89,11 @@ def test_differential_pose_becomes_velocity(tmp_path):
 
 def test_relative_pose_starts_at_zero(tmp_path):
     t = np.arange(0, 1.0001, 0.1)
-    run = replay(tmp_path, {"/odom": odom_stream(t, x=3.0 + t, y=-2.0, yaw=1.0)},
-                 f"odom0: /odom\nodom0_config: {config(['x', 'y', 'yaw'])}\nodom0_relative: true")
+    run = replay(
+        tmp_path,
+        {"/odom": odom_stream(t, x=3.0 + t, y=-2.0, yaw=1.0)},
+        f"odom0: /odom\nodom0_config: {config(['x', 'y', 'yaw'])}\nodom0_relative: true",
+    )
     m = run.measurements
     np.testing.assert_allclose(m.z[0, [0, 1, 5]], [0.0, 0.0, 0.0], atol=1e-12)
     # Later poses are expressed in the first pose's frame (yawed by 1 rad).
@@ -91,9 +105,12 @@ def test_relative_pose_starts_at_zero(tmp_path):
 def test_imu_acceleration_integration(tmp_path, engine):
     # From rest, a = 0.5 m/s^2 forward (gravity removed from a level IMU): v = a t, x = a t^2 / 2.
     t = np.arange(0, 4.0001, 0.01)
-    run = replay(tmp_path, {"/imu": imu_stream(t, accel=(0.5, 0.0, 9.80665), frame="base_link")},
-                 f"imu0: /imu\nimu0_config: {config(['ax', 'ay', 'az'])}\nimu0_remove_gravitational_acceleration: true",
-                 engine=engine)
+    run = replay(
+        tmp_path,
+        {"/imu": imu_stream(t, accel=(0.5, 0.0, 9.80665), frame="base_link")},
+        f"imu0: /imu\nimu0_config: {config(['ax', 'ay', 'az'])}\nimu0_remove_gravitational_acceleration: true",
+        engine=engine,
+    )
     assert final(run, "ax") == pytest.approx(0.5, abs=1e-6)
     assert final(run, "vx") == pytest.approx(0.5 * 4.0, abs=1e-6)
     assert final(run, "x") == pytest.approx(0.5 * 0.5 * 16.0, abs=1e-3)
@@ -102,8 +119,11 @@ def test_imu_acceleration_integration(tmp_path, engine):
 
 def test_masks_select_exactly_the_configured_states(tmp_path):
     t = np.arange(0, 2.0001, 0.1)
-    run = replay(tmp_path, {"/odom": odom_stream(t, x=7.0, y=8.0, yaw=0.3, vx=1.0, vyaw=0.2)},
-                 f"odom0: /odom\nodom0_config: {config(['vyaw'])}")
+    run = replay(
+        tmp_path,
+        {"/odom": odom_stream(t, x=7.0, y=8.0, yaw=0.3, vx=1.0, vyaw=0.2)},
+        f"odom0: /odom\nodom0_config: {config(['vyaw'])}",
+    )
     m = run.measurements
     assert np.all(m.mask.sum(axis=1) == 1) and np.all(m.mask[:, 11])
     x = run.result.final_x
@@ -123,7 +143,9 @@ def test_rejection_threshold_gates_an_outlier(tmp_path):
     assert stats["rejected"] == 1 and stats["used"] == t.size - 1
     assert gated.result.status[np.argmax(gated.measurements.z[:, 6])] == 2
     (tmp_path / "b").mkdir()
-    open_gate = replay(tmp_path / "b", {"/odom": odom_stream(t, vx=vx)}, f"odom0: /odom\nodom0_config: {config(['vx'])}")
+    open_gate = replay(
+        tmp_path / "b", {"/odom": odom_stream(t, vx=vx)}, f"odom0: /odom\nodom0_config: {config(['vx'])}"
+    )
     assert open_gate.sensor_stats()["odom0"]["rejected"] == 0
     assert abs(final(open_gate, "x") - final(gated, "x")) > 0.5  # the outlier moved the ungated estimate
 
@@ -144,8 +166,11 @@ def test_two_d_mode_pins_z_roll_pitch(tmp_path):
 
 def test_first_measurement_initialises_only_what_it_measures(tmp_path):
     t = np.arange(0, 0.5001, 0.1)
-    run = replay(tmp_path, {"/odom": odom_stream(t, x=2.0, y=3.0, yaw=0.5)},
-                 f"odom0: /odom\nodom0_config: {config(['x', 'y', 'yaw'])}\ninitial_state: [0.0, 0.0, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]")
+    run = replay(
+        tmp_path,
+        {"/odom": odom_stream(t, x=2.0, y=3.0, yaw=0.5)},
+        f"odom0: /odom\nodom0_config: {config(['x', 'y', 'yaw'])}\ninitial_state: [0.0, 0.0, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+    )
     first = run.result.x[0]
     np.testing.assert_allclose(first[[0, 1, 5]], [2.0, 3.0, 0.5])
     assert first[2] == 9.0  # not measured: keeps initial_state
@@ -157,7 +182,8 @@ def test_rotated_imu_mounting_rotates_masks_and_values(tmp_path):
     # is the robot accelerating sideways.
     t = np.arange(0, 1.0001, 0.01)
     run = replay(
-        tmp_path, {"/imu": imu_stream(t, accel=(0.4, 0.0, 9.80665), wz=0.3, frame="imu_link")},
+        tmp_path,
+        {"/imu": imu_stream(t, accel=(0.4, 0.0, 9.80665), wz=0.3, frame="imu_link")},
         f"imu0: /imu\nimu0_config: {config(['vyaw', 'ax', 'ay'])}\nimu0_remove_gravitational_acceleration: true",
         static_tf=[("base_link", "imu_link", (0.0, 0.0, 0.1), (0.0, 0.0, np.pi / 2))],
     )
@@ -173,11 +199,26 @@ def test_lever_arm_of_an_offset_twist_sensor(tmp_path):
 
     f = factory()
     t = np.arange(0, 2.0001, 0.02)
-    twist = [(1_700_000_000_000_000_000 + int(s * 1e9) + 1000, f.twist_with_covariance_stamped(
-        1_700_000_000_000_000_000 + int(s * 1e9), (0.0, 0.5, 0.0), (0.0, 0.0, 1.0), covariance=np.eye(6).reshape(-1) * 1e-4,
-        frame_id="flow_sensor"), "geometry_msgs/msg/TwistWithCovarianceStamped") for s in t]
-    run = replay(tmp_path, {"/flow": twist}, f"twist0: /flow\ntwist0_config: {config(['vx', 'vy', 'vyaw'])}",
-                 static_tf=[("base_link", "flow_sensor", (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))])
+    twist = [
+        (
+            1_700_000_000_000_000_000 + int(s * 1e9) + 1000,
+            f.twist_with_covariance_stamped(
+                1_700_000_000_000_000_000 + int(s * 1e9),
+                (0.0, 0.5, 0.0),
+                (0.0, 0.0, 1.0),
+                covariance=np.eye(6).reshape(-1) * 1e-4,
+                frame_id="flow_sensor",
+            ),
+            "geometry_msgs/msg/TwistWithCovarianceStamped",
+        )
+        for s in t
+    ]
+    run = replay(
+        tmp_path,
+        {"/flow": twist},
+        f"twist0: /flow\ntwist0_config: {config(['vx', 'vy', 'vyaw'])}",
+        static_tf=[("base_link", "flow_sensor", (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))],
+    )
     assert final(run, "vyaw") == pytest.approx(1.0, abs=1e-6)
     assert final(run, "vy") == pytest.approx(0.0, abs=1e-3)
 
@@ -187,7 +228,9 @@ def test_missing_sensor_transform_is_a_clear_error(tmp_path):
 
     t = np.arange(0, 0.5, 0.1)
     with pytest.raises(EstimationError, match='--static-tf "base_link imu_link'):
-        replay(tmp_path, {"/imu": imu_stream(t, wz=0.1, frame="imu_link")}, f"imu0: /imu\nimu0_config: {config(['vyaw'])}")
+        replay(
+            tmp_path, {"/imu": imu_stream(t, wz=0.1, frame="imu_link")}, f"imu0: /imu\nimu0_config: {config(['vyaw'])}"
+        )
 
 
 def test_dynamic_process_noise_is_zero_at_rest(tmp_path):
@@ -199,7 +242,9 @@ def test_dynamic_process_noise_is_zero_at_rest(tmp_path):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     static = replay(tmp_path / "a", {"/odom": odom_stream(t, vx=0.0)}, body)
-    dynamic = replay(tmp_path / "b", {"/odom": odom_stream(t, vx=0.0)}, body + "\ndynamic_process_noise_covariance: true")
+    dynamic = replay(
+        tmp_path / "b", {"/odom": odom_stream(t, vx=0.0)}, body + "\ndynamic_process_noise_covariance: true"
+    )
     assert static.result.final_P[0, 0] - dynamic.result.final_P[0, 0] == pytest.approx(0.05 * 2.0, abs=1e-9)
     # Velocity noise is not scaled: the twist block does not change.
     assert static.result.final_P[6, 6] == pytest.approx(dynamic.result.final_P[6, 6], rel=1e-12)

@@ -16,8 +16,10 @@ TOLERANCE = 0.1383  # its 4-sigma bound, as a 3-D norm
 
 @pytest.fixture(scope="module")
 def bag2(shared_data):
-    return (shared_data / "robot_localization/test2.bag",
-            shared_data / "robot_localization/test_ekf_localization_node_bag2.yaml")
+    return (
+        shared_data / "robot_localization/test2.bag",
+        shared_data / "robot_localization/test_ekf_localization_node_bag2.yaml",
+    )
 
 
 @pytest.mark.parametrize("timer", [False, True], ids=["stamp-order", "timer"])

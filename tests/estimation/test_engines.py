@@ -25,29 +25,52 @@ def everything(tmp_path_factory):
     vo_y = np.cumsum(np.r_[0, 0.2 / 15 * np.sin(yaw[:-1])]) + rng.normal(0, 0.01, t_vo.size)
     vo_x[150] += 3.0  # an outlier for the gate
     f = factory()
-    cmd = [(T0 + int(s * 1e9), f.twist((0.2, 0.0, 0.0), (0.0, 0.0, 0.3)), "geometry_msgs/msg/Twist")
-           for s in np.arange(0, 12.0, 0.1)]  # stops after 12 s: the control times out
+    cmd = [
+        (T0 + int(s * 1e9), f.twist((0.2, 0.0, 0.0), (0.0, 0.0, 0.3)), "geometry_msgs/msg/Twist")
+        for s in np.arange(0, 12.0, 0.1)
+    ]  # stops after 12 s: the control times out
     streams = {
-        "/odom": odom_stream(t_odom, vx=0.2 + rng.normal(0, 0.01, t_odom.size), vyaw=0.3 + rng.normal(0, 0.01, t_odom.size)),
-        "/imu": imu_stream(t_imu, wz=0.3 + rng.normal(0, 0.01, t_imu.size), accel=(0.01, 0.06, 9.80665),
-                           orientation_var=-1.0),  # REP 145: no orientation; gravity from the state
+        "/odom": odom_stream(
+            t_odom, vx=0.2 + rng.normal(0, 0.01, t_odom.size), vyaw=0.3 + rng.normal(0, 0.01, t_odom.size)
+        ),
+        "/imu": imu_stream(
+            t_imu, wz=0.3 + rng.normal(0, 0.01, t_imu.size), accel=(0.01, 0.06, 9.80665), orientation_var=-1.0
+        ),  # REP 145: no orientation; gravity from the state
         "/vo": odom_stream(t_vo, x=vo_x, y=vo_y, yaw=yaw, frame="camera_odom", child="camera"),
         "/cmd_vel": cmd,
     }
-    log = write(tmp / "log", streams, static_tf=[
-        ("base_link", "imu_link", (0.1, 0.0, 0.05), (0.0, 0.0, 0.4)),
-        ("odom", "camera_odom", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-        ("base_link", "camera", (0.2, 0.0, 0.1), (0.0, 0.0, 0.0)),
-    ])
-    body = "\n".join([
-        "frequency: 20.0", "sensor_timeout: 0.1", "two_d_mode: true", "dynamic_process_noise_covariance: true",
-        "odom0: /odom", f"odom0_config: {config(['vx', 'vy', 'vyaw'])}", "odom0_twist_rejection_threshold: 8.0",
-        "odom1: /vo", f"odom1_config: {config(['x', 'y', 'yaw'])}", "odom1_pose_rejection_threshold: 3.0",
-        "imu0: /imu", f"imu0_config: {config(['vyaw', 'ax', 'ay'])}", "imu0_remove_gravitational_acceleration: true",
-        "imu0_linear_acceleration_rejection_threshold: 5.0",
-        "use_control: true", "control_timeout: 0.2", "control_config: [true, false, false, false, false, true]",
-        "acceleration_limits: [1.3, 0.0, 0.0, 0.0, 0.0, 3.4]", "acceleration_gains: [0.8, 0.0, 0.0, 0.0, 0.0, 0.9]",
-    ])
+    log = write(
+        tmp / "log",
+        streams,
+        static_tf=[
+            ("base_link", "imu_link", (0.1, 0.0, 0.05), (0.0, 0.0, 0.4)),
+            ("odom", "camera_odom", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+            ("base_link", "camera", (0.2, 0.0, 0.1), (0.0, 0.0, 0.0)),
+        ],
+    )
+    body = "\n".join(
+        [
+            "frequency: 20.0",
+            "sensor_timeout: 0.1",
+            "two_d_mode: true",
+            "dynamic_process_noise_covariance: true",
+            "odom0: /odom",
+            f"odom0_config: {config(['vx', 'vy', 'vyaw'])}",
+            "odom0_twist_rejection_threshold: 8.0",
+            "odom1: /vo",
+            f"odom1_config: {config(['x', 'y', 'yaw'])}",
+            "odom1_pose_rejection_threshold: 3.0",
+            "imu0: /imu",
+            f"imu0_config: {config(['vyaw', 'ax', 'ay'])}",
+            "imu0_remove_gravitational_acceleration: true",
+            "imu0_linear_acceleration_rejection_threshold: 5.0",
+            "use_control: true",
+            "control_timeout: 0.2",
+            "control_config: [true, false, false, false, false, true]",
+            "acceleration_limits: [1.3, 0.0, 0.0, 0.0, 0.0, 3.4]",
+            "acceleration_gains: [0.8, 0.0, 0.0, 0.0, 0.0, 0.9]",
+        ]
+    )
     return log, load_robot_localization(rl_yaml(tmp / "ekf.yaml", body))
 
 

@@ -15,10 +15,13 @@ from tests.estimation.synth import config, odom_stream, rl_yaml, write
 def wheel_and_vo(tmp_path):
     t = np.arange(0, 20.0001, 0.05)
     x = 0.2 * t
-    log = write(tmp_path / "log", {
-        "/odom": odom_stream(t, vx=0.2, twist_cov=np.diag([1e-4] * 6).reshape(-1)),
-        "/vo": odom_stream(t[::2], x=x[::2], y=0.0, yaw=0.0, pose_cov=np.diag([1e-4] * 6).reshape(-1)),
-    })
+    log = write(
+        tmp_path / "log",
+        {
+            "/odom": odom_stream(t, vx=0.2, twist_cov=np.diag([1e-4] * 6).reshape(-1)),
+            "/vo": odom_stream(t[::2], x=x[::2], y=0.0, yaw=0.0, pose_cov=np.diag([1e-4] * 6).reshape(-1)),
+        },
+    )
     return tmp_path, log
 
 
@@ -31,8 +34,12 @@ def test_parse():
     assert parse_fault("vo:drop:20-35,50-60").windows == ((20.0, 35.0), (50.0, 60.0))
     assert parse_fault("wheel:bias:vx=0.1@5-10").values == (("vx", 0.1),)
     assert parse_fault("vo:jump:30:0.5,-0.2,0.3").jump == (0.5, -0.2, 0.3)
-    for bad, msg in [("vo:explode:1", "KIND one of"), ("vo:drop:35-20", "START-END"), ("vo:bias:speed=1", "unknown field"),
-                     ("vo", "SENSOR:KIND:ARGS")]:
+    for bad, msg in [
+        ("vo:explode:1", "KIND one of"),
+        ("vo:drop:35-20", "START-END"),
+        ("vo:bias:speed=1", "unknown field"),
+        ("vo", "SENSOR:KIND:ARGS"),
+    ]:
         with pytest.raises(UsageError, match=msg):
             parse_fault(bad)
 
@@ -65,8 +72,7 @@ def test_noise_is_seeded(wheel_and_vo):
 
 def test_inflated_sensor_is_blended_out(wheel_and_vo):
     tmp, log = wheel_and_vo
-    body = (f"odom0: /odom\nodom0_config: {config(['vx'])}\n"
-            f"odom1: /vo\nodom1_config: {config(['x'])}")
+    body = f"odom0: /odom\nodom0_config: {config(['vx'])}\nodom1: /vo\nodom1_config: {config(['x'])}"
     # A VO bias of +1 m pulls x toward it ... unless VO's covariance is inflated out of the fusion.
     pulled = run(tmp, log, body, ["odom1:bias:x=1.0"])["final"]["x"]
     blended = run(tmp, log, body, ["odom1:bias:x=1.0", "odom1:inflate:1e8"])["final"]["x"]
@@ -80,8 +86,10 @@ def test_vo_reinitialisation_jump(wheel_and_vo, differential):
     Fused as differential data the jump is one velocity sample it can blend out; fused as absolute
     poses, the estimate follows VO's new map."""
     tmp, log = wheel_and_vo
-    body = (f"odom0: /odom\nodom0_config: {config(['vx'])}\n"
-            f"odom1: /vo\nodom1_config: {config(['x', 'y'])}\nodom1_differential: {str(differential).lower()}")
+    body = (
+        f"odom0: /odom\nodom0_config: {config(['vx'])}\n"
+        f"odom1: /vo\nodom1_config: {config(['x', 'y'])}\nodom1_differential: {str(differential).lower()}"
+    )
     x = run(tmp, log, body, ["odom1:jump:10:1.0,0.0,0.0", "odom1:inflate:1e6@9.95-10.15"])["final"]["x"]
     if differential:
         assert x == pytest.approx(0.2 * 20, abs=0.02)

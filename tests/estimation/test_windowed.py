@@ -48,7 +48,9 @@ def _same_run(path: Path, seconds: float) -> dict:
         np.testing.assert_array_equal(y, x)
     # the statistics are sums over batches: equal up to the order of the additions
     sa, sb = whole.sensor_stats(), windowed.sensor_stats()
-    assert json.dumps(sa, sort_keys=True, default=str).count(":") == json.dumps(sb, sort_keys=True, default=str).count(":")
+    assert json.dumps(sa, sort_keys=True, default=str).count(":") == json.dumps(sb, sort_keys=True, default=str).count(
+        ":"
+    )
     for sensor, entry in sa.items():
         for key in ("measurements", "used", "rejected", "empty", "dropped", "non_finite_elements"):
             assert sb[sensor][key] == entry[key]
@@ -62,7 +64,9 @@ def _same_run(path: Path, seconds: float) -> dict:
     return sb
 
 
-@pytest.mark.parametrize("name", ["create3_intelligent_vo_failure", "create3_intelligent_smooth", "create3_fbl_soft.mcap"])
+@pytest.mark.parametrize(
+    "name", ["create3_intelligent_vo_failure", "create3_intelligent_smooth", "create3_fbl_soft.mcap"]
+)
 def test_sample_logs_fuse_the_same_in_windows(name):
     """MCAP and sqlite3 storage; 7-second windows cut every sensor's stream many times."""
     _same_run(SAMPLES / name, 7.0)
@@ -79,12 +83,30 @@ def test_late_stamps_out_of_order_arrivals_and_gaps(tmp_path):
     vo = []
     for s in times:
         stamp = synth.T0 + int(round(s * 1e9))
-        vo.append((stamp + 30_000_000, f.odometry_2d(stamp, 0.2 * s, 0.0, 0.1 * s, 0.0, 0.0, frame_id="odom",
-                                                       child_frame_id="base_link", pose_covariance=synth.COV6,
-                                                       twist_covariance=synth.COV6 * 1e6), "nav_msgs/msg/Odometry"))
+        vo.append(
+            (
+                stamp + 30_000_000,
+                f.odometry_2d(
+                    stamp,
+                    0.2 * s,
+                    0.0,
+                    0.1 * s,
+                    0.0,
+                    0.0,
+                    frame_id="odom",
+                    child_frame_id="base_link",
+                    pose_covariance=synth.COV6,
+                    twist_covariance=synth.COV6 * 1e6,
+                ),
+                "nav_msgs/msg/Odometry",
+            )
+        )
     late = [(vo[k][0] + 450_000_000, vo[k - 3][1], "nav_msgs/msg/Odometry") for k in (10, 40)]
-    log = synth.write(tmp_path / "late.mcap", {"/odom": odom, "/imu": imu, "/visual_odom": vo + late},
-                      static_tf=[("base_link", "imu_link", (0, 0, 0), (0, 0, 0))])
+    log = synth.write(
+        tmp_path / "late.mcap",
+        {"/odom": odom, "/imu": imu, "/visual_odom": vo + late},
+        static_tf=[("base_link", "imu_link", (0, 0, 0), (0, 0, 0))],
+    )
     stats = _same_run(log, 1.0)
     assert [s["dropped"]["out_of_order"] for s in stats.values() if s["topic"] == "/visual_odom"] == [2]
 
@@ -121,10 +143,14 @@ def test_topics_on_another_clock_go_to_the_whole_log(tmp_path):
     from ddr_replay.pipeline.running import RunConfig, replay
 
     t = np.arange(0.0, 12.0, 0.05)
-    log = synth.write(tmp_path / "clocks.mcap", {
-        "/odom": synth.odom_stream(t, vx=0.2, x=0.2 * t),
-        "/imu": synth.imu_stream(np.arange(0.0, 12.0, 0.01), wz=0.1, latency_ns=2_500_000_000),
-    }, static_tf=[("base_link", "imu_link", (0, 0, 0), (0, 0, 0))])
+    log = synth.write(
+        tmp_path / "clocks.mcap",
+        {
+            "/odom": synth.odom_stream(t, vx=0.2, x=0.2 * t),
+            "/imu": synth.imu_stream(np.arange(0.0, 12.0, 0.01), wz=0.1, latency_ns=2_500_000_000),
+        },
+        static_tf=[("base_link", "imu_link", (0, 0, 0), (0, 0, 0))],
+    )
     cfg = load_preset("paper")
     with open_log(log) as opened, pytest.raises(WholeLogNeeded):
         run_ekf_windowed(opened, cfg, roles=log_roles(opened), seconds=1.0)
@@ -190,7 +216,7 @@ def test_a_log_damaged_half_way_fails_the_run_without_a_partial_table(tmp_path):
     middle = chunks[len(chunks) // 2]
     data = bytearray(mcap.read_bytes())
     at = middle.chunk_start_offset + 9 + 60  # inside the chunk's compressed records
-    data[at: at + 64] = bytes(64)
+    data[at : at + 64] = bytes(64)
     mcap.write_bytes(bytes(data))
     out = tmp_path / "run"
     with pytest.raises(DdrReplayError) as err:

@@ -21,8 +21,13 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def cli(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cli.main", *map(os.fsdecode, args)], capture_output=True, text=True,
-                          cwd=ROOT, errors="backslashreplace")
+    return subprocess.run(
+        [sys.executable, "-m", "cli.main", *map(os.fsdecode, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        errors="backslashreplace",
+    )
 
 
 def one_line_error(proc, *words):
@@ -68,7 +73,10 @@ def test_salvage_counts_what_a_corrupt_chunk_lost(test2):
 
 def test_salvage_that_recovers_nothing_is_an_error(test2):
     _corrupt_chunks(test2, "all")
-    with pytest.raises(LogDamagedError, match="recovered no message"), open_log(test2, ReadOptions(salvage=True)) as log:
+    with (
+        pytest.raises(LogDamagedError, match="recovered no message"),
+        open_log(test2, ReadOptions(salvage=True)) as log,
+    ):
         log.topics()
     one_line_error(cli("info", test2, "--salvage"), "recovered no message")
 
@@ -94,8 +102,9 @@ def test_salvaged_run_records_it_and_repeats(tmp_path):
     assert config["run"]["salvage"] is True
     report = (out / "report.md").read_text()
     assert "SALVAGED" in report and "--salvage" in report.split("Repeat this run exactly:")[1]
-    again = cli("-q", "run", bag, "--config", out / "config.json", "-o", tmp_path / "again", "--no-recording",
-                "--no-figures")
+    again = cli(
+        "-q", "run", bag, "--config", out / "config.json", "-o", tmp_path / "again", "--no-recording", "--no-figures"
+    )
     assert again.returncode == 0, again.stderr
     assert json.loads((tmp_path / "again" / "config.json").read_text())["run"]["salvage"] is True
 
@@ -105,7 +114,9 @@ def test_one_undecodable_message_is_skipped_with_salvage(tmp_path):
     db = next(folder.glob("*.db3"))
     con = sqlite3.connect(db)
     (topic_id,) = con.execute("SELECT id FROM topics WHERE name = '/odom'").fetchone()
-    (row,) = con.execute("SELECT id FROM messages WHERE topic_id = ? ORDER BY id LIMIT 1 OFFSET 7", (topic_id,)).fetchone()
+    (row,) = con.execute(
+        "SELECT id FROM messages WHERE topic_id = ? ORDER BY id LIMIT 1 OFFSET 7", (topic_id,)
+    ).fetchone()
     con.execute("UPDATE messages SET data = substr(data, 1, 40) WHERE id = ?", (row,))
     con.commit()
     con.close()
@@ -136,7 +147,9 @@ def _mcaps(tmp_path):
         string = rw.register_msgdef("std_msgs/msg/String", "string data")
         empty = rw.register_msgdef("test_msgs/msg/Empty", "")
         for i in range(5):
-            rw.write_message(topic="/chatter", schema=string, message={"data": f"hi {i}"}, log_time=T0 + i, publish_time=T0 + i)
+            rw.write_message(
+                topic="/chatter", schema=string, message={"data": f"hi {i}"}, log_time=T0 + i, publish_time=T0 + i
+            )
             rw.write_message(topic="/empty", schema=empty, message={}, log_time=T0 + i, publish_time=T0 + i)
         ps = rw._writer.register_schema(name="foo.Bar", encoding="protobuf", data=b"\x0a\x03abc")
         pc = rw._writer.register_channel(topic="/proto", message_encoding="protobuf", schema_id=ps)
@@ -180,13 +193,18 @@ def bad_inputs(tmp_path, shared_data):
     return {"empty": empty, "as_dir": as_dir, "broken": broken, "odd": garbage}
 
 
-@pytest.mark.parametrize("command", [
-    ["info"], ["ekf", "--preset", "paper"], ["run", "-o", "{tmp}/out", "--no-recording", "--no-figures"],
-    ["export", "--topic", "/odom", "-o", "{tmp}.csv"], ["metrics"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["info"],
+        ["ekf", "--preset", "paper"],
+        ["run", "-o", "{tmp}/out", "--no-recording", "--no-figures"],
+        ["export", "--topic", "/odom", "-o", "{tmp}.csv"],
+        ["metrics"],
+    ],
+)
 def test_unreadable_inputs_are_one_line_errors(bad_inputs, tmp_path, command):
-    words = {"as_dir": ["is a folder"], "broken": ["broken symbolic link"], "odd": ["not a ROS log"],
-             "empty": ["no"]}
+    words = {"as_dir": ["is a folder"], "broken": ["broken symbolic link"], "odd": ["not a ROS log"], "empty": ["no"]}
     for name, path in bad_inputs.items():
         if name == "empty" and command == ["info"]:
             proc = cli("info", path)

@@ -87,7 +87,10 @@ def test_flipped_bytes_in_a_checksummed_chunk_are_detected(tmp_path):
     with pytest.raises(LogDamagedError, match="damaged"), open_log(path) as log:
         log.read("/odom")
     # A chunk that fails its checksum is dropped whole: here that is every message.
-    with open_log(path, ReadOptions(salvage=True)) as log, pytest.raises(LogDamagedError, match="beyond salvage.*checksum"):
+    with (
+        open_log(path, ReadOptions(salvage=True)) as log,
+        pytest.raises(LogDamagedError, match="beyond salvage.*checksum"),
+    ):
         log.read("/odom")
 
 
@@ -98,12 +101,15 @@ def test_sqlite3_cut_at_the_very_end_is_not_silently_short(tmp_path):
         pipeline.info(path)
 
 
-@pytest.mark.parametrize(("name", "content", "message"), [
-    ("garbage.bag", b"this is not a bag at all\n" * 10, "unknown file signature"),
-    ("garbage.mcap", b"\x00\x01\x02" * 50, "unknown file signature"),
-    ("empty.db3", b"", "file is empty"),
-    ("old.bag", b"#ROSBAG V1.2\n" + bytes(64), "older than 2.0"),
-])
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("garbage.bag", b"this is not a bag at all\n" * 10, "unknown file signature"),
+        ("garbage.mcap", b"\x00\x01\x02" * 50, "unknown file signature"),
+        ("empty.db3", b"", "file is empty"),
+        ("old.bag", b"#ROSBAG V1.2\n" + bytes(64), "older than 2.0"),
+    ],
+)
 def test_files_that_are_not_logs(tmp_path, name, content, message):
     path = tmp_path / name
     path.write_bytes(content)

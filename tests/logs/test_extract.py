@@ -47,8 +47,10 @@ def test_string_lengths_change_alignment(frame):
 
 
 def test_rows_with_other_frame_ids_form_their_own_groups():
-    msgs = [F.odometry(i, frame_id="odom" if i % 3 else "map", child_frame_id="base_link",
-                       position=(i, 0, 0)) for i in range(9)]
+    msgs = [
+        F.odometry(i, frame_id="odom" if i % 3 else "map", child_frame_id="base_link", position=(i, 0, 0))
+        for i in range(9)
+    ]
     data = [serialize(m, "nav_msgs/msg/Odometry") for m in msgs]
     groups = decode_columns(decoder("nav_msgs/msg/Odometry"), data)
     cols = merge_groups(groups, 9)
@@ -66,8 +68,12 @@ def test_same_length_but_different_strings_are_split_by_content():
 def test_variable_length_sequences_tf():
     msgs = [
         F.tf_message([F.transform_stamped(10, "odom", "base_link", (1, 2, 3), (0, 0, 0, 1))]),
-        F.tf_message([F.transform_stamped(20, "odom", "base_link", (4, 5, 6), (0, 0, 0, 1)),
-                      F.transform_stamped(20, "base_link", "laser", (7, 8, 9), (0, 0, 0, 1))]),
+        F.tf_message(
+            [
+                F.transform_stamped(20, "odom", "base_link", (4, 5, 6), (0, 0, 0, 1)),
+                F.transform_stamped(20, "base_link", "laser", (7, 8, 9), (0, 0, 0, 1)),
+            ]
+        ),
         F.tf_message([]),
     ]
     data = [serialize(m, "tf2_msgs/msg/TFMessage") for m in msgs]
@@ -105,20 +111,43 @@ def test_ros1_layout():
     np.testing.assert_array_equal(group.columns["header.stamp.nanosec"], np.arange(4) * 1000)
 
 
-@pytest.mark.parametrize(("msgtype", "make", "cls", "check"), [
-    ("geometry_msgs/msg/TwistStamped", lambda i, t: F.twist_stamped(t, (0.1 * i, 0, 0), (0, 0, -0.2 * i)),
-     records.TwistSamples, lambda s, i: (np.allclose(s.linear[:, 0], 0.1 * i) and np.allclose(s.angular[:, 2], -0.2 * i)
-                                        and np.all(np.isnan(s.covariance)))),
-    ("geometry_msgs/msg/TwistWithCovarianceStamped",
-     lambda i, t: F.twist_with_covariance_stamped(t, (0.1 * i, 0, 0), (0, 0, 0.3), covariance=np.eye(6).reshape(-1) * i),
-     records.TwistSamples, lambda s, i: np.allclose(s.covariance[:, 5, 5], i) and np.allclose(s.linear[:, 0], 0.1 * i)),
-    ("geometry_msgs/msg/PoseStamped", lambda i, t: F.pose_stamped(t, (i, 2 * i, 0), (0, 0, 0, 1)),
-     records.PoseSamples, lambda s, i: np.allclose(s.position[:, 1], 2 * i) and np.all(np.isnan(s.covariance))),
-    ("geometry_msgs/msg/PoseWithCovarianceStamped",
-     lambda i, t: F.pose_with_covariance_stamped(t, (i, 0, 0), (0, 0, np.sin(0.05 * i), np.cos(0.05 * i)),
-                                                 covariance=np.eye(6).reshape(-1) * 0.1),
-     records.PoseSamples, lambda s, i: np.allclose(s.yaw_rad, 0.1 * i) and np.allclose(s.covariance[:, 0, 0], 0.1)),
-])
+@pytest.mark.parametrize(
+    ("msgtype", "make", "cls", "check"),
+    [
+        (
+            "geometry_msgs/msg/TwistStamped",
+            lambda i, t: F.twist_stamped(t, (0.1 * i, 0, 0), (0, 0, -0.2 * i)),
+            records.TwistSamples,
+            lambda s, i: (
+                np.allclose(s.linear[:, 0], 0.1 * i)
+                and np.allclose(s.angular[:, 2], -0.2 * i)
+                and np.all(np.isnan(s.covariance))
+            ),
+        ),
+        (
+            "geometry_msgs/msg/TwistWithCovarianceStamped",
+            lambda i, t: F.twist_with_covariance_stamped(
+                t, (0.1 * i, 0, 0), (0, 0, 0.3), covariance=np.eye(6).reshape(-1) * i
+            ),
+            records.TwistSamples,
+            lambda s, i: np.allclose(s.covariance[:, 5, 5], i) and np.allclose(s.linear[:, 0], 0.1 * i),
+        ),
+        (
+            "geometry_msgs/msg/PoseStamped",
+            lambda i, t: F.pose_stamped(t, (i, 2 * i, 0), (0, 0, 0, 1)),
+            records.PoseSamples,
+            lambda s, i: np.allclose(s.position[:, 1], 2 * i) and np.all(np.isnan(s.covariance)),
+        ),
+        (
+            "geometry_msgs/msg/PoseWithCovarianceStamped",
+            lambda i, t: F.pose_with_covariance_stamped(
+                t, (i, 0, 0), (0, 0, np.sin(0.05 * i), np.cos(0.05 * i)), covariance=np.eye(6).reshape(-1) * 0.1
+            ),
+            records.PoseSamples,
+            lambda s, i: np.allclose(s.yaw_rad, 0.1 * i) and np.allclose(s.covariance[:, 0, 0], 0.1),
+        ),
+    ],
+)
 def test_typed_extraction_per_type(tmp_path, msgtype, make, cls, check):
     path = tmp_path / "log"
     i = np.arange(15)
@@ -158,8 +187,13 @@ def test_generic_type_and_dataframe(tmp_path):
     with LogWriter(path, storage="sqlite3") as w:
         JointState = w.ts.types["sensor_msgs/msg/JointState"]
         for k in range(6):
-            msg = JointState(header=F.header(T0 + k * DT, "base"), name=["l", "r"],
-                             position=np.array([k, -k], float), velocity=np.array([0.5, 0.25]), effort=np.zeros(2))
+            msg = JointState(
+                header=F.header(T0 + k * DT, "base"),
+                name=["l", "r"],
+                position=np.array([k, -k], float),
+                velocity=np.array([0.5, 0.25]),
+                effort=np.zeros(2),
+            )
             w.write("/joint_states", T0 + k * DT, msg, "sensor_msgs/msg/JointState")
     with open_log(path) as log:
         js = log.read("/joint_states")

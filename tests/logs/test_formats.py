@@ -11,7 +11,10 @@ from ddr_replay.logs import open_log
 from tests.helpers import DT, T0, odom_truth, tree_digest, write_create3_log
 
 STORAGES = [("sqlite3", ""), ("mcap", ""), ("mcap-file", ".mcap"), ("rosbag1", ".bag")]
-SCENARIO = {"preset": "create3", "reference": {"kind": "circle", "cx": 0.0, "cy": 0.0, "r": 0.5, "omega": 0.5, "t0_ns": T0}}
+SCENARIO = {
+    "preset": "create3",
+    "reference": {"kind": "circle", "cx": 0.0, "cy": 0.0, "r": 0.5, "omega": 0.5, "t0_ns": T0},
+}
 
 
 @pytest.mark.parametrize(("storage", "suffix"), STORAGES)
@@ -41,12 +44,15 @@ def test_roundtrip_values(tmp_path, storage, suffix):
     assert cmd.time_source == "log" and np.all(np.isnan(cmd.covariance))
 
 
-@pytest.mark.parametrize(("storage", "suffix", "fmt", "kind"), [
-    ("sqlite3", "", "rosbag2", "sqlite3"),
-    ("mcap", "", "rosbag2", "mcap"),
-    ("mcap-file", ".mcap", "mcap", "mcap"),
-    ("rosbag1", ".bag", "rosbag1", "rosbag1"),
-])
+@pytest.mark.parametrize(
+    ("storage", "suffix", "fmt", "kind"),
+    [
+        ("sqlite3", "", "rosbag2", "sqlite3"),
+        ("mcap", "", "rosbag2", "mcap"),
+        ("mcap-file", ".mcap", "mcap", "mcap"),
+        ("rosbag1", ".bag", "rosbag1", "rosbag1"),
+    ],
+)
 def test_info_json_fields(tmp_path, storage, suffix, fmt, kind):
     path = write_create3_log(tmp_path / f"run{suffix}", storage, n=40, scenario=SCENARIO)
     result = pipeline.info(path)
@@ -85,17 +91,25 @@ def test_plain_mcap_from_mcap_ros2_writer(tmp_path):
             t = T0 + i * DT
             q = geometry.from_rpy(0, 0, 0.02 * i)
             writer.write_message(
-                "/odom", schema,
+                "/odom",
+                schema,
                 {
                     "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "odom"},
                     "child_frame_id": "base_link",
-                    "pose": {"pose": {"position": {"x": 0.5 * i, "y": -1.0, "z": 0.0},
-                                      "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
-                             "covariance": [0.0] * 36},
-                    "twist": {"twist": {"linear": {"x": 0.25, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.1}},
-                              "covariance": [0.0] * 36},
+                    "pose": {
+                        "pose": {
+                            "position": {"x": 0.5 * i, "y": -1.0, "z": 0.0},
+                            "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+                        },
+                        "covariance": [0.0] * 36,
+                    },
+                    "twist": {
+                        "twist": {"linear": {"x": 0.25, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.1}},
+                        "covariance": [0.0] * 36,
+                    },
                 },
-                log_time=t + 5, publish_time=t + 5,
+                log_time=t + 5,
+                publish_time=t + 5,
             )
         writer.finish()
     result = pipeline.info(path)
@@ -196,11 +210,17 @@ def test_mcap_without_message_indexes(tmp_path):
     with path.open("wb") as fh:
         w = Writer(fh, index_types=IndexType.NONE)
         w.start(profile="ros2", library="test")
-        channel = w.register_channel("/odom", "cdr", w.register_schema("nav_msgs/msg/Odometry", "ros2msg", msgdef.encode()))
+        channel = w.register_channel(
+            "/odom", "cdr", w.register_schema("nav_msgs/msg/Odometry", "ros2msg", msgdef.encode())
+        )
         for i in range(12):
             t = T0 + i * DT
-            w.add_message(channel, log_time=t, publish_time=t,
-                          data=bytes(ts.serialize_cdr(f.odometry(t, position=(i, 0, 0)), "nav_msgs/msg/Odometry")))
+            w.add_message(
+                channel,
+                log_time=t,
+                publish_time=t,
+                data=bytes(ts.serialize_cdr(f.odometry(t, position=(i, 0, 0)), "nav_msgs/msg/Odometry")),
+            )
         w.finish()
     with open_log(path) as log:
         assert log.topics()["/odom"].count == 12

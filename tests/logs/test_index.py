@@ -8,8 +8,15 @@ import pytest
 
 from ddr_replay.logs import open_log
 
-REAL = ["robot_localization/test2.bag", "rosbag2/sqlite3/talker", "rosbag2/mcap/talker", "rosbag2/mcap/wbag",
-        "rosbag2/empty_bag", "comprobo24/drive_square", "abitobot/rosbag"]
+REAL = [
+    "robot_localization/test2.bag",
+    "rosbag2/sqlite3/talker",
+    "rosbag2/mcap/talker",
+    "rosbag2/mcap/wbag",
+    "rosbag2/empty_bag",
+    "comprobo24/drive_square",
+    "abitobot/rosbag",
+]
 
 
 @pytest.mark.parametrize("name", REAL)

@@ -58,8 +58,10 @@ def test_2_wrong_embedded_definition_falls_back_to_distro(tmp_path):
     wrong = good.replace("geometry_msgs/TwistWithCovariance twist", "")  # drops the twist: a wrong layout
     assert wrong != good
     with sqlite3.connect(db_of(folder)) as db:
-        db.execute("UPDATE message_definitions SET encoded_message_definition = ? WHERE topic_type = ?",
-                   (wrong, "nav_msgs/msg/Odometry"))
+        db.execute(
+            "UPDATE message_definitions SET encoded_message_definition = ? WHERE topic_type = ?",
+            (wrong, "nav_msgs/msg/Odometry"),
+        )
     topic = {t["name"]: t for t in pipeline.info(folder)["topics"]}["/odom"]
     assert topic["decodable"] and topic["definition"] == "humble typestore"
     assert "stored definition of nav_msgs/msg/Odometry is wrong" in topic["problem"]
@@ -96,11 +98,17 @@ def test_5_service_event_topics_are_skipped(tmp_path):
         f_odom = MessageFactory(ts)
         c1 = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
         c2 = w.add_connection(
-            "/add_two_ints/_service_event", "example_interfaces/srv/AddTwoInts_Event",
-            msgdef="int64 a\nint64 b\n---\nint64 sum\n", rihs01="RIHS01_" + "0" * 64,
+            "/add_two_ints/_service_event",
+            "example_interfaces/srv/AddTwoInts_Event",
+            msgdef="int64 a\nint64 b\n---\nint64 sum\n",
+            rihs01="RIHS01_" + "0" * 64,
         )
         for i in range(5):
-            w.write(c1, T0 + i * DT, ts.serialize_cdr(f_odom.odometry_2d(T0 + i * DT, i, 0, 0, 0, 0), "nav_msgs/msg/Odometry"))
+            w.write(
+                c1,
+                T0 + i * DT,
+                ts.serialize_cdr(f_odom.odometry_2d(T0 + i * DT, i, 0, 0, 0, 0), "nav_msgs/msg/Odometry"),
+            )
             w.write(c2, T0 + i * DT + 1, b"\x00\x01\x00\x00" + bytes(24))
     # The peer refuses the whole log because of the service-event connection ...
     with pytest.raises(Exception):  # noqa: B017 - whichever rosbags raises
@@ -249,8 +257,10 @@ def test_uncheckpointed_wal_is_read_without_touching_the_input(tmp_path):
     db = sqlite3.connect(db_path)
     db.execute("PRAGMA journal_mode=WAL")
     db.execute("PRAGMA wal_autocheckpoint=0")
-    raw = db.execute("SELECT topic_id, timestamp, data FROM messages WHERE topic_id = "
-                     "(SELECT id FROM topics WHERE name = '/odom') ORDER BY timestamp DESC LIMIT 1").fetchone()
+    raw = db.execute(
+        "SELECT topic_id, timestamp, data FROM messages WHERE topic_id = "
+        "(SELECT id FROM topics WHERE name = '/odom') ORDER BY timestamp DESC LIMIT 1"
+    ).fetchone()
     db.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)", (raw[0], raw[1] + DT, raw[2]))
     db.commit()
     crashed = tmp_path / "crashed"

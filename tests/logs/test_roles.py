@@ -15,11 +15,26 @@ WV = "irobot_create_msgs/msg/WheelVels"
 
 
 def test_create3_profile():
-    roles = detect_roles({"/odom": ODOM, "/imu": IMU, "/cmd_vel": TWIST, "/wheel_vels": WV,
-                          "/odom_rf2o": ODOM, "/visual_odom": ODOM, "/ground_truth": ODOM})
-    assert roles.topics == {"wheel_odom": "/odom", "imu": "/imu", "lidar_odom": "/odom_rf2o",
-                            "visual_odom": "/visual_odom", "cmd_vel": "/cmd_vel", "ground_truth": "/ground_truth",
-                            "wheel_vels": "/wheel_vels"}
+    roles = detect_roles(
+        {
+            "/odom": ODOM,
+            "/imu": IMU,
+            "/cmd_vel": TWIST,
+            "/wheel_vels": WV,
+            "/odom_rf2o": ODOM,
+            "/visual_odom": ODOM,
+            "/ground_truth": ODOM,
+        }
+    )
+    assert roles.topics == {
+        "wheel_odom": "/odom",
+        "imu": "/imu",
+        "lidar_odom": "/odom_rf2o",
+        "visual_odom": "/visual_odom",
+        "cmd_vel": "/cmd_vel",
+        "ground_truth": "/ground_truth",
+        "wheel_vels": "/wheel_vels",
+    }
     assert set(roles.how.values()) == {"profile create3"}
 
 
@@ -29,11 +44,18 @@ def test_turtlebot4_namespace():
 
 
 def test_guesses_from_names_and_types():
-    roles = detect_roles({
-        "/jackal_velocity_controller/odom": ODOM, "/imu/data": IMU, "/imu/data_raw": IMU,
-        "/odometry/filtered": ODOM, "/orb_slam3/camera_pose": POSE, "/laser_scan_matcher/pose": POSE,
-        "/vicon/robot/pose": POSE, "/robot/cmd_vel": TWIST,
-    })
+    roles = detect_roles(
+        {
+            "/jackal_velocity_controller/odom": ODOM,
+            "/imu/data": IMU,
+            "/imu/data_raw": IMU,
+            "/odometry/filtered": ODOM,
+            "/orb_slam3/camera_pose": POSE,
+            "/laser_scan_matcher/pose": POSE,
+            "/vicon/robot/pose": POSE,
+            "/robot/cmd_vel": TWIST,
+        }
+    )
     assert roles.get("wheel_odom") == "/jackal_velocity_controller/odom"  # not the EKF output
     assert roles.get("imu") == "/imu/data"
     assert roles.get("visual_odom") == "/orb_slam3/camera_pose"

@@ -102,8 +102,12 @@ def test_association_interpolates_or_takes_the_nearest():
 
 
 def test_table_layout_and_change():
-    base = [{"E_x": 0.0712, "E_y": 0.0416, "E_theta": 0.1242, "E_v": 0.0416, "E_omega": 0.055, "window": {"start_s": 1}}]
-    cand = [{"E_x": 0.0138, "E_y": 0.0315, "E_theta": 0.0218, "E_v": 0.0192, "E_omega": 0.0391, "window": {"start_s": 1}}]
+    base = [
+        {"E_x": 0.0712, "E_y": 0.0416, "E_theta": 0.1242, "E_v": 0.0416, "E_omega": 0.055, "window": {"start_s": 1}}
+    ]
+    cand = [
+        {"E_x": 0.0138, "E_y": 0.0315, "E_theta": 0.0218, "E_v": 0.0192, "E_omega": 0.0391, "window": {"start_s": 1}}
+    ]
     table = build_table(base, cand)
     change = {r["metric"]: r["change_pct"] for r in table["rows"]}
     # the paper's own Table I numbers
@@ -115,7 +119,9 @@ def test_table_layout_and_change():
     assert "\\begin{tabular}" in render(table, "latex")
     assert json.loads(render(table, "json"))["rows"][0]["metric"] == "E_x"
     two = build_table(base * 2, cand + [{**cand[0], "E_x": 0.0238}])
-    assert two["rows"][0]["candidate"] == pytest.approx(0.0188) and two["rows"][0]["candidate_std"] == pytest.approx(0.005)
+    assert two["rows"][0]["candidate"] == pytest.approx(0.0188) and two["rows"][0]["candidate_std"] == pytest.approx(
+        0.005
+    )
 
 
 def test_gates():
@@ -132,8 +138,9 @@ runner = CliRunner()
 
 def test_paper_table_on_the_bundled_rugged_pair():
     """The paper's qualitative result: the intelligent controller beats FBL on every Table I row."""
-    result = runner.invoke(app, ["table", "sample_logs/create3_fbl_rugged", "sample_logs/create3_intelligent_rugged",
-                                 "--format", "json"])
+    result = runner.invoke(
+        app, ["table", "sample_logs/create3_fbl_rugged", "sample_logs/create3_intelligent_rugged", "--format", "json"]
+    )
     assert result.exit_code == 0, result.stderr
     data = json.loads(result.stdout)
     assert [r["metric"] for r in data["rows"]] == ["E_x", "E_y", "E_theta", "E_v", "E_omega"]

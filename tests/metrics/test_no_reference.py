@@ -64,10 +64,12 @@ def stripped(tmp_path_factory):
             if channel.id not in channels:
                 if schema.id not in schemas:
                     schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
-                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
-                                                               schemas[schema.id], channel.metadata)
-            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time,
-                               message.sequence)
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata
+                )
+            writer.add_message(
+                channels[channel.id], message.log_time, message.data, message.publish_time, message.sequence
+            )
         fin.seek(0)
         for record in make_reader(fin).iter_metadata():
             data = dict(record.metadata)
@@ -172,7 +174,9 @@ def test_fit_gives_the_scenarios_circle_and_its_residual(stripped):
     for key, value in SCENARIO_CIRCLE.items():
         assert fit[key] == pytest.approx(value, abs=0.02), key
     # The path converges onto the circle from its start: a residual of a few cm, under the 15 % refusal.
-    assert 0 < fit["rms_residual_m"] < 0.05 and fit["rms_residual_rel"] == pytest.approx(fit["rms_residual_m"] / fit["r"])
+    assert 0 < fit["rms_residual_m"] < 0.05 and fit["rms_residual_rel"] == pytest.approx(
+        fit["rms_residual_m"] / fit["r"]
+    )
     assert fit["revolutions"] > 5 and fit["heading_rms_rad"] < FIT_MAX_HEADING_RMS
     assert data["reference"]["kind"] == "circle" and data["reference"]["r"] == pytest.approx(fit["r"])
     assert isinstance(data["E_x"], float) and not any(s.startswith("tracking") for s in data["skipped"])
@@ -262,8 +266,14 @@ def test_a_short_log_skips_the_tracking_metrics_with_the_window(short, tmp_path)
     out = tmp_path / "run"
     ran = run("run", short, "-o", out, "--no-recording", "-q")
     assert ran.exit_code == 0, ran.stderr
-    assert {p.name for p in out.iterdir()} >= {"report.md", "metrics.json", "fused.parquet", "control.parquet",
-                                               "config.json", "trajectory.png"}
+    assert {p.name for p in out.iterdir()} >= {
+        "report.md",
+        "metrics.json",
+        "fused.parquet",
+        "control.parquet",
+        "config.json",
+        "trajectory.png",
+    }
     metrics = json.loads((out / "metrics.json").read_text())
     assert "E_x" not in metrics and metrics["skipped"] == [reason]
     report = (out / "report.md").read_text()
@@ -271,8 +281,11 @@ def test_a_short_log_skips_the_tracking_metrics_with_the_window(short, tmp_path)
     assert "## Controller re-simulation" in report and "## Tracking metrics" not in report
 
 
-CIRCLE_SAMPLES = sorted(p.name for p in Path("sample_logs").iterdir()
-                        if p.name.startswith(("create3", "bumperbot")) and "figure8" not in p.name)
+CIRCLE_SAMPLES = sorted(
+    p.name
+    for p in Path("sample_logs").iterdir()
+    if p.name.startswith(("create3", "bumperbot")) and "figure8" not in p.name
+)
 
 
 @pytest.mark.parametrize("log", CIRCLE_SAMPLES)

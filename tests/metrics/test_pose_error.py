@@ -78,7 +78,9 @@ def test_rpe_of_a_constant_drift_per_step():
     yaw = 0.02 * np.arange(n)
     step = 0.1
     true_pos = np.column_stack([np.cumsum(step * np.cos(yaw)), np.cumsum(step * np.sin(yaw)), np.zeros(n)])
-    est_pos = np.column_stack([np.cumsum((step + 0.01) * np.cos(yaw)), np.cumsum((step + 0.01) * np.sin(yaw)), np.zeros(n)])
+    est_pos = np.column_stack(
+        [np.cumsum((step + 0.01) * np.cos(yaw)), np.cumsum((step + 0.01) * np.sin(yaw)), np.zeros(n)]
+    )
     # Poses whose x axis points along each step, so the drift is along body x from pose to pose.
     heading = np.arctan2(np.diff(true_pos[:, 1], prepend=0.0), np.diff(true_pos[:, 0], prepend=0.0))
     q = geometry.from_rpy(0 * yaw, 0 * yaw, heading)

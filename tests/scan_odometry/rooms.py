@@ -13,8 +13,17 @@ RATE_HZ = 7.7
 
 def room() -> Room:
     """An 8 x 6 m room with four boxes and a pillar."""
-    return Room.rectangle_with_boxes(8.0, 6.0, boxes=[(1.0, 4.2, 1.8, 5.0), (5.5, 0.6, 6.4, 1.2), (6.6, 4.0, 7.2, 5.4),
-                                                      (3.6, 2.7, 4.0, 3.1), (0.5, 0.5, 0.9, 1.3)])
+    return Room.rectangle_with_boxes(
+        8.0,
+        6.0,
+        boxes=[
+            (1.0, 4.2, 1.8, 5.0),
+            (5.5, 0.6, 6.4, 1.2),
+            (6.6, 4.0, 7.2, 5.4),
+            (3.6, 2.7, 4.0, 3.1),
+            (0.5, 0.5, 0.9, 1.3),
+        ],
+    )
 
 
 def corridor() -> Room:

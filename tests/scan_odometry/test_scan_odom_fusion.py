@@ -20,7 +20,9 @@ def test_ekf_fuses_lidar_odometry_derived_from_scans(tmp_path):
     assert s["scan_odom"]["fused"] and s["scan_odom"]["from"] == "/scan"
     assert s["sensors"]["lidar"]["topic"] == "/odom_scan" and s["sensors"]["lidar"]["used"] > 50
     assert any("derived from the scans" in n for n in s["notes"])
-    off = json.loads(runner.invoke(app, ["ekf", str(tmp_path / "log"), "--preset", "paper", "--json", "--no-scan-odom"]).stdout)
+    off = json.loads(
+        runner.invoke(app, ["ekf", str(tmp_path / "log"), "--preset", "paper", "--json", "--no-scan-odom"]).stdout
+    )
     assert "scan_odom" not in off and "lidar" not in {k for k, v in off["sensors"].items() if v["topic"]}
 
 
@@ -32,6 +34,17 @@ def test_run_reports_and_repeats_the_derived_lidar_odometry(tmp_path):
     assert "derived from the scans of /scan" in (out / "report.md").read_text()
     cfg = json.loads((out / "config.json").read_text())
     assert "/odom_scan" not in json.dumps(cfg["ekf"])  # the lidar input stays a role: the repeat derives it again
-    again = runner.invoke(app, ["run", str(tmp_path / "log"), "-o", str(tmp_path / "again"), "--config",
-                                str(out / "config.json"), "--no-recording", "--no-figures"])
+    again = runner.invoke(
+        app,
+        [
+            "run",
+            str(tmp_path / "log"),
+            "-o",
+            str(tmp_path / "again"),
+            "--config",
+            str(out / "config.json"),
+            "--no-recording",
+            "--no-figures",
+        ],
+    )
     assert again.exit_code == 0, again.output

@@ -114,8 +114,10 @@ def test_dropped_scans_are_bridged():
 
 def test_rotated_offset_and_upside_down_laser_gives_base_motion():
     t_ns, poses = trajectory("loop", 20)
-    for model in (LidarModel(mount=(0.2, -0.1, math.pi / 2), rate_hz=7.7),
-                  LidarModel(mount=(-0.1, 0.05, math.pi), upside_down=True, rate_hz=7.7)):
+    for model in (
+        LidarModel(mount=(0.2, -0.1, math.pi / 2), rate_hz=7.7),
+        LidarModel(mount=(-0.1, 0.05, math.pi), upside_down=True, rate_hz=7.7),
+    ):
         scans = simulate_scans(room(), t_ns, poses, model, seed=3)
         res = scan_odometry(scans, mount=model.mount_transform())
         pos, yaw = errors(res, t_ns, poses)
@@ -133,8 +135,12 @@ def _write_scan_log(path: Path, *, static: bool = True) -> tuple[np.ndarray, np.
     with LogWriter(path, storage="mcap") as w:
         if static:
             t, q = model.mount_transform()
-            w.write("/tf_static", int(t_ns[0]), f.tf_message([f.transform_stamped(int(t_ns[0]), "base_link", "laser_link", t, q)]),
-                    "tf2_msgs/msg/TFMessage")
+            w.write(
+                "/tf_static",
+                int(t_ns[0]),
+                f.tf_message([f.transform_stamped(int(t_ns[0]), "base_link", "laser_link", t, q)]),
+                "tf2_msgs/msg/TFMessage",
+            )
         for t, msg in scan_messages(f, scans):
             w.write("/scan", t, msg, "sensor_msgs/msg/LaserScan")
         for t, p in zip(t_ns, poses, strict=True):
@@ -153,7 +159,9 @@ def test_laser_scan_reads_as_scan_samples(tmp_path):
 def test_cli_json_and_outputs(tmp_path):
     t_ns, poses = _write_scan_log(tmp_path / "log")
     out = tmp_path / "traj.tum"
-    r = runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--json", "--write-log", str(tmp_path / "with")])
+    r = runner.invoke(
+        app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--json", "--write-log", str(tmp_path / "with")]
+    )
     assert r.exit_code == 0, r.output
     s = json.loads(r.stdout)
     for key in ("topic", "scans", "matched", "path_length_m", "elapsed_s"):
@@ -167,7 +175,10 @@ def test_cli_json_and_outputs(tmp_path):
     # the output exists: exit 2 without --force, 0 with it
     again = runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out)])
     assert again.exit_code == 2
-    assert runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--force", "--format", "csv"]).exit_code == 0
+    assert (
+        runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--force", "--format", "csv"]).exit_code
+        == 0
+    )
     assert "t_ns" in out.read_text().splitlines()[0]
 
 
@@ -179,8 +190,17 @@ def test_cli_errors_exit_2(tmp_path):
     assert runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--format", "xml"]).exit_code == 2
     missing_tf = runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out)])
     assert missing_tf.exit_code == 2 and "--static-tf" in missing_tf.output
-    given = runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--static-tf",
-                                f"base_link laser_link 0.1 0 0 0 0 {math.pi}"])
+    given = runner.invoke(
+        app,
+        [
+            "scan-odom",
+            str(tmp_path / "log"),
+            "-o",
+            str(out),
+            "--static-tf",
+            f"base_link laser_link 0.1 0 0 0 0 {math.pi}",
+        ],
+    )
     assert given.exit_code == 0, given.output
     assert not (tmp_path / "nothing.tum").exists()
 
@@ -198,11 +218,14 @@ def test_drive_square_heading_follows_odom():
 
 
 @pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
-@pytest.mark.xfail(strict=True, reason="issue 17's goal not reached: the scans' path is ~2x /odom's (7.0 m vs "
-                   "3.57 m). One near wall and sparse clutter 3-4 m away: the along-wall position is known to ~1 cm "
-                   "per scan (Hessian), and the registration keeps whatever the prior gives it along that valley; "
-                   "deskew (any timing convention, even at /odom's velocity), mount, map-update and prior variants "
-                   "stay within 5.3-8.7 m")
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 17's goal not reached: the scans' path is ~2x /odom's (7.0 m vs "
+    "3.57 m). One near wall and sparse clutter 3-4 m away: the along-wall position is known to ~1 cm "
+    "per scan (Hessian), and the registration keeps whatever the prior gives it along that valley; "
+    "deskew (any timing convention, even at /odom's velocity), mount, map-update and prior variants "
+    "stay within 5.3-8.7 m",
+)
 def test_drive_square_path_length_within_15_percent_of_odom():
     from ddr_replay.pipeline.scanning import derive
 
@@ -211,7 +234,6 @@ def test_drive_square_path_length_within_15_percent_of_odom():
         odom = log.read("/odom")
     length = np.hypot(*np.diff(odom.position[:, :2], axis=0).T).sum()
     assert res.path_length_m == pytest.approx(length, rel=0.15)
-
 
 
 def test_covariance_is_consistent_in_the_room():

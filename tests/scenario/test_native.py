@@ -61,14 +61,20 @@ ekf:
     assert vo.update_vector[:6] == (True, True, False, False, False, True)
 
 
-@pytest.mark.parametrize(("body", "message"), [
-    ('[ekf]\n[[ekf.sensor]]\nrole = "wheel_odom"\nfuse = ["vxx"]\n', "unknown state 'vxx'; did you mean vx"),
-    ('[ekf]\nfrequncy = 2.0\n[[ekf.sensor]]\nrole = "imu"\nfuse = ["vyaw"]\n', "unknown key 'frequncy'; did you mean frequency"),
-    ('[ekf]\n[[ekf.sensor]]\nrole = "wheel"\nfuse = ["vx"]\n', "unknown role 'wheel'"),
-    ('[ekf]\n[[ekf.sensor]]\nfuse = ["vx"]\n', "give either role or topic"),
-    ('[ekf]\n', "at least one"),
-    ('[ekf]\nprocess_noise = [1, 2]\n[[ekf.sensor]]\nrole = "imu"\nfuse = ["vyaw"]\n', "15 values or 225"),
-])
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ('[ekf]\n[[ekf.sensor]]\nrole = "wheel_odom"\nfuse = ["vxx"]\n', "unknown state 'vxx'; did you mean vx"),
+        (
+            '[ekf]\nfrequncy = 2.0\n[[ekf.sensor]]\nrole = "imu"\nfuse = ["vyaw"]\n',
+            "unknown key 'frequncy'; did you mean frequency",
+        ),
+        ('[ekf]\n[[ekf.sensor]]\nrole = "wheel"\nfuse = ["vx"]\n', "unknown role 'wheel'"),
+        ('[ekf]\n[[ekf.sensor]]\nfuse = ["vx"]\n', "give either role or topic"),
+        ("[ekf]\n", "at least one"),
+        ('[ekf]\nprocess_noise = [1, 2]\n[[ekf.sensor]]\nrole = "imu"\nfuse = ["vyaw"]\n', "15 values or 225"),
+    ],
+)
 def test_errors_name_the_key(tmp_path, body, message):
     path = tmp_path / "c.toml"
     path.write_text(body)
@@ -80,7 +86,12 @@ def test_paper_preset_is_the_papers_configuration():
     cfg = load_preset("paper")
     names = {s.label: s for s in cfg.sensors}
     fused = {k: [n for n, on in zip(STATE_NAMES, s.update_vector, strict=True) if on] for k, s in names.items()}
-    assert fused == {"wheel": ["vx", "vy", "vyaw"], "lidar": ["x", "y", "yaw"], "vo": ["x", "y", "yaw"], "imu": ["vyaw"]}
+    assert fused == {
+        "wheel": ["vx", "vy", "vyaw"],
+        "lidar": ["x", "y", "yaw"],
+        "vo": ["x", "y", "yaw"],
+        "imu": ["vyaw"],
+    }
     assert names["lidar"].differential and names["vo"].differential and not names["wheel"].differential
     assert cfg.two_d_mode
     np.testing.assert_array_equal(cfg.initial_estimate_covariance, 1e-9 * np.eye(15))

@@ -25,21 +25,21 @@ odom_frame: odom
 base_link_frame: base_link
 world_frame: odom
 odom0: example/odom
-odom0_config: {config(['x', 'y', 'vyaw'])}
+odom0_config: {config(["x", "y", "vyaw"])}
 odom0_queue_size: 2
 odom0_differential: false
 odom0_relative: false
 odom0_pose_rejection_threshold: 5.0
 odom0_twist_rejection_threshold: 1.0
 pose0: example/pose
-pose0_config: {config(['x', 'y'])}
+pose0_config: {config(["x", "y"])}
 pose0_differential: true
 pose0_rejection_threshold: 2.0
 twist0: example/twist
-twist0_config: {config(['vx', 'vy', 'vz'])}
+twist0_config: {config(["vx", "vy", "vz"])}
 twist0_rejection_threshold: 2.0
 imu0: example/imu
-imu0_config: {config(['roll', 'pitch', 'yaw', 'vroll', 'vpitch', 'vyaw', 'ax', 'ay', 'az'])}
+imu0_config: {config(["roll", "pitch", "yaw", "vroll", "vpitch", "vyaw", "ax", "ay", "az"])}
 imu0_relative: true
 imu0_pose_rejection_threshold: 0.8
 imu0_twist_rejection_threshold: 0.8
@@ -81,17 +81,27 @@ def test_225_values_are_read_column_major(tmp_path):
 
 def test_unknown_key_names_the_closest(tmp_path):
     body = f"odom0: /odom\nodom0_config: {config(['vx'])}\nodom0_twist_rejection_treshold: 2.0"
-    with pytest.raises(ConfigError, match="unknown parameter 'odom0_twist_rejection_treshold'; did you mean odom0_twist_rejection_threshold"):
+    with pytest.raises(
+        ConfigError,
+        match="unknown parameter 'odom0_twist_rejection_treshold'; did you mean odom0_twist_rejection_threshold",
+    ):
         load_robot_localization(rl_yaml(tmp_path / "ekf.yaml", body))
     with pytest.raises(ConfigError, match="did you mean two_d_mode"):
-        load_robot_localization(rl_yaml(tmp_path / "ekf2.yaml", f"odom0: /odom\nodom0_config: {config(['vx'])}\ntwo_d_mod: true"))
+        load_robot_localization(
+            rl_yaml(tmp_path / "ekf2.yaml", f"odom0: /odom\nodom0_config: {config(['vx'])}\ntwo_d_mod: true")
+        )
 
 
 def test_bad_values(tmp_path):
     with pytest.raises(ConfigError, match="odom0_config must be a list of 15"):
         load_robot_localization(rl_yaml(tmp_path / "a.yaml", "odom0: /odom\nodom0_config: [true, false]"))
     with pytest.raises(ConfigError, match="give 15 \\(diagonal\\) or 225"):
-        load_robot_localization(rl_yaml(tmp_path / "b.yaml", f"odom0: /odom\nodom0_config: {config(['vx'])}\nprocess_noise_covariance: [1.0, 2.0]"))
+        load_robot_localization(
+            rl_yaml(
+                tmp_path / "b.yaml",
+                f"odom0: /odom\nodom0_config: {config(['vx'])}\nprocess_noise_covariance: [1.0, 2.0]",
+            )
+        )
     with pytest.raises(ConfigError, match="configures no input"):
         load_robot_localization(rl_yaml(tmp_path / "c.yaml", "frequency: 30.0"))
 

@@ -70,7 +70,12 @@ def test_logs_are_ordinary(tmp_path, storage, name):
 
         mcap_file = path if path.is_file() else next(path.glob("*.mcap"))
         with mcap_file.open("rb") as f:
-            decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/wheel_vels"]))
+            decoded = sum(
+                1
+                for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                    topics=["/wheel_vels"]
+                )
+            )
         assert decoded == counts["/wheel_vels"]
 
 
@@ -79,11 +84,16 @@ def test_topics_types_and_rates_are_a_create3s(tmp_path):
     simulate(SimulationConfig(duration_s=10.0, seed=2, floor="soft"), path)
     info = pipeline.info(path)
     topics = {t["name"]: t for t in info["topics"]}
-    expected = {"/odom": ("nav_msgs/msg/Odometry", 20.0), "/imu": ("sensor_msgs/msg/Imu", 100.0),
-                "/wheel_vels": ("irobot_create_msgs/msg/WheelVels", 62.5),
-                "/wheel_ticks": ("irobot_create_msgs/msg/WheelTicks", 62.5),
-                "/cmd_vel": ("geometry_msgs/msg/Twist", 20.0), "/tf": ("tf2_msgs/msg/TFMessage", 20.0),
-                "/odom_rf2o": ("nav_msgs/msg/Odometry", 10.0), "/visual_odom": ("nav_msgs/msg/Odometry", 15.0)}
+    expected = {
+        "/odom": ("nav_msgs/msg/Odometry", 20.0),
+        "/imu": ("sensor_msgs/msg/Imu", 100.0),
+        "/wheel_vels": ("irobot_create_msgs/msg/WheelVels", 62.5),
+        "/wheel_ticks": ("irobot_create_msgs/msg/WheelTicks", 62.5),
+        "/cmd_vel": ("geometry_msgs/msg/Twist", 20.0),
+        "/tf": ("tf2_msgs/msg/TFMessage", 20.0),
+        "/odom_rf2o": ("nav_msgs/msg/Odometry", 10.0),
+        "/visual_odom": ("nav_msgs/msg/Odometry", 15.0),
+    }
     for name, (msgtype, rate) in expected.items():
         assert topics[name]["type"] == msgtype
         assert topics[name]["rate_hz"] == pytest.approx(rate, rel=0.01)
@@ -92,7 +102,12 @@ def test_topics_types_and_rates_are_a_create3s(tmp_path):
     assert {"kind", "cx", "cy", "r", "omega", "t0_ns"} <= set(ref)
     assert (ref["kind"], ref["r"], ref["omega"]) == ("circle", 0.5, 0.5)
     assert ref["t0_ns"] == scenario["controller_start_ns"]
-    assert (scenario["preset"], scenario["controller"], scenario["floor"], scenario["seed"]) == ("create3", "intelligent", "soft", 2)
+    assert (scenario["preset"], scenario["controller"], scenario["floor"], scenario["seed"]) == (
+        "create3",
+        "intelligent",
+        "soft",
+        2,
+    )
     assert info["roles"]["ground_truth"] == "/ground_truth" and info["roles"]["lidar_odom"] == "/odom_rf2o"
     with open_log(path) as log:
         ticks = log.read("/wheel_ticks")

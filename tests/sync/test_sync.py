@@ -27,8 +27,12 @@ def cli(*args):
 def delayed(tmp_path_factory):
     """40 s of the figure eight with the IMU 30 ms and the lidar odometry 50 ms late."""
     path = tmp_path_factory.mktemp("sync") / "delayed"
-    simulate(SimulationConfig(duration_s=40.0, seed=21, trajectory="figure8",
-                              delays=(("/imu", IMU_DELAY), ("/odom_rf2o", LIDAR_DELAY))), path)
+    simulate(
+        SimulationConfig(
+            duration_s=40.0, seed=21, trajectory="figure8", delays=(("/imu", IMU_DELAY), ("/odom_rf2o", LIDAR_DELAY))
+        ),
+        path,
+    )
     return path
 
 
@@ -69,13 +73,27 @@ def test_sign_end_to_end(delayed):
     """sync, then --time-offset with what it printed: the offsets are gone and the APE improves."""
     out = cli("sync", delayed, "--json")
     assert out.exit_code == 0, out.output
-    found = {r["topic"]: r["offset_s"] for r in json.loads(out.output)["topics"] if r["observable"] and not r.get("reference")}
+    found = {
+        r["topic"]: r["offset_s"]
+        for r in json.loads(out.output)["topics"]
+        if r["observable"] and not r.get("reference")
+    }
     flags = [a for t in ("/imu", "/odom_rf2o") for a in ("--time-offset", f"{t}={found[t]}")]
     again = cli("sync", delayed, "--json", *flags)
     r = rows(json.loads(again.output))
     assert abs(r["/imu"]["offset_s"]) < 0.001 and abs(r["/odom_rf2o"]["offset_s"]) < 0.001
-    ape = lambda *extra: json.loads(cli("ape", delayed, "/ground_truth", "/odom_rf2o", "--association", "interpolate",  # noqa: E731
-                                        "--json", *extra).output)["rmse"]
+    ape = lambda *extra: json.loads(
+        cli(
+            "ape",
+            delayed,
+            "/ground_truth",
+            "/odom_rf2o",
+            "--association",
+            "interpolate",  # noqa: E731
+            "--json",
+            *extra,
+        ).output
+    )["rmse"]
     assert ape("--time-offset", f"/odom_rf2o={found['/odom_rf2o']}") < ape()
     # and the wrong sign makes it worse
     assert ape("--time-offset", f"/odom_rf2o={-found['/odom_rf2o']}") > ape()
@@ -129,15 +147,18 @@ def test_topic_on_another_clock(delayed, tmp_path):
     f = MessageFactory(writer_typestore())
     with open_log(delayed) as log:
         imu = log.read("/imu")
-        boot = [(int(lt), f.imu(int(h) - 1000 * 10**9, angular_velocity=tuple(w)))
-                for lt, h, w in zip(imu.log_ns, imu.header_ns, imu.angular_velocity, strict=True)]
+        boot = [
+            (int(lt), f.imu(int(h) - 1000 * 10**9, angular_velocity=tuple(w)))
+            for lt, h, w in zip(imu.log_ns, imu.header_ns, imu.angular_velocity, strict=True)
+        ]
         copy_with_topics(log, tmp_path / "boot", {"/imu_boot": ("sensor_msgs/msg/Imu", boot)})
     r = rows(sync(tmp_path / "boot", topics=["/imu_boot"]))["/imu_boot"]
     assert r["clock"].startswith("other") and r["latency_s"]["median"] == pytest.approx(1000.001, abs=1e-3)
     # through log times: its 30 ms, its 1 ms latency, less the 2 ms the reference's clock is behind log time
     assert r["observable"] and abs(r["offset_s"] - (IMU_DELAY + 0.001 - 0.002)) < 0.003
-    again = rows(sync(tmp_path / "boot", topics=["/imu_boot"],
-                      options=ReadOptions(time_offsets=(("/imu_boot", r["offset_s"]),))))["/imu_boot"]
+    again = rows(
+        sync(tmp_path / "boot", topics=["/imu_boot"], options=ReadOptions(time_offsets=(("/imu_boot", r["offset_s"]),)))
+    )["/imu_boot"]
     assert abs(again["offset_s"]) < 0.001
 
 
@@ -158,6 +179,7 @@ def test_estimator_on_arrays():
     est = delays.estimate_offset(ref, delays.rate_signal(t + 0.0123, w, "twist"))
     assert est.observable and est.offset_s == pytest.approx(0.0123, abs=2e-4)
     rng = np.random.default_rng(0)
-    noise = delays.estimate_offset(delays.rate_signal(t, rng.normal(0, 0.1, t.size), "x"),
-                                   delays.rate_signal(t, rng.normal(0, 0.1, t.size), "x"))
+    noise = delays.estimate_offset(
+        delays.rate_signal(t, rng.normal(0, 0.1, t.size), "x"), delays.rate_signal(t, rng.normal(0, 0.1, t.size), "x")
+    )
     assert not noise.observable and noise.offset_s is None

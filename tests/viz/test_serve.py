@@ -40,9 +40,14 @@ def test_serve_prints_the_address_that_opens_the_recording_and_sigterm_stops_the
     if not rerun.exists():
         pytest.skip("the rerun viewer of rerun-sdk is not installed beside this interpreter")
     env = {**os.environ, "PATH": f"{rerun.parent}{os.pathsep}{os.environ.get('PATH', '')}"}
-    proc = subprocess.Popen([sys.executable, "-m", "cli.main", "view", str(LOG), "--serve", "--port", "0"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
-                            cwd=Path(__file__).resolve().parents[2])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "view", str(LOG), "--serve", "--port", "0"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=Path(__file__).resolve().parents[2],
+    )
     try:
         line = ""
         end = time.monotonic() + 60

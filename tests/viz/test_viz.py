@@ -45,9 +45,21 @@ def test_recording_reads_back_with_the_replays_arrays(recording):
     verify(out)
     reader, data = chunks(out)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
-    for entity in ("/world/reference", "/world/fused/path", "/world/fused/pose", "/world/ground_truth/path",
-                   "/world/visual_odom/pose", "/world/fused/covariance", "/errors/pose/x", "/errors/velocity/v",
-                   "/velocity/v/command", "/velocity/v/logged", "/rbf/w_v/w0", "/nis/vo_twist", "/dropout/visual_odom"):
+    for entity in (
+        "/world/reference",
+        "/world/fused/path",
+        "/world/fused/pose",
+        "/world/ground_truth/path",
+        "/world/visual_odom/pose",
+        "/world/fused/covariance",
+        "/errors/pose/x",
+        "/errors/velocity/v",
+        "/velocity/v/command",
+        "/velocity/v/logged",
+        "/rbf/w_v/w0",
+        "/nis/vo_twist",
+        "/dropout/visual_odom",
+    ):
         assert entity in data, entity
     # values: the fused path's poses are the EKF's positions shifted to the local origin
     ox, oy = info["origin"]
@@ -87,8 +99,12 @@ def test_any_log_without_a_controller(tmp_path, shared_data):
 def test_three_d_view_when_the_robot_climbs(tmp_path):
     t = (np.arange(200) * 1e8).astype(np.int64) + 10**18
     z = np.linspace(0, 1.0, 200)
-    sc = Scene(name="ramp", start_ns=int(t[0]), paths={"fused": Path2D(t, np.cos(z), np.sin(z), z, z)},
-               series={"errors/pose": Series(t, np.zeros((200, 3)), ("x", "y", "theta"))})
+    sc = Scene(
+        name="ramp",
+        start_ns=int(t[0]),
+        paths={"fused": Path2D(t, np.cos(z), np.sin(z), z, z)},
+        series={"errors/pose": Series(t, np.zeros((200, 3)), ("x", "y", "theta"))},
+    )
     info = write_recording(sc, tmp_path / "ramp.rrd")
     assert info["three_d"]
     _r, data = chunks(tmp_path / "ramp.rrd")

@@ -39,11 +39,18 @@ def _damaged(path: Path, what: str) -> LogDamagedError:
     )
 
 
-def _channel(key: int, topic: str, schema_name: str, schema_encoding: str, schema_data: str, encoding: str, count: int) -> Channel:
+def _channel(
+    key: int, topic: str, schema_name: str, schema_encoding: str, schema_data: str, encoding: str, count: int
+) -> Channel:
     serialization = "cdr" if encoding == "cdr" else (encoding or "none")
     return Channel(
-        key, topic, normalize_msgtype(schema_name) if schema_name else "", schema_data,
-        _FORMATS.get(schema_encoding, ""), serialization, count,
+        key,
+        topic,
+        normalize_msgtype(schema_name) if schema_name else "",
+        schema_data,
+        _FORMATS.get(schema_encoding, ""),
+        serialization,
+        count,
     )
 
 
@@ -104,9 +111,13 @@ class McapStorage:
             schema = schemas.get(c.msgtype)
             self.channels.append(
                 _channel(
-                    c.id, c.topic, c.msgtype if c.msgtype != "__schemaless__" else "",
-                    schema.encoding if schema else "", schema.data if schema else "",
-                    c.ext.serialization_format, c.msgcount,
+                    c.id,
+                    c.topic,
+                    c.msgtype if c.msgtype != "__schemaless__" else "",
+                    schema.encoding if schema else "",
+                    schema.data if schema else "",
+                    c.ext.serialization_format,
+                    c.msgcount,
                 )
             )
         self._parsed: dict = {}  # read_range's last chunks, parsed: (offset, channels) -> (keys, times, data)
@@ -212,8 +223,9 @@ class McapStorage:
         except (ReaderError, OSError, ValueError, struct.error) as err:
             raise _damaged(self.path, str(err).rstrip(".")) from None
         except Exception as err:  # the codecs' own errors (zstd, lz4): damaged data
-            raise _damaged(self.path, f"a chunk at byte {chunk.chunk_start_offset} does not decompress "
-                                      f"({str(err).rstrip('.')})") from None
+            raise _damaged(
+                self.path, f"a chunk at byte {chunk.chunk_start_offset} does not decompress ({str(err).rstrip('.')})"
+            ) from None
         unpack_len, unpack_msg = struct.Struct("<Q").unpack_from, struct.Struct("<HIQ").unpack_from
         pos, end = 0, len(raw)
         try:
@@ -387,7 +399,10 @@ def load_mcap_generic(path: Path, *, salvage: bool) -> MemoryStorage:
     messages = [m for m in messages if m[0] in known]
     note = salvage_note(len(messages), [error] if error else [], expected[0])
     storage = MemoryStorage(
-        path, "mcap", chans, messages,
+        path,
+        "mcap",
+        chans,
+        messages,
         salvage_note=note if salvage else None,
         custom_data=_custom_from_metadata(records),
     )

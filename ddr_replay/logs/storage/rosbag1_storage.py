@@ -54,7 +54,15 @@ class Rosbag1Storage:
             raise _damaged(path, f"{type(err).__name__}: {err}") from None
         self._conns = {c.id: c for c in self._reader.connections}
         self.channels = [
-            Channel(c.id, c.topic, normalize_msgtype(c.msgtype), c.msgdef.data, "msg" if c.msgdef.data else "", "ros1", c.msgcount)
+            Channel(
+                c.id,
+                c.topic,
+                normalize_msgtype(c.msgtype),
+                c.msgdef.data,
+                "msg" if c.msgdef.data else "",
+                "ros1",
+                c.msgcount,
+            )
             for c in self._reader.connections
         ]
 
@@ -176,8 +184,15 @@ def salvage_rosbag1(path: Path) -> MemoryStorage:
             msgtype = normalize_msgtype(header.get("type", b"").decode())
             channels.setdefault(
                 conn,
-                Channel(conn, fields["topic"].decode(), msgtype,
-                        header.get("message_definition", b"").decode("utf-8", errors="replace"), "msg", "ros1", 0),
+                Channel(
+                    conn,
+                    fields["topic"].decode(),
+                    msgtype,
+                    header.get("message_definition", b"").decode("utf-8", errors="replace"),
+                    "msg",
+                    "ros1",
+                    0,
+                ),
             )
         elif op == OP_MSG_DATA:
             (conn,) = struct.unpack("<I", fields["conn"])

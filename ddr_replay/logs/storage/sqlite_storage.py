@@ -99,7 +99,9 @@ class Sqlite3Storage:
     def quick_stats(self) -> tuple[int, int | None, int | None]:
         """(messages, first and last log time) by SQL, without reading any message."""
         try:
-            n, first, last = self._db.execute("SELECT COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages").fetchone()
+            n, first, last = self._db.execute(
+                "SELECT COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages"
+            ).fetchone()
         except sqlite3.DatabaseError as err:
             raise _damaged(self.path, err) from None
         return int(n), first, last
@@ -224,7 +226,9 @@ def salvage_sqlite3(path: Path) -> MemoryStorage:
         try:
             channels = _read_channels(db, path)
         except sqlite3.DatabaseError as err:
-            raise LogDamagedError(f"sqlite3 storage is damaged beyond salvage: topics unreadable ({err})", path=path) from None
+            raise LogDamagedError(
+                f"sqlite3 storage is damaged beyond salvage: topics unreadable ({err})", path=path
+            ) from None
         messages: list[tuple[int, int, bytes]] = []
         error = None
         try:
