@@ -95,7 +95,8 @@ def main() -> None:
     for name, seconds in summary["output_s"].items():
         print(f"  {name:10} {seconds:8.3f} {seconds / raw:10.2f}  (within outputs)")
     print(
-        f"{'whole run':12} {whole:8.3f} {whole / raw:10.2f}  (best of {len(wholes)}; median {sorted(wholes)[len(wholes) // 2]:.3f} s)"
+        f"{'whole run':12} {whole:8.3f} {whole / raw:10.2f}  (best of {len(wholes)}; median "
+        f"{sorted(wholes)[len(wholes) // 2]:.3f} s)"
     )
     rtf = duration / whole
     print(f"real-time factor {rtf:.0f}x (goal >= 300x: {'met' if rtf >= 300 else 'NOT met'})")
@@ -106,7 +107,8 @@ def main() -> None:
         )
         peak = json.loads(out.stdout.strip().splitlines()[-1])["peak_mb"]
         print(
-            f"peak memory, {args.memory_minutes:g}-minute log: {peak:.0f} MB (goal < 500 MB: {'met' if peak < 500 else 'NOT met'})"
+            f"peak memory, {args.memory_minutes:g}-minute log: {peak:.0f} MB (goal < 500 MB: "
+            f"{'met' if peak < 500 else 'NOT met'})"
         )
     if tmp is not None:
         tmp.cleanup()

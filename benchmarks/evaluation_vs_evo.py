@@ -140,7 +140,8 @@ def main() -> None:
                 stats, n = theirs(evo_bin, metric, log, ref, est, flags)
                 rel = abs(mine["rmse"] - stats["rmse"]) / abs(stats["rmse"])
                 worst = max(worst, rel)
-                line += f" | evo rmse {stats['rmse']:.9g} pairs {n:5d} | rel. diff {rel:.1e}{'' if n == mine['pairs'] else ' PAIRS DIFFER'}"
+                differ = "" if n == mine["pairs"] else " PAIRS DIFFER"
+                line += f" | evo rmse {stats['rmse']:.9g} pairs {n:5d} | rel. diff {rel:.1e}{differ}"
             print(line)
         if evo_bin is not None:
             print(f"largest relative rmse difference: {worst:.1e} (goal < 1e-6)")

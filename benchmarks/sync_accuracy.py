@@ -105,7 +105,8 @@ def main() -> None:
                 f"  error {err * 1000:+6.2f} ms"
             )
     print(
-        f"  worst |error|: IMU {worst['/imu'] * 1000:.2f} ms (goal 1), lidar {worst['/odom_rf2o'] * 1000:.2f} ms (goal 3)"
+        f"  worst |error|: IMU {worst['/imu'] * 1000:.2f} ms (goal 1), lidar {worst['/odom_rf2o'] * 1000:.2f} ms "
+        "(goal 3)"
     )
 
     print("2. fused APE (run; ground truth /ground_truth)")
@@ -128,7 +129,8 @@ def main() -> None:
         base = whole_process(["-q", "info", str(long), "--json"])
         t_sync = whole_process(["-q", "sync", str(long), "--json"])
         print(
-            f"  info --json (baseline) {base:.2f} s | sync --json {t_sync:.2f} s | ratio {t_sync / base:.2f} (goal: sync < 2 s)"
+            f"  info --json (baseline) {base:.2f} s | sync --json {t_sync:.2f} s | ratio {t_sync / base:.2f} (goal: "
+            "sync < 2 s)"
         )
     if tmp is not None:
         tmp.cleanup()

@@ -72,7 +72,8 @@ TimeOffset = Annotated[
     list[str] | None,
     typer.Option(
         "--time-offset",
-        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; `ddr-replay sync` estimates them).",
+        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; "
+        "`ddr-replay sync` estimates them).",
         show_default=False,
     ),
 ]
@@ -142,7 +143,8 @@ def _print_table(s: dict) -> None:
     title = f"{s['metric'].upper()} w.r.t. {_RELATION_TEXT[s['pose_relation']]}{unit}"
     if s["metric"] == "rpe":
         st = s["settings"]
-        title += f" for delta = {st['delta']:g} ({st['delta_unit']}) using {'all' if st['all_pairs'] else 'consecutive'} pairs"
+        pairs = "all" if st["all_pairs"] else "consecutive"
+        title += f" for delta = {st['delta']:g} ({st['delta_unit']}) using {pairs} pairs"
     align = s["alignment"]
     how = {
         "none": "not aligned",

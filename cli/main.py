@@ -90,7 +90,8 @@ TimeOffsetOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--time-offset",
-        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; `ddr-replay sync` estimates them).",
+        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; "
+        "`ddr-replay sync` estimates them).",
         show_default=False,
     ),
 ]
@@ -158,7 +159,8 @@ def export(
         list[str],
         typer.Option(
             "--topic",
-            help="Topic to export, or a TF chain /tf:PARENT.CHILD (repeatable: several go into the folder -o, one file each, in one pass).",
+            help="Topic to export, or a TF chain /tf:PARENT.CHILD (repeatable: several go into the folder -o, one "
+            "file each, in one pass).",
         ),
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output file (one topic) or folder (several).")],
@@ -391,7 +393,8 @@ def simulate(
         list[str] | None,
         typer.Option(
             "--delay",
-            help="TOPIC=SECONDS: that sensor stamps its messages SECONDS late (repeatable; recorded in the scenario; the loop itself runs on true time).",
+            help="TOPIC=SECONDS: that sensor stamps its messages SECONDS late (repeatable; recorded in the scenario; "
+            "the loop itself runs on true time).",
             show_default=False,
         ),
     ] = None,
@@ -488,7 +491,8 @@ def metrics(
         float | None,
         typer.Option(
             "--max-gap",
-            help="Interpolation never bridges a ground-truth gap longer than this (s; default 3 periods of the sparser source).",
+            help="Interpolation never bridges a ground-truth gap longer than this (s; default 3 periods of the "
+            "sparser source).",
         ),
     ] = None,
     reference: Annotated[
@@ -792,7 +796,8 @@ def run(
         bool,
         typer.Option(
             "--sync",
-            help="Estimate the sensors' time offsets first (as `ddr-replay sync`) and apply the observable ones; report.md shows the table.",
+            help="Estimate the sensors' time offsets first (as `ddr-replay sync`) and apply the observable ones; "
+            "report.md shows the table.",
         ),
     ] = False,
     no_scan_odom: Annotated[
@@ -940,7 +945,8 @@ def sweep(
         best = summary["ranking"][0] if summary["ranking"] else None
         print(
             f"{summary['tasks']} tasks ({summary['ran']} run on {summary['executor']}, {summary['resumed']} resumed, "
-            f"{summary['failed']} failed) in {summary['elapsed_s']:.1f} s; wrote {output}/results.parquet and summary.md",
+            f"{summary['failed']} failed) in {summary['elapsed_s']:.1f} s; wrote {output}/results.parquet and "
+            "summary.md",
             file=sys.stderr,
         )
         if best and best["mean"] is not None:

@@ -36,7 +36,8 @@ def sync(
         list[str] | None,
         typer.Option(
             "--topics",
-            help="Topics to compare (repeatable; default: every Imu, Odometry, TwistStamped, PoseStamped topic). A TF chain: /tf:PARENT.CHILD.",
+            help="Topics to compare (repeatable; default: every Imu, Odometry, TwistStamped, PoseStamped topic). A "
+            "TF chain: /tf:PARENT.CHILD.",
             show_default=False,
         ),
     ] = None,

@@ -36,7 +36,9 @@ def tune(
         list[str] | None,
         typer.Option(
             "--params",
-            help="NAME[=LOW:HIGH], repeatable: process_noise.STATE[+STATE], initial_covariance.STATE, sensor.NAME.covariance_scale, sensor.NAME.rejection_threshold (default: what matters for the fused state).",
+            help="NAME[=LOW:HIGH], repeatable: process_noise.STATE[+STATE], initial_covariance.STATE, "
+            "sensor.NAME.covariance_scale, sensor.NAME.rejection_threshold (default: what matters for the "
+            "fused state).",
             show_default=False,
         ),
     ] = None,
@@ -44,7 +46,8 @@ def tune(
         str | None,
         typer.Option(
             "--objective",
-            help="ape, rpe (need ground truth), nis or nll (innovations only). Default: ape with ground truth, else nis.",
+            help="ape, rpe (need ground truth), nis or nll (innovations only). Default: ape with ground truth, else "
+            "nis.",
         ),
     ] = None,
     trials: Annotated[
@@ -80,7 +83,8 @@ def tune(
         ),
     ] = None,
 ) -> None:
-    """Search the EKF's process noise, sensor covariance scales (and more) for the lowest APE, RPE or innovation inconsistency."""
+    """Search the EKF's process noise, sensor covariance scales (and more) for the lowest APE, RPE or innovation
+    inconsistency."""
     from cli.main import State, _read_options
     from cli.progress import progress
     from ddr_replay import jsonio

@@ -22,9 +22,8 @@ def finite(value):
         return {k: finite(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [finite(v) for v in value]
-    if type(value).__module__ == "numpy":
-        if hasattr(value, "tolist"):
-            return finite(value.tolist())
+    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+        return finite(value.tolist())
     return value
 
 

@@ -246,7 +246,8 @@ def output_dir(
             )
             if present:
                 raise OutputError(
-                    f"output folder is not empty (it holds {', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
+                    "output folder is not empty (it holds "
+                    f"{', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
                     "pass --force to replace this command's files in it",
                     path=out,
                 )

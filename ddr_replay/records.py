@@ -352,7 +352,7 @@ class EstimateTrace:
             cols[name] = self.state[:, i]
         for i, name in enumerate(STATE_NAMES):
             cols[f"var_{name}"] = self.variance[:, i]
-        names = np.array(list(self.sensor_names) + ["predict"], dtype=object)
+        names = np.array([*self.sensor_names, "predict"], dtype=object)
         cols["sensor"] = names[self.sensor]  # -1 picks "predict"
         cols["part"] = np.array(["pose", "twist", "acceleration", "predict"], dtype=object)[self.part]
         cols["published"] = self.published

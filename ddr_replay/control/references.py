@@ -248,7 +248,8 @@ def circle_fit(
             f"r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s) leaves an RMS radial residual of {rms:.3f} m "
             f"({rel:.1%} of r), sweeps {revolutions:.2f} revolution"
             + (f", heading {heading:.3f} rad RMS off its tangent" if heading is not None else "")
-            + f"; a fit needs {FIT_RULE}. Give the reference with --reference circle:cx,cy,r,omega, file:PATH or topic:/name"
+            + f"; a fit needs {FIT_RULE}. Give the reference with --reference circle:cx,cy,r,omega, file:PATH or "
+            "topic:/name"
         )
     return fitted, quality
 

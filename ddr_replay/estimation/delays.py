@@ -133,7 +133,7 @@ def band_pass(v: np.ndarray, step_s: float) -> np.ndarray:
     """What the correlation looks at: the yaw rate smoothed over ``SMOOTH_S`` (noise) minus its
     average over ``TREND_S`` (a constant turn, a start-up step, a gyro bias): its changes. Both
     averages are centred, so the filter moves nothing in time."""
-    odd = lambda s: 2 * int(round(s / step_s / 2)) + 1  # noqa: E731
+    odd = lambda s: 2 * round(s / step_s / 2) + 1  # noqa: E731
     return _moving_average(v, odd(SMOOTH_S)) - _moving_average(v, odd(TREND_S))
 
 
@@ -159,12 +159,12 @@ def estimate_offset(ref: YawRate, sig: YawRate, *, max_offset: float = DEFAULT_M
     if len(ref) < 10 or len(sig) < 10:
         return OffsetEstimate(None, None, None, False, "too few samples")
     h = GRID_S
-    m = int(math.ceil(max_offset / h))
+    m = math.ceil(max_offset / h)
     lo, hi = max(ref.t_s[0], sig.t_s[0]), min(ref.t_s[-1], sig.t_s[-1])
-    total = int(math.floor((hi - lo) / h)) + 1 if hi > lo else 0
+    total = math.floor((hi - lo) / h) + 1 if hi > lo else 0
     # Both filtered over the whole common grid; compared away from its ends, where the averages
     # would be over fewer samples in one than in the other.
-    e = int(math.ceil(0.5 * TREND_S / h)) + m
+    e = math.ceil(0.5 * TREND_S / h) + m
     n = total - 2 * e
     overlap = max(0.0, n * h)
     if overlap < MIN_OVERLAP_S:

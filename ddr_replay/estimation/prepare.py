@@ -456,10 +456,8 @@ def prepare_imu(
             g = np.array([0.0, 0.0, cfg.gravitational_acceleration])
             has_q = ~no_orientation[ok][keep]
             Rq = matrix_from_quaternion(clean_quaternions(part.orientation[keep]))
-            if sensor.relative:
-                g_s = (np.swapaxes(Rq, 1, 2) @ g) @ R_bi  # R_t^-1 R(q)^-1 g
-            else:
-                g_s = np.swapaxes(Rq, 1, 2) @ g  # R(q)^-1 g, in the IMU frame
+            # relative: R_t^-1 R(q)^-1 g; else R(q)^-1 g, in the IMU frame
+            g_s = (np.swapaxes(Rq, 1, 2) @ g) @ R_bi if sensor.relative else np.swapaxes(Rq, 1, 2) @ g
             a[has_q] -= g_s[has_q]  # in the IMU frame, before rotating (docs/robot_localization.md 3.5)
             gravity_from_state = ~has_q  # no orientation: the engine removes R(state)^T g
         cov = _override(part.linear_acceleration_covariance[keep].copy(), sensor, slice(12, 15))

@@ -415,7 +415,7 @@ def control_inputs(cfg: EkfConfig, commands: rec.TwistSamples, schedule: Schedul
     command = np.zeros((len(schedule), 6))
     valid = j >= 0
     age = np.where(valid, schedule.t_ns - t_cmd[np.maximum(j, 0)], np.iinfo(np.int64).max)
-    fresh = valid & (age < int(round(c.timeout * 1e9)))
+    fresh = valid & (age < round(c.timeout * 1e9))
     command[fresh] = values[j[fresh]]
     return ControlInputs(
         command,

@@ -77,7 +77,7 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
     if not order.size:
         return Schedule(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, bool))
     period = 1e9 / cfg.frequency
-    timeout = int(round(cfg.timeout_s * 1e9))
+    timeout = round(cfg.timeout_s * 1e9)
     start = int(arrival[by_arrival[0]])
     end = int(max(arrival[order].max(), meas.t_ns[order].max())) + int(period)
     queue: list[tuple[int, int]] = []  # (fusion rank, row)
@@ -87,7 +87,7 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
     published = None
     k = 0
     while True:
-        tick = start + int(round(k * period))
+        tick = start + round(k * period)
         if tick > end and not queue:
             break
         k += 1

@@ -1,8 +1,8 @@
 """The EKF over a long log in bounded memory: fed window by window of log time, it fuses each batch
 as soon as no later message can be stamped before it, and keeps only what the later stages use.
 
-It gives the whole-log replay's (``replay_ekf``) result on the whole log (the same measurements in the same order through the
-same kernel: a test holds the states to it bit for bit) for the replays that need no view of the
+It gives the whole-log replay's (``replay_ekf``) result on the whole log (the same measurements in the same order
+through the same kernel: a test holds the states to it bit for bit) for the replays that need no view of the
 whole log at once: stamp order (no timer emulation), no use_control, no faults. ``windowed_reason``
 says why a configuration needs the whole log.
 
@@ -15,6 +15,7 @@ over the topics that still have messages to come, is final.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable, Mapping, Sequence
 
@@ -37,7 +38,7 @@ from ddr_replay.estimation.streaming import StreamingEkf
 from ddr_replay.scenario.ekf_config import EkfConfig
 
 
-class WholeLogNeeded(Exception):
+class WholeLogNeeded(Exception):  # noqa: N818 - a signal to fall back, not an error
     """Raised before the first batch when the log turns out to need the whole-log replay (its sensor
     topics stamp in different clocks, which the whole-log read reconciles over the whole log)."""
 
@@ -119,7 +120,7 @@ class WindowedEkf:
         if any(off is None for off in self._offsets.values()):
             raise WholeLogNeeded("a sensor topic is not ordered by its header stamps")
         offsets = sorted(self._offsets.values())
-        if any(b - a > clock.DOMAIN_TOLERANCE_NS // 2 for a, b in zip(offsets, offsets[1:], strict=False)):
+        if any(b - a > clock.DOMAIN_TOLERANCE_NS // 2 for a, b in itertools.pairwise(offsets)):
             raise WholeLogNeeded("the sensor topics stamp in different clocks")
 
     def _arrivals(self, topic: str, series: rec.TimeSeries) -> rec.TimeSeries:

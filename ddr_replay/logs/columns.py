@@ -37,7 +37,7 @@ _PRIMITIVES: dict[str, tuple[str, int]] = {
 BASE, NAME, ARRAY, SEQUENCE = 1, 2, 3, 4  # rosbags' Nodetype values
 
 
-class _NoPlan(Exception):
+class _NoPlan(Exception):  # noqa: N818 - a signal to fall back, not an error
     """The sample cannot be laid out (unsupported field type, or the walk disagrees with its length)."""
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 from collections.abc import Callable, Iterator, Sequence
@@ -96,10 +97,8 @@ class Log:
 
     def close(self) -> None:
         for s in self._storages:
-            try:
+            with contextlib.suppress(Exception):  # closing must not hide the real error
                 s.close()
-            except Exception:  # closing must not hide the real error
-                pass
         self._storages = []
         self._records.clear()
         if self._tmp is not None:
@@ -538,7 +537,7 @@ class Log:
         """Run ``fn(storage)``; with --salvage, a storage found damaged mid-read is salvaged and retried."""
         try:
             return fn(self._storages[i])
-        except LogDamagedError:
+        except LogDamagedError as err:
             if not self.options.salvage or self._storages[i].salvage_note:
                 raise
             damaged = self._storages[i]
@@ -549,7 +548,7 @@ class Log:
             if sum(s.quick_stats()[0] for s in self._storages) == 0:
                 raise LogDamagedError(
                     f"--salvage recovered no message: {salvaged.path.name}: {salvaged.salvage_note}", path=self.path
-                )
+                ) from err
             log.warning("%s: --salvage %s: %s", self.path, salvaged.path.name, salvaged.salvage_note)
             return fn(salvaged)
 

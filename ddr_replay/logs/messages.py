@@ -26,7 +26,7 @@ class MessageFactory:
         return self._t("builtin_interfaces/msg/Time")(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
 
     def header(self, stamp_ns: int, frame_id: str, seq: int = 0):
-        H = self._t("std_msgs/msg/Header")
+        H = self._t("std_msgs/msg/Header")  # noqa: N806 - a message class
         if self.ros1:
             return H(seq=seq, stamp=self.time(stamp_ns), frame_id=frame_id)
         return H(stamp=self.time(stamp_ns), frame_id=frame_id)

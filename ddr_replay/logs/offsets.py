@@ -53,6 +53,6 @@ def shifted(series: rec.TimeSeries, seconds: float) -> rec.TimeSeries:
     """``series`` with every time moved by ``-seconds`` (zero header stamps stay zero: no stamp)."""
     if not seconds or len(series) == 0:
         return series
-    d = int(round(seconds * 1e9))
+    d = round(seconds * 1e9)
     header = np.where(series.header_ns != 0, series.header_ns - d, 0)
     return dataclasses.replace(series, header_ns=header, log_ns=series.log_ns - d, t_ns=series.t_ns - d)

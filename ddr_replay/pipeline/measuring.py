@@ -147,10 +147,8 @@ def tracking_of(
         raise UsageError(f"--velocity-error {velocity_error!r}: choose inner or feedforward")
     tr = res.trace
     pose, ref = tr.state[:, :3], tr.reference[:, :3]
-    if velocity_error == "inner":
-        vel = tr.v_tilde  # v - v_c: the inner loop's error (the paper's E_v, E_omega)
-    else:
-        vel = tr.state[:, 3:5] - tr.reference[:, 3:5]  # against the feed-forward v_d, omega_d
+    # inner: v - v_c, the inner loop's error (the paper's E_v, E_omega); else against the feed-forward v_d, omega_d
+    vel = tr.v_tilde if velocity_error == "inner" else tr.state[:, 3:5] - tr.reference[:, 3:5]
     omega = res.summary["parameters"]["reference"].get("omega")
     err = tracking_errors(pose, ref, vel)
     window = steady_state_window(

@@ -11,7 +11,8 @@ A run configuration (``--config run.toml``; TOML, YAML or the ``config.json`` a 
 [run]
 ekf_preset = "paper"            # or ekf_config = "ekf.yaml" (robot_localization or native); or an [ekf] table
 controller_preset = "create3"   # default: the log's scenario
-reference = "circle:0,0.5,0.5,0.5"   # default: the log's scenario (none: no tracking metrics); "fit": a circle fitted to the path
+reference = "circle:0,0.5,0.5,0.5"   # default: the log's scenario (none: no tracking metrics);
+                                     # "fit": a circle fitted to the path
 truth = "/ground_truth"         # pose topic the estimation errors are taken against (default: the ground_truth role)
 engine = "fast"
 recording = true
@@ -298,7 +299,7 @@ def replay(
     track_topics = [
         role_map.get(r) for r in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom", "imu", "cmd_vel")
     ]
-    tracks = Tracks(log, track_topics + [cfg.truth])
+    tracks = Tracks(log, [*track_topics, cfg.truth])
     ekf_run = None
     from ddr_replay.pipeline.scanning import lidar_from_scans
 
@@ -652,7 +653,8 @@ def report(s: dict) -> str:
             f"conversion, {c['ticks']} ticks at {c['tick_rule']}, on the {c['state']} state.",
             "",
             f"Command reconstruction against the logged commands: v RMSE {_fmt(err['v_rmse'], 6)} m/s (max "
-            f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max {_fmt(err['omega_max'], 6)}), "
+            f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max "
+            f"{_fmt(err['omega_max'], 6)}), "
             f"lag {_fmt(err['lag_s'], 3)} s.",
             "",
         ]

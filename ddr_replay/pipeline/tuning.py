@@ -1,9 +1,9 @@
 """tune: the EKF's noise settings searched offline (``batch.tuning``), written as a robot_localization
 parameter file and as a native one.
 
-Every trial is one configuration measured on every training log (``pipeline.trials``, the objectives ``estimation.tuning``'s); the
-objective is the mean over them. Trials run in batches through the batch layer's workers (this
-process, local processes, or Dask), each worker keeping the logs it prepared open, and each
+Every trial is one configuration measured on every training log (``pipeline.trials``, the objectives
+``estimation.tuning``'s); the objective is the mean over them. Trials run in batches through the batch layer's
+workers (this process, local processes, or Dask), each worker keeping the logs it prepared open, and each
 finished (trial, log) is appended to ``tasks.jsonl`` so that a rerun with the same settings resumes:
 the seeded sampler asks the same points again and the recorded ones are not re-evaluated.
 
@@ -253,10 +253,12 @@ def _before_after(pool, native, space, values, logs_, objectives, options, roles
 def _summary(objective, space, records, chosen, both, paths, held, start_point, search_s, evaluated, executor, notes):
     n = len(paths)
     train, hold = both[:n], both[n:]
-    per_log = lambda pairs, logs_: [
-        {"log": str(p), "before": _clean(b), "after": _clean(a)}  # noqa: E731
-        for p, (b, a) in zip(logs_, pairs, strict=True)
-    ]
+
+    def per_log(pairs, logs_):
+        return [
+            {"log": str(p), "before": _clean(b), "after": _clean(a)} for p, (b, a) in zip(logs_, pairs, strict=True)
+        ]
+
     return {
         "objective": objective,
         "before": _mean([b[objective] for b, _a in train]),

@@ -47,7 +47,9 @@ class ScanOdometryConfig:
     min_inliers: int = 20
     max_iterations: int = 12
     max_gap_s: float = 2.0  # past this the constant-velocity prior is not trusted: predict no motion
-    deskew: bool = False  # undo the motion during a scan (beam times from time_increment), at the last velocity: off, it made drive_square worse
+    # undo the motion during a scan (beam times from time_increment), at the last velocity: off, it made
+    # drive_square worse
+    deskew: bool = False
 
 
 @dataclass

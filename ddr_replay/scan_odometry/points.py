@@ -55,7 +55,7 @@ def deskew(points: np.ndarray, times: np.ndarray, velocity: np.ndarray) -> np.nd
 
 def all_scan_points(scans: ScanSamples, valid: np.ndarray, mount: tuple[np.ndarray, np.ndarray] | None):
     """``scan_points(..., with_times=True)`` of every scan, computed at once: a list of (points, times)."""
-    n, k = scans.ranges.shape
+    n, _k = scans.ranges.shape
     rows, j = np.nonzero(valid)
     r = scans.ranges[rows, j].astype(float)
     a = scans.angle_min[rows] + j * scans.angle_increment[rows]

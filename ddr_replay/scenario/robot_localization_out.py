@@ -98,7 +98,14 @@ def to_robot_localization(
     def put(key: str, value, old=None, has_old: bool = False) -> None:
         note = ""
         if has_old and _value(old) != _value(value):
-            note = f"  # was {'no gate (inf)' if isinstance(old, float) and math.isinf(old) else _value(old) if old is not None else 'unset'}"
+            was = (
+                "no gate (inf)"
+                if isinstance(old, float) and math.isinf(old)
+                else _value(old)
+                if old is not None
+                else "unset"
+            )
+            note = f"  # was {was}"
         lines.append(f"    {key}: {_value(value)}{note}")
 
     def old(attr: str):

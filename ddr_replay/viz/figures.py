@@ -118,7 +118,7 @@ def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
 
     path = Path(path)
     fmt = fmt or (path.suffix.lstrip(".").lower() or "png")
-    if fmt not in FORMATS + ("svg",):
+    if fmt not in (*FORMATS, "svg"):
         from ddr_replay.errors import UsageError
 
         raise UsageError(f"--plot {path}: the suffix picks the format; use .png, .pdf or .svg")
@@ -140,10 +140,8 @@ def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
     plane = ev.settings.project_to_plane or "xy"
     i, j = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}[plane]
     ax_xy.plot(*_thin(ev.ref.position[:, i], ev.ref.position[:, j]), "--", color="0.5", lw=1.0, label="reference")
-    if err.metric == "ape":
-        pos = ev.est.position
-    else:  # an RPE value belongs to the second pose of its pair
-        pos = ev.est.position[err.pair_index[:, 1]]
+    # an RPE value belongs to the second pose of its pair
+    pos = ev.est.position if err.metric == "ape" else ev.est.position[err.pair_index[:, 1]]
     px, py, c = _thin(pos[:, i], pos[:, j], err.errors)
     sc = ax_xy.scatter(px, py, c=c, s=4, cmap="viridis", label="estimate")
     fig.colorbar(sc, ax=ax_xy, label=label)

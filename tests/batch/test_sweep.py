@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -147,7 +148,7 @@ def test_sweep_resumes_where_it_stopped(local_sweep, tmp_path):
 
 def test_a_failing_task_does_not_stop_the_sweep(tmp_path):
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(open(SOFT_FBL, "rb").read()[:700_000])  # truncated: its index is gone
+    cut.write_bytes(Path(SOFT_FBL).read_bytes()[:700_000])  # truncated: its index is gone
     grid = tmp_path / "grid.yaml"
     grid.write_text("grid:\n  ekf.sensor.wheel.covariance_scale: [1.0, 10.0]\n")
     summary = pipeline.sweep([cut, SOFT_FBL], grid, tmp_path / "out", workers=1)

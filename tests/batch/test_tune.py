@@ -71,7 +71,7 @@ def test_native_file_repeats_the_reported_ape_through_run(tuned, tmp_path):
 
 
 def test_seeded_and_resumable(tuned, tmp_path):
-    out, s = tuned
+    _out, s = tuned
     again = run("tune", LOG, "-o", tmp_path / "b", "--trials", 8, "--seed", 3, "--workers", 2, "--json")
     assert again.exit_code == 0, again.stderr
     other = json.loads(again.stdout)

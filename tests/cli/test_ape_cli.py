@@ -54,7 +54,7 @@ def tf_log(tmp_path_factory):
             w.write("/tf", t + 1000, f.tf_message([f.transform_stamped(t, "odom", "base_footprint", tuple(m[:3]), q)]))
             lifted = m[:3] + geometry.rotate(np.array(q), np.array([0.0, 0.0, LIFT]))
             w.write("/truth", t + 2000, f.pose_stamped(t, tuple(lifted), q, frame_id="odom"))
-            w.write("/odom", t + 3000, f.odometry(t, position=tuple(lifted + [0.1, 0.0, 0.2]), orientation=q))
+            w.write("/odom", t + 3000, f.odometry(t, position=tuple(lifted + np.array([0.1, 0.0, 0.2])), orientation=q))
     return path
 
 
@@ -120,7 +120,7 @@ def test_export_tf_chain_round_trips_through_tum_csv_and_parquet(tf_log, tmp_pat
         out = tmp_path / f"base_link.{fmt}"
         result = run("export", tf_log, "--topic", "/tf:odom.base_link", "-o", out)
         assert result.exit_code == 0, result.output
-    t, pos, q = read_tum(tmp_path / "base_link.tum")
+    t, pos, _q = read_tum(tmp_path / "base_link.tum")
     assert t.size == N and t[1] - t[0] == pytest.approx(0.05)
     expected = np.array([motion(i)[:3] for i in range(N)])
     expected[:, 2] += 0  # the lift along the tilted z axis:

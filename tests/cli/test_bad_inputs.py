@@ -146,7 +146,7 @@ def outcomes(tmp_path_factory):
 
 @pytest.mark.parametrize(("index", "case"), list(enumerate(CASES)), ids=[_id(c) for c in CASES])
 def test_bad_input(outcomes, index, case):
-    args, code, fragment = case
+    _args, code, fragment = case
     proc = outcomes[index]
     assert "Traceback" not in proc.stderr, proc.stderr
     assert proc.returncode == code, (proc.returncode, proc.stderr[-800:])

@@ -30,7 +30,7 @@ def case(tmp_path):
 
 
 def test_json_summary(case):
-    tmp, log, cfg, t = case
+    _tmp, log, cfg, t = case
     result = run("ekf", log, "--config", cfg, "--json")
     assert result.exit_code == 0, result.stderr
     data = json.loads(result.stdout)

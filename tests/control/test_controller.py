@@ -19,7 +19,7 @@ def test_kanayama_errors_vanish_on_the_reference():
     ctrl = IntelligentController(CREATE3, circle)
     for t in (0.0, 1.3, 7.7):
         r = circle.at(t)
-        ref, e_x, e_y, e_th, v_c = ctrl.outer(t, float(r.x), float(r.y), float(r.theta))
+        _ref, e_x, e_y, e_th, v_c = ctrl.outer(t, float(r.x), float(r.y), float(r.theta))
         assert abs(e_x) < 1e-12 and abs(e_y) < 1e-12 and abs(e_th) < 1e-12
         np.testing.assert_allclose(v_c, [0.25, 0.5], atol=1e-12)  # v_d = r |w|, omega_d = w
 

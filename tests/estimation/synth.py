@@ -64,7 +64,7 @@ def odom_stream(
     )
     out = []
     for i, t in enumerate(times_s):
-        stamp = T0 + int(round(t * 1e9))
+        stamp = T0 + round(t * 1e9)
         out.append(
             (
                 stamp + latency_ns,
@@ -109,7 +109,7 @@ def imu_stream(
     )
     out = []
     for i, t in enumerate(times_s):
-        stamp = T0 + int(round(t * 1e9))
+        stamp = T0 + round(t * 1e9)
         out.append(
             (
                 stamp + latency_ns,

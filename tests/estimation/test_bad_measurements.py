@@ -49,7 +49,7 @@ def _log(path, odom_edits=None, imu_edits=None, inf_cov_at=None, skip_odom=(), s
     if inf_cov_at is not None:  # one message whose x variance is inf
         cov = COV6.copy()
         cov[0] = INF
-        stamp = T0 + int(round(T_ODOM[inf_cov_at] * 1e9))
+        stamp = T0 + round(T_ODOM[inf_cov_at] * 1e9)
         odom[inf_cov_at] = (
             odom[inf_cov_at][0],
             factory().odometry_2d(
@@ -181,11 +181,11 @@ def test_stamps_going_backwards_are_counted_and_said(tmp_path, cfg):
     keeps the first only; the count and a warning say so instead of a quiet "rejected 0"."""
     f = factory()
     odom = []
-    for i, t in enumerate(T_ODOM):
-        stamp = T0 + int(round((10.0 - t) * 1e9))
+    for t in T_ODOM:
+        stamp = T0 + round((10.0 - t) * 1e9)
         odom.append(
             (
-                T0 + int(round(t * 1e9)),
+                T0 + round(t * 1e9),
                 f.odometry_2d(stamp, 0.0, 0.0, 0.0, 0.2, 0.0, pose_covariance=COV6, twist_covariance=COV6),
                 "nav_msgs/msg/Odometry",
             )

@@ -169,7 +169,8 @@ def test_first_measurement_initialises_only_what_it_measures(tmp_path):
     run = replay(
         tmp_path,
         {"/odom": odom_stream(t, x=2.0, y=3.0, yaw=0.5)},
-        f"odom0: /odom\nodom0_config: {config(['x', 'y', 'yaw'])}\ninitial_state: [0.0, 0.0, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+        f"odom0: /odom\nodom0_config: {config(['x', 'y', 'yaw'])}\ninitial_state: [0.0, 0.0, 9.0, 0.0, 0.0, 0.0, "
+        "0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
     )
     first = run.result.x[0]
     np.testing.assert_allclose(first[[0, 1, 5]], [2.0, 3.0, 0.5])

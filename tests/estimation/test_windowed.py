@@ -82,7 +82,7 @@ def test_late_stamps_out_of_order_arrivals_and_gaps(tmp_path):
     times = [s for s in np.arange(3.0, 12.0, 0.1) if not 6.0 <= s < 8.0]
     vo = []
     for s in times:
-        stamp = synth.T0 + int(round(s * 1e9))
+        stamp = synth.T0 + round(s * 1e9)
         vo.append(
             (
                 stamp + 30_000_000,

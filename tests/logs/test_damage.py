@@ -40,7 +40,7 @@ def truncate(path, fraction: float) -> None:
 def test_truncated_file_is_a_clear_error(tmp_path, storage, suffix):
     path = write_create3_log(tmp_path / f"run{suffix}", storage, n=N)
     truncate(path, 0.6)
-    with pytest.raises(LogDamagedError, match="damaged or truncated.*--salvage") as err:
+    with pytest.raises(LogDamagedError, match=r"damaged or truncated.*--salvage") as err:
         pipeline.info(path)
     assert storage_file(path).name in str(err.value)
 
@@ -89,7 +89,7 @@ def test_flipped_bytes_in_a_checksummed_chunk_are_detected(tmp_path):
     # A chunk that fails its checksum is dropped whole: here that is every message.
     with (
         open_log(path, ReadOptions(salvage=True)) as log,
-        pytest.raises(LogDamagedError, match="beyond salvage.*checksum"),
+        pytest.raises(LogDamagedError, match=r"beyond salvage.*checksum"),
     ):
         log.read("/odom")
 
@@ -131,7 +131,7 @@ def test_missing_path(tmp_path):
 
 def test_folder_without_storage(tmp_path):
     (tmp_path / "empty_folder").mkdir()
-    with pytest.raises(LogError, match="no metadata.yaml"):
+    with pytest.raises(LogError, match=r"no metadata\.yaml"):
         pipeline.info(tmp_path / "empty_folder")
 
 

@@ -61,7 +61,7 @@ def test_rows_with_other_frame_ids_form_their_own_groups():
 def test_same_length_but_different_strings_are_split_by_content():
     msgs = [F.odometry(0, frame_id=name, position=(k, 0, 0)) for k, name in enumerate(["odom", "map1", "odom"])]
     data = [serialize(m, "nav_msgs/msg/Odometry") for m in msgs]
-    (group,), rest = decode_bulk(decoder("nav_msgs/msg/Odometry"), data)
+    (group,), _rest = decode_bulk(decoder("nav_msgs/msg/Odometry"), data)
     assert list(group.columns["header.frame_id"]) == ["odom", "map1", "odom"]
 
 

@@ -111,9 +111,8 @@ def test_5_service_event_topics_are_skipped(tmp_path):
             )
             w.write(c2, T0 + i * DT + 1, b"\x00\x01\x00\x00" + bytes(24))
     # The peer refuses the whole log because of the service-event connection ...
-    with pytest.raises(Exception):  # noqa: B017 - whichever rosbags raises
-        with AnyReader([path]) as reader:
-            list(reader.messages())
+    with pytest.raises(Exception), AnyReader([path]) as reader:  # noqa: B017 - whichever rosbags raises
+        list(reader.messages())
     # ... this reader reports the topic and reads the rest.
     topics = {t["name"]: t for t in pipeline.info(path)["topics"]}
     assert topics["/add_two_ints/_service_event"]["decodable"] is False

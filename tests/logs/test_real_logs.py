@@ -99,7 +99,7 @@ def test_comprobo_standard_topics_read_and_custom_topic_errors(shared_data):
         cmd = log.read("/cmd_vel")
         assert len(odom) == 194 and len(cmd) == 365
         assert cmd.time_source == "log"  # Twist has no header
-        with pytest.raises(TopicError, match="neato2_interfaces/msg/Accel.*--msg-path"):
+        with pytest.raises(TopicError, match=r"neato2_interfaces/msg/Accel.*--msg-path"):
             log.read("/accel")
 
 

@@ -30,7 +30,7 @@ def test_constant_offset_gives_that_constant():
     ref = ref_arrays(T)
     state = ref - np.array([0.03, -0.02, 0.05])
     w = steady_state_window(T, omega=0.5)
-    m = tracking_metrics(T, state, ref, np.zeros((T.size, 2)) + [0.01, -0.02], w)
+    m = tracking_metrics(T, state, ref, np.zeros((T.size, 2)) + np.array([0.01, -0.02]), w)
     assert m["E_x"].rmse == pytest.approx(0.03) and m["E_x"].mean == pytest.approx(0.03) and m["E_x"].std < 1e-12
     assert m["E_y"].rmse == pytest.approx(0.02) and m["E_y"].mean == pytest.approx(-0.02)
     assert m["E_theta"].rmse == pytest.approx(0.05)
@@ -118,7 +118,7 @@ def test_table_layout_and_change():
     assert render(table, "csv").splitlines()[0] == "metric,baseline,candidate,change_pct"
     assert "\\begin{tabular}" in render(table, "latex")
     assert json.loads(render(table, "json"))["rows"][0]["metric"] == "E_x"
-    two = build_table(base * 2, cand + [{**cand[0], "E_x": 0.0238}])
+    two = build_table(base * 2, [*cand, {**cand[0], "E_x": 0.0238}])
     assert two["rows"][0]["candidate"] == pytest.approx(0.0188) and two["rows"][0]["candidate_std"] == pytest.approx(
         0.005
     )

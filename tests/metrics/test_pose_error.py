@@ -56,7 +56,7 @@ def test_sim3_alignment_recovers_the_scale():
 
 def test_unaligned_ape_of_a_constant_offset_is_the_offset_in_3d():
     ref = helix()
-    est = PoseTrajectory.of("est", ref.t_s, ref.position + [0.0, 0.0, 0.7], ref.orientation)
+    est = PoseTrajectory.of("est", ref.t_s, ref.position + np.array([0.0, 0.0, 0.7]), ref.orientation)
     ev = evaluate_ape(ref, est)
     assert ev.errors.stats.rmse == pytest.approx(0.7, abs=1e-12)  # z is compared, not dropped
     assert ev.dimension == "3-D"

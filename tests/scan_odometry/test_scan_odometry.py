@@ -95,7 +95,7 @@ def test_invalid_ranges_are_left_out():
 
 
 def test_a_scan_with_too_few_beams_is_skipped():
-    t_ns, poses, scans = scans_of("straight", 4)
+    _t_ns, _poses, scans = scans_of("straight", 4)
     r = scans.ranges.copy()
     r[10] = np.inf
     res = scan_odometry(dataclasses.replace(scans, ranges=r))
@@ -157,7 +157,7 @@ def test_laser_scan_reads_as_scan_samples(tmp_path):
 
 
 def test_cli_json_and_outputs(tmp_path):
-    t_ns, poses = _write_scan_log(tmp_path / "log")
+    _t_ns, poses = _write_scan_log(tmp_path / "log")
     out = tmp_path / "traj.tum"
     r = runner.invoke(
         app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--json", "--write-log", str(tmp_path / "with")]
@@ -263,8 +263,8 @@ def test_drive_square_covariance_is_found_over_confident_and_not_fused():
         assert res.covariance_scale > MAX_COVARIANCE_SCALE
 
         class _Cfg:
-            sensors = [type("S", (), {"topic": "role:lidar_odom"})()]
+            sensors = (type("S", (), {"topic": "role:lidar_odom"})(),)
             base_link_frame, world = "base_link", "odom"
 
-        roles, extra, info = lidar_from_scans(log, _Cfg(), RoleMap({}, {}))
+        _roles, extra, info = lidar_from_scans(log, _Cfg(), RoleMap({}, {}))
     assert extra == {} and info["fused"] is False and "NOT fused" in info["note"]

@@ -82,18 +82,11 @@ def test_sign_end_to_end(delayed):
     again = cli("sync", delayed, "--json", *flags)
     r = rows(json.loads(again.output))
     assert abs(r["/imu"]["offset_s"]) < 0.001 and abs(r["/odom_rf2o"]["offset_s"]) < 0.001
-    ape = lambda *extra: json.loads(
-        cli(
-            "ape",
-            delayed,
-            "/ground_truth",
-            "/odom_rf2o",
-            "--association",
-            "interpolate",  # noqa: E731
-            "--json",
-            *extra,
-        ).output
-    )["rmse"]
+
+    def ape(*extra):
+        out = cli("ape", delayed, "/ground_truth", "/odom_rf2o", "--association", "interpolate", "--json", *extra)
+        return json.loads(out.output)["rmse"]
+
     assert ape("--time-offset", f"/odom_rf2o={found['/odom_rf2o']}") < ape()
     # and the wrong sign makes it worse
     assert ape("--time-offset", f"/odom_rf2o={-found['/odom_rf2o']}") > ape()

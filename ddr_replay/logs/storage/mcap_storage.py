@@ -259,7 +259,7 @@ def is_ros2_profile(path: Path) -> bool:
         return True  # let the fast reader report the damage
 
 
-class _Cut(Exception):
+class _Cut(Exception):  # noqa: N818 - a signal to stop reading, not an error
     pass
 
 

@@ -99,7 +99,7 @@ class Rosbag1Storage:
         self._reader.close()
 
 
-class _Truncated(Exception):
+class _Truncated(Exception):  # noqa: N818 - a signal to stop reading, not an error
     pass
 
 
