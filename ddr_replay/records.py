@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Literal, Self, get_args
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self, get_args
 
 import numpy as np
 
@@ -58,7 +58,8 @@ class TimeSeries:
         first = parts[0]
         if len(parts) == 1:
             return first
-        changes = {
+        # Any: dataclasses.replace checks keyword types per field, which a name held in a str can't show.
+        changes: dict[str, Any] = {
             f.name: np.concatenate([getattr(p, f.name) for p in parts])
             for f in dataclasses.fields(first)
             if isinstance(getattr(first, f.name), np.ndarray)

@@ -53,14 +53,15 @@ def matching_indices(short: np.ndarray, long: np.ndarray, max_diff: float) -> tu
     if short.size == 0 or long.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     if np.any(np.diff(long) < 0):  # unsorted stamps: the nearest by exhaustive search, first on ties
-        rows, best = [], []
+        rows: list[int] = []
+        nearest: list[int] = []
         for i, s in enumerate(short):
             d = np.abs(long - s)
             j = int(np.argmin(d))
             if d[j] <= max_diff:
                 rows.append(i)
-                best.append(j)
-        return np.asarray(rows, np.int64), np.asarray(best, np.int64)
+                nearest.append(j)
+        return np.asarray(rows, np.int64), np.asarray(nearest, np.int64)
     inside = (short >= long[0] - max_diff) & (short <= long[-1] + max_diff)
     idx = np.minimum(np.searchsorted(long, short, side="right"), long.size - 1)
     diff_ub = long[idx] - short

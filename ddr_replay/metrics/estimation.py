@@ -14,7 +14,7 @@ data were planar or projected. Yaw and velocity errors are the planar heading an
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, get_args
+from typing import Literal, cast, get_args
 
 import numpy as np
 
@@ -59,7 +59,9 @@ def _finite_rows(traj: Trajectory) -> np.ndarray:
 
 
 def _take(traj: Trajectory, rows: np.ndarray) -> Trajectory:
-    pick = lambda a: None if a is None else np.asarray(a)[rows]  # noqa: E731
+    def pick(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else np.asarray(a)[rows]
+
     return Trajectory(
         traj.t_ns[rows], traj.x[rows], traj.y[rows], traj.yaw[rows], pick(traj.v), pick(traj.omega), pick(traj.z)
     )
@@ -111,11 +113,18 @@ def estimation_errors(
     t_pair = est.t_ns[rows].astype(float)  # interpolate: the reference sampled at these
     if a.method == "nearest":
         ref_rows = a.ref_index
-        at = lambda arr: None if arr is None else np.asarray(arr)[ref_rows]  # noqa: E731
+
+        def at(arr: np.ndarray | None) -> np.ndarray | None:
+            return None if arr is None else np.asarray(arr)[ref_rows]
+
         ref_yaw = gt.yaw[ref_rows]
     else:
-        at = lambda arr: None if arr is None else np.interp(t_pair, t_gt, arr)  # noqa: E731
-        ref_yaw = geometry.wrap_angle(np.interp(t_pair, t_gt, gt_yaw))
+
+        def at(arr: np.ndarray | None) -> np.ndarray | None:
+            return None if arr is None else np.interp(t_pair, t_gt, arr)
+
+        # geometry.wrap_angle is typed ``np.ndarray | float``: an array in, an array out.
+        ref_yaw = cast(np.ndarray, geometry.wrap_angle(np.interp(t_pair, t_gt, gt_yaw)))
     out = {
         "associated": int(a.pairs),
         "alignment": alignment,
@@ -131,7 +140,7 @@ def estimation_errors(
         },
         "ape_translation_rmse": ev.errors.stats.rmse,
         "position": Stats.of(ev.errors.errors).to_json(),
-        "yaw": Stats.of(geometry.wrap_angle(est.yaw[rows] + angle - ref_yaw)).to_json(),
+        "yaw": Stats.of(cast(np.ndarray, geometry.wrap_angle(est.yaw[rows] + angle - ref_yaw))).to_json(),
     }
     ref_v, ref_w = at(gt.v), at(gt.omega)
     if est.v is not None and ref_v is not None:

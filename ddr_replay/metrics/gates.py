@@ -46,7 +46,7 @@ def parse_gate(text: str) -> Gate:
     return Gate(m.group(1), m.group(2), bound, text)
 
 
-def _name(value) -> str:
+def _name(value: object) -> str:
     if value is None:
         return "missing (null)"
     if isinstance(value, float) and math.isnan(value):

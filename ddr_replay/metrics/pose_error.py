@@ -84,10 +84,13 @@ def _check_relation(relation: str) -> None:
 
 def _relation_errors(E: np.ndarray, relation: str) -> np.ndarray:
     """Errors of (k, 4, 4) error poses under a rotation or full relation."""
+    norms: np.ndarray  # np.linalg.norm's stubs type an axis-wise norm as a scalar or Any
     if relation == "rot_part":
-        return np.linalg.norm(E[:, :3, :3] - np.eye(3), axis=(1, 2))
+        norms = np.linalg.norm(E[:, :3, :3] - np.eye(3), axis=(1, 2))
+        return norms
     if relation == "full":
-        return np.linalg.norm(E - np.eye(4), axis=(1, 2))
+        norms = np.linalg.norm(E - np.eye(4), axis=(1, 2))
+        return norms
     angle = rotation_angles(E[:, :3, :3])
     return np.rad2deg(angle) if relation == "angle_deg" else angle
 
@@ -147,7 +150,7 @@ def _pairs_by_angle(traj: PoseTrajectory, delta: float, tol: float, degrees: boo
     if not all_pairs:
         steps = rotation_angles(np.einsum("nji,njk->nik", R[:-1], R[1:]))
         return _consecutive_by_accumulation(steps, delta_r)
-    pairs = []
+    pairs: list[tuple[int, int]] = []
     for i in range(len(traj) - 1):  # the direct angle between pose i and every later pose
         ang = rotation_angles(np.einsum("ji,njk->nik", R[i], R[i + 1 :]))
         j = np.flatnonzero((ang >= delta_r - tol_r) & (ang <= delta_r + tol_r)) + i + 1

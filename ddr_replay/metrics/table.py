@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -24,7 +25,7 @@ LABELS = {
 FORMATS = ("markdown", "csv", "latex", "json")
 
 
-def build_table(baseline: list[dict], candidate: list[dict], *, labels=("FBL", "Intelligent")) -> dict:
+def build_table(baseline: list[dict], candidate: list[dict], *, labels: Sequence[str] = ("FBL", "Intelligent")) -> dict:
     """``baseline`` / ``candidate``: metric results (``E_x`` ... as RMSE numbers), one per run."""
     rows = []
     for name in ROWS:
@@ -91,6 +92,9 @@ def render(table: dict, fmt: str) -> str:
         lines += ["\\hline", "\\end{tabular}"]
         return "\n".join(lines) + "\n"
     widths = [max(len(h), *(len(row[i]) for row in body)) for i, h in enumerate(head)]
-    fmt_row = lambda cells: "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"  # noqa: E731
+
+    def fmt_row(cells: tuple[str, ...]) -> str:
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
     lines = [fmt_row(head), "|" + "|".join("-" * (w + 2) for w in widths) + "|"] + [fmt_row(r) for r in body]
     return "\n".join(lines) + "\n"

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddr_replay.geometry import wrap_angle
+from ddr_replay.metrics.windows import Window
 
 ROWS = ("E_x", "E_y", "E_theta", "E_v", "E_omega")
 
@@ -58,7 +59,7 @@ def tracking_errors(state: np.ndarray, reference: np.ndarray, velocity_error: np
 
 
 def tracking_metrics(
-    t_s: np.ndarray, state: np.ndarray, reference: np.ndarray, velocity_error: np.ndarray, window
+    t_s: np.ndarray, state: np.ndarray, reference: np.ndarray, velocity_error: np.ndarray, window: Window
 ) -> dict[str, Stats]:
     """Stats of every error over ``window``."""
     m = window.mask(np.asarray(t_s, float))

@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ddr_replay.errors import UsageError
 from ddr_replay.records import stamps_s  # noqa: F401  (re-exported: the stamps evo associates on)
@@ -35,7 +36,7 @@ class PoseTrajectory:
             )
 
     @classmethod
-    def of(cls, name: str, t_s, position, orientation) -> PoseTrajectory:
+    def of(cls, name: str, t_s: npt.ArrayLike, position: npt.ArrayLike, orientation: npt.ArrayLike) -> PoseTrajectory:
         """A trajectory of finite poses: rows with a non-finite value or a zero quaternion are left out
         (``dropped`` says how many); quaternions are normalised."""
         t = np.asarray(t_s, dtype=float).reshape(-1)
@@ -48,7 +49,7 @@ class PoseTrajectory:
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
 
-    def select(self, index) -> PoseTrajectory:
+    def select(self, index: np.ndarray | slice) -> PoseTrajectory:
         return dataclasses.replace(
             self, t_s=self.t_s[index], position=self.position[index], orientation=self.orientation[index]
         )
@@ -153,14 +154,16 @@ def quaternions(R: np.ndarray) -> np.ndarray:
         q[m, 2] = r[:, 1, 0] - r[:, 0, 1]
         q[m, 3] = 1 + tr[m]
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return np.where(q[:, 3:] < 0, -q, q)
+    unit: np.ndarray = np.where(q[:, 3:] < 0, -q, q)
+    return unit
 
 
 def rotation_angles(R: np.ndarray) -> np.ndarray:
     """The rotation angle (rad, in [0, pi]) of each (n, 3, 3) rotation matrix: the norm of its rotation
     vector, through the quaternion (accurate near 0 and near pi, where arccos of the trace is not)."""
     q = quaternions(R)
-    return 2.0 * np.arctan2(np.linalg.norm(q[:, :3], axis=1), np.abs(q[:, 3]))
+    angles: np.ndarray = 2.0 * np.arctan2(np.linalg.norm(q[:, :3], axis=1), np.abs(q[:, 3]))
+    return angles
 
 
 def static_xyz_euler(R: np.ndarray) -> np.ndarray:

@@ -66,7 +66,9 @@ def steady_state_window(
             start_s if start_s is not None else float(t_s[0]), end_s if end_s is not None else last, "explicit"
         )
     elif rule in ("revolution", "laps"):
-        k = 1.0 if rule == "revolution" else float(laps)
+        if rule == "laps" and laps is None:
+            raise UsageError("the laps steady-state rule needs the number of laps")
+        k = 1.0 if laps is None or rule == "revolution" else float(laps)
         if omega:
             window = Window(k * 2 * math.pi / abs(omega), last, f"{k:g} revolution(s) of the reference dropped")
         else:
