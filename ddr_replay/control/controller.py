@@ -22,7 +22,7 @@ import numpy as np
 
 from ddr_replay.control import dynamics, kanayama, rbf
 from ddr_replay.control.rbf import RBFNetwork
-from ddr_replay.control.references import ReferenceSample
+from ddr_replay.control.references import Reference, ReferenceSample
 from ddr_replay.scenario.controller_config import ControllerConfig
 
 
@@ -53,7 +53,9 @@ class ControlStep:
     cmd: np.ndarray  # (2,) v, omega sent to the robot
 
 
-def saturate(v, omega, cfg: ControllerConfig):
+def saturate(
+    v: kanayama.Value, omega: kanayama.Value, cfg: ControllerConfig
+) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
     """|v| <= max_speed, |omega| <= max_yaw_rate, each wheel |v +- omega b / 2| <= max_speed (both
     wheels scaled together, keeping the curvature). Scalars or arrays."""
     scalar = np.ndim(v) == 0
@@ -74,7 +76,7 @@ class IntelligentController:
     ticks) and, for ``conversion = "integrate"``, the command state (fed back through the saturation,
     so a loop over the ticks)."""
 
-    def __init__(self, cfg: ControllerConfig, reference) -> None:
+    def __init__(self, cfg: ControllerConfig, reference: Reference) -> None:
         self.cfg = cfg
         self.reference = reference
         self.net_v = RBFNetwork(cfg.centres_v, cfg.widths_v, cfg.w0_v, cfg.eta_v)
@@ -142,7 +144,17 @@ class IntelligentController:
             "accel": np.column_stack([acc0, acc1]),
         }
 
-    def _law(self, v0, v1, vt0, vt1, vrd0, vrd1, dh0, dh1) -> tuple:
+    def _law(
+        self,
+        v0: np.ndarray,
+        v1: np.ndarray,
+        vt0: np.ndarray,
+        vt1: np.ndarray,
+        vrd0: np.ndarray,
+        vrd1: np.ndarray,
+        dh0: np.ndarray,
+        dh1: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Steps 5-6: tau = B^-1 C v + B^-1 M (v_r' - Lambda v~ - d^) and v' = M^-1 (B tau - C v),
         written out on the 2 x 2 matrices (the matrix products' arithmetic, equal up to rounding)."""
         cfg = self.cfg

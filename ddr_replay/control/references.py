@@ -10,11 +10,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from ddr_replay.errors import ConfigError
 from ddr_replay.geometry import wrap_angle
+
+if TYPE_CHECKING:
+    from ddr_replay.records import TimeSeries
+    from ddr_replay.scenario.controller_config import ReferenceConfig
 
 
 @dataclass(frozen=True)
@@ -28,6 +34,12 @@ class ReferenceSample:
     domega: np.ndarray
 
 
+class Reference(Protocol):
+    """What the controller tracks: ``Circle``, ``Line``, ``FigureEight``, ``Path2D`` or any object with ``at``."""
+
+    def at(self, t: npt.ArrayLike) -> ReferenceSample: ...
+
+
 @dataclass(frozen=True)
 class Circle:
     cx: float
@@ -37,12 +49,13 @@ class Circle:
     phase: float = 0.0
     kind: str = "circle"
 
-    def at(self, t) -> ReferenceSample:
+    def at(self, t: npt.ArrayLike) -> ReferenceSample:
         t = np.asarray(t, float)
         a = self.omega * t + self.phase
         x = self.cx + self.r * np.cos(a)
         y = self.cy + self.r * np.sin(a)
-        theta = wrap_angle(a + np.sign(self.omega) * np.pi / 2)  # atan2(y', x') of the tangent
+        # atan2(y', x') of the tangent; wrap_angle is typed ``np.ndarray | float``: an array in, an array out
+        theta = cast(np.ndarray, wrap_angle(a + np.sign(self.omega) * np.pi / 2))
         one = np.ones_like(t)
         return ReferenceSample(x, y, theta, self.r * abs(self.omega) * one, self.omega * one, 0 * t, 0 * t)
 
@@ -55,7 +68,7 @@ class Line:
     speed: float
     kind: str = "line"
 
-    def at(self, t) -> ReferenceSample:
+    def at(self, t: npt.ArrayLike) -> ReferenceSample:
         t = np.asarray(t, float)
         one = np.ones_like(t)
         return ReferenceSample(
@@ -79,7 +92,7 @@ class FigureEight:
     omega: float
     kind: str = "figure8"
 
-    def at(self, t) -> ReferenceSample:
+    def at(self, t: npt.ArrayLike) -> ReferenceSample:
         t = np.asarray(t, float)
         w, a = self.omega, self.a
         s = w * t
@@ -106,7 +119,7 @@ class Path2D:
     py: np.ndarray
     kind: str = "path"
 
-    def at(self, t) -> ReferenceSample:
+    def at(self, t: npt.ArrayLike) -> ReferenceSample:
         t = np.asarray(t, float)
         x = np.interp(t, self.t, self.px)
         y = np.interp(t, self.t, self.py)
@@ -120,7 +133,7 @@ class Path2D:
         return ReferenceSample(
             x,
             y,
-            wrap_angle(np.interp(t, self.t, heading)),
+            cast(np.ndarray, wrap_angle(np.interp(t, self.t, heading))),  # an array in, an array out
             np.interp(t, self.t, speed),
             np.interp(t, self.t, omega),
             np.interp(t, self.t, dv),
@@ -254,7 +267,9 @@ def circle_fit(
     return fitted, quality
 
 
-def make_reference(cfg, *, poses=None, t0_ns: int = 0):
+def make_reference(
+    cfg: ReferenceConfig, *, poses: TimeSeries | None = None, t0_ns: int = 0
+) -> Circle | Line | FigureEight | Path2D:
     """The reference object of a ReferenceConfig. A ``path`` of ``topic:NAME`` takes ``poses``, that
     topic's record (anything with ``t_ns`` and ``position``: the pipeline reads it from the log)."""
     if cfg.kind == "circle":

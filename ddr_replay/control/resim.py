@@ -20,6 +20,7 @@ import numpy as np
 
 from ddr_replay import records as rec
 from ddr_replay.control.controller import IntelligentController
+from ddr_replay.control.references import Reference
 from ddr_replay.errors import DdrReplayError
 from ddr_replay.scenario.controller_config import ControllerConfig
 
@@ -33,7 +34,7 @@ def resimulate(
     states: rec.StateSamples,
     ticks_ns: np.ndarray,
     cfg: ControllerConfig,
-    reference,
+    reference: Reference,
     t0_ns: int,
     *,
     logged_cmd: tuple[np.ndarray, np.ndarray] | None = None,
@@ -71,7 +72,7 @@ def command_error(trace: rec.ControlTrace, *, max_lag_s: float = 1.0) -> dict:
     if not ok.any():
         return {"v_rmse": None, "omega_rmse": None, "v_max": None, "omega_max": None, "lag_s": None, "compared": 0}
     diff = trace.cmd[ok] - trace.logged_cmd[ok]
-    out = {
+    out: dict[str, float | int | None] = {
         "v_rmse": float(np.sqrt(np.mean(diff[:, 0] ** 2))),
         "omega_rmse": float(np.sqrt(np.mean(diff[:, 1] ** 2))),
         "v_max": float(np.max(np.abs(diff[:, 0]))),
@@ -111,7 +112,7 @@ def _lag(t: np.ndarray, resim: np.ndarray, logged: np.ndarray, max_lag_s: float)
     return float(lags_a[near][np.argmin(np.abs(lags_a[near]))])
 
 
-def one_step_tracking_error(trace: rec.ControlTrace, reference) -> float:
+def one_step_tracking_error(trace: rec.ControlTrace, reference: Reference) -> float:
     """RMS position error to the reference one tick later if the robot executed each command exactly
     for one period: an open-loop hint of how well a parameter set would track."""
     if len(trace) < 2:
