@@ -18,6 +18,7 @@ import stat
 import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from ddr_replay.errors import OutputError
 
@@ -69,7 +70,7 @@ def _within(out: Path, src: Path) -> bool:
     return out == src or (src.is_dir() and src in out.parents)
 
 
-def check_not_input(out: Path, inputs: Iterable[Path], what: str = "output") -> None:
+def check_not_input(out: Path, inputs: Iterable[str | Path], what: str = "output") -> None:
     resolved = Path(out).resolve()
     for src in inputs:
         src = Path(src).resolve()
@@ -103,7 +104,7 @@ def check_replaceable(out: Path) -> None:
         raise OutputError(f"is {kind}, not a regular file; outputs replace regular files only", path=out)
 
 
-def check_output(out: Path, *, inputs: Iterable[Path] = (), force: bool = False) -> Path:
+def check_output(out: Path, *, inputs: Iterable[str | Path] = (), force: bool = False) -> Path:
     out = Path(out)
     check_path_text(out)
     check_not_input(out, inputs)
@@ -219,7 +220,7 @@ def written_files(folder: Path | None = None, markers: Sequence[str] = ()) -> It
 def output_dir(
     out: Path,
     *,
-    inputs: Iterable[Path] = (),
+    inputs: Iterable[str | Path] = (),
     force: bool = False,
     command: str = "ddr-replay",
     targets: Sequence[str] | None = None,
@@ -259,7 +260,7 @@ def output_dir(
 def output_file(
     out: Path,
     *,
-    inputs: Iterable[Path] = (),
+    inputs: Iterable[str | Path] = (),
     force: bool = False,
     command: str = "ddr-replay",
     log_folder: bool = False,
@@ -374,7 +375,7 @@ class ParquetRows:
 
     def __init__(self, out: Path) -> None:
         self.out = Path(out)
-        self._writer = None
+        self._writer: Any = None  # a pyarrow ParquetWriter once a batch came
         self._tmp: Path | None = None
         self.rows = 0
 
@@ -393,7 +394,7 @@ class ParquetRows:
 
     def close(self) -> bool:
         """Moves the file into place; False when nothing was written."""
-        if self._writer is None:
+        if self._writer is None or self._tmp is None:  # (the two are set together)
             return False
         self._writer.close()
         self._writer = None
@@ -406,7 +407,7 @@ class ParquetRows:
         return True
 
     def discard(self) -> None:
-        if self._writer is not None:
+        if self._writer is not None and self._tmp is not None:  # (the two are set together)
             with contextlib.suppress(Exception):
                 self._writer.close()
             with contextlib.suppress(FileNotFoundError):

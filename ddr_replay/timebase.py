@@ -11,12 +11,15 @@ from __future__ import annotations
 import dataclasses
 import logging
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
 from ddr_replay import records as rec
 
 log = logging.getLogger("ddr_replay")
+
+S = TypeVar("S", bound=rec.TimeSeries)
 
 DOMAIN_TOLERANCE_NS = 1_000_000_000  # stamps further than this from log time are another clock
 
@@ -29,7 +32,7 @@ def domain_note(offset_ns: int) -> str | None:
     return f"header stamps run {abs(offset_ns) / 1e9:.1f} s {side} log time (another clock: sim or boot time)"
 
 
-def order_by(series: rec.TimeSeries, time: str, *, has_header: bool, where: Path | None = None) -> rec.TimeSeries:
+def order_by(series: S, time: str, *, has_header: bool, where: Path | None = None) -> S:
     """``series`` sorted by header stamp (``time="header"``) or log time, with the fallbacks applied."""
     use_header = time == "header" and has_header and len(series) > 0
     if use_header and np.any(series.header_ns == 0):

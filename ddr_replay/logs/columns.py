@@ -14,6 +14,7 @@ Paths follow the message: ``pose.pose.position.x``, ``pose.covariance`` (an ``(n
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -276,9 +277,9 @@ def _flatten_value(value, node: int, desc, typestore, path: str, out: dict[str, 
 
 def decode_one_by_one(decoder: Decoder, data: list[bytes], rows: np.ndarray) -> list[Group]:
     """Deserialize with rosbags and flatten; rows with the same paths and shapes form one group."""
-    buckets: dict[tuple, list[tuple[int, dict[str, object]]]] = {}
+    buckets: dict[tuple, list[tuple[int, dict[str, Any]]]] = {}
     for i in rows:
-        flat: dict[str, object] = {}
+        flat: dict[str, Any] = {}  # arrays, strings and numbers (flatten_message)
         msg = decoder.deserialize(data[int(i)])
         flatten_message(msg, decoder.typestore, decoder.msgtype, "", flat)
         signature = tuple((k, np.shape(v)) for k, v in flat.items())
@@ -327,11 +328,12 @@ def merge_groups(groups: list[Group], n: int, *, ragged: bool = False) -> dict[s
         keys += [k for k in g.columns if k not in keys]
     rows = np.concatenate([g.rows for g in groups])
     order = np.argsort(rows, kind="stable")
-    merged = {}
+    merged: dict[str, np.ndarray] = {}
     for key in keys:
         parts = [g.columns.get(key) for g in groups]
-        if all(p is not None for p in parts) and all(p.shape[1:] == parts[0].shape[1:] for p in parts):
-            merged[key] = np.concatenate(parts)[order]
+        present = [p for p in parts if p is not None]
+        if len(present) == len(parts) and all(p.shape[1:] == present[0].shape[1:] for p in present):
+            merged[key] = np.concatenate(present)[order]
             continue
         if not ragged:
             return None

@@ -18,8 +18,9 @@ from ddr_replay.logs.columns import decode_columns, merge_groups
 from ddr_replay.logs.detect import classify, sniff
 from ddr_replay.logs.extract import EXTRACTORS, TF_TYPE, header_fields, transform_rows
 from ddr_replay.logs.rosbag2 import FolderInfo, decompress_files, make_tmpdir, read_folder
-from ddr_replay.logs.storage import Channel, RawMessages, Storage
+from ddr_replay.logs.storage import Channel, ChannelStats, RawMessages, Storage
 from ddr_replay.logs.typesys import Decoder, TypeResolver, check_distro, is_service_event, load_msg_paths
+from ddr_replay.timebase import S
 
 log = logging.getLogger("ddr_replay")
 
@@ -127,7 +128,8 @@ class Log:
         out: dict[str, int | None] = {}
         for name, t in self._topics.items():
             counts = [c.count for _i, c in t.channels]
-            out[name] = None if any(c is None for c in counts) else sum(counts)
+            known = [c for c in counts if c is not None]
+            out[name] = sum(known) if len(known) == len(counts) else None
         return out
 
     @property
@@ -155,7 +157,7 @@ class Log:
     def topics(self) -> dict[str, TopicInfo]:
         """Every topic with counts, log-time range and whether it decodes (one pass over the log)."""
         if self._info is None:
-            stats: dict[tuple[int, int], object] = {}
+            stats: dict[tuple[int, int], ChannelStats] = {}
             for i in range(len(self._storages)):
                 for key, st in self._call(i, lambda s: s.scan()).items():
                     stats[(i, key)] = st
@@ -390,7 +392,11 @@ class Log:
             return
         step = max(1, int(seconds * 1e9))
         for start in range(first, last + 1, step):
-            parts = self._read_topics(names, lambda s, keys, a=start: s.read_range(keys, a, a + step))
+
+            def read(s: Storage, keys: list[int], a: int = start) -> RawMessages:
+                return s.read_range(keys, a, a + step)
+
+            parts = self._read_topics(names, read)
             yield {name: self._decode(name, self._merge_parts(p), time=time, bulk=True) for name, p in parts.items()}
 
     def read_many(self, topics: Sequence[str], *, time: str = "header") -> dict[str, rec.TimeSeries]:
@@ -433,7 +439,7 @@ class Log:
         )
         return clock.order_by(self._offset(series), time, has_header=True, where=self.path)
 
-    def _offset(self, series: rec.TimeSeries) -> rec.TimeSeries:
+    def _offset(self, series: S) -> S:
         """--time-offset: the topic's times moved by -SECONDS (ddr_replay.logs.offsets)."""
         from ddr_replay.logs.offsets import shifted, topic_of
 
@@ -508,8 +514,9 @@ class Log:
         except Exception:
             return None
         header = getattr(msg, "header", None)
-        if header is None and topic.msgtype == TF_TYPE and getattr(msg, "transforms", None):
-            header = msg.transforms[0].header
+        transforms = getattr(msg, "transforms", None) if topic.msgtype == TF_TYPE else None
+        if header is None and transforms:
+            header = transforms[0].header
         stamp = getattr(header, "stamp", None)
         if stamp is None or first_log_ns is None or topic.name.rstrip("/").endswith("tf_static"):
             # static transforms are latched: their stamp is when they were set, not when recorded

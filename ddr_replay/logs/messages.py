@@ -11,6 +11,8 @@ import numpy as np
 
 from ddr_replay import geometry
 
+Values = Sequence[float] | np.ndarray  # a vector or a flattened matrix: a tuple, a list or an array
+
 
 class MessageFactory:
     def __init__(self, typestore) -> None:
@@ -31,25 +33,25 @@ class MessageFactory:
             return H(seq=seq, stamp=self.time(stamp_ns), frame_id=frame_id)
         return H(stamp=self.time(stamp_ns), frame_id=frame_id)
 
-    def vector3(self, v: Sequence[float]):
+    def vector3(self, v: Values):
         return self._t("geometry_msgs/msg/Vector3")(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
-    def point(self, v: Sequence[float]):
+    def point(self, v: Values):
         return self._t("geometry_msgs/msg/Point")(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
-    def quaternion(self, q: Sequence[float]):
+    def quaternion(self, q: Values):
         return self._t("geometry_msgs/msg/Quaternion")(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
-    def pose(self, position: Sequence[float], orientation: Sequence[float]):
+    def pose(self, position: Values, orientation: Values):
         return self._t("geometry_msgs/msg/Pose")(
             position=self.point(position), orientation=self.quaternion(orientation)
         )
 
-    def twist(self, linear: Sequence[float], angular: Sequence[float]):
+    def twist(self, linear: Values, angular: Values):
         return self._t("geometry_msgs/msg/Twist")(linear=self.vector3(linear), angular=self.vector3(angular))
 
     @staticmethod
-    def _cov(values: Sequence[float] | None, k: int) -> np.ndarray:
+    def _cov(values: Values | None, k: int) -> np.ndarray:
         return np.zeros(k * k) if values is None else np.asarray(values, dtype=float).reshape(k * k)
 
     def odometry(
@@ -58,12 +60,12 @@ class MessageFactory:
         *,
         frame_id: str = "odom",
         child_frame_id: str = "base_link",
-        position: Sequence[float] = (0, 0, 0),
-        orientation: Sequence[float] = (0, 0, 0, 1),
-        linear: Sequence[float] = (0, 0, 0),
-        angular: Sequence[float] = (0, 0, 0),
-        pose_covariance: Sequence[float] | None = None,
-        twist_covariance: Sequence[float] | None = None,
+        position: Values = (0, 0, 0),
+        orientation: Values = (0, 0, 0, 1),
+        linear: Values = (0, 0, 0),
+        angular: Values = (0, 0, 0),
+        pose_covariance: Values | None = None,
+        twist_covariance: Values | None = None,
     ):
         return self._t("nav_msgs/msg/Odometry")(
             header=self.header(stamp_ns, frame_id),
@@ -91,12 +93,12 @@ class MessageFactory:
         stamp_ns: int,
         *,
         frame_id: str = "imu_link",
-        orientation: Sequence[float] = (0, 0, 0, 1),
-        angular_velocity: Sequence[float] = (0, 0, 0),
-        linear_acceleration: Sequence[float] = (0, 0, 9.80665),
-        orientation_covariance: Sequence[float] | None = None,
-        angular_velocity_covariance: Sequence[float] | None = None,
-        linear_acceleration_covariance: Sequence[float] | None = None,
+        orientation: Values = (0, 0, 0, 1),
+        angular_velocity: Values = (0, 0, 0),
+        linear_acceleration: Values = (0, 0, 9.80665),
+        orientation_covariance: Values | None = None,
+        angular_velocity_covariance: Values | None = None,
+        linear_acceleration_covariance: Values | None = None,
     ):
         return self._t("sensor_msgs/msg/Imu")(
             header=self.header(stamp_ns, frame_id),
@@ -181,8 +183,8 @@ class MessageFactory:
         scan_time: float = 0.0,
         range_min: float = 0.0,
         range_max: float = 0.0,
-        ranges: Sequence[float] = (),
-        intensities: Sequence[float] = (),
+        ranges: Values = (),
+        intensities: Values = (),
     ):
         return self._t("sensor_msgs/msg/LaserScan")(
             header=self.header(stamp_ns, frame_id),

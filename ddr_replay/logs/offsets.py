@@ -12,9 +12,9 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from ddr_replay import records as rec
 from ddr_replay.checks import number
 from ddr_replay.errors import ConfigError, UsageError
+from ddr_replay.timebase import S
 
 MAX_OFFSET_S = 10.0  # |offset| above this is not a sensor delay but a clock problem (see clock.py)
 
@@ -49,7 +49,7 @@ def topic_of(spec: str) -> str:
     return spec.partition(":")[0] if ":" in spec else spec
 
 
-def shifted(series: rec.TimeSeries, seconds: float) -> rec.TimeSeries:
+def shifted(series: S, seconds: float) -> S:
     """``series`` with every time moved by ``-seconds`` (zero header stamps stay zero: no stamp)."""
     if not seconds or len(series) == 0:
         return series

@@ -57,10 +57,25 @@ def to_scan_samples(series: rec.GenericSamples) -> rec.ScanSamples:
         k = min(intensities.shape[1], ranges.shape[1])
         padded[:, :k] = intensities[:, :k]
         intensities = padded
-    base = {
-        k: getattr(series, k) for k in ("topic", "msgtype", "time_source", "t_ns", "header_ns", "log_ns", "frame_id")
-    }
-    return rec.ScanSamples(**base, **scalars, beams=beams, ranges=ranges, intensities=intensities)
+    return rec.ScanSamples(
+        topic=series.topic,
+        msgtype=series.msgtype,
+        time_source=series.time_source,
+        t_ns=series.t_ns,
+        header_ns=series.header_ns,
+        log_ns=series.log_ns,
+        frame_id=series.frame_id,
+        angle_min=scalars["angle_min"],
+        angle_max=scalars["angle_max"],
+        angle_increment=scalars["angle_increment"],
+        time_increment=scalars["time_increment"],
+        scan_time=scalars["scan_time"],
+        range_min=scalars["range_min"],
+        range_max=scalars["range_max"],
+        beams=beams,
+        ranges=ranges,
+        intensities=intensities,
+    )
 
 
 def read_scans(log, topic: str, *, time: str = "header") -> rec.ScanSamples:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any, Literal
 
 from ddr_replay.errors import OutputError
 from ddr_replay.logs.log import SCENARIO_KEY
@@ -29,7 +30,7 @@ class LogWriter:
         typestore=None,
         scenario: dict | None = None,
         custom_data: dict[str, str] | None = None,
-        version: int = 9,
+        version: Literal[8, 9] = 9,
         compression: str = "none",
     ) -> None:
         if storage not in STORAGES:
@@ -47,7 +48,9 @@ class LogWriter:
             raise ValueError("compression: none or zstd")
         self.compression = compression  # zstd: MCAP chunks (both MCAP kinds), each message (sqlite3)
         self._conns: dict[str, object] = {}
-        self._writer = None
+        # rosbags' rosbag2 or rosbag1 Writer, or mcap's Writer, by storage: each method below takes the
+        # one its storage opened, so the three (unrelated classes) share an untyped attribute.
+        self._writer: Any = None
 
     def __enter__(self) -> LogWriter:
         if self.storage in ("sqlite3", "mcap"):

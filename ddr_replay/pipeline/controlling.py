@@ -5,9 +5,11 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
+from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
@@ -252,7 +254,7 @@ def resimulate_log(
     if commands is not None:
         logged = commands.by_arrival()
     elif cmd_topic is not None:
-        cmd = log.read(cmd_topic, time="log")
+        cmd = cast(rec.TwistSamples, log.read(cmd_topic, time="log"))  # the role takes twists only
         logged = (cmd.t_ns, np.column_stack([cmd.linear[:, 0], cmd.angular[:, 2]]))
     ref_cfg = parse_reference(reference) if reference else cfg.reference
     overridden = any(k == "reference" or str(k).startswith("reference.") for k in (overrides or {}))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -61,7 +62,7 @@ def tf_chain(
         raise TopicError(
             f"{topic}:{parent}.{child}: {topic} is {log.msgtype(topic)}, not tf2_msgs/msg/TFMessage", path=log.path
         )
-    tf = log.read(topic, time=time)
+    tf = cast(rec.TransformSamples, log.read(topic, time=time))  # a TFMessage topic (checked above)
     static = log.transforms(time=time, static_only=True)
     if static is not None and static.topic != topic:
         tf = rec.TransformSamples.concat([tf, static])
@@ -93,7 +94,7 @@ def _ekf_trajectory(log: Log, *, ekf_config, ekf_preset, roles, time: str) -> Po
     from ddr_replay.scenario.loader import load_ekf_config
 
     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
-    run = run_ekf(log, cfg, roles=log_roles(log, roles=roles), time_source=time)
+    run = run_ekf(log, cfg, roles=log_roles(log, roles=roles), time_source=cast(rec.TimeSource, time))  # read checks it
     tr = run.trace()
     rows = np.flatnonzero(tr.published)
     x = tr.state[rows]

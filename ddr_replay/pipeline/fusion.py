@@ -5,14 +5,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
 from ddr_replay.errors import UsageError
+from ddr_replay.estimation.replay import Engine
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
 from ddr_replay.outputs import atomic_path, check_log_target, output_dir, replace_with
 from ddr_replay.pipeline.common import log_roles, parse_static_tf
+from ddr_replay.records import TimeSource
 
 
 def ekf(
@@ -63,20 +66,20 @@ def ekf(
         role_map, derived, scan_info = lidar_from_scans(
             log, cfg, role_map, enabled=scan_odom, static_tfs=tfs, time_source=time
         )
-        if write_log:
+        if write_log and out is not None:  # (out is given with write_log: checked above)
             check_log_target(_filtered_target(log, out), force)
         run = run_ekf(
             log,
             cfg,
-            engine=engine,
+            engine=cast(Engine, engine),  # checked by run_ekf
             roles=role_map,
             static_tfs=tfs,
             faults=fault_list,
-            time_source=time,
+            time_source=cast(TimeSource, time),  # checked by the log's read
             extra_series=derived,
         )
         trace = run.trace()
-        summary = {
+        summary: dict[str, Any] = {
             "log": str(log.path),
             "config": cfg.source,
             "engine": engine,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -13,6 +14,10 @@ from ddr_replay.logs.log import Log
 from ddr_replay.pipeline.common import log_roles
 from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_log
 from ddr_replay.pipeline.fusion import state_stream
+
+if TYPE_CHECKING:
+    from ddr_replay.metrics.estimation import AssociationName, EstimationAlignment
+    from ddr_replay.pipeline.trials import CachedLog
 
 NO_TRUTH = (
     "estimation errors: no ground-truth topic; name a pose topic to compare against with --truth TOPIC "
@@ -177,7 +182,7 @@ def tracking_of(
 
 
 def estimation_of(
-    log: Log,
+    log: Log | CachedLog,
     role_map,
     ekf_run,
     *,
@@ -217,7 +222,12 @@ def estimation_of(
             name: {
                 "topic": topic,
                 **estimation_errors(
-                    traj, gt, association=association, tolerance_s=tolerance_s, alignment=alignment, max_gap_s=max_gap_s
+                    traj,
+                    gt,
+                    association=cast("AssociationName", association),  # checked by estimation_errors
+                    tolerance_s=tolerance_s,
+                    alignment=cast("EstimationAlignment", alignment),  # checked by estimation_errors
+                    max_gap_s=max_gap_s,
                 ),
             }
             for name, (topic, traj) in sources.items()

@@ -139,6 +139,7 @@ def estimate(
         raise TopicError(f"reference {reference} holds {len(ref)} messages", path=log.path)
     base = int(ref.t_ns[0])
     ref_rate = yaw_rate(ref, base, prefer_poses=True)
+    ref_tf = tf_specs[reference]
     rows = [
         {
             "topic": reference,
@@ -151,14 +152,15 @@ def estimate(
             "reference": True,
             "reason": "the reference",
             "messages": len(ref),
-            **_stamps(log.read(tf_specs[reference][0]) if tf_specs[reference] else ref),
+            **_stamps(log.read(ref_tf[0]) if ref_tf else ref),
         }
     ]
     for name in wanted:
         s = series[name]
         rate = yaw_rate(s, base)
         est = delays.estimate_offset(ref_rate, rate, max_offset=max_offset)
-        stamp_source = log.read(tf_specs[name][0]) if tf_specs[name] else s
+        tf_spec = tf_specs[name]
+        stamp_source = log.read(tf_spec[0]) if tf_spec else s
         rows.append(
             {
                 "topic": name,

@@ -64,7 +64,14 @@ def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | CommandTrack | No
         )
     if isinstance(series, rec.OdometrySamples | rec.PoseSamples):
         p = series.position
-        common = dict(
+        v: np.ndarray | None = None
+        omega: np.ndarray | None = None
+        twist_variance: np.ndarray | None = None
+        if isinstance(series, rec.OdometrySamples):
+            v = series.linear_velocity[:, 0].copy()
+            omega = series.angular_velocity[:, 2].copy()
+            twist_variance = series.twist_covariance[:, [0, 5], [0, 5]]
+        return PoseTrack(
             topic=series.topic,
             msgtype=series.msgtype,
             t_ns=series.t_ns,
@@ -73,15 +80,10 @@ def track_of(series: rec.TimeSeries) -> PoseTrack | ImuTrack | CommandTrack | No
             y=p[:, 1].copy(),
             z=p[:, 2].copy(),
             yaw=np.asarray(series.yaw_rad),
+            v=v,
+            omega=omega,
+            twist_variance=twist_variance,
         )
-        if isinstance(series, rec.OdometrySamples):
-            return PoseTrack(
-                **common,
-                v=series.linear_velocity[:, 0].copy(),
-                omega=series.angular_velocity[:, 2].copy(),
-                twist_variance=series.twist_covariance[:, [0, 5], [0, 5]],
-            )
-        return PoseTrack(**common)
     if isinstance(series, rec.ImuSamples):  # for the views only: float32 is plenty
         return ImuTrack(
             series.topic,
@@ -106,7 +108,7 @@ def _concat(parts: list):
 class Tracks:
     """The tracks of ``topics``: from ``add``-ed windows when any was added, else read from ``log``."""
 
-    def __init__(self, log, topics: Sequence[str]) -> None:
+    def __init__(self, log, topics: Sequence[str | None]) -> None:
         self.log = log
         self._parts: dict[str, list] = {t: [] for t in dict.fromkeys(topics) if t is not None}
         self._windowed = False

@@ -13,11 +13,16 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ddr_replay.errors import UsageError
 from ddr_replay.estimation.tuning import NEEDS_TRUTH, innovation_consistency, innovation_nll
+
+if TYPE_CHECKING:
+    from ddr_replay.logs.log import Log
+    from ddr_replay.pipeline.tracks import Tracks
 
 RPE_DELTA_M = 1.0
 
@@ -56,11 +61,11 @@ class PreparedLog:
     """One log, opened and kept for many replays (see the module)."""
 
     path: str
-    log: object  # the open Log
+    log: Log  # the open Log
     cached: CachedLog
-    roles: object
+    roles: dict[str, str]
     truth: str | None  # the ground-truth topic, or None
-    tracks: object
+    tracks: Tracks
 
     @staticmethod
     def open(path: str | Path, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
@@ -91,6 +96,7 @@ class PreparedLog:
         from ddr_replay.pipeline.measuring import estimation_of
 
         est = estimation_of(self.cached, self.roles, run, truth=self.truth, tracks=self.tracks)
+        assert est is not None  # the trial's objectives that need a ground truth are refused without one
         return float(est["sources"]["fused"]["ape_translation_rmse"])
 
     def rpe(self, run) -> float:
@@ -98,6 +104,7 @@ class PreparedLog:
         from ddr_replay.metrics.evaluation import Settings, evaluate_rpe
         from ddr_replay.pipeline.measuring import _trajectory
 
+        assert self.truth is not None  # the trial's objectives that need a ground truth are refused without one
         gt = _trajectory(self.tracks.get(self.truth))
         s = run.states()
         fused = Trajectory(s.t_ns, s.x, s.y, s.theta, None, None, s.z)

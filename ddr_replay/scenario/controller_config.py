@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 from ddr_replay.checks import choice, number, numbers, text
 from ddr_replay.errors import ConfigError, did_you_mean
@@ -168,7 +169,7 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
             changes[key] = choice(value, f"{where}: preset", tuple(PRESETS))
     ref = cfg.reference
     if ref_changes:
-        typed = {}
+        typed: dict[str, Any] = {}  # ReferenceConfig's fields, checked above
         for k, v in ref_changes.items():
             name = f"{where}: reference.{k}"
             if k == "kind":

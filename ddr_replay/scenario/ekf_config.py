@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import Literal, TypedDict, get_args
 
 import numpy as np
 
@@ -85,6 +85,14 @@ class ControlConfig:
     deceleration_limits: tuple[float, ...] = (1.0,) * 6
     acceleration_gains: tuple[float, ...] = (1.0,) * 6
     deceleration_gains: tuple[float, ...] = (1.0,) * 6
+
+
+class EkfMatrices(TypedDict, total=False):
+    """``EkfConfig``'s arrays, for a loader to pass only those its file sets (the rest keep their defaults)."""
+
+    process_noise_covariance: np.ndarray
+    initial_estimate_covariance: np.ndarray
+    initial_state: np.ndarray
 
 
 def diagonal(values) -> np.ndarray:

@@ -18,6 +18,7 @@ def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None
         raise UsageError("give either --config FILE or --preset NAME")
     if preset is not None:
         return load_preset(preset)
+    assert path is not None  # exactly one of path and preset is given
     from ddr_replay.yamlio import read_text
 
     path = Path(path)

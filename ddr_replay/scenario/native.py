@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Literal, cast
 
 import numpy as np
 
@@ -36,7 +37,9 @@ from ddr_replay.scenario.ekf_config import (
     ControlConfig,
     CovarianceOverride,
     EkfConfig,
+    EkfMatrices,
     SensorConfig,
+    SensorKind,
     check_covariance,
 )
 from ddr_replay.yamlio import load_config_file
@@ -170,7 +173,7 @@ def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
     if kind not in (*SENSOR_KINDS, "auto"):
         raise ConfigError(f"{where}.type: one of {', '.join(SENSOR_KINDS)}", path=path)
     return SensorConfig(
-        kind=kind,
+        kind=cast(SensorKind | Literal["auto"], kind),  # checked just above
         index=i,
         topic=f"role:{role}" if role else str(topic),
         update_vector=_fuse(entry, where, path),
@@ -226,7 +229,7 @@ def from_mapping(doc: dict, path: Path, *, source: str | None = None) -> EkfConf
     sensors = ekf.get("sensor") or []
     if not isinstance(sensors, list) or not sensors:
         raise ConfigError("ekf: configure at least one [[ekf.sensor]]", path=path)
-    kwargs = {}
+    kwargs: EkfMatrices = {}
     if "process_noise" in ekf:
         kwargs["process_noise_covariance"] = _matrix(ekf["process_noise"], "process_noise", path)
     if "initial_covariance" in ekf:

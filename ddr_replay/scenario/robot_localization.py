@@ -13,11 +13,20 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import TypedDict, overload
 
 import numpy as np
 
 from ddr_replay.errors import ConfigError, did_you_mean
-from ddr_replay.scenario.ekf_config import MAX_FREQUENCY, ControlConfig, EkfConfig, SensorConfig, check_covariance
+from ddr_replay.scenario.ekf_config import (
+    MAX_FREQUENCY,
+    ControlConfig,
+    EkfConfig,
+    EkfMatrices,
+    SensorConfig,
+    SensorKind,
+    check_covariance,
+)
 from ddr_replay.yamlio import load_config_file
 
 GLOBAL_KEYS = {
@@ -187,9 +196,13 @@ def _float(params: dict, key: str, default: float, path: Path) -> float:
     return float(value)
 
 
+@overload
+def _str(params: dict, key: str, default: str, path: Path) -> str: ...
+@overload
+def _str(params: dict, key: str, default: None, path: Path) -> str | None: ...
 def _str(params: dict, key: str, default: str | None, path: Path) -> str | None:
     value = params.get(key, default)
-    if value is not None and not isinstance(value, str):
+    if (value is not None or default is not None) and not isinstance(value, str):
         raise _err(path, f"{key} must be a string, not {value!r}")
     return value
 
@@ -256,14 +269,26 @@ def _check_keys(params: dict, path: Path) -> list[str]:
     return notes
 
 
+class _SensorCommon(TypedDict):
+    """The fields every kind of input reads (``SensorConfig``'s first six)."""
+
+    kind: SensorKind
+    index: int
+    topic: str
+    update_vector: tuple[bool, ...]
+    differential: bool
+    relative: bool
+
+
 def _sensors(params: dict, path: Path, notes: list[str]) -> list[SensorConfig]:
     sensors = []
-    for kind in ("odom", "pose", "twist", "imu"):
+    kinds: tuple[SensorKind, ...] = ("odom", "pose", "twist", "imu")
+    for kind in kinds:
         i = 0
         while f"{kind}{i}" in params:
             p = f"{kind}{i}"
             uv = _bools(params, f"{p}_config", 15, path, default=[False] * 15)
-            common = {
+            common: _SensorCommon = {
                 "kind": kind,
                 "index": i,
                 "topic": _topic(params[p], p, path),
@@ -348,7 +373,7 @@ def load_robot_localization(path: str | Path, node: str | None = None) -> EkfCon
     q = params.get("process_noise_covariance")
     p0 = params.get("initial_estimate_covariance")
     x0 = _floats(params, "initial_state", 15, path, default=None)
-    kwargs = {}
+    kwargs: EkfMatrices = {}
     if q is not None:
         kwargs["process_noise_covariance"] = covariance_matrix(q, "process_noise_covariance", path)
     if p0 is not None:

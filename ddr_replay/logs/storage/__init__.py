@@ -69,7 +69,8 @@ class Storage(Protocol):
 
     # Reads by log-time range, for a pass over a long log in bounded memory. ``can_read_ranges`` is
     # False where a range would cost a scan of the whole file (no chunk or timestamp index).
-    can_read_ranges: bool
+    @property
+    def can_read_ranges(self) -> bool: ...
 
     def read_range(self, keys: Collection[int], start_ns: int, end_ns: int) -> RawMessages: ...
 

@@ -116,7 +116,7 @@ class McapStorage:
                     c.msgtype if c.msgtype != "__schemaless__" else "",
                     schema.encoding if schema else "",
                     schema.data if schema else "",
-                    c.ext.serialization_format,
+                    c.ext.serialization_format,  # type: ignore[union-attr]  # MCAP connections are rosbag2's
                     c.msgcount,
                 )
             )
@@ -187,13 +187,13 @@ class McapStorage:
                 continue
             key = (chunk.chunk_start_offset, wanted)
             if key not in cache:
-                ck: list[int] = []
-                ct: list[int] = []
-                cd: list[bytes] = []
-                self._read_chunk(chunk, set(wanted), ck, ct, cd)
+                chunk_keys: list[int] = []
+                chunk_times: list[int] = []
+                chunk_data: list[bytes] = []
+                self._read_chunk(chunk, set(wanted), chunk_keys, chunk_times, chunk_data)
                 if len(cache) >= 4:
                     cache.pop(next(iter(cache)))
-                cache[key] = (ck, np.asarray(ct, np.int64), cd)
+                cache[key] = (chunk_keys, np.asarray(chunk_times, np.int64), chunk_data)
             ck, ct, cd = cache[key]
             if chunk.message_start_time >= start_ns and chunk.message_end_time < end_ns:  # all of it
                 k += ck
@@ -214,6 +214,7 @@ class McapStorage:
         from rosbags.rosbag2.storage_mcap import decompress
 
         bio = self._reader.bio
+        assert bio is not None  # opened in __init__
         try:
             bio.seek(chunk.chunk_start_offset + 9 + 24)
             (crc,) = struct.unpack("<I", bio.read(4))

@@ -36,7 +36,7 @@ def _connect(path: Path) -> tuple[sqlite3.Connection, tempfile.TemporaryDirector
     return sqlite3.connect(uri, uri=True, check_same_thread=False), tmp
 
 
-def _damaged(path: Path, err: Exception) -> LogDamagedError:
+def _damaged(path: Path, err: Exception | str) -> LogDamagedError:
     return LogDamagedError(
         f"sqlite3 storage is damaged or truncated ({err}); --salvage reads the messages before the damage",
         path=path,
