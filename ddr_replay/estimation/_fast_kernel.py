@@ -15,7 +15,7 @@ PI = math.pi
 TWO_PI = 2.0 * math.pi
 
 
-def _table(rows):
+def _table(rows: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
     out = np.full((15, max(len(r) for r in rows)), -1, np.int64)
     for i, r in enumerate(rows):
         out[i, : len(r)] = r
@@ -51,13 +51,13 @@ J_COLS, J_N = _table(_J_ROWS)
 
 
 @njit
-def normalize(a):
-    r = np.fmod(a + PI, TWO_PI)  # C fmod: the sign of the dividend
+def normalize(a: float) -> float:
+    r: float = np.fmod(a + PI, TWO_PI)  # C fmod: the sign of the dividend
     return r + PI if r <= 0.0 else r - PI
 
 
 @njit
-def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
+def control_acc(v: float, u: float, acc_lim: float, acc_gain: float, dec_lim: float, dec_gain: float) -> float:
     e = u - v
     sp = u if abs(e) <= abs(u) + 0.01 else 0.0
     if abs(sp) < abs(v):
@@ -69,7 +69,7 @@ def control_acc(v, u, acc_lim, acc_gain, dec_lim, dec_gain):
 
 
 @njit
-def sparse_times(J, nz, nnz, B, out):
+def sparse_times(J: np.ndarray, nz: np.ndarray, nnz: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = J B, with row i of J given by its nonzero columns nz[i, :nnz[i]] (increasing): each row
     of out sums whole rows of B, in that order."""
     for i in range(15):
@@ -84,8 +84,28 @@ def sparse_times(J, nz, nnz, B, out):
 
 @njit
 def predict(
-    x, P, dt, Q, dynamic, use_ctrl, cmd, ccfg, acc_lim, acc_gain, dec_lim, dec_gain, F, J, T, TT, U, nz, nnz, uacc, xn
-):
+    x: np.ndarray,
+    P: np.ndarray,
+    dt: float,
+    Q: np.ndarray,
+    dynamic: bool,
+    use_ctrl: bool,
+    cmd: np.ndarray,
+    ccfg: np.ndarray,
+    acc_lim: np.ndarray,
+    acc_gain: np.ndarray,
+    dec_lim: np.ndarray,
+    dec_gain: np.ndarray,
+    F: np.ndarray,
+    J: np.ndarray,
+    T: np.ndarray,
+    TT: np.ndarray,
+    U: np.ndarray,
+    nz: np.ndarray,
+    nnz: np.ndarray,
+    uacc: np.ndarray,
+    xn: np.ndarray,
+) -> None:
     for i in range(6):
         uacc[i] = 0.0
     if use_ctrl:
@@ -124,8 +144,9 @@ def predict(
             j = F_COLS[i, c]
             J[i, j] = F[i, j]
 
-    def d(a, b, c):
-        return (a * vx + b * vy + c * vz) * dt + (a * ax + b * ay + c * az) * h
+    def d(a: float, b: float, c: float) -> float:
+        dj: float = (a * vx + b * vy + c * vz) * dt + (a * ax + b * ay + c * az) * h  # x's entries: Any to mypy
+        return dj
 
     J[0, 3] = d(0.0, cy * sp * cr + sy * sr, -cy * sp * sr + sy * cr)
     J[0, 4] = d(-cy * sp, cy * cp * sr, cy * cp * cr)
@@ -190,7 +211,7 @@ def predict(
 
 
 @njit
-def invert(S, m, Sinv):
+def invert(S: np.ndarray, m: int, Sinv: np.ndarray) -> float:
     """Sinv = S^-1 (Gauss-Jordan, partial pivoting); returns log |det S| (the sum of the log pivots)."""
     A = S[:m, :m].copy()
     logdet = 0.0
@@ -225,45 +246,45 @@ def invert(S, m, Sinv):
 
 @njit
 def kernel(
-    kinds,
-    ev_index,
-    ev_t,
-    ev_output,
-    cmds,
-    z_all,
-    mask_all,
-    block_all,
-    part_all,
-    twod_all,
-    thr2_all,
-    lever_all,
-    grav_all,
-    x,
-    P,
-    Q,
-    dynamic,
-    gravity,
-    use_ctrl,
-    ccfg,
-    acc_lim,
-    acc_gain,
-    dec_lim,
-    dec_gain,
-    initialized,
-    last,
-    out_t,
-    out_x,
-    out_pd,
-    out_ev,
-    out_pose,
-    out_twist,
-    status,
-    nis,
-    innov,
-    two_d_idx,
-    two_d_var,
-    logdet_s,
-):
+    kinds: np.ndarray,
+    ev_index: np.ndarray,
+    ev_t: np.ndarray,
+    ev_output: np.ndarray,
+    cmds: np.ndarray,
+    z_all: np.ndarray,
+    mask_all: np.ndarray,
+    block_all: np.ndarray,
+    part_all: np.ndarray,
+    twod_all: np.ndarray,
+    thr2_all: np.ndarray,
+    lever_all: np.ndarray,
+    grav_all: np.ndarray,
+    x: np.ndarray,
+    P: np.ndarray,
+    Q: np.ndarray,
+    dynamic: bool,
+    gravity: float,
+    use_ctrl: bool,
+    ccfg: np.ndarray,
+    acc_lim: np.ndarray,
+    acc_gain: np.ndarray,
+    dec_lim: np.ndarray,
+    dec_gain: np.ndarray,
+    initialized: bool,
+    last: int | np.int64,
+    out_t: np.ndarray,
+    out_x: np.ndarray,
+    out_pd: np.ndarray,
+    out_ev: np.ndarray,
+    out_pose: np.ndarray,
+    out_twist: np.ndarray,
+    status: np.ndarray,
+    nis: np.ndarray,
+    innov: np.ndarray,
+    two_d_idx: np.ndarray,
+    two_d_var: float,
+    logdet_s: np.ndarray,
+) -> tuple[bool, int | np.int64]:
     F = np.eye(15)
     J = np.eye(15)
     T = np.zeros((15, 15))

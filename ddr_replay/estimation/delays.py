@@ -68,7 +68,9 @@ class OffsetEstimate:
     overlap_s: float = 0.0
 
     def to_json(self) -> dict:
-        r = lambda v, d: None if v is None or not math.isfinite(v) else round(float(v), d)  # noqa: E731
+        def r(v: float | None, d: int) -> float | None:
+            return None if v is None or not math.isfinite(v) else round(float(v), d)
+
         return {
             "offset_s": r(self.offset_s, 6),
             "std_s": r(self.std_s, 6),
@@ -85,7 +87,8 @@ class OffsetEstimate:
 def yaw_from_quaternions(q: np.ndarray) -> np.ndarray:
     """Yaw (rad) of ROS-order quaternions ``(n, 4)``."""
     x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw: np.ndarray = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return yaw
 
 
 def rate_from_poses(t_s: np.ndarray, yaw: np.ndarray) -> YawRate:
@@ -126,15 +129,20 @@ def _moving_average(v: np.ndarray, k: int) -> np.ndarray:
     c = np.concatenate(([0.0], np.cumsum(v)))
     i = np.arange(v.size)
     lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, v.size)
-    return (c[hi] - c[lo]) / (hi - lo)
+    mean: np.ndarray = (c[hi] - c[lo]) / (hi - lo)
+    return mean
 
 
 def band_pass(v: np.ndarray, step_s: float) -> np.ndarray:
     """What the correlation looks at: the yaw rate smoothed over ``SMOOTH_S`` (noise) minus its
     average over ``TREND_S`` (a constant turn, a start-up step, a gyro bias): its changes. Both
     averages are centred, so the filter moves nothing in time."""
-    odd = lambda s: 2 * round(s / step_s / 2) + 1  # noqa: E731
-    return _moving_average(v, odd(SMOOTH_S)) - _moving_average(v, odd(TREND_S))
+
+    def odd(s: float) -> int:
+        return 2 * round(s / step_s / 2) + 1
+
+    changes: np.ndarray = _moving_average(v, odd(SMOOTH_S)) - _moving_average(v, odd(TREND_S))
+    return changes
 
 
 def _windowed_sums(x: np.ndarray, width: int) -> np.ndarray:

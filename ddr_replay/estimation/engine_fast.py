@@ -28,12 +28,17 @@ def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> Engine
     c = inputs.control
     if c is None:
         cmds, use_ctrl = np.zeros((e, 6)), False
-        ccfg, lims = np.zeros(6, bool), [np.zeros(6)] * 4
+        ccfg, lims = np.zeros(6, bool), (np.zeros(6),) * 4
     else:
         cmds, use_ctrl = np.ascontiguousarray(c.command, float), True
         ccfg, lims = (
             np.asarray(c.config, bool),
-            [np.asarray(v, float) for v in (c.acc_lim, c.acc_gain, c.dec_lim, c.dec_gain)],
+            (
+                np.asarray(c.acc_lim, float),
+                np.asarray(c.acc_gain, float),
+                np.asarray(c.dec_lim, float),
+                np.asarray(c.dec_gain, float),
+            ),
         )
     initialized, last = kernel(
         schedule.kind,

@@ -8,6 +8,8 @@ around them (initialisation, gating, clamps, ordering) is written out here, one 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ddr_replay.estimation.codes import EVENT_PREDICT, STATUS_EMPTY, STATUS_INITIALIZED, STATUS_REJECTED, STATUS_USED
@@ -16,6 +18,9 @@ from ddr_replay.estimation.measurement import Measurements, full_covariance
 from ddr_replay.estimation.model import control_acceleration, process_noise, transfer_and_jacobian
 from ddr_replay.estimation.schedule import Schedule
 from ddr_replay.estimation.state import ANGLES, AX, MIN_VARIANCE, STATE_SIZE, VROLL, normalize_angle
+
+if TYPE_CHECKING:
+    from filterpy.kalman import ExtendedKalmanFilter  # Any: filterpy has no type information
 
 
 def _wrap_state(x: np.ndarray) -> None:
@@ -26,10 +31,11 @@ def _wrap_state(x: np.ndarray) -> None:
 def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> EngineResult:
     from filterpy.kalman import ExtendedKalmanFilter
 
-    class RlEkf(ExtendedKalmanFilter):
+    class RlEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy has no type information: its classes are Any
         transfer = np.eye(STATE_SIZE)
+        x: np.ndarray  # (15, 1), set by ExtendedKalmanFilter.__init__
 
-        def predict_x(self, u=0):  # robot_localization's nonlinear transfer
+        def predict_x(self, u: object = 0) -> None:  # robot_localization's nonlinear transfer
             self.x = self.transfer @ self.x
 
     ekf = RlEkf(dim_x=STATE_SIZE, dim_z=1)
@@ -74,11 +80,11 @@ def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> Engine
     return result
 
 
-def _predict(ekf, dt: float, inputs: ProcessInputs, e: int) -> None:
+def _predict(ekf: ExtendedKalmanFilter, dt: float, inputs: ProcessInputs, e: int) -> None:
     x = ekf.x[:, 0]
-    u_acc = None
-    if inputs.control is not None:
-        c = inputs.control
+    c = inputs.control
+    u_acc: np.ndarray | None = None
+    if c is not None:
         u = c.command[e]
         u_acc = np.zeros(6)
         for i in range(6):
@@ -88,8 +94,7 @@ def _predict(ekf, dt: float, inputs: ProcessInputs, e: int) -> None:
                 )
     F, J = transfer_and_jacobian(x, dt)
     Q = process_noise(inputs.Q, x, inputs.dynamic_q)
-    if u_acc is not None:
-        c = inputs.control
+    if c is not None and u_acc is not None:  # u_acc is set exactly when there is a control input
         for i in range(3):
             if c.config[3 + i]:
                 ekf.x[VROLL + i, 0] += u_acc[3 + i] * dt
@@ -103,7 +108,13 @@ def _predict(ekf, dt: float, inputs: ProcessInputs, e: int) -> None:
 
 
 def _correct(
-    ekf, z: np.ndarray, mask: np.ndarray, R: np.ndarray, threshold2: float, result: EngineResult, j: int
+    ekf: ExtendedKalmanFilter,
+    z: np.ndarray,
+    mask: np.ndarray,
+    R: np.ndarray,
+    threshold2: float,
+    result: EngineResult,
+    j: int,
 ) -> None:
     idx = np.flatnonzero(mask & np.isfinite(z))
     if idx.size == 0:
@@ -118,8 +129,8 @@ def _correct(
     z_s = z[idx].reshape(-1, 1)
     angle_rows = [k for k, i in enumerate(idx) if i in ANGLES]
 
-    def residual(a, b):
-        y = a - b
+    def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        y: np.ndarray = a - b
         for k in angle_rows:
             y[k, 0] = normalize_angle(y[k, 0])
         return y

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -66,7 +68,7 @@ def _windows(text: str, spec: str) -> tuple[tuple[float, float], ...]:
             ok = m is not None and float(m.group(1)) < float(m.group(2))
         except ValueError:  # "1.2.3"
             ok = False
-        if not ok:
+        if not ok or m is None:
             raise UsageError(f"--fault {spec!r}: window {part!r} is not START-END in seconds")
         out.append((float(m.group(1)), float(m.group(2))))
     return tuple(out)
@@ -141,7 +143,7 @@ def _topic_of(fault: Fault, sensors: dict[str, str], roles: RoleMap, labels: dic
     raise UsageError(f"--fault {fault.text!r}: no fused sensor {name!r} (use one of: {known})")
 
 
-def _in_windows(t_s: np.ndarray, windows) -> np.ndarray:
+def _in_windows(t_s: np.ndarray, windows: tuple[tuple[float, float], ...]) -> np.ndarray:
     if not windows:
         return np.ones(t_s.shape, bool)
     hit = np.zeros(t_s.shape, bool)
@@ -167,11 +169,15 @@ def _field_arrays(series: rec.TimeSeries) -> dict[str, tuple[str, int]]:
     return out
 
 
-def _has_orientation(series: rec.TimeSeries) -> bool:
+def _has_orientation(
+    series: rec.TimeSeries,
+) -> TypeGuard[rec.OdometrySamples | rec.PoseSamples | rec.ImuSamples]:
     return isinstance(series, rec.OdometrySamples | rec.PoseSamples | rec.ImuSamples)
 
 
-def _perturb(series, fault: Fault, hit: np.ndarray, rng: np.random.Generator, fused: set[str]):
+def _perturb(
+    series: rec.TimeSeries, fault: Fault, hit: np.ndarray, rng: np.random.Generator, fused: set[str]
+) -> rec.TimeSeries:
     fields = _field_arrays(series)
     pairs = list(fault.values)
     if len(pairs) == 1 and pairs[0][0] == "*":  # every field the sensor fuses
@@ -179,7 +185,7 @@ def _perturb(series, fault: Fault, hit: np.ndarray, rng: np.random.Generator, fu
         pairs = [
             (f, sigma) for f in FIELDS if f in fused and (f in fields or (f == "yaw" and _has_orientation(series)))
         ]
-    changes: dict[str, np.ndarray] = {}
+    changes: dict[str, Any] = {}  # Any: dataclasses.replace checks each keyword against its field
     yaw_delta = np.zeros(len(series))
     for name, value in pairs:
         amount = rng.normal(0.0, value, size=len(series)) if fault.kind == "noise" else np.full(len(series), value)
@@ -197,14 +203,14 @@ def _perturb(series, fault: Fault, hit: np.ndarray, rng: np.random.Generator, fu
         arr = changes.get(attr, getattr(series, attr).copy())
         arr[:, col] += amount
         changes[attr] = arr
-    if yaw_delta.any():
+    if yaw_delta.any() and _has_orientation(series):  # a yaw fault on a series without one raised above
         q = geometry.from_rpy(0.0, 0.0, yaw_delta)
         changes["orientation"] = geometry.multiply(q, series.orientation)
     return dataclasses.replace(series, **changes)
 
 
-def _inflate(series, factor: float, hit: np.ndarray):
-    changes = {}
+def _inflate(series: rec.TimeSeries, factor: float, hit: np.ndarray) -> rec.TimeSeries:
+    changes: dict[str, Any] = {}  # Any: dataclasses.replace checks each keyword against its field
     for f in dataclasses.fields(series):
         if f.name.endswith("covariance"):
             cov = getattr(series, f.name).copy()
@@ -218,7 +224,7 @@ def _inflate(series, factor: float, hit: np.ndarray):
     return dataclasses.replace(series, **changes)
 
 
-def _jump(series, fault: Fault, t_s: np.ndarray):
+def _jump(series: rec.TimeSeries, fault: Fault, t_s: np.ndarray) -> rec.TimeSeries:
     if not isinstance(series, rec.OdometrySamples | rec.PoseSamples):
         raise UsageError(f"--fault {fault.text!r}: {series.topic} carries no pose to jump")
     after = t_s >= fault.at_s
@@ -234,7 +240,7 @@ def _jump(series, fault: Fault, t_s: np.ndarray):
 
 
 def apply(
-    faults,
+    faults: Sequence[Fault],
     series: dict[str, rec.TimeSeries],
     sensors: dict[str, str],
     roles: RoleMap,

@@ -61,7 +61,8 @@ def transfer_and_jacobian(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndar
     ax, ay, az = x[AX], x[AY], x[AZ]
 
     def d(a: float, b: float, c: float) -> float:
-        return (a * vx + b * vy + c * vz) * dt + (a * ax + b * ay + c * az) * h
+        dj: float = (a * vx + b * vy + c * vz) * dt + (a * ax + b * ay + c * az) * h  # x's entries: Any to mypy
+        return dj
 
     J = F.copy()
     J[X, ROLL] = d(0.0, cy * sp * cr + sy * sr, -cy * sp * sr + sy * cr)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -39,13 +40,19 @@ def fusion_order(meas: Measurements) -> np.ndarray:
     """Row order: stamp, then configuration order of the input, then part, then message order; without
     the rows dropped in preparation (``meas.drop``: out of order, nothing finite), which are only counted."""
     order = np.lexsort((meas.seq, meas.part, meas.sensor, meas.t_ns))
-    return order[meas.drop[order] == 0]
+    kept: np.ndarray = order[meas.drop[order] == 0]
+    return kept
 
 
-def publication_period(t_ns, origin_ns: int, cfg: EkfConfig):
+@overload
+def publication_period(t_ns: np.ndarray, origin_ns: int, cfg: EkfConfig) -> np.ndarray: ...
+@overload
+def publication_period(t_ns: np.integer, origin_ns: int, cfg: EkfConfig) -> np.floating: ...
+def publication_period(t_ns: np.ndarray | np.integer, origin_ns: int, cfg: EkfConfig) -> np.ndarray | np.floating:
     """The period of ``frequency`` (counted from ``origin_ns``) each stamp falls in: the node publishes
     once per period. One formula for the whole-log schedule and the windowed release."""
-    return np.floor((t_ns - origin_ns) / (1e9 / cfg.frequency))
+    period: np.ndarray | np.floating = np.floor((t_ns - origin_ns) / (1e9 / cfg.frequency))
+    return period
 
 
 def stamp_order(meas: Measurements, cfg: EkfConfig, origin_ns: int | None = None) -> Schedule:
@@ -83,8 +90,8 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
     queue: list[tuple[int, int]] = []  # (fusion rank, row)
     arrived = 0
     initialized = False
-    last = None
-    published = None
+    last = 0  # the last measurement time: read only once initialized, which sets it
+    published: int | None = None
     k = 0
     while True:
         tick = start + round(k * period)
@@ -97,19 +104,19 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
             arrived += 1
         if not queue:
             if initialized and tick - last >= timeout:
-                kinds.append(EVENT_PREDICT), index.append(-1), times.append(tick), output.append(False)
+                _emit(kinds, index, times, output, EVENT_PREDICT, -1, tick)
                 last = tick
         else:
             while queue and meas.t_ns[queue[0][1]] <= tick:
                 _r, row = heapq.heappop(queue)
                 t = int(meas.t_ns[row])
-                kinds.append(EVENT_MEASUREMENT), index.append(row), times.append(t), output.append(False)
+                _emit(kinds, index, times, output, EVENT_MEASUREMENT, row, t)
                 if not initialized:
                     initialized, last = True, t
                 elif t >= last:
                     last = t
         if cfg.predict_to_current_time and initialized and tick > last:
-            kinds.append(EVENT_PREDICT), index.append(-1), times.append(tick), output.append(False)
+            _emit(kinds, index, times, output, EVENT_PREDICT, -1, tick)
             last = tick
         if initialized and kinds and (published is None or last > published):
             output[-1] = True
@@ -119,3 +126,13 @@ def timer_order(meas: Measurements, cfg: EkfConfig, arrival_offset_ns: int = 0) 
     return Schedule(
         np.asarray(kinds, np.int64), np.asarray(index, np.int64), np.asarray(times, np.int64), np.asarray(output, bool)
     )
+
+
+def _emit(
+    kinds: list[int], index: list[int], times: list[int], output: list[bool], kind: int, row: int, t: int
+) -> None:
+    """One event of ``timer_order``, not published (yet)."""
+    kinds.append(kind)
+    index.append(row)
+    times.append(t)
+    output.append(False)

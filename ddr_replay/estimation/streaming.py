@@ -9,13 +9,15 @@ age check) as context for the next batch.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ddr_replay import records as rec
-from ddr_replay.estimation.engine_common import ProcessInputs
+from ddr_replay.estimation.engine_common import EngineResult, ProcessInputs
 from ddr_replay.estimation.measurement import Measurements
 from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
-from ddr_replay.estimation.schedule import publication_period, stamp_order
+from ddr_replay.estimation.schedule import Schedule, publication_period, stamp_order
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 
 
@@ -33,16 +35,20 @@ class StreamingEkf:
             dynamic_q=cfg.dynamic_process_noise_covariance,
             gravity=cfg.gravitational_acceleration,
         )
+        self._run: Callable[[Measurements, Schedule, ProcessInputs], EngineResult]
         if engine == "fast":
-            from ddr_replay.estimation import engine_fast as eng
+            from ddr_replay.estimation import engine_fast
+
+            self._run = engine_fast.run
         else:
-            from ddr_replay.estimation import engine_filterpy as eng
-        self._engine = eng
+            from ddr_replay.estimation import engine_filterpy
+
+            self._run = engine_filterpy.run
         topics = {t for _i, _s, t in inputs}
         self._pending: dict[str, list[rec.TimeSeries]] = {t: [] for t in topics}
         self._context: dict[str, rec.TimeSeries | None] = {t: None for t in topics}
         self._seen: dict[str, int] = dict.fromkeys(topics, 0)
-        self.batch: tuple | None = None  # (measurements, schedule, result) of the last advance
+        self.batch: tuple[Measurements, Schedule, EngineResult] | None = None  # what the last advance fused
         self._carry: Measurements | None = None  # prepared rows that wait for the next advance
         self._origin: int | None = None  # the first stamp: where the publication periods start
 
@@ -62,7 +68,7 @@ class StreamingEkf:
         """Fuse the samples added so far (only those stamped before ``before_ns`` when given: the
         rest waits); the state after the last of them. ``batch`` holds what this call fused."""
         parts: list[Measurements] = []
-        batches = {}
+        batches: dict[str, rec.TimeSeries] = {}
         for topic, pending in self._pending.items():
             if pending:
                 whole = type(pending[0]).concat(pending) if len(pending) > 1 else pending[0]
@@ -114,7 +120,9 @@ class StreamingEkf:
                 meas = meas.take(np.flatnonzero(~late))
         if len(meas):
             schedule = stamp_order(meas, self.cfg, self._origin)
-            result = self._engine.run(meas, schedule, self.state)
+            result = self._run(meas, schedule, self.state)
+            if result.final_x is None or result.final_P is None:
+                raise RuntimeError("the EKF engine returned no final state")  # both engines always set it
             self.batch = (meas, schedule, result)
             self.state = ProcessInputs(
                 x0=result.final_x,

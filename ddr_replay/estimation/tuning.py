@@ -25,17 +25,21 @@ degrees of freedom of ``nis``: they are the filter's constraint, not a sensor's 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ddr_replay.estimation.codes import JUDGED
+
+if TYPE_CHECKING:
+    from ddr_replay.estimation.replay import EkfRun
 
 OBJECTIVES = ("ape", "rpe", "nis", "nll")
 NEEDS_TRUTH = ("ape", "rpe")
 _LOG_2PI = math.log(2 * math.pi)
 
 
-def innovation_consistency(run) -> float:
+def innovation_consistency(run: EkfRun) -> float:
     """The ``nis`` objective: per input part, |mean log NIS - E[log chi2_k]| over its fused
     measurements, weighted by their counts (see the module)."""
     from scipy.special import digamma
@@ -58,7 +62,7 @@ def innovation_consistency(run) -> float:
     return float(np.average(terms, weights=weights)) if terms else math.inf
 
 
-def innovation_nll(run) -> float:
+def innovation_nll(run: EkfRun) -> float:
     """Mean negative log-likelihood of the judged innovations under the filter's S."""
     m, r = run.measurements, run.result
     rows = np.isin(r.status, JUDGED) & np.isfinite(r.nis) & np.isfinite(r.logdet_s)
