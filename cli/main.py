@@ -6,7 +6,7 @@ import logging
 import os
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any, cast
 
 import typer
 
@@ -398,6 +398,17 @@ def simulate(
             show_default=False,
         ),
     ] = None,
+    room: Annotated[
+        str | None,
+        typer.Option(
+            "--room",
+            help="lab, corridor, cluttered or a room file (.yaml/.json/.toml: walls, boxes): the realistic sensor "
+            "suite, what a robot records: /scan ray-cast in the room (RPLIDAR, 7.7 Hz, noise, dropouts), "
+            "/odom_rf2o from those scans, wheel and visual odometry whose errors grow with distance and rotation. "
+            "Recorded in the scenario. Default: the abstract pose sensors.",
+            show_default=False,
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing output.")] = False,
 ) -> None:
     """Simulate a closed-loop run (plant, sensors, EKF, controller) and write it as an ordinary ROS 2 log."""
@@ -431,6 +442,7 @@ def simulate(
             overrides=pipeline.parse_sets(set_ or []),
             trajectory=trajectory,
             delays=delay or (),
+            room=room,
             force=force,
             progress=report,
         )
@@ -458,11 +470,13 @@ FailIf = Annotated[
 ]
 
 
-def _gates(fail_if: list[str] | None, values: dict[str, float]) -> None:
+def _gates(fail_if: list[str] | None, values: dict[str, float | None]) -> None:
     from cli.errors import fail
     from ddr_replay.metrics.gates import parse_gate
 
-    failures = [r for g in (parse_gate(t) for t in fail_if or []) if (r := g.failed(values))]
+    # Gate.failed reports a None (not measured) value as a failure; its signature says float only.
+    numbers = cast(dict[str, float], values)
+    failures = [r for g in (parse_gate(t) for t in fail_if or []) if (r := g.failed(numbers))]
     if failures:
         raise fail("gate failed: " + "; ".join(failures), code=1)
 
@@ -669,8 +683,10 @@ def view(
     if (spawn or serve) and viewer is None:
         raise UsageError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
     if spawn:
+        assert viewer is not None  # (checked above)
         subprocess.Popen([viewer, rrd])  # the viewer of the installed rerun-sdk
     if serve:
+        assert viewer is not None  # (checked above)
         web_port, grpc_port = port or _free_port(), _free_port()
         # The web viewer's own address shows Rerun's welcome screen; ?url= names the gRPC proxy that
         # serves the recording, so this address opens it.
@@ -826,7 +842,7 @@ def run(
     for note in notes:
         print(f"ddr-replay: note: {note}", file=sys.stderr)
     cfg = pipeline.load_run_config(config)
-    changes = {"recording": recording, "figures": figures_}
+    changes: dict[str, Any] = {"recording": recording, "figures": figures_}
     for key, value in (("reference", reference), ("truth", truth), ("ekf_preset", ekf_preset)):
         if value is not None:
             changes[key] = value

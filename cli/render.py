@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import sys
 from datetime import UTC, datetime
+from typing import TYPE_CHECKING
 
 from ddr_replay.estimation.replay import describe_drops
+
+if TYPE_CHECKING:
+    from rich.console import JustifyMethod
 
 
 def _console():
@@ -32,14 +36,15 @@ def info_table(result: dict) -> None:
         f"{_time(result['start_ns'])} .. {_time(result['end_ns'])}"
     )
     table = Table(show_edge=False, pad_edge=False)
-    for col, justify in (
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
         ("topic", "left"),
         ("type", "left"),
         ("count", "right"),
         ("rate Hz", "right"),
         ("decodes", "left"),
         ("problem", "left"),
-    ):
+    )
+    for col, justify in columns:
         table.add_column(col, justify=justify, overflow="fold")
     for t in result["topics"]:
         rate = "-" if t["rate_hz"] is None else f"{t['rate_hz']:.2f}"

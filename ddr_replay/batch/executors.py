@@ -10,6 +10,7 @@ import contextlib
 import os
 import re
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from ddr_replay.errors import UsageError
 
@@ -17,7 +18,7 @@ SCHEDULER_ENV = "DDR_REPLAY_SCHEDULER"
 
 
 def run_tasks(
-    fn: Callable, tasks: Sequence, done: Callable[[object], None], *, workers: int | None = None, scheduler=None
+    fn: Callable, tasks: Sequence, done: Callable[[Any], None], *, workers: int | None = None, scheduler=None
 ) -> str:
     """Returns a description of the executor used. ``scheduler``: a Dask scheduler address
     (``tcp://host:8786``), a ``distributed.Client``, None for ``$DDR_REPLAY_SCHEDULER`` or else
@@ -88,18 +89,20 @@ def check_scheduler(address: str) -> None:
         )
 
 
-def _dask(fn: Callable, tasks: Sequence, done: Callable[[object], None], scheduler) -> str:
+def _dask(fn: Callable, tasks: Sequence, done: Callable[[Any], None], scheduler) -> str:
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise UsageError("--scheduler needs Dask: pip install 'ddr-replay[dask]'") from None
-    client, own = (scheduler, False) if isinstance(scheduler, Client) else (None, True)
-    if own:
+    if isinstance(scheduler, Client):
+        client, own = scheduler, False
+    else:
         check_scheduler(str(scheduler))
         try:
             client = Client(str(scheduler), timeout=10)
         except (OSError, TimeoutError, ValueError, TypeError) as err:
             raise UsageError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+        own = True
     try:
         futures = client.map(fn, list(tasks), pure=False)
         for future in as_completed(futures):

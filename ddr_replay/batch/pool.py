@@ -6,9 +6,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from ddr_replay.batch.executors import SCHEDULER_ENV, _end_workers, _worker_init, check_scheduler
 from ddr_replay.errors import UsageError
+
+if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
 
 
 class TaskPool:
@@ -21,7 +25,8 @@ class TaskPool:
             scheduler = os.environ.get(SCHEDULER_ENV) or None
         self.scheduler = scheduler
         self.workers = max(1, workers or os.cpu_count() or 1)
-        self._pool = self._client = None
+        self._pool: ProcessPoolExecutor | None = None
+        self._client: Any = None  # a distributed.Client (Dask is optional)
         self._own_client = False
         self.description = "this process"
 

@@ -137,11 +137,11 @@ def controller_config(
 @dataclasses.dataclass
 class ControlResult:
     summary: dict  # what ``ddr-replay control --json`` prints
-    trace: object  # records.ControlTrace, one row per tick
-    states: object  # records.StateSamples the controller stepped over
+    trace: rec.ControlTrace  # one row per tick
+    states: rec.StateSamples  # the states the controller stepped over
     ekf: object | None  # estimation.EkfRun when the state is the fused estimate
     reference: object  # the reference trajectory (``at(t)``)
-    roles: object  # logs.RoleMap of the log
+    roles: rec.RoleMap  # of the log
 
 
 def control(path: str | Path, **kwargs) -> dict:

@@ -35,6 +35,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 from ddr_replay import __version__
 from ddr_replay.errors import ConfigError, DdrReplayError, LogError, did_you_mean
@@ -42,6 +43,14 @@ from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_parquet, written_files
 from ddr_replay.pipeline.common import log_roles
+
+if TYPE_CHECKING:
+    from ddr_replay.estimation.replay import EkfRun, Engine
+    from ddr_replay.estimation.windowed import FusedRun
+    from ddr_replay.pipeline.controlling import ControlResult
+    from ddr_replay.pipeline.tracks import Tracks
+    from ddr_replay.records import RoleMap
+    from ddr_replay.scenario.ekf_config import EkfConfig
 
 RUN_KEYS = {
     "ekf_preset",
@@ -234,13 +243,13 @@ class Replayed:
 
     info: dict
     scenario: dict | None
-    role_map: object
-    ekf_cfg: object
-    ekf_run: object | None
-    control: object | None
+    role_map: RoleMap
+    ekf_cfg: EkfConfig
+    ekf_run: EkfRun | FusedRun | None
+    control: ControlResult | None
     metrics: dict
     skipped: list[str]
-    tracks: object = None  # the sensor tracks the views use (pipeline.tracks.Tracks)
+    tracks: Tracks | None = None  # the sensor tracks the views use (pipeline.tracks.Tracks)
     windowed: bool = False  # read window by window (bounded memory), not whole
 
 
@@ -320,7 +329,14 @@ def replay(
         lap("read")
         say("EKF")
         try:
-            ekf_run = run_ekf(log, ekf_cfg, engine=cfg.engine, roles=ekf_roles, faults=faults, extra_series=derived)
+            ekf_run = run_ekf(
+                log,
+                ekf_cfg,
+                engine=cast("Engine", cfg.engine),  # checked by run_ekf
+                roles=ekf_roles,
+                faults=faults,
+                extra_series=derived,
+            )
             if on_trace is not None:
                 on_trace(ekf_run.trace())
         except DdrReplayError as err:
@@ -386,7 +402,7 @@ def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
     from ddr_replay.pipeline.estimating import windowed_ekf
 
     try:
-        ekf = windowed_ekf(log, ekf_cfg, roles=role_map, engine=engine)
+        ekf = windowed_ekf(log, ekf_cfg, roles=role_map, engine=cast("Engine", engine))  # a checked RunConfig's
     except DdrReplayError as err:  # the whole-log replay reports it (and skips the EKF) as it always did
         raise WholeLogNeeded(err.message) from None
     run = FusedRun(ekf, on_trace)
@@ -481,6 +497,7 @@ def run_one(
     def figures_job() -> None:
         from ddr_replay.viz.figures import write_figures
 
+        assert scene is not None  # made when figures are asked for
         for written in write_figures([scene], out, cfg.figure_format):
             files[Path(written).stem] = Path(written).name
 
@@ -497,6 +514,7 @@ def run_one(
         nonlocal scene
         from ddr_replay.viz.recording import write_recording
 
+        assert scene is not None  # made when a recording is asked for
         write_recording(scene, out / "replay.rrd")
         files["recording"] = "replay.rrd"
         scene = scene.for_figures()  # the rest of it can go
@@ -540,7 +558,7 @@ def run_one(
     with atomic_path(out / "config.json") as tmp:
         tmp.write_text(json.dumps(resolved, indent=2))
     files["config"] = "config.json"
-    summary = {
+    summary: dict[str, Any] = {
         "log": info,
         "scenario": scenario,
         "ekf": None,

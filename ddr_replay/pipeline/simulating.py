@@ -22,11 +22,13 @@ def simulate(
     overrides: dict | None = None,
     trajectory: str = "circle",
     delays: Sequence[str] = (),
+    room: str | None = None,
     force: bool = False,
     progress=None,
 ) -> dict:
     """Run the closed-loop simulator and write an ordinary ROS 2 log (atomically: a temporary sibling
-    renamed into place)."""
+    renamed into place). ``room`` (a built-in room's name or a room file) turns on the realistic
+    sensor suite: /scan ray-cast in it, /odom_rf2o from those scans, drifting wheel and visual odometry."""
     import shutil
     import tempfile
 
@@ -58,6 +60,7 @@ def simulate(
         controller_overrides=overrides or {},
         trajectory=trajectory,
         delays=_delays(delays),
+        room=room,
     )
     cfg.check()
     out = Path(out)

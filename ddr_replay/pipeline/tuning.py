@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from ddr_replay.batch import TaskStore, task_id
 from ddr_replay.batch.pool import TaskPool
@@ -155,7 +156,7 @@ def tune(
                 points: list[dict], logs_: Sequence, objectives: tuple[str, ...], record: bool
             ) -> list[list[dict]]:
                 """Per point, per log: the objectives (from the store where recorded)."""
-                table = [[None] * len(logs_) for _ in points]
+                table: list[list[Any]] = [[None] * len(logs_) for _ in points]  # every cell is filled below
                 todo: dict[int, list[int]] = {}
                 for i, point in enumerate(points):
                     for j, log in enumerate(logs_):

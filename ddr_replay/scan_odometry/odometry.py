@@ -153,6 +153,8 @@ class ScanOdometry:
             self.map.add(_to_world(fine, pose), pose[:2])
             self._last_t = int(t_ns)
             return Match(pose, cov, source.shape[0], 0, 0.0, True)
+        previous = self.poses[-1][1]  # self.pose: there is one now
+        assert self._last_t is not None  # set with the first pose
         dt = (int(t_ns) - self._last_t) / 1e9
         if dt <= 0:
             self.stats["skipped"] += 1  # a repeated or older stamp
@@ -160,7 +162,7 @@ class ScanOdometry:
         if self._last_dt is not None and dt > 1.5 * self._last_dt:
             self.stats["gaps"] += 1
         step = self._velocity * dt if dt <= c.max_gap_s else np.zeros(3)
-        guess = compose(self.pose, step)
+        guess = compose(previous, step)
         sigma = self.threshold.sigma()
         match = register(
             source,
@@ -191,15 +193,15 @@ class ScanOdometry:
             # Along what the scan cannot see (a corridor's length) the robot is taken not to move: the
             # constant-velocity prior would otherwise run away there. The covariance says so.
             self.stats["degenerate"] += 1
-            delta = match.pose - self.pose
+            delta = match.pose - previous
             delta[2] = wrap_angle(delta[2])
             for d in match.degenerate:
                 delta -= d * float(d @ delta)
             match = dataclasses.replace(
-                match, pose=np.array([*(self.pose[:2] + delta[:2]), wrap_angle(self.pose[2] + delta[2])])
+                match, pose=np.array([*(previous[:2] + delta[:2]), wrap_angle(previous[2] + delta[2])])
             )
         self.threshold.update(between(guess, match.pose), self.max_range)
-        motion = between(self.pose, match.pose)
+        motion = between(previous, match.pose)
         self._velocity = motion / dt
         self._last_dt, self._last_t = dt, int(t_ns)
         self.poses.append((int(t_ns), match.pose, match.covariance))

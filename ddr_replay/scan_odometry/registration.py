@@ -103,7 +103,7 @@ def degenerate_directions(H: np.ndarray, lever: float) -> np.ndarray | None:
     return dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
 
 
-def _scaled(H: np.ndarray, lever: float) -> tuple[np.ndarray, np.ndarray]:
+def _scaled(H: np.ndarray, lever: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """H in comparable units (yaw as arc length at the points' RMS distance), its eigen-decomposition."""
     d = np.array([1.0, 1.0, 1.0 / max(lever, 1e-3)])
     lam, V = np.linalg.eigh(H * d[:, None] * d[None, :])

@@ -69,7 +69,7 @@ def blueprint(scene: Scene, three_d: bool):
         if any(k.startswith(group + "/") for k in scene.series)
     ]
     right = series + ([rrb.Tabs(*tabs)] if tabs else [])
-    views = [rrb.Spatial2DView(origin="/world", name="top-down")]
+    views: list[rrb.Spatial2DView | rrb.Spatial3DView] = [rrb.Spatial2DView(origin="/world", name="top-down")]
     if three_d:
         views.append(rrb.Spatial3DView(origin="/world3d", name="3-D"))
     left = rrb.Vertical(*views) if len(views) > 1 else views[0]
