@@ -19,19 +19,45 @@ LOGS = {
     # name: (config, storage)
     # sqlite3 stores each message compressed on its own (2.4x the size of MCAP chunks): shorter runs
     "create3_fbl_smooth": (SimulationConfig(controller="fbl", floor="smooth", duration_s=60.0, seed=11), "sqlite3"),
-    "create3_intelligent_smooth": (SimulationConfig(controller="intelligent", floor="smooth", duration_s=60.0, seed=11), "sqlite3"),
+    "create3_intelligent_smooth": (
+        SimulationConfig(controller="intelligent", floor="smooth", duration_s=60.0, seed=11),
+        "sqlite3",
+    ),
     "create3_fbl_rugged": (SimulationConfig(controller="fbl", floor="rugged", duration_s=DURATION_S, seed=12), "mcap"),
-    "create3_intelligent_rugged": (SimulationConfig(controller="intelligent", floor="rugged", duration_s=DURATION_S, seed=12), "mcap"),
-    "create3_fbl_soft.mcap": (SimulationConfig(controller="fbl", floor="soft", duration_s=DURATION_S, seed=13), "mcap-file"),
-    "create3_intelligent_soft.mcap": (SimulationConfig(controller="intelligent", floor="soft", duration_s=DURATION_S, seed=13), "mcap-file"),
-    "bumperbot_intelligent_rugged": (SimulationConfig(preset="bumperbot", controller="intelligent", floor="rugged",
-                                                      duration_s=DURATION_S, seed=14), "mcap"),
-    "create3_intelligent_vo_failure": (SimulationConfig(controller="intelligent", floor="smooth", duration_s=DURATION_S, seed=15,
-                                                        vo_failures=(VoFailure(30.0, 40.0),)), "mcap"),
+    "create3_intelligent_rugged": (
+        SimulationConfig(controller="intelligent", floor="rugged", duration_s=DURATION_S, seed=12),
+        "mcap",
+    ),
+    "create3_fbl_soft.mcap": (
+        SimulationConfig(controller="fbl", floor="soft", duration_s=DURATION_S, seed=13),
+        "mcap-file",
+    ),
+    "create3_intelligent_soft.mcap": (
+        SimulationConfig(controller="intelligent", floor="soft", duration_s=DURATION_S, seed=13),
+        "mcap-file",
+    ),
+    "bumperbot_intelligent_rugged": (
+        SimulationConfig(preset="bumperbot", controller="intelligent", floor="rugged", duration_s=DURATION_S, seed=14),
+        "mcap",
+    ),
+    "create3_intelligent_vo_failure": (
+        SimulationConfig(
+            controller="intelligent",
+            floor="smooth",
+            duration_s=DURATION_S,
+            seed=15,
+            vo_failures=(VoFailure(30.0, 40.0),),
+        ),
+        "mcap",
+    ),
     # sync's sample: a figure eight (the yaw rate swings both ways), the IMU stamped 30 ms late, the
     # lidar odometry 50 ms late (`ddr-replay sync` recovers them; `run --sync` undoes them)
-    "create3_figure8_delayed": (SimulationConfig(controller="intelligent", floor="rugged", duration_s=90.0, seed=16,
-                                                 trajectory="figure8", delays=DELAYS), "mcap"),
+    "create3_figure8_delayed": (
+        SimulationConfig(
+            controller="intelligent", floor="rugged", duration_s=90.0, seed=16, trajectory="figure8", delays=DELAYS
+        ),
+        "mcap",
+    ),
 }
 
 
@@ -75,8 +101,10 @@ def main() -> None:
         print(numerics())
         return
     if numerics() != GENERATED_WITH:
-        print(f"note: these numerics ({numerics()}) are not the committed logs' ({GENERATED_WITH}); "
-              "update GENERATED_WITH if you commit what this writes")
+        print(
+            f"note: these numerics ({numerics()}) are not the committed logs' ({GENERATED_WITH}); "
+            "update GENERATED_WITH if you commit what this writes"
+        )
     for path in generate(args.out, args.names):
         size = sum(p.stat().st_size for p in path.rglob("*")) if path.is_dir() else path.stat().st_size
         print(f"wrote {path} ({size / 1e6:.2f} MB)")

@@ -31,7 +31,11 @@ class Floor:
         a_v = self.rolling * math.tanh(v / 0.02) + self.viscous * v
         a_w = self.yaw_coulomb * math.tanh(omega / 0.05) + self.yaw_viscous * omega
         if self.uneven:
-            a_v += self.uneven * (1.0 + math.sin(2 * math.pi * x / 0.6) * math.cos(2 * math.pi * y / 0.8)) * math.tanh(v / 0.02)
+            a_v += (
+                self.uneven
+                * (1.0 + math.sin(2 * math.pi * x / 0.6) * math.cos(2 * math.pi * y / 0.8))
+                * math.tanh(v / 0.02)
+            )
         if self.uneven_yaw:
             a_w += self.uneven_yaw * math.sin(2 * math.pi * x / 0.45 + 0.7) * math.cos(2 * math.pi * y / 0.55)
         if self.bump_height and (travelled % self.bump_spacing) < self.bump_length:
@@ -44,7 +48,17 @@ class Floor:
 
 FLOORS = {
     "smooth": Floor("smooth", rolling=0.015, viscous=0.04, yaw_coulomb=0.02, yaw_viscous=0.04),
-    "rugged": Floor("rugged", rolling=0.02, viscous=0.06, yaw_coulomb=0.025, yaw_viscous=0.06, uneven=0.02,
-                    uneven_yaw=0.05, bump_height=0.4, bump_spacing=0.3, bump_length=0.015),
+    "rugged": Floor(
+        "rugged",
+        rolling=0.02,
+        viscous=0.06,
+        yaw_coulomb=0.025,
+        yaw_viscous=0.06,
+        uneven=0.02,
+        uneven_yaw=0.05,
+        bump_height=0.4,
+        bump_spacing=0.3,
+        bump_length=0.015,
+    ),
     "soft": Floor("soft", rolling=0.025, viscous=0.06, yaw_coulomb=0.02, yaw_viscous=0.05, slip=0.006),
 }

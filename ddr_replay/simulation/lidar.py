@@ -52,6 +52,7 @@ class LidarModel:
     frame_id: str = "laser"
     mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, yaw of the laser in the base frame
     upside_down: bool = False  # mounted rolled by pi: beam angles run clockwise seen from above
+    quantum: float = 0.0  # m: ranges rounded to multiples of this (0: not rounded)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -80,33 +81,58 @@ def cast(segments: np.ndarray, origin: np.ndarray, angles: np.ndarray, range_max
     return np.where(r <= range_max, r, np.inf)
 
 
-def simulate_scans(room: Room, t_ns: np.ndarray, poses: np.ndarray, model: LidarModel | None = None, *,
-                   seed: int = 0, topic: str = "/scan") -> rec.ScanSamples:
+def scan_ranges(segments: np.ndarray, pose, m: LidarModel, rng: np.random.Generator) -> np.ndarray:
+    """One scan's ranges (float32, inf where no return) from base pose ``pose`` (x, y, yaw): ray-cast,
+    Gaussian range noise, rounded to ``m.quantum`` when set, dropouts."""
+    x, y, yaw = pose
+    mx, my, myaw = m.mount
+    sign = -1.0 if m.upside_down else 1.0  # an upside-down laser sweeps the other way round
+    c, s = math.cos(yaw), math.sin(yaw)
+    origin = np.array([x + c * mx - s * my, y + s * mx + c * my])
+    world = yaw + myaw + sign * (m.angle_min + np.arange(m.beams) * m.angle_increment)
+    r = cast(segments, origin, world, m.range_max)
+    r = r + rng.normal(0.0, m.noise_std, m.beams)
+    if m.quantum:
+        r = np.round(r / m.quantum) * m.quantum
+    r[rng.random(m.beams) < m.dropout] = np.inf
+    return r.astype(np.float32)
+
+
+def simulate_scans(
+    room: Room,
+    t_ns: np.ndarray,
+    poses: np.ndarray,
+    model: LidarModel | None = None,
+    *,
+    seed: int = 0,
+    topic: str = "/scan",
+) -> rec.ScanSamples:
     """Scans at ``t_ns`` from base poses ``poses`` (n, 3: x, y, yaw)."""
     m = model or LidarModel()
     rng = np.random.default_rng(seed)
     n = len(t_ns)
-    j = np.arange(m.beams)
-    sign = -1.0 if m.upside_down else 1.0  # an upside-down laser sweeps the other way round
     ranges = np.empty((n, m.beams), np.float32)
-    mx, my, myaw = m.mount
     for i in range(n):
-        x, y, yaw = poses[i]
-        c, s = math.cos(yaw), math.sin(yaw)
-        origin = np.array([x + c * mx - s * my, y + s * mx + c * my])
-        world = yaw + myaw + sign * (m.angle_min + j * m.angle_increment)
-        r = cast(room.segments, origin, world, m.range_max)
-        r = r + rng.normal(0.0, m.noise_std, m.beams)
-        r[rng.random(m.beams) < m.dropout] = np.inf
-        ranges[i] = r
+        ranges[i] = scan_ranges(room.segments, poses[i], m, rng)
     f = np.full
     t_ns = np.asarray(t_ns, np.int64)
     return rec.ScanSamples(
-        topic=topic, msgtype="sensor_msgs/msg/LaserScan", time_source="header", t_ns=t_ns, header_ns=t_ns,
-        log_ns=t_ns, frame_id=f(n, m.frame_id, dtype=object), angle_min=f(n, m.angle_min),
-        angle_max=f(n, m.angle_min + (m.beams - 1) * m.angle_increment), angle_increment=f(n, m.angle_increment),
-        time_increment=f(n, 0.0), scan_time=f(n, 1.0 / m.rate_hz), range_min=f(n, m.range_min),
-        range_max=f(n, m.range_max), beams=f(n, m.beams, dtype=np.int64), ranges=ranges,
+        topic=topic,
+        msgtype="sensor_msgs/msg/LaserScan",
+        time_source="header",
+        t_ns=t_ns,
+        header_ns=t_ns,
+        log_ns=t_ns,
+        frame_id=f(n, m.frame_id, dtype=object),
+        angle_min=f(n, m.angle_min),
+        angle_max=f(n, m.angle_min + (m.beams - 1) * m.angle_increment),
+        angle_increment=f(n, m.angle_increment),
+        time_increment=f(n, 0.0),
+        scan_time=f(n, 1.0 / m.rate_hz),
+        range_min=f(n, m.range_min),
+        range_max=f(n, m.range_max),
+        beams=f(n, m.beams, dtype=np.int64),
+        ranges=ranges,
         intensities=np.full((n, m.beams), np.nan, np.float32),
     )
 
@@ -116,10 +142,22 @@ def scan_messages(factory, scans: rec.ScanSamples) -> list[tuple[int, object]]:
     out = []
     for i in range(len(scans)):
         k = int(scans.beams[i])
-        out.append((int(scans.log_ns[i]), factory.laser_scan(
-            int(scans.header_ns[i]), frame_id=str(scans.frame_id[i]), angle_min=float(scans.angle_min[i]),
-            angle_max=float(scans.angle_max[i]), angle_increment=float(scans.angle_increment[i]),
-            time_increment=float(scans.time_increment[i]), scan_time=float(scans.scan_time[i]),
-            range_min=float(scans.range_min[i]), range_max=float(scans.range_max[i]),
-            ranges=scans.ranges[i, :k], intensities=np.nan_to_num(scans.intensities[i, :k], nan=0.0))))
+        out.append(
+            (
+                int(scans.log_ns[i]),
+                factory.laser_scan(
+                    int(scans.header_ns[i]),
+                    frame_id=str(scans.frame_id[i]),
+                    angle_min=float(scans.angle_min[i]),
+                    angle_max=float(scans.angle_max[i]),
+                    angle_increment=float(scans.angle_increment[i]),
+                    time_increment=float(scans.time_increment[i]),
+                    scan_time=float(scans.scan_time[i]),
+                    range_min=float(scans.range_min[i]),
+                    range_max=float(scans.range_max[i]),
+                    ranges=scans.ranges[i, :k],
+                    intensities=np.nan_to_num(scans.intensities[i, :k], nan=0.0),
+                ),
+            )
+        )
     return out

@@ -32,12 +32,30 @@ class RobotParams:
 
 ROBOTS = {
     "create3": RobotParams(
-        name="create3", mass=2.3, inertia=0.05, wheel_radius=0.03575, wheel_base=0.233, speed_bandwidth=30.0,
-        torque_limit=0.25, max_speed=0.46, max_wheel_accel=0.9, cmd_timeout=0.5, actuator_delay=0.02,
+        name="create3",
+        mass=2.3,
+        inertia=0.05,
+        wheel_radius=0.03575,
+        wheel_base=0.233,
+        speed_bandwidth=30.0,
+        torque_limit=0.25,
+        max_speed=0.46,
+        max_wheel_accel=0.9,
+        cmd_timeout=0.5,
+        actuator_delay=0.02,
     ),
     # The paper's Gazebo robot: small and light.
     "bumperbot": RobotParams(
-        name="bumperbot", mass=0.10054, inertia=0.003, wheel_radius=0.034, wheel_base=0.17, speed_bandwidth=10.0,
-        torque_limit=0.05, max_speed=1.0, max_wheel_accel=2.0, cmd_timeout=0.5, actuator_delay=0.01,
+        name="bumperbot",
+        mass=0.10054,
+        inertia=0.003,
+        wheel_radius=0.034,
+        wheel_base=0.17,
+        speed_bandwidth=10.0,
+        torque_limit=0.05,
+        max_speed=1.0,
+        max_wheel_accel=2.0,
+        cmd_timeout=0.5,
+        actuator_delay=0.01,
     ),
 }

@@ -28,9 +28,21 @@ from ddr_replay.logs.writer import LogWriter
 from ddr_replay.scenario.controller_config import ControllerConfig, ReferenceConfig, controller_preset, with_overrides
 from ddr_replay.scenario.presets import load_preset
 from ddr_replay.simulation.floors import FLOORS
+from ddr_replay.simulation.lidar import LidarModel
 from ddr_replay.simulation.plant import Plant
 from ddr_replay.simulation.robots import ROBOTS
-from ddr_replay.simulation.sensors import Sensors, VoFailure, message_of, records_of, static_transforms
+from ddr_replay.simulation.rooms import ROOMS, RoomSpec, check_fits, load_room, room_of_mapping
+from ddr_replay.simulation.sensors import (
+    ERRORS,
+    LIDAR,
+    LIDAR_HEIGHT,
+    ErrorModel,
+    Sensors,
+    VoFailure,
+    message_of,
+    records_of,
+    static_transforms,
+)
 from ddr_replay.transforms import TransformBuffer
 
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01 00:00:00 UTC: every simulated log starts here
@@ -55,6 +67,12 @@ class SimulationConfig:
     controller_overrides: dict = field(default_factory=dict)
     trajectory: str = "circle"
     delays: tuple[tuple[str, float], ...] = ()  # (topic, s): its header stamps are that late (the loop is not)
+    # The realistic sensor suite (simulate --room): what the lidar sees (a built-in room's name, a
+    # room file or a RoomSpec), /scan ray-cast in it, /odom_rf2o the scan odometry of those scans,
+    # drifting wheel and visual odometry. None: the abstract pose sensors (the sample logs').
+    room: str | RoomSpec | None = None
+    lidar: LidarModel | None = None  # the suite's lidar (None: sensors.LIDAR); a log's scenario sets it
+    errors: ErrorModel | None = None  # the suite's error model (None: sensors.ERRORS); likewise
 
     def check(self) -> None:
         if not isinstance(self.preset, str) or self.preset not in ROBOTS:
@@ -73,11 +91,46 @@ class SimulationConfig:
             raise UsageError("--eta applies to the intelligent controller; fbl is eta = 0")
         if self.trajectory not in TRAJECTORIES:
             raise UsageError(f"--trajectory {self.trajectory!r}: choose one of {', '.join(TRAJECTORIES)}")
-        delayable = [t for t in Sensors.RATES if t != "/ground_truth"]
+        rates = Sensors.RATES if self.room is None else Sensors.REALISTIC_RATES
+        delayable = [t for t in rates if t != "/ground_truth"]
         for topic, seconds in self.delays:
             if topic not in delayable:
                 raise UsageError(f"--delay {topic}: the simulator's sensor topics are {', '.join(delayable)}")
             option(seconds, f"--delay {topic}", low=-MAX_DELAY_S, high=MAX_DELAY_S)
+        if self.room is not None and not isinstance(self.room, str | RoomSpec):
+            raise UsageError(f"--room {self.room!r}: one of {', '.join(ROOMS)} or a room file")
+
+
+def room_for(cfg: SimulationConfig, ctrl: ControllerConfig) -> RoomSpec | None:
+    """The configuration's room (None: none), checked to hold the reference path (one period of it,
+    from the start)."""
+    if cfg.room is None:
+        return None
+    spec = load_room(cfg.room)
+    omega = abs(ctrl.reference.omega or 0.0)
+    t = np.linspace(0.0, 2 * math.pi / omega if omega else 60.0, 721)
+    sample = make_reference(ctrl.reference).at(t)
+    path = np.vstack([[0.0, 0.0], np.column_stack([sample.x, sample.y])])
+    check_fits(spec, path, (cfg.lidar or LIDAR).range_max)
+    return spec
+
+
+def _sensor_models(scenario: dict) -> dict:
+    """The realistic suite's lidar and error model as a log's scenario recorded them."""
+    models = scenario.get("sensor_models")
+    if not isinstance(models, dict):
+        return {}
+    out: dict = {}
+    try:
+        if isinstance(models.get("lidar"), dict):
+            lidar = dict(models["lidar"])
+            lidar["mount"] = tuple(float(v) for v in lidar.get("mount", LIDAR.mount))
+            out["lidar"] = LidarModel(**lidar)
+        if isinstance(models.get("errors"), dict):
+            out["errors"] = ErrorModel(**models["errors"])
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"the log's sensor_models: {err}") from None
+    return out
 
 
 def config_of_scenario(scenario: dict, **changes) -> SimulationConfig:
@@ -100,9 +153,18 @@ def config_of_scenario(scenario: dict, **changes) -> SimulationConfig:
 
     base = json.loads(json.dumps(controller_preset(str(values["preset"])).to_json()))  # lists, as the log has them
     params = scenario.get("controller_params") or {}
-    overrides = {k: v for k, v in params.items()
-                 if k not in ("preset", "eta_v", "eta_omega", "reference") and k in base and base[k] != v}
-    failures = tuple(VoFailure(**{**f, "jump": tuple(f.get("jump", VoFailure.jump))}) for f in scenario.get("vo_failures", []))
+    overrides = {
+        k: v
+        for k, v in params.items()
+        if k not in ("preset", "eta_v", "eta_omega", "reference") and k in base and base[k] != v
+    }
+    if isinstance(scenario.get("room"), dict):
+        room = scenario["room"]
+        values["room"] = room_of_mapping(room, str(room.get("name", "room")), where="the log's room")
+        values.update(_sensor_models(scenario))
+    failures = tuple(
+        VoFailure(**{**f, "jump": tuple(f.get("jump", VoFailure.jump))}) for f in scenario.get("vo_failures", [])
+    )
     try:
         return SimulationConfig(**values, vo_failures=failures, controller_overrides=overrides)
     except TypeError as err:
@@ -113,7 +175,7 @@ def controller_for(cfg: SimulationConfig) -> ControllerConfig:
     base = controller_preset(cfg.preset)
     eta = 0.0 if cfg.controller == "fbl" else (base.eta_v if cfg.eta is None else cfg.eta)
     r, w = base.reference.r, base.reference.omega
-    t0_ns = START_NS + int(round(cfg.lead_in_s * 1e9))
+    t0_ns = START_NS + round(cfg.lead_in_s * 1e9)
     if cfg.trajectory == "figure8":
         # A figure eight centred on the start point, at the circle's rate: half-width 0.8 r, so about
         # as fast as the circle; its yaw rate swings both ways every lap (what `sync` needs).
@@ -125,7 +187,7 @@ def controller_for(cfg: SimulationConfig) -> ControllerConfig:
     return with_overrides(ctrl, cfg.controller_overrides, where="simulation") if cfg.controller_overrides else ctrl
 
 
-def scenario_of(cfg: SimulationConfig, ctrl: ControllerConfig) -> dict:
+def scenario_of(cfg: SimulationConfig, ctrl: ControllerConfig, room: RoomSpec | None = None) -> dict:
     params = ctrl.to_json()
     reference = params.pop("reference")
     return {
@@ -147,6 +209,21 @@ def scenario_of(cfg: SimulationConfig, ctrl: ControllerConfig) -> dict:
         # only where set: the scenarios of the circle logs without delays stay as they were
         **({"trajectory": cfg.trajectory} if cfg.trajectory != "circle" else {}),
         **({"delays": dict(cfg.delays)} if cfg.delays else {}),
+        # the realistic sensor suite only: the room and the sensor models (what re-simulation needs)
+        **(_realistic_scenario(cfg, room) if room is not None else {}),
+    }
+
+
+def _realistic_scenario(cfg: SimulationConfig, room: RoomSpec) -> dict:
+    lidar = cfg.lidar or LIDAR
+    return {
+        "sensor_suite": "realistic",
+        "room": room.to_json(),
+        "sensor_models": {
+            "lidar": {k: v for k, v in dataclasses.asdict(lidar).items() if k != "extra"},
+            "lidar_height": LIDAR_HEIGHT,
+            "errors": dataclasses.asdict(cfg.errors or ERRORS),
+        },
     }
 
 
@@ -160,20 +237,37 @@ def _ekf_inputs(ekf_cfg):
     return inputs
 
 
-def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
-             progress: Callable[[float], None] | None = None) -> dict:
+def simulate(
+    cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap", progress: Callable[[float], None] | None = None
+) -> dict:
     """Run the closed loop and write the log to ``out``; returns a summary."""
     cfg.check()
     robot, floor = ROBOTS[cfg.preset], FLOORS[cfg.floor]
     ctrl_cfg = controller_for(cfg)
-    scenario = scenario_of(cfg, ctrl_cfg)
+    room = room_for(cfg, ctrl_cfg)
+    scenario = scenario_of(cfg, ctrl_cfg, room)
+    if room is not None:
+        scenario["topics"] = {**scenario["topics"], "scan": "/scan"}
     t0_ns = ctrl_cfg.reference.t0_ns
+    assert t0_ns is not None  # controller_for sets it
     plant = Plant(robot, floor)
-    sensors = Sensors(robot, cfg.seed, START_NS, cfg.vo_failures, cfg.delays)
-    tfs = static_transforms()
+    lidar = cfg.lidar or LIDAR
+    sensors = Sensors(
+        robot,
+        cfg.seed,
+        START_NS,
+        cfg.vo_failures,
+        cfg.delays,
+        room=None if room is None else room.room(),
+        errors=cfg.errors,
+        lidar=lidar,
+    )
+    tfs = static_transforms(lidar if room is not None else None)
     ekf_cfg = load_preset("paper")
-    frames = Frames(TransformBuffer.from_static([(p, c, np.asarray(t), np.asarray(q)) for p, c, t, q in tfs]),
-                    ekf_cfg.base_link_frame)
+    frames = Frames(
+        TransformBuffer.from_static([(p, c, np.asarray(t), np.asarray(q)) for p, c, t, q in tfs]),
+        ekf_cfg.base_link_frame,
+    )
     ekf = StreamingEkf(ekf_cfg, _ekf_inputs(ekf_cfg), frames)
     controller = IntelligentController(ctrl_cfg, make_reference(ctrl_cfg.reference))
     ekf_topics = set(EKF_TOPICS.values())
@@ -185,12 +279,18 @@ def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
     pending: dict[str, list] = {t: [] for t in ekf_topics}
     with LogWriter(out, storage=storage, scenario=scenario, compression="zstd") as writer:
         f = MessageFactory(writer.ts)
-        messages.append((START_NS, "/tf_static", f.tf_message(
-            [f.transform_stamped(START_NS, p, c, t, q) for p, c, t, q in tfs]), "tf2_msgs/msg/TFMessage"))
+        messages.append(
+            (
+                START_NS,
+                "/tf_static",
+                f.tf_message([f.transform_stamped(START_NS, p, c, t, q) for p, c, t, q in tfs]),
+                "tf2_msgs/msg/TFMessage",
+            )
+        )
         next_tick = lead_ms
-        prev_tick_ns = None
+        prev_tick_ns: int | None = None
         step = 0
-        n_steps = int(round(end_ms / PHYSICS_DT_MS))
+        n_steps = round(end_ms / PHYSICS_DT_MS)
         while step <= n_steps:
             t_ms = step * PHYSICS_DT_MS
             for sample in sensors.due(t_ms, plant.s):
@@ -199,10 +299,26 @@ def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
                 messages.append((sample.log_ns, sample.topic, message_of(sample, f), sample.msgtype))
                 if sample.topic == "/odom":
                     v = sample.values
-                    messages.append((sample.log_ns + 100_000, "/tf", f.tf_message([f.transform_stamped(
-                        sample.stamp_ns + sample.late_ns, "odom", "base_link", v["position"], v["orientation"])]), "tf2_msgs/msg/TFMessage"))
+                    messages.append(
+                        (
+                            sample.log_ns + 100_000,
+                            "/tf",
+                            f.tf_message(
+                                [
+                                    f.transform_stamped(
+                                        sample.stamp_ns + sample.late_ns,
+                                        "odom",
+                                        "base_link",
+                                        v["position"],
+                                        v["orientation"],
+                                    )
+                                ]
+                            ),
+                            "tf2_msgs/msg/TFMessage",
+                        )
+                    )
             if t_ms + 1e-9 >= next_tick and t_ms <= end_ms + 1e-9:
-                tick_ns = START_NS + int(round(t_ms * 1e6))
+                tick_ns = START_NS + round(t_ms * 1e6)
                 for topic, items in pending.items():
                     if items:
                         ekf.add(topic, records_of(items))
@@ -210,10 +326,13 @@ def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
                 x = ekf.advance()
                 dt = 1.0 / ctrl_cfg.rate_hz if prev_tick_ns is None else (tick_ns - prev_tick_ns) / 1e9
                 prev_tick_ns = tick_ns
-                st = controller.step((tick_ns - t0_ns) / 1e9, float(x[0]), float(x[1]), float(x[5]), float(x[6]),
-                                     float(x[11]), dt)
+                st = controller.step(
+                    (tick_ns - t0_ns) / 1e9, float(x[0]), float(x[1]), float(x[5]), float(x[6]), float(x[11]), dt
+                )
                 v_cmd, w_cmd = float(st.cmd[0]), float(st.cmd[1])
-                messages.append((tick_ns, "/cmd_vel", f.twist((v_cmd, 0.0, 0.0), (0.0, 0.0, w_cmd)), "geometry_msgs/msg/Twist"))
+                messages.append(
+                    (tick_ns, "/cmd_vel", f.twist((v_cmd, 0.0, 0.0), (0.0, 0.0, w_cmd)), "geometry_msgs/msg/Twist")
+                )
                 plant.command(t_ms / 1000.0, v_cmd, w_cmd)
                 next_tick += period_ms
             plant.step(PHYSICS_DT_MS / 1000.0)
@@ -226,5 +345,10 @@ def simulate(cfg: SimulationConfig, out: str | Path, *, storage: str = "mcap",
             writer.write(topic, log_ns, msg, msgtype)
     if progress is not None:
         progress(1.0)
-    return {"path": str(out), "storage": storage, "messages": len(messages), "scenario": scenario,
-            "final_true_pose": [plant.s.x, plant.s.y, plant.s.theta]}
+    return {
+        "path": str(out),
+        "storage": storage,
+        "messages": len(messages),
+        "scenario": scenario,
+        "final_true_pose": [plant.s.x, plant.s.y, plant.s.theta],
+    }
