@@ -67,7 +67,7 @@ def register(
     r_all = np.zeros(2 * m)
     w_all = np.zeros(2 * m)
     used = 0
-    for it in range(1, max_iterations + 1):  # noqa: B007 - the count of iterations made is returned
+    for it in range(1, max_iterations + 1 if tree is not None else 1):  # noqa: B007 - none on an empty map
         c, s = np.cos(x[2]), np.sin(x[2])
         P = points @ np.array([[c, s], [-s, c]]) + x[:2]
         dist, idx = tree.query(P, k=NEIGHBOURS, distance_upper_bound=max_distance)
