@@ -9,6 +9,7 @@ do.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -42,7 +43,9 @@ class Frames:
     """Static transforms the preparation needs, with the node's conventions. ``dynamic`` gives a
     buffer with the dynamic transforms too, asked for only when the static ones do not connect."""
 
-    def __init__(self, tf: TransformBuffer, base_link: str, dynamic=None) -> None:
+    def __init__(
+        self, tf: TransformBuffer, base_link: str, dynamic: Callable[[], TransformBuffer] | None = None
+    ) -> None:
         self.tf = tf
         self.base_link = base_link
         self._dynamic = dynamic
@@ -70,7 +73,8 @@ class Frames:
 
 def _rotated_mask(R: np.ndarray, flags: tuple[bool, ...] | np.ndarray) -> np.ndarray:
     """rownorm(R diag(flags)) >= 1e-6: a rotated sensor can switch on extra axes."""
-    return np.linalg.norm(R * np.asarray(flags, float)[None, :], axis=1) >= MASK_EPS
+    on: np.ndarray = np.linalg.norm(R * np.asarray(flags, float)[None, :], axis=1) >= MASK_EPS
+    return on
 
 
 def _rot6(R: np.ndarray) -> np.ndarray:
@@ -85,8 +89,9 @@ def _rot_vec(v: np.ndarray, R: np.ndarray) -> np.ndarray:
     enters with a non-zero coefficient (0 * NaN would spoil them all): per element."""
     bad = ~np.isfinite(v)
     if not bad.any():
-        return v @ R.T
-    out = np.where(bad, 0.0, v) @ R.T
+        rotated: np.ndarray = v @ R.T
+        return rotated
+    out: np.ndarray = np.where(bad, 0.0, v) @ R.T
     out[(bad.astype(float) @ (R != 0).T.astype(float)) > 0] = np.nan
     return out
 
@@ -95,9 +100,10 @@ def _rot_cov(R: np.ndarray, C: np.ndarray) -> np.ndarray:
     """R C R^T of each covariance in ``C``, per element as ``_rot_vec``."""
     bad = ~np.isfinite(C)
     if not bad.any():
-        return R @ C @ R.T
+        rotated: np.ndarray = R @ C @ R.T
+        return rotated
     A = (R != 0).astype(float)
-    out = R @ np.where(bad, 0.0, C) @ R.T
+    out: np.ndarray = R @ np.where(bad, 0.0, C) @ R.T
     out[(A @ bad.astype(float) @ A.T) > 0] = np.nan
     return out
 
@@ -292,7 +298,21 @@ def prepare_pose(
     return _finish(series, keep, sensor_index, PART_POSE, threshold, parts, cfg.two_d_mode)
 
 
-def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index, cfg, frames, *, imu, threshold):
+def _differential(
+    series: rec.TimeSeries,
+    keep: np.ndarray,
+    R_msg: np.ndarray,
+    t_msg: np.ndarray,
+    C: np.ndarray,
+    R_target: np.ndarray,
+    sensor: SensorConfig,
+    sensor_index: int,
+    cfg: EkfConfig,
+    frames: Frames,
+    *,
+    imu: bool,
+    threshold: float,
+) -> Measurements:
     """Differential pose: consecutive poses of the topic become a body-frame velocity
     (docs/robot_localization.md 3.3 step 7)."""
     uv = np.asarray(sensor.update_vector, bool)
@@ -336,8 +356,21 @@ def _differential(series, keep, R_msg, t_msg, C, R_target, sensor, sensor_index,
 
 # -- twist --------------------------------------------------------------------------------------------
 def _twist_common(
-    series, idx, linear, angular, cov, flags6, R, t, sensor, sensor_index, cfg, threshold, *, extra_flags
-):
+    series: rec.TimeSeries,
+    idx: np.ndarray,
+    linear: np.ndarray,
+    angular: np.ndarray,
+    cov: np.ndarray,
+    flags6: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    sensor: SensorConfig,
+    sensor_index: int,
+    cfg: EkfConfig,
+    threshold: float,
+    *,
+    extra_flags: np.ndarray | None,
+) -> Measurements:
     parts = _base(idx.size)
     parts["z"][:, 6:9] = _rot_vec(linear, R)
     parts["z"][:, 9:12] = _rot_vec(angular, R)

@@ -12,13 +12,14 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, TypedDict, get_args
+from pathlib import Path
+from typing import Literal, TypedDict, cast, get_args
 
 import numpy as np
 
 from ddr_replay import records as rec
 from ddr_replay import timebase as clock
-from ddr_replay.errors import ConfigError, UsageError
+from ddr_replay.errors import ConfigError, EstimationError, UsageError
 from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.codes import FUSED, JUDGED, Event, Status
 from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
@@ -27,7 +28,7 @@ from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
 from ddr_replay.estimation.state import AX, STATE_NAMES, TWO_D_INDICES
 from ddr_replay.records import RoleMap
-from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
+from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig, SensorKind
 
 log = logging.getLogger("ddr_replay")
 
@@ -170,6 +171,8 @@ class EkfRun:
         header stamp of the last fused measurement (ns / s on the stamps' clock, epoch time for a
         recording), ``t_from_start_s`` seconds since ``start_ns`` (the log's first message) when given."""
         x = self.result.final_x
+        if x is None:  # both engines set it
+            raise EstimationError("the EKF replay kept no final state")
         out = {"t": self.result.last_t_ns / 1e9, "t_ns": int(self.result.last_t_ns)}
         if start_ns is not None:
             out["t_from_start_s"] = (int(self.result.last_t_ns) - self.arrival_offset_ns - start_ns) / 1e9
@@ -225,11 +228,12 @@ class EkfRun:
                 rows = np.flatnonzero((m.sensor == i) & (m.part == p) & np.isin(r.status, JUDGED))
                 if rows.size == 0:
                     continue
-                measured = m.mask[rows].any(axis=0)
+                measured = cast(np.ndarray, m.mask[rows].any(axis=0))  # (k, 15) reduced over k: an array
                 if m.two_d[rows].any():
                     measured[list(TWO_D_INDICES)] = False
                 innovation = r.innovation[rows]
-                measured &= np.isfinite(innovation).any(axis=0)
+                finite: np.ndarray = np.isfinite(innovation).any(axis=0)
+                measured &= finite
                 out[f"{sensor.display}_{pname}"] = (
                     m.t_ns[rows],
                     measured,
@@ -383,7 +387,7 @@ def drop_notes(
     return notes
 
 
-KIND_OF_TYPE = {
+KIND_OF_TYPE: dict[str, SensorKind] = {
     "nav_msgs/msg/Odometry": "odom",
     "geometry_msgs/msg/PoseWithCovarianceStamped": "pose",
     "geometry_msgs/msg/PoseStamped": "pose",
@@ -394,7 +398,7 @@ KIND_OF_TYPE = {
 Resolved = list[tuple[int, SensorConfig, str]]  # (index in the config, the sensor, its topic)
 
 
-def with_kind(sensor: SensorConfig, topic: str, msgtype: str, path=None) -> SensorConfig:
+def with_kind(sensor: SensorConfig, topic: str, msgtype: str, path: str | Path | None = None) -> SensorConfig:
     """A sensor of type "auto" (native configs, presets) takes its kind from the topic's type."""
     if sensor.kind != "auto":
         return sensor
@@ -495,10 +499,13 @@ def replay_ekf(
         control=control,
     )
     if engine == "fast":
-        from ddr_replay.estimation import engine_fast as eng
+        from ddr_replay.estimation import engine_fast
+
+        result = engine_fast.run(meas, schedule, inputs)
     else:
-        from ddr_replay.estimation import engine_filterpy as eng
-    result = eng.run(meas, schedule, inputs)
+        from ddr_replay.estimation import engine_filterpy
+
+        result = engine_filterpy.run(meas, schedule, inputs)
     run = EkfRun(
         cfg,
         {s.name: t for _i, s, t in resolved},

@@ -18,6 +18,7 @@ import dataclasses
 import itertools
 import time
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
@@ -36,6 +37,8 @@ from ddr_replay.estimation.replay import (
 )
 from ddr_replay.estimation.streaming import StreamingEkf
 from ddr_replay.scenario.ekf_config import EkfConfig
+
+T = TypeVar("T")
 
 
 class WholeLogNeeded(Exception):  # noqa: N818 - a signal to fall back, not an error
@@ -78,7 +81,9 @@ class WindowedEkf:
         self.topics = {s.name: t for _i, s, t in resolved}
         self.engine = engine
         self.stream = StreamingEkf(cfg, resolved, frames, engine=engine)
-        self._left = {t: float("inf") if counts.get(t) is None else counts[t] for t in set(self.topics.values())}
+        self._left: dict[str, float] = {
+            t: float("inf") if (n := counts.get(t)) is None else n for t in set(self.topics.values())
+        }
         self._newest: dict[str, int | None] = dict.fromkeys(self._left)  # newest stamp delivered
         self.delivered = dict.fromkeys(self._left, 0)  # messages per topic, and those dropped on arrival:
         self.out_of_order = dict.fromkeys(self._left, 0)  # stamped older than an earlier one of the topic
@@ -104,8 +109,9 @@ class WindowedEkf:
         waiting = [self._newest[t] for t, left in self._left.items() if left > 0]
         if any(n is None for n in waiting):
             return None  # a topic that has not started yet may still stamp anything
+        started = [n for n in waiting if n is not None]  # all of them
         self._check_clocks()
-        return self._advance(min(waiting) if waiting else None)
+        return self._advance(min(started) if started else None)
 
     def finish(self) -> EkfRun | None:
         self._check_clocks()
@@ -119,7 +125,7 @@ class WindowedEkf:
         self._clocks_checked = True
         if any(off is None for off in self._offsets.values()):
             raise WholeLogNeeded("a sensor topic is not ordered by its header stamps")
-        offsets = sorted(self._offsets.values())
+        offsets = sorted(off for off in self._offsets.values() if off is not None)  # all of them
         if any(b - a > clock.DOMAIN_TOLERANCE_NS // 2 for a, b in itertools.pairwise(offsets)):
             raise WholeLogNeeded("the sensor topics stamp in different clocks")
 
@@ -164,7 +170,7 @@ class FusedRun:
         self._residuals: dict[str, list[tuple]] = {}
         self._sums: dict[int, SensorSums] = {}
         self._final: dict = {}
-        self._merged: dict = {}
+        self._merged: dict[str, Any] = {}
         self._published: list[np.ndarray] = []
         self._rows = 0
 
@@ -189,17 +195,25 @@ class FusedRun:
         self._sums = add_stat_sums(self._sums, batch.stat_sums())
         self._final = batch.final()
 
-    def _cached(self, name: str, make):
+    def _cached(self, name: str, make: Callable[[], T]) -> T:
         """``make()`` once; its batches are then dropped (the merged arrays replace them)."""
         if name not in self._merged:
             self._merged[name] = make()
-            {"states": self._states, "cov": self._cov, "residuals": self._residuals}[name].clear()
-        return self._merged[name]
+            batches: dict[str, list[rec.StateSamples] | list[tuple] | dict[str, list[tuple]]] = {
+                "states": self._states,
+                "cov": self._cov,
+                "residuals": self._residuals,
+            }
+            batches[name].clear()
+        return cast(T, self._merged[name])  # what ``make`` returned under this name
 
     def states(self) -> rec.StateSamples:
-        def make():
+        def make() -> rec.StateSamples:
             parts = self._states
-            cat = (lambda f: np.concatenate([getattr(p, f) for p in parts])) if parts else (lambda f: np.zeros(0))
+
+            def cat(f: str) -> np.ndarray:
+                return np.concatenate([getattr(p, f) for p in parts]) if parts else np.zeros(0)
+
             return rec.StateSamples(
                 source=f"fused ({self.config.source})",
                 t_ns=cat("t_ns").astype(np.int64),
@@ -217,20 +231,21 @@ class FusedRun:
         return np.concatenate(self._published) if self._published else np.zeros(0, np.int64)
 
     def covariance_xy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self._cached(
-            "cov",
-            lambda: tuple(
+        def make() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            t, position, covariance = (
                 np.concatenate([c[k] for c in self._cov]) if self._cov else np.zeros((0,) + ((), (2,), (2, 2))[k])
                 for k in range(3)
-            ),
-        )
+            )
+            return t, position, covariance
+
+        return self._cached("cov", make)
 
     def rejected(self) -> tuple[np.ndarray, list[str]]:
         t = np.concatenate([r[0] for r in self._rejected]) if self._rejected else np.zeros(0, np.int64)
         return t, [label for r in self._rejected for label in r[1]]
 
     def residuals(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-        def make():
+        def make() -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
             out = {}
             for label, parts in self._residuals.items():
                 measured = np.logical_or.reduce([p[1] for p in parts])
