@@ -27,8 +27,9 @@ BASE = {
 }
 
 # What each layer may import besides itself and BASE. ``pipeline`` wires the stages; ``cli`` sits on
-# it. ``simulation`` is the one stage that uses others: its closed loop runs the controller and the
-# streaming EKF and writes the log that the chain reads back (logs.messages, logs.writer).
+# it. ``simulation`` is the one stage that uses others: its closed loop runs the controller, the
+# streaming EKF and (``simulate --room``) the scan odometry of its simulated scans, and writes the log
+# that the chain reads back (logs.messages, logs.writer).
 ALLOWED: dict[str, set[str]] = {
     "base": set(),
     "logs": set(),
@@ -38,7 +39,7 @@ ALLOWED: dict[str, set[str]] = {
     "scan_odometry": set(),
     "viz": set(),
     "batch": set(),
-    "simulation": {"control", "estimation", "logs"},
+    "simulation": {"control", "estimation", "logs", "scan_odometry"},
     "pipeline": {"logs", "estimation", "control", "metrics", "scan_odometry", "viz", "batch", "simulation"},
     "cli": {"pipeline", "logs", "estimation", "control", "metrics", "scan_odometry", "viz", "batch", "simulation"},
 }
