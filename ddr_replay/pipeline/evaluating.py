@@ -139,6 +139,9 @@ def load_pair(
     """(reference, estimate) from ``LOG REF EST`` or ``REF_FILE EST_FILE``."""
     if len(inputs) == 3:
         with open_log(Path(inputs[0]), options) as log:
+            topics = [str(t) for t in inputs[1:] if str(t) != EKF_SOURCE and parse_tf_source(str(t)) is None]
+            if all(t in log.topic_names for t in topics):
+                log.prefetch(topics)  # both topics in one pass over the storage (an MCAP chunk holds both)
             ref = pose_source(log, str(inputs[1]), time=time, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles)
             est = pose_source(log, str(inputs[2]), time=time, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles)
         return ref, est
