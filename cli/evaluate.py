@@ -84,7 +84,7 @@ def _run(metric: str, params: dict) -> None:
     and outputs."""
     import dataclasses
 
-    from cli.main import State, _read_options
+    from cli.options import State, _read_options
     from ddr_replay import jsonio
     from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.metrics.evaluation import Settings

@@ -64,7 +64,7 @@ def scan_odom(
     ] = False,
 ) -> None:
     """Lidar odometry from raw scans: scan-to-local-map registration (KISS-ICP's recipe, in 2-D)."""
-    from cli.main import State, _read_options
+    from cli.options import State, _read_options
     from ddr_replay import jsonio
     from ddr_replay.pipeline.scanning import scan_odom as run
 

@@ -65,7 +65,7 @@ def sync(
         bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")
     ] = False,
 ) -> None:
-    from cli.main import _read_options
+    from cli.options import _read_options
     from ddr_replay import jsonio
     from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.pipeline.syncing import sync as run_sync

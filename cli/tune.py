@@ -85,7 +85,7 @@ def tune(
 ) -> None:
     """Search the EKF's process noise, sensor covariance scales (and more) for the lowest APE, RPE or innovation
     inconsistency."""
-    from cli.main import State, _read_options
+    from cli.options import State, _read_options
     from cli.progress import progress
     from ddr_replay import jsonio
     from ddr_replay.batch.executors import SCHEDULER_ENV, check_scheduler

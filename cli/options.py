@@ -1,0 +1,71 @@
+"""What the commands share: the app's global state (-q / -v), the options of the commands that read logs,
+and their ReadOptions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+class State:
+    quiet = False
+    verbose = 0
+
+
+# Options shared by the commands that read logs.
+DistroOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--distro", help="ROS typestore for types the log does not define (default: the log's, else humble / noetic)."
+    ),
+]
+MsgPathOpt = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--msg-path", help="Folder with <package>/msg/<Type>.msg definitions (repeatable).", show_default=False
+    ),
+]
+SalvageOpt = Annotated[
+    bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")
+]
+ProfileOpt = Annotated[str, typer.Option("--profile", help="Topic-name profile for sensor roles.")]
+RoleOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--role", help="Set a sensor role: ROLE=TOPIC (repeatable), e.g. wheel_odom=/odom.", show_default=False
+    ),
+]
+TimeOpt = Annotated[
+    str, typer.Option("--time", help="Order samples by header stamp or log (receive) time: header|log.")
+]
+TimeOffsetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--time-offset",
+        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; "
+        "`ddr-replay sync` estimates them).",
+        show_default=False,
+    ),
+]
+
+
+def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool, time_offset: list[str] | None = None):
+    from ddr_replay.logs import ReadOptions
+    from ddr_replay.logs.offsets import parse_offsets
+    from ddr_replay.logs.typesys import check_distro
+
+    return ReadOptions(
+        distro=check_distro(distro),
+        msg_paths=tuple(msg_path or ()),
+        salvage=salvage,
+        time_offsets=parse_offsets(time_offset or ()),
+    )
+
+
+FIT_HELP = (
+    "fit: a circle fitted to the path, refused unless its RMS radial residual is at most 15% of r, it sweeps at "
+    "least half a revolution and the heading stays within 0.35 rad RMS of its tangent. Default: the log's "
+    "scenario's reference; without one, none is guessed"
+)
