@@ -428,6 +428,14 @@ def _not_provided(cov: np.ndarray) -> np.ndarray:
     return np.abs(cov[:, 0, 0] + 1.0) < 1e-9
 
 
+def _in_series(m: Measurements, rows: np.ndarray) -> Measurements:
+    """``m`` prepared from the rows ``rows`` of a series, its ``seq`` made the row in that series (the
+    windowed replay keeps the rows of a chunk by it)."""
+    if rows.size and rows[-1] == rows.size - 1:
+        return m  # every row
+    return dataclasses.replace(m, seq=rows[m.seq].astype(np.int64))
+
+
 def prepare_imu(
     series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames
 ) -> list[Measurements]:
@@ -443,41 +451,40 @@ def prepare_imu(
         cov6 = np.zeros((len(part), 6, 6))
         cov6[:, 3:, 3:] = part.orientation_covariance
         orientation_only = dataclasses.replace(sensor, update_vector=tuple(uv[0:6]) + (False,) * 9)
-        out.append(
-            prepare_pose(
-                part,
-                np.zeros((len(part), 3)),
-                part.orientation,
-                cov6,
-                orientation_only,
-                sensor_index,
-                cfg,
-                frames,
-                imu=True,
-            )
+        pose = prepare_pose(
+            part,
+            np.zeros((len(part), 3)),
+            part.orientation,
+            cov6,
+            orientation_only,
+            sensor_index,
+            cfg,
+            frames,
+            imu=True,
         )
+        out.append(_in_series(pose, np.flatnonzero(~no_orientation)))
 
     if uv[9:12].any():
-        part = series.select(~_not_provided(series.angular_velocity_covariance))
+        gyro = ~_not_provided(series.angular_velocity_covariance)
+        part = series.select(gyro)
         cov6 = np.zeros((len(part), 6, 6))
         cov6[:, 3:, 3:] = part.angular_velocity_covariance
         flags6 = np.concatenate([[False, False, False], uv[9:12]])
-        out.append(
-            prepare_twist(
-                part,
-                np.zeros((len(part), 3)),
-                part.angular_velocity,
-                cov6,
-                part.frame_id,
-                sensor,
-                sensor_index,
-                cfg,
-                frames,
-                threshold=sensor.twist_rejection_threshold,
-                flags6=flags6,
-                extra_flags=None,
-            )
+        twist = prepare_twist(
+            part,
+            np.zeros((len(part), 3)),
+            part.angular_velocity,
+            cov6,
+            part.frame_id,
+            sensor,
+            sensor_index,
+            cfg,
+            frames,
+            threshold=sensor.twist_rejection_threshold,
+            flags6=flags6,
+            extra_flags=None,
         )
+        out.append(_in_series(twist, np.flatnonzero(gyro)))
 
     if uv[12:15].any():
         ok = ~_not_provided(series.linear_acceleration_covariance)
@@ -501,17 +508,67 @@ def prepare_imu(
         block[:, :3, :3] = _rot_cov(R_bi, cov)
         parts["block"] = _apply_two_d_block(block, PART_ACCEL, cfg.two_d_mode)
         parts["gravity_from_state"] = gravity_from_state
-        out.append(
-            _finish(
-                part,
-                keep,
-                sensor_index,
-                PART_ACCEL,
-                sensor.linear_acceleration_rejection_threshold,
-                parts,
-                cfg.two_d_mode,
-            )
+        accel = _finish(
+            part, keep, sensor_index, PART_ACCEL, sensor.linear_acceleration_rejection_threshold, parts, cfg.two_d_mode
         )
+        out.append(_in_series(accel, np.flatnonzero(ok)))
+    return out
+
+
+# -- covariance markers ------------------------------------------------------------------------------
+IMU_PARTS = (
+    ("orientation", slice(3, 6)),
+    ("angular_velocity", slice(9, 12)),
+    ("linear_acceleration", slice(12, 15)),
+)
+
+
+def _negative_rows(cov: np.ndarray, flags: np.ndarray) -> int:
+    """Messages with a negative variance on the diagonal of a fused axis of ``cov`` (n, k, k)."""
+    if not len(cov) or not flags.any():
+        return 0
+    diag = np.diagonal(np.asarray(cov, float), axis1=1, axis2=2)[:, flags]
+    return int(np.count_nonzero((diag < 0).any(axis=1)))
+
+
+def covariance_counts(series: rec.TimeSeries, sensor: SensorConfig) -> dict[tuple[str, str], int]:
+    """Messages of ``series`` whose covariance is marked or malformed, per (reason, field) of the parts
+    ``sensor`` fuses: ("not_provided", part) an IMU part whose covariance[0] is -1 (REP 145: the part
+    is left out, ``prepare_imu``), ("negative_variance", field) a negative diagonal variance on a
+    fused axis (the engines' updates take its absolute value, at least 1e-9, as robot_localization's
+    ekf.cpp does; the measurement that initializes the filter copies it as it is, as the node does; a
+    fixed covariance replaces the message's and is not counted). Counted over every
+    message the topic delivered, so that the whole-log and the windowed replays count alike."""
+    uv = np.asarray(sensor.update_vector, bool)
+    out: dict[tuple[str, str], int] = {}
+
+    def put(key: tuple[str, str], n: int) -> None:
+        if n:
+            out[key] = out.get(key, 0) + n
+
+    fixed = sensor.covariance.mode == "fixed"
+    if sensor.kind == "imu" and isinstance(series, rec.ImuSamples):
+        for name, block in IMU_PARTS:
+            if not uv[block].any():
+                continue
+            cov = getattr(series, f"{name}_covariance")
+            absent = _not_provided(cov) if len(cov) else np.zeros(0, bool)
+            put(("not_provided", name), int(absent.sum()))
+            if not fixed:
+                put(("negative_variance", name), _negative_rows(cov[~absent], uv[block]))
+        return out
+    if fixed:
+        return out
+    accel = uv[12:15].any()
+    if isinstance(series, rec.OdometrySamples):
+        if sensor.kind in ("odom", "pose") and (uv[0:6].any() or (sensor.kind == "odom" and accel)):
+            put(("negative_variance", "pose"), _negative_rows(series.pose_covariance, uv[0:6]))
+        if sensor.kind in ("odom", "twist") and (uv[6:12].any() or accel):
+            put(("negative_variance", "twist"), _negative_rows(series.twist_covariance, uv[6:12]))
+    elif isinstance(series, rec.PoseSamples) and uv[0:6].any():
+        put(("negative_variance", "pose"), _negative_rows(series.covariance, uv[0:6]))
+    elif isinstance(series, rec.TwistSamples) and uv[6:12].any():
+        put(("negative_variance", "twist"), _negative_rows(series.covariance, uv[6:12]))
     return out
 
 

@@ -24,7 +24,7 @@ from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.codes import FUSED, JUDGED, Event, Status
 from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
 from ddr_replay.estimation.measurement import DROP_NON_FINITE, DROP_NONE, PART_NAMES, Measurements
-from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
+from ddr_replay.estimation.prepare import Frames, _arrival_keep, covariance_counts, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
 from ddr_replay.estimation.state import AX, STATE_NAMES, TWO_D_INDICES
 from ddr_replay.records import RoleMap
@@ -80,6 +80,7 @@ class SensorSums:
     dropped: Dropped
     non_finite_elements: int
     parts: dict[str, PartSums]
+    covariance: dict[tuple[str, str], int] = field(default_factory=dict)  # prepare.covariance_counts
 
     def __add__(self, other: SensorSums) -> SensorSums:
         parts = dict(self.parts)
@@ -93,7 +94,15 @@ class SensorSums:
             self.dropped + other.dropped,
             self.non_finite_elements + other.non_finite_elements,
             parts,
+            add_counts(self.covariance, other.covariance),
         )
+
+
+def add_counts(a: dict[tuple[str, str], int], b: dict[tuple[str, str], int]) -> dict[tuple[str, str], int]:
+    out = dict(a)
+    for key, n in b.items():
+        out[key] = out.get(key, 0) + n
+    return out
 
 
 class PartStats(TypedDict):
@@ -117,6 +126,7 @@ class SensorStats(TypedDict):
     dropped: dict[str, int]  # Dropped's fields
     non_finite_elements: int
     parts: dict[str, PartStats]
+    covariance: dict[str, dict[str, int]]  # reason ("not_provided", "negative_variance") -> part -> messages
 
 
 @dataclass
@@ -134,6 +144,7 @@ class EkfRun:
     arrival_offset_ns: int = 0  # stamps minus log times, when the stamps run on another clock
     out_of_order: dict[int, int] = field(default_factory=dict)  # sensor index -> messages dropped for their stamp
     derived: tuple[str, ...] = ()  # topics fused from memory (``extra_series``), not from the log
+    covariance: dict[int, dict[tuple[str, str], int]] = field(default_factory=dict)  # prepare.covariance_counts
     _trace: rec.EstimateTrace | None = field(default=None, repr=False)
 
     def trace(self) -> rec.EstimateTrace:
@@ -285,6 +296,7 @@ class EkfRun:
                 ),
                 non_finite_elements=int(m.nonfinite[mine].sum()),
                 parts=parts,
+                covariance=dict(self.covariance.get(i, {})),
             )
         return sums
 
@@ -320,7 +332,10 @@ def sensor_stats_of(config: EkfConfig, topics: dict[str, str], sums: dict[int, S
             "dropped": dataclasses.asdict(entry.dropped),
             "non_finite_elements": entry.non_finite_elements,
             "parts": {},
+            "covariance": {"not_provided": {}, "negative_variance": {}},
         }
+        for (reason, name), n in sorted(entry.covariance.items()):
+            out["covariance"].setdefault(reason, {})[name] = n
         for pname in PART_NAMES:
             part = entry.parts.get(pname)
             if part is None:
@@ -379,10 +394,33 @@ def drop_notes(
                 f"{what}: {elements} NaN/inf measurement elements left out"
                 + (f"; {void} measurements had nothing finite and were dropped" if void else "")
             )
+        notes += _covariance_notes(what, entry.covariance, total)
         if entry.dropped.not_fused:
             notes.append(
                 f"{what}: {entry.dropped.not_fused} measurements never fused (the timer emulation "
                 "ended before their stamps)"
+            )
+    return notes
+
+
+def _covariance_notes(what: str, counts: dict[tuple[str, str], int], total: int) -> list[str]:
+    notes = []
+    for (reason, part), n in sorted(counts.items(), key=lambda kv: (kv[0][0] != "not_provided", kv[0])):
+        if reason == "not_provided":
+            notes.append(
+                f"{what}: {part}_covariance[0] = -1 (REP 145: not provided) on {n} of {total} messages; "
+                + ("that part is not fused" if n == total else "that part of those messages is not fused")
+            )
+        else:
+            field_name = (
+                f"{part}_covariance"
+                if part in ("orientation", "angular_velocity", "linear_acceleration")
+                else (f"{part} covariance")
+            )
+            notes.append(
+                f"{what}: negative variance on the diagonal of {field_name} on {n} of {total} messages; "
+                "treated as its absolute value (at least 1e-9) in the updates, as robot_localization's EKF "
+                "does (a measurement that initializes the filter copies it as it is)"
             )
     return notes
 
@@ -518,6 +556,7 @@ def replay_ekf(
         arrival_offset,
         out_of_order=out_of_order,
         derived=tuple(t for t in topics if t in set(derived)),
+        covariance={i: covariance_counts(series[t], s) for i, s, t in resolved},
     )
     run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
     return run

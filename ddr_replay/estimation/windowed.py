@@ -24,13 +24,14 @@ import numpy as np
 
 from ddr_replay import records as rec
 from ddr_replay import timebase as clock
-from ddr_replay.estimation.prepare import Frames, _arrival_keep
+from ddr_replay.estimation.prepare import Frames, _arrival_keep, covariance_counts
 from ddr_replay.estimation.replay import (
     EkfRun,
     Engine,
     Resolved,
     SensorStats,
     SensorSums,
+    add_counts,
     add_stat_sums,
     drop_notes,
     sensor_stats_of,
@@ -88,6 +89,8 @@ class WindowedEkf:
         self.delivered = dict.fromkeys(self._left, 0)  # messages per topic, and those dropped on arrival:
         self.out_of_order = dict.fromkeys(self._left, 0)  # stamped older than an earlier one of the topic
         self._offsets: dict[str, int | None] = {}
+        self._inputs = resolved
+        self.covariance: dict[int, dict[tuple[str, str], int]] = {}  # sensor index -> covariance_counts
         self._clocks_checked = False
 
     @property
@@ -101,6 +104,9 @@ class WindowedEkf:
                 continue
             self._left[topic] -= len(series)
             self.delivered[topic] += len(series)
+            for i, sensor, t in self._inputs:
+                if t == topic:
+                    self.covariance[i] = add_counts(self.covariance.get(i, {}), covariance_counts(series, sensor))
             if topic not in self._offsets:
                 self._offsets[topic] = clock.offset_ns(series)  # the first window's stamp - log time
             kept = self._arrivals(topic, series)
@@ -271,7 +277,11 @@ class FusedRun:
         for i, sensor in enumerate(self.config.sensors):
             if i in sums and sensor.name in self.topics:
                 late = self._ekf.out_of_order[self.topics[sensor.name]]
-                sums[i] = dataclasses.replace(sums[i], dropped=dataclasses.replace(sums[i].dropped, out_of_order=late))
+                sums[i] = dataclasses.replace(
+                    sums[i],
+                    dropped=dataclasses.replace(sums[i].dropped, out_of_order=late),
+                    covariance=dict(self._ekf.covariance.get(i, {})),
+                )
         return sums
 
     @property

@@ -217,3 +217,79 @@ def test_ekf_cli_shows_the_drops_and_the_time_from_the_start(tmp_path):
     text = cli("ekf", dirty, "--config", cfg_path).stdout
     assert f"final at {data['final']['t_from_start_s']:.3f} s from the log start" in text
     assert "odom0 (/odom): 9 NaN/inf measurement elements left out" in text and "dropped" in text
+
+
+def _marked_log(path, gyro_var, accel_var, pose_x_var):
+    """/imu: its first half's gyro covariance -1 (REP 145) when gyro_var is None; /odom: the x
+    variance of every pose covariance ``pose_x_var``."""
+    pose_cov = COV6.copy()
+    pose_cov[0] = pose_x_var
+    v = _truth()
+    odom = odom_stream(T_ODOM, pose_cov=pose_cov, **v)
+    half = T_IMU.size // 2
+    accel = np.tile([0.02, 0.0, 9.80665], (T_IMU.size, 1))
+    first = imu_stream(
+        T_IMU[:half], wz=0.1, accel=accel[:half], gyro_var=-1.0 if gyro_var is None else gyro_var, accel_var=accel_var
+    )
+    second = imu_stream(T_IMU[half:], wz=0.1, accel=accel[half:], gyro_var=gyro_var or 1e-6, accel_var=accel_var)
+    return write(
+        path, {"/odom": odom, "/imu": first + second}, static_tf=[("base_link", "imu_link", (0.0, 0.0, 0.0), (0, 0, 0))]
+    )
+
+
+ABS = (
+    "treated as its absolute value (at least 1e-9) in the updates, as robot_localization's EKF does "
+    "(a measurement that initializes the filter copies it as it is)"
+)
+
+
+def test_covariance_markers_are_counted_and_said_alike_in_windows(tmp_path, cfg):
+    """An IMU covariance[0] = -1 (REP 145) leaves that part out of those messages; a negative variance
+    elsewhere is fused as its absolute value (as robot_localization does): both counted and said, in
+    the whole-log and the windowed replay alike."""
+    from ddr_replay.pipeline.estimating import run_ekf_windowed
+
+    marked = _marked_log(tmp_path / "marked", None, -1e-4, -1e-4)
+    with open_log(marked) as log:
+        whole = run_ekf(log, cfg)
+    with open_log(marked) as log:
+        windowed = run_ekf_windowed(log, cfg, roles=log_roles(log), seconds=1.5)
+    half, n_imu, n_odom = T_IMU.size // 2, T_IMU.size, T_ODOM.size
+    expected = [
+        f"imu0 (/imu): angular_velocity_covariance[0] = -1 (REP 145: not provided) on {half} of {n_imu} "
+        "messages; that part of those messages is not fused",
+        f"imu0 (/imu): negative variance on the diagonal of linear_acceleration_covariance on {n_imu} of "
+        f"{n_imu} messages; " + ABS,
+        f"odom0 (/odom): negative variance on the diagonal of pose covariance on {n_odom} of {n_odom} messages; " + ABS,
+    ]
+    for run in (whole, windowed):
+        assert sorted(n for n in run.notes if "covariance" in n) == sorted(expected)
+        stats = run.sensor_stats()
+        assert stats["imu0"]["covariance"] == {
+            "not_provided": {"angular_velocity": half},
+            "negative_variance": {"linear_acceleration": n_imu},
+        }
+        assert stats["odom0"]["covariance"] == {"not_provided": {}, "negative_variance": {"pose": n_odom}}
+        assert stats["imu0"]["parts"]["twist"]["measurements"] == n_imu - half
+    assert windowed.notes == whole.notes
+    assert windowed.sensor_stats()["imu0"]["covariance"] == whole.sensor_stats()["imu0"]["covariance"]
+
+    # a negative variance updates as its absolute value: the same states as the positive one (the
+    # pose's initializes the filter's covariance as it is, so that log is not compared)
+    for engine in ("fast", "filterpy"):
+        states = []
+        for name, accel_var in (("negative", -1e-4), ("positive", 1e-4)):
+            with open_log(_marked_log(tmp_path / f"{name}_{engine}", None, accel_var, 1e-4)) as log:
+                states.append(run_ekf(log, cfg, engine=engine))
+        np.testing.assert_array_equal(states[0].result.x, states[1].result.x, err_msg=engine)
+        np.testing.assert_array_equal(states[0].result.p_diag, states[1].result.p_diag, err_msg=engine)
+        assert not any("negative" in n for n in states[1].notes)
+
+    # the whole gyro not provided: "that part is not fused"
+    none = _marked_log(tmp_path / "none", -1.0, 1e-4, 1e-4)
+    with open_log(none) as log:
+        run = run_ekf(log, cfg)
+    assert (
+        f"imu0 (/imu): angular_velocity_covariance[0] = -1 (REP 145: not provided) on {n_imu} of {n_imu} "
+        "messages; that part is not fused"
+    ) in run.notes
