@@ -5,26 +5,8 @@ the EKF and the re-simulation computed once and shared by the later stages. On a
 reference (a user's plain recording) it does what the log allows and the report says what it
 skipped and which option would enable it.
 
-A run configuration (``--config run.toml``; TOML, YAML or the ``config.json`` a run writes):
-
-```toml
-[run]
-ekf_preset = "paper"            # or ekf_config = "ekf.yaml" (robot_localization or native); or an [ekf] table
-controller_preset = "create3"   # default: the log's scenario
-reference = "circle:0,0.5,0.5,0.5"   # default: the log's scenario (none: no tracking metrics);
-                                     # "fit": a circle fitted to the path
-truth = "/ground_truth"         # pose topic the estimation errors are taken against (default: the ground_truth role)
-engine = "fast"
-recording = true
-figures = true
-figure_format = "png"
-
-[controller]                    # parameter overrides (as `ddr-replay control --set`)
-eta = 0.4
-
-[metrics]
-steady_from = 10.0              # steady_to, laps, auto_window, velocity_error, alignment, association
-```
+The run configuration (``--config run.toml``) is read by ``pipeline.run_config``; report.md is written by
+``pipeline.run_report``.
 """
 
 from __future__ import annotations
@@ -38,11 +20,23 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from ddr_replay import __version__
-from ddr_replay.errors import ConfigError, DdrReplayError, LogError, did_you_mean
+from ddr_replay.errors import DdrReplayError, LogError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_parquet, written_files
 from ddr_replay.pipeline.common import log_roles
+from ddr_replay.pipeline.run_config import (  # noqa: F401  (re-exported: running's names before the split)
+    METRIC_KEYS,
+    RUN_KEYS,
+    TOP_KEYS,
+    RunConfig,
+    _check,
+    _faults,
+    _offsets,
+    _typed,
+    load_run_config,
+)
+from ddr_replay.pipeline.run_report import FILE_WHAT, _fmt, _sync_section, report  # noqa: F401  (re-exported)
 
 if TYPE_CHECKING:
     from ddr_replay.estimation.replay import EkfRun, Engine
@@ -51,156 +45,6 @@ if TYPE_CHECKING:
     from ddr_replay.pipeline.tracks import Tracks
     from ddr_replay.records import RoleMap
     from ddr_replay.scenario.ekf_config import EkfConfig
-
-RUN_KEYS = {
-    "ekf_preset",
-    "ekf_config",
-    "controller_preset",
-    "reference",
-    "truth",
-    "engine",
-    "recording",
-    "figures",
-    "figure_format",
-    "faults",
-    "salvage",
-    "sync",
-    "time_offsets",
-    "scan_odom",
-}
-METRIC_KEYS = {
-    "steady_from",
-    "steady_to",
-    "laps",
-    "auto_window",
-    "velocity_error",
-    "alignment",
-    "association",
-    "tolerance_s",
-    "max_gap_s",
-}
-TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
-
-
-@dataclasses.dataclass(frozen=True)
-class RunConfig:
-    ekf_config: str | None = None
-    ekf_preset: str | None = None
-    ekf_inline: dict | None = None  # a native [ekf] table
-    controller_preset: str | None = None
-    controller: dict = dataclasses.field(default_factory=dict)
-    reference: str | None = None
-    truth: str | None = None
-    engine: str = "fast"
-    metrics: dict = dataclasses.field(default_factory=dict)
-    recording: bool = True
-    figures: bool = True
-    figure_format: str = "png"
-    faults: tuple[str, ...] = ()  # what-if faults before fusion, as `ddr-replay ekf --fault`
-    salvage: bool = False  # the log was read with --salvage (config.json says so, to repeat the run)
-    sync: bool = False  # estimate the sensors' time offsets first (`ddr-replay sync`) and apply the observable ones
-    time_offsets: tuple[tuple[str, float], ...] = ()  # (topic, s) as --time-offset; the command line's win
-    scan_odom: bool = True  # no lidar odometry topic but a LaserScan one: derive it and fuse it (pipeline.scanning)
-    source: str = ""
-
-
-def _check(keys, valid: set[str], where: str, path: Path) -> None:
-    for key in keys:
-        if key not in valid:
-            raise ConfigError(f"{where}: unknown key {key!r}{did_you_mean(key, valid)}", path=path)
-
-
-def _faults(value, path: Path) -> tuple[str, ...]:
-    from ddr_replay.estimation.faults import parse_fault
-
-    specs = [value] if isinstance(value, str) else value
-    if not isinstance(specs, list | tuple) or not all(isinstance(f, str) for f in specs):
-        raise ConfigError('run.faults: a list of fault specs such as "vo:drop:20-35"', path=path)
-    for spec in specs:
-        parse_fault(spec)  # a bad spec is reported now, not in the middle of a run
-    return tuple(specs)
-
-
-def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
-    """Every value of a run configuration of the right type and meaning, or a ConfigError naming it."""
-    from ddr_replay.checks import choice, flag, metric_options, text
-    from ddr_replay.pipeline.controlling import parse_reference
-    from ddr_replay.scenario.controller_config import PRESETS, controller_preset, with_overrides
-
-    for table in ("run", "ekf", "controller", "metrics"):
-        if doc.get(table) is not None and not isinstance(doc[table], dict):
-            raise ConfigError(f"[{table}] {doc[table]!r}: must be a table", path=path)
-    for key in ("ekf_preset", "ekf_config", "truth", "reference"):
-        if run.get(key) is not None:
-            text(run[key], f"run.{key}", path=path)
-    for key in ("recording", "figures", "salvage", "sync", "scan_odom"):
-        if key in run:
-            flag(run[key], f"run.{key}", path=path)
-    if "engine" in run:
-        choice(run["engine"], "run.engine", ("fast", "filterpy"), path=path)
-    if "figure_format" in run:
-        choice(run["figure_format"], "run.figure_format", ("png", "pdf"), path=path)
-    if run.get("controller_preset") is not None:
-        choice(run["controller_preset"], "run.controller_preset", tuple(PRESETS), path=path)
-    if run.get("reference") is not None:
-        try:
-            parse_reference(run["reference"])
-        except DdrReplayError as err:
-            raise ConfigError(f"run.{err.message.lstrip('-')}", path=path) from None
-    if doc.get("controller"):
-        try:
-            with_overrides(
-                controller_preset(run.get("controller_preset") or "create3"), doc["controller"], where="controller"
-            )
-        except ConfigError as err:
-            raise ConfigError(err.message, path=path) from None
-    metric_options(metrics, where="metrics", path=path)
-
-
-def load_run_config(path: str | Path | None) -> RunConfig:
-    if path is None:
-        return RunConfig()
-    from ddr_replay.yamlio import load_config_file
-
-    path = Path(path)
-    doc = load_config_file(path)
-    if not isinstance(doc, dict):
-        raise ConfigError("expected tables [run], [ekf], [controller], [metrics]", path=path)
-    _check(doc, TOP_KEYS, "top level", path)
-    run = doc.get("run") or {}
-    _check(run, RUN_KEYS, "run", path)
-    metrics = doc.get("metrics") or {}
-    _check(metrics, METRIC_KEYS, "metrics", path)
-    _typed(doc, run, metrics, path)
-    ekf_config = run.get("ekf_config")
-    if ekf_config is not None and not Path(ekf_config).is_absolute():
-        ekf_config = str((path.parent / ekf_config).resolve())
-    return RunConfig(
-        ekf_config=ekf_config,
-        ekf_preset=run.get("ekf_preset"),
-        ekf_inline={"ekf": doc["ekf"]} if isinstance(doc.get("ekf"), dict) else None,
-        controller_preset=run.get("controller_preset"),
-        controller=dict(doc.get("controller") or {}),
-        reference=run.get("reference"),
-        truth=run.get("truth"),
-        engine=str(run.get("engine", "fast")),
-        metrics=dict(metrics),
-        recording=bool(run.get("recording", True)),
-        figures=bool(run.get("figures", True)),
-        figure_format=str(run.get("figure_format", "png")),
-        faults=_faults(run.get("faults", ()), path),
-        salvage=bool(run.get("salvage", False)),
-        sync=bool(run.get("sync", False)),
-        time_offsets=_offsets(run.get("time_offsets"), path),
-        scan_odom=bool(run.get("scan_odom", True)),
-        source=str(path),
-    )
-
-
-def _offsets(value, path: Path) -> tuple[tuple[str, float], ...]:
-    from ddr_replay.logs.offsets import offsets_of
-
-    return offsets_of(value, "run.time_offsets", path)
 
 
 def _synced_options(path: Path, cfg: RunConfig, options: ReadOptions | None, roles) -> tuple[ReadOptions, dict | None]:
@@ -605,178 +449,6 @@ def _with_found_topics(cfg, ekf_run):
         for s in ekf_run.config.sensors
     )
     return dataclasses.replace(cfg, sensors=sensors)
-
-
-FILE_WHAT = {
-    "recording": "the Rerun recording (open it with `ddr-replay view` or `rerun`)",
-    "trajectory": "the trajectory against the reference (figure)",
-    "velocity_errors": "the velocity errors over time (figure)",
-    "fused": "the EKF state after every fused measurement",
-    "control": "the re-simulated controller, tick by tick",
-    "config": "the resolved configuration (give it to --config to repeat the run)",
-    "metrics": "the metrics, as JSON",
-}
-
-
-def _fmt(v, digits: int = 4) -> str:
-    return "-" if v is None else f"{v:.{digits}f}"
-
-
-def report(s: dict) -> str:
-    """report.md: what was replayed, how, what came out, what was skipped, where the files are."""
-    from ddr_replay.estimation.replay import describe_drops
-
-    lines = [f"# ddr-replay run: {Path(s['log']['path']).name}", ""]
-    i = s["log"]
-    lines += [
-        f"- log: `{i['path']}` ({i['format']}, {i['storage']}), {i['duration_s']:.1f} s, {i['messages']} messages, "
-        + ("read once in windows (bounded memory)" if i.get("windowed") else "read whole"),
-        "- roles: " + (", ".join(f"{k} `{v}`" for k, v in i["roles"].items()) or "none detected"),
-    ]
-    lines += [f"- SALVAGED (read with --salvage): {note}" for note in i.get("salvage") or []]
-    lines += [f"- {i['scan_odom']['note']}"] if i.get("scan_odom") else []
-    if s["scenario"]:
-        sc = s["scenario"]
-        lines.append(
-            f"- scenario: {sc.get('preset')} robot, {sc.get('controller')} controller (eta {sc.get('eta')}), "
-            f"{sc.get('floor')} floor, seed {sc.get('seed')}"
-        )
-    lines.append("")
-    if s["ekf"]:
-        e = s["ekf"]
-        f = e["final"]
-        lines += [
-            "## State estimation (EKF replay)",
-            "",
-            f"{e['config']}, {e['engine']} engine, {e['measurements']} measurements; final state x {f['x']:.4f} m, "
-            f"y {f['y']:.4f} m, yaw {f['yaw']:.4f} rad, vx {f['vx']:.4f} m/s, vyaw {f['vyaw']:.4f} rad/s.",
-            "",
-            "| input | topic | used | rejected | dropped before the filter |",
-            "|---|---|---|---|---|",
-        ]
-        lines += [
-            f"| {name} | `{st['topic']}` | {st['used']} | {st['rejected']} | {describe_drops(st)} |"
-            for name, st in e["sensors"].items()
-        ]
-        lines += [""] + [f"- note: {n}" for n in e["notes"]] + ([""] if e["notes"] else [])
-    lines += _sync_section(s)
-    m = s["metrics"]
-    if s["control"]:
-        c = s["control"]
-        err = c["cmd_error"]
-        lines += [
-            "## Controller re-simulation",
-            "",
-            f"{c['controller']['preset']} preset, eta {c['controller']['eta_v']:g}, {c['controller']['conversion']} "
-            f"conversion, {c['ticks']} ticks at {c['tick_rule']}, on the {c['state']} state.",
-            "",
-            f"Command reconstruction against the logged commands: v RMSE {_fmt(err['v_rmse'], 6)} m/s (max "
-            f"{_fmt(err['v_max'], 6)}), omega RMSE {_fmt(err['omega_rmse'], 6)} rad/s (max "
-            f"{_fmt(err['omega_max'], 6)}), "
-            f"lag {_fmt(err['lag_s'], 3)} s.",
-            "",
-        ]
-        if m.get("reference_fit"):
-            f = m["reference_fit"]
-            lines += [
-                f"Reference: a circle fitted to the {f['source']}: centre ({f['cx']:.3f}, {f['cy']:.3f}) m, r "
-                f"{f['r']:.3f} m, omega {f['omega']:.4f} rad/s; RMS radial residual {f['rms_residual_m']:.4f} m "
-                f"({f['rms_residual_rel']:.1%} of r), {f['revolutions']:.2f} revolutions swept.",
-                "",
-            ]
-    if s["control"] and "window" in m:
-        w = m["window"]
-        lines += [
-            "## Tracking metrics (Table I rows)",
-            "",
-            f"Steady-state window {w['start_s']:.2f} .. {w['end_s']:.2f} s after the controller start ({w['rule']}); "
-            f"E_v, E_omega: {m['velocity_error']}.",
-            "",
-            "| error | RMSE | mean | max | std |",
-            "|---|---|---|---|---|",
-        ]
-        for name in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading"):
-            st = m["stats"][name]
-            lines.append(f"| {name} | {st['rmse']:.4f} | {st['mean']:+.4f} | {st['max']:.4f} | {st['std']:.4f} |")
-        lines.append("")
-    if "estimation" in m:
-        est = m["estimation"]
-        lines += [
-            f"## Estimation errors against `{est['ground_truth']}`",
-            "",
-            f"Association {est['association']}, alignment {est['alignment']}. APE translation RMSE over the "
-            "positions in 3-D (evo's definition; `ddr-replay ape` gives evo's pairs too); the dimension column "
-            "says whether the data were planar or projected. Estimates inside a ground-truth gap longer than "
-            "the gap limit are not compared (dropped column).",
-            "",
-            "| source | topic | pairs | dropped | dimension | APE RMSE (m) | yaw RMSE (rad) | v RMSE (m/s) | "
-            "omega RMSE (rad/s) |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for name, src in est["sources"].items():
-            dropped = (src.get("association") or {}).get("dropped_in_gaps", 0)
-            lines.append(
-                f"| {name} | `{src['topic']}` | {src['associated']} | {dropped} | {src.get('dimension', '')} | "
-                f"{_fmt(src['ape_translation_rmse'])} | {_fmt(src['yaw']['rmse'])} | "
-                f"{_fmt(src.get('v', {}).get('rmse'))} | {_fmt(src.get('omega', {}).get('rmse'))} |"
-            )
-        lines.append("")
-    if s["skipped"]:
-        lines += ["## Skipped", ""] + [f"- {x}" for x in s["skipped"]] + [""]
-    lines += (
-        ["## Files", ""]
-        + [f"- `{name}`: {FILE_WHAT.get(what, what)}" for what, name in s["files"].items()]
-        + [
-            "",
-            f"Repeat this run exactly: `ddr-replay run {i['path']} --config {Path(s['out_dir']) / 'config.json'} -o DIR"
-            + (" --salvage" if i.get("salvage") else "")
-            + "`",
-            "",
-            "Stage times (s): "
-            + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items())
-            + " (outputs side by side: "
-            + ", ".join(f"{k} {v:.3f}" for k, v in s["output_s"].items())
-            + ")",
-            "",
-        ]
-    )
-    return "\n".join(lines)
-
-
-def _sync_section(s: dict) -> list[str]:
-    """report.md: the offsets `run --sync` estimated, and the offsets applied."""
-    lines = []
-    sync = s.get("sync")
-    if sync:
-        lines += [
-            "## Sensor time offsets (`ddr-replay sync`)",
-            "",
-            f"Against `{sync['reference']}` by yaw-rate cross-correlation; > 0: the topic's stamps are late. "
-            "Applied (moved by -offset): the observable ones at least 2 standard errors from zero, except "
-            "the ground truth's.",
-            "",
-            "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for r in sync["topics"]:
-            lat = r["latency_s"]
-            latency = "-" if lat["median"] is None else f"{lat['median'] * 1000:.1f} / {lat['p95'] * 1000:.1f}"
-            ms = lambda v: "-" if v is None else f"{v * 1000:+.2f}"  # noqa: E731
-            applied = "reference" if r.get("reference") else ("yes" if r.get("applied") else "no")
-            note = r["clock"] if r["observable"] else f"not observable: {r['reason']}"
-            corr = "-" if r["correlation"] is None else f"{r['correlation']:.3f}"
-            std = "-" if r["std_s"] is None else f"{r['std_s'] * 1000:.2f}"
-            lines.append(
-                f"| `{r['topic']}` | {r['method']} | {ms(r['offset_s']) if r['observable'] else '-'} | "
-                f"{std} | {corr} | {latency} | {applied} | {note} |"
-            )
-        lines.append("")
-    if s.get("time_offsets"):
-        lines += [
-            "Time offsets applied: " + ", ".join(f"`{k}` {v * 1000:+.2f} ms" for k, v in s["time_offsets"].items()),
-            "",
-        ]
-    return lines
 
 
 def _worker(args):
