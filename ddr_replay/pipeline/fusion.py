@@ -95,6 +95,10 @@ def ekf(
         }
         if scan_info:
             summary["scan_odom"] = scan_info
+        salvaged = options is not None and options.salvage
+        if salvaged:  # read with --salvage: what it recovered, so that the outputs say the log was damaged
+            summary["salvaged"] = log.salvage_notes
+            summary["notes"] += [f"salvaged (read with --salvage): {note}" for note in log.salvage_notes]
         if out is not None:
             frame = trace.to_dataframe()
             with atomic_path(out / "fused.parquet") as tmp:
@@ -102,7 +106,10 @@ def ekf(
             with atomic_path(out / "fused.csv") as tmp:
                 frame.to_csv(tmp, index=False)
             with atomic_path(out / "config.json") as tmp:
-                tmp.write_text(jsonio.dumps(run.config.to_json(), indent=2))
+                written = run.config.to_json()
+                if salvaged:
+                    written = {**written, "salvage": True}  # the read options a repeat needs
+                tmp.write_text(jsonio.dumps(written, indent=2))
             summary["outputs"] = {
                 "fused_parquet": str(out / "fused.parquet"),
                 "fused_csv": str(out / "fused.csv"),

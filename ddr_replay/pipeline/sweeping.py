@@ -83,6 +83,8 @@ def evaluate(task: SweepTask) -> dict:
                 path = _resimulated(path, parts["simulate"], Path(tmp), task.options)
             with open_log(path, task.options) as log:
                 r = replay(log, cfg, roles=task.roles, ekf_set=parts["ekf"])
+                if task.options is not None and task.options.salvage:
+                    row["salvaged"] = "; ".join(log.salvage_notes) or None
         if r.ekf_run is None:
             row["error"] = r.skipped[0]
         row.update(metric_row(r))
@@ -175,6 +177,8 @@ def sweep(
     from ddr_replay.logs.detect import expand_logs
 
     base = base or RunConfig()
+    if base.salvage and not (options is not None and options.salvage):  # a run's config.json read with --salvage
+        options = dataclasses.replace(options or ReadOptions(), salvage=True)
     grid = grid if isinstance(grid, Grid) else load_grid(grid)
     paths, notes = expand_logs([Path(p) for p in logs])
     out = Path(out_dir)
@@ -209,6 +213,12 @@ def sweep(
         rows = [row for _point, row in pairs]
         rank = grid.rank or default_rank(grid, rows)
         write_results(out, pairs, grid, rank)
+        salvaged = sorted({r["log"] for r in rows if r.get("salvaged")})
+        if salvaged:
+            notes.append(
+                f"{len(salvaged)} log(s) read with --salvage (damaged; what precedes the damage): "
+                + ", ".join(salvaged)
+            )
         return {
             "tasks": len(tasks),
             "ran": len(todo),
@@ -297,6 +307,11 @@ def write_results(out: Path, pairs: list[tuple[dict, dict]], grid: Grid, rank: s
             "",
             "In open loop (`controller.*`) only the re-simulated commands change (`cmd_*` in results.parquet); "
             "the tracking errors are the logged run's. Sweep `simulate.*` to see the closed loop.",
+        ]
+    salvaged = {r["log"]: r["salvaged"] for r in rows if r.get("salvaged")}
+    if salvaged:
+        lines += ["", "## Salvaged logs (read with --salvage)", ""] + [
+            f"- `{Path(k).name}`: {v}" for k, v in salvaged.items()
         ]
     failed = [r for r in rows if r.get("error")]
     if failed:

@@ -212,3 +212,24 @@ def test_unreadable_inputs_are_one_line_errors(bad_inputs, tmp_path, command):
             continue
         args = [a.format(tmp=tmp_path / f"{name}_out") for a in command]
         one_line_error(cli(args[0], path, *args[1:]), *words[name])
+
+
+def test_salvage_reaches_ekf_outputs_and_sweep(tmp_path):
+    from ddr_replay import pipeline
+    from ddr_replay.pipeline.run_config import RunConfig
+
+    bag = write_create3_log(tmp_path / "cut.bag", "rosbag1", n=120, scenario={"preset": "create3", "seed": 1})
+    data = bag.read_bytes()
+    bag.write_bytes(data[: int(len(data) * 0.8)])
+    out = tmp_path / "ekf"
+    proc = cli("-q", "ekf", bag, "--preset", "paper", "--salvage", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["salvaged"] and any(n.startswith("salvaged (read with --salvage)") for n in summary["notes"])
+    assert json.loads((out / "config.json").read_text())["salvage"] is True
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("grid:\n  ekf.sensor.vo.enabled: [true]\n")
+    result = pipeline.sweep([bag], grid, tmp_path / "sweep", base=RunConfig(salvage=True), workers=1)
+    assert result["failed"] == 0, result
+    assert any("read with --salvage" in n for n in result["notes"])
+    assert "Salvaged logs" in (tmp_path / "sweep" / "summary.md").read_text()
