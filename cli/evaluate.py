@@ -9,6 +9,10 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
+from cli.options import DistroOpt as Distro
+from cli.options import MsgPathOpt as MsgPath
+from cli.options import SalvageOpt as Salvage
+from cli.options import TimeOffsetOpt as TimeOffset
 
 Inputs = Annotated[
     list[str],
@@ -62,21 +66,6 @@ Plot = Annotated[
 ]
 SaveResults = Annotated[Path | None, typer.Option("--save-results", help="Folder for result.json and errors.parquet.")]
 Force = Annotated[bool, typer.Option("--force", help="Replace the files --plot and --save-results write.")]
-Distro = Annotated[str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")]
-MsgPath = Annotated[
-    list[Path] | None,
-    typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False),
-]
-Salvage = Annotated[bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")]
-TimeOffset = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--time-offset",
-        help="TOPIC=SECONDS: that topic's stamps are late by SECONDS; moved by -SECONDS before use (repeatable; "
-        "`ddr-replay sync` estimates them).",
-        show_default=False,
-    ),
-]
 
 
 def _run(metric: str, params: dict) -> None:

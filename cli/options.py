@@ -14,6 +14,9 @@ class State:
     verbose = 0
 
 
+MAX_WORKERS = 1024  # processes of `run`, `sweep` and `tune --workers`
+
+
 # Options shared by the commands that read logs.
 DistroOpt = Annotated[
     str | None,

@@ -12,6 +12,7 @@ import typer
 from cli.errors import handles_errors
 from cli.options import (
     FIT_HELP,
+    MAX_WORKERS,
     DistroOpt,
     MsgPathOpt,
     RoleOpt,
@@ -21,8 +22,6 @@ from cli.options import (
     _read_options,
 )
 from ddr_replay import jsonio
-
-MAX_WORKERS = 1024  # processes of `run` / `sweep --workers`
 
 
 @handles_errors

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
+from cli.options import DistroOpt, MsgPathOpt, SalvageOpt
 
 
 @handles_errors
@@ -52,16 +53,9 @@ def scan_odom(
     ] = "header",
     force: Annotated[bool, typer.Option("--force", help="Replace the outputs if they exist.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False,
-    distro: Annotated[
-        str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")
-    ] = None,
-    msg_path: Annotated[
-        list[Path] | None,
-        typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False),
-    ] = None,
-    salvage: Annotated[
-        bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")
-    ] = False,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
 ) -> None:
     """Lidar odometry from raw scans: scan-to-local-map registration (KISS-ICP's recipe, in 2-D)."""
     from cli.options import State, _read_options

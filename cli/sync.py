@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
+from cli.options import DistroOpt, MsgPathOpt, RoleOpt, SalvageOpt, TimeOffsetOpt
 
 SYNC_HELP = (
     "Estimate each sensor's time offset against a reference (default: the wheel odometry) by cross-correlating "
@@ -43,27 +44,11 @@ def sync(
     ] = None,
     max_offset: Annotated[float, typer.Option("--max-offset", help="Largest offset searched (s).")] = 0.5,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as one JSON object.")] = False,
-    time_offset: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--time-offset",
-            help="TOPIC=SECONDS: that topic's stamps are moved by -SECONDS first (repeatable).",
-            show_default=False,
-        ),
-    ] = None,
-    role: Annotated[
-        list[str] | None, typer.Option("--role", help="Set a sensor role: ROLE=TOPIC (repeatable).", show_default=False)
-    ] = None,
-    distro: Annotated[
-        str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")
-    ] = None,
-    msg_path: Annotated[
-        list[Path] | None,
-        typer.Option("--msg-path", help="Folder with <package>/msg/<Type>.msg (repeatable).", show_default=False),
-    ] = None,
-    salvage: Annotated[
-        bool, typer.Option("--salvage", help="Read what precedes damage in a truncated or corrupted file.")
-    ] = False,
+    time_offset: TimeOffsetOpt = None,
+    role: RoleOpt = None,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
 ) -> None:
     from cli.options import _read_options
     from ddr_replay import jsonio

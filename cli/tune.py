@@ -10,8 +10,7 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
-
-MAX_WORKERS = 1024
+from cli.options import MAX_WORKERS, DistroOpt, MsgPathOpt, RoleOpt
 
 
 @handles_errors
@@ -70,18 +69,9 @@ def tune(
         bool, typer.Option("--force", help="Tune anew in a folder holding another tune or other files.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    role: Annotated[
-        list[str] | None, typer.Option("--role", help="Set a sensor role: ROLE=TOPIC (repeatable).", show_default=False)
-    ] = None,
-    distro: Annotated[
-        str | None, typer.Option("--distro", help="ROS typestore for types the log does not define.")
-    ] = None,
-    msg_path: Annotated[
-        list[Path] | None,
-        typer.Option(
-            "--msg-path", help="Folder with <package>/msg/<Type>.msg definitions (repeatable).", show_default=False
-        ),
-    ] = None,
+    role: RoleOpt = None,
+    distro: DistroOpt = None,
+    msg_path: MsgPathOpt = None,
 ) -> None:
     """Search the EKF's process noise, sensor covariance scales (and more) for the lowest APE, RPE or innovation
     inconsistency."""
