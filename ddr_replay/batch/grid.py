@@ -26,20 +26,12 @@ import itertools
 import math
 from pathlib import Path
 
+from ddr_replay.checks import METRIC_OPTIONS
 from ddr_replay.errors import ConfigError, did_you_mean
 
 NAMESPACES = ("ekf", "controller", "metrics", "fault", "simulate")
 SIMULATE_KEYS = ("floor", "seed", "eta", "controller", "duration_s", "preset")
-METRIC_KEYS = (
-    "steady_from",
-    "steady_to",
-    "laps",
-    "auto_window",
-    "velocity_error",
-    "alignment",
-    "association",
-    "tolerance_s",
-)
+METRIC_KEYS = tuple(METRIC_OPTIONS)  # the [metrics] keys a run configuration takes (checks.py)
 TOP_KEYS = ("grid", "points", "rank")
 MAX_POINTS = 100_000  # a grid's points are built in memory (and each is a task): bound them before building
 # The metrics a sweep's rows carry (pipeline.sweeping.metric_row), which `rank` may name.

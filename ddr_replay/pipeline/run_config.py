@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from ddr_replay.checks import METRIC_OPTIONS
 from ddr_replay.errors import ConfigError, DdrReplayError, did_you_mean
 
 RUN_KEYS = {
@@ -46,17 +47,7 @@ RUN_KEYS = {
     "time_offsets",
     "scan_odom",
 }
-METRIC_KEYS = {
-    "steady_from",
-    "steady_to",
-    "laps",
-    "auto_window",
-    "velocity_error",
-    "alignment",
-    "association",
-    "tolerance_s",
-    "max_gap_s",
-}
+METRIC_KEYS = set(METRIC_OPTIONS)  # one list of the metric options (checks.py), the grid's too
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
 
 

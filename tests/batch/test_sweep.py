@@ -61,6 +61,17 @@ def test_bad_grids_name_the_file(tmp_path, doc, message):
     assert message in str(err.value) and str(path) in str(err.value)
 
 
+def test_a_grid_takes_every_metric_option_a_run_configuration_takes(tmp_path):
+    from ddr_replay.pipeline.run_config import METRIC_KEYS as RUN_METRIC_KEYS
+
+    path = tmp_path / "g.yaml"
+    path.write_text(json.dumps({"grid": {"metrics.max_gap_s": [0.1, 0.3], "metrics.tolerance_s": [0.02]}}))
+    assert len(load_grid(path).points) == 2
+    from ddr_replay.batch.grid import METRIC_KEYS as GRID_METRIC_KEYS
+
+    assert set(GRID_METRIC_KEYS) == RUN_METRIC_KEYS
+
+
 def test_ekf_changes():
     paper = load_preset("paper")
     changed = with_ekf_changes(
