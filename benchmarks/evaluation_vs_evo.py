@@ -17,15 +17,13 @@ import argparse
 import io
 import json
 import shutil
-import statistics
 import subprocess
-import sys
 import tempfile
-import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
+from processes import ddr_replay, median_s
 
 SETTINGS = [
     ("ape", []),
@@ -107,17 +105,7 @@ def theirs(evo_bin: Path, metric: str, log: Path, ref: str, est: str, flags: lis
             return json.loads(z.read("stats.json")), int(np.load(io.BytesIO(z.read("error_array.npy"))).size)
 
 
-def median_s(cmd: list[str], runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
-exe = shutil.which("ddr-replay")
-DDR = [exe] if exe else [sys.executable, "-m", "cli.main"]
+DDR = ddr_replay()
 
 
 def main() -> None:

@@ -12,15 +12,12 @@ least 2x faster than the deserialization alone).
 from __future__ import annotations
 
 import argparse
-import shutil
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+from processes import ddr_replay, median_s
 from read_speed import generate  # the same log as the reading benchmark
 
 DESERIALIZE = """
@@ -36,15 +33,6 @@ print(n)
 """
 
 
-def median_s(cmd: list[str], runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=100_000, help="messages per topic")
@@ -58,8 +46,7 @@ def main() -> None:
     log = folder / f"odom_imu_{args.count}_mcap"
     if not log.exists():
         generate(log, "mcap", args.count)
-    exe = shutil.which("ddr-replay")
-    ddr = [exe] if exe else [sys.executable, "-m", "cli.main"]
+    ddr = ddr_replay()
     out = Path(tmp.name) / "export"
     export = [
         *ddr,

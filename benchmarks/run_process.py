@@ -11,16 +11,13 @@ floor any tool pays) and their ratio.
 from __future__ import annotations
 
 import argparse
-import shutil
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 from end_to_end import log_of
+from processes import ddr_replay, median_s
 
 READ_ONLY = """
 import sys
@@ -30,15 +27,6 @@ with open_log(sys.argv[1]) as log:
     for topic in log.topic_names:
         log.read_raw(topic)
 """
-
-
-def median_s(cmd: list[str], runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -51,8 +39,7 @@ def main() -> None:
     root = args.dir or Path(tmp.name)
     root.mkdir(parents=True, exist_ok=True)
     log = log_of(root, args.minutes)
-    exe = shutil.which("ddr-replay")
-    ddr = [exe] if exe else [sys.executable, "-m", "cli.main"]
+    ddr = ddr_replay()
     out = Path(tmp.name) / "out"
     t_run = median_s([*ddr, "-q", "run", str(log), "-o", str(out), "--force"], args.runs)
     t_read = median_s([sys.executable, "-c", READ_ONLY, str(log)], args.runs)

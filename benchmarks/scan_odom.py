@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import json
 import math
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from processes import timed
 
 ROOT = Path(__file__).resolve().parent.parent
 DRIVE_SQUARE = Path("/work/shared/data/comprobo24/drive_square")
@@ -111,16 +110,6 @@ def baseline(log_path: str, out: str) -> None:
     write_tum(Path(out), np.array(out_t, np.int64), np.column_stack([p[:, :2], np.zeros(len(p))]), q)
 
 
-def timed(cmd: list[str], runs: int = 5) -> tuple[float, str]:
-    times, stdout = [], ""
-    for _ in range(runs):
-        start = time.perf_counter()
-        done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
-        times.append(time.perf_counter() - start)
-        stdout = done.stdout
-    return statistics.median(times), stdout
-
-
 def ape_pct(truth_tum: Path, est_tum: Path, distance: float) -> float:
     done = subprocess.run(
         [*CLI, "ape", str(truth_tum), str(est_tum), "--align-origin", "--json"],
@@ -150,10 +139,10 @@ def main() -> None:
         subprocess.run(
             [*CLI, "scan-odom", str(tmp / "room"), "-o", str(est)], check=True, capture_output=True
         )  # warm numba's cache
-        ours_s, out = timed([*CLI, "scan-odom", str(tmp / "room"), "-o", str(est), "--force", "--json"])
+        ours_s, out = timed([*CLI, "scan-odom", str(tmp / "room"), "-o", str(est), "--force", "--json"], 5, cwd=ROOT)
         summary = json.loads(out)
         base = tmp / "base.tum"
-        base_s, _ = timed([sys.executable, __file__, "--baseline", str(tmp / "room"), str(base)])
+        base_s, _ = timed([sys.executable, __file__, "--baseline", str(tmp / "room"), str(base)], 5, cwd=ROOT)
         print(f"synthetic room: {summary['scans']} scans, {SECONDS:.0f} s of log, {distance:.2f} m travelled")
         print(
             f"  scan-odom  APE (origin aligned) {ape_pct(truth, est, distance):.3f} % of distance; "
@@ -167,7 +156,9 @@ def main() -> None:
         if DRIVE_SQUARE.exists():
             from ddr_replay.logs import open_log
 
-            ds_s, out = timed([*CLI, "scan-odom", str(DRIVE_SQUARE), "-o", str(tmp / "ds.tum"), "--force", "--json"])
+            ds_s, out = timed(
+                [*CLI, "scan-odom", str(DRIVE_SQUARE), "-o", str(tmp / "ds.tum"), "--force", "--json"], 5, cwd=ROOT
+            )
             s = json.loads(out)
             with open_log(DRIVE_SQUARE) as log:
                 odom = log.read("/odom")

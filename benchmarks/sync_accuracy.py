@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from processes import median_s
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_logs" / "create3_figure8_delayed"
@@ -61,15 +61,6 @@ def fused_ape(log: Path, out: Path, *extra: str) -> float:
         cwd=ROOT,
     )
     return json.loads((out / "metrics.json").read_text())["estimation"]["sources"]["fused"]["ape_translation_rmse"]
-
-
-def whole_process(args: list[str], runs: int = 5) -> float:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        subprocess.run([*CLI, *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -126,8 +117,8 @@ def main() -> None:
     if not args.skip_speed:
         print("3. speed on a 10-minute log (whole process, cold, median of 5)")
         long = simulated(work / "f8_600s", seed=40, duration=600.0, delays=(("/imu", 0.03), ("/odom_rf2o", 0.05)))
-        base = whole_process(["-q", "info", str(long), "--json"])
-        t_sync = whole_process(["-q", "sync", str(long), "--json"])
+        base = median_s([*CLI, "-q", "info", str(long), "--json"], 5, cwd=ROOT)
+        t_sync = median_s([*CLI, "-q", "sync", str(long), "--json"], 5, cwd=ROOT)
         print(
             f"  info --json (baseline) {base:.2f} s | sync --json {t_sync:.2f} s | ratio {t_sync / base:.2f} (goal: "
             "sync < 2 s)"
