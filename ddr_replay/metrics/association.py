@@ -35,6 +35,7 @@ class Association:
     dropped_in_gaps: int = 0  # interpolate: estimate stamps inside a reference gap longer than max_gap
     est_index: np.ndarray | None = None  # the estimate's row of each pair
     ref_index: np.ndarray | None = None  # nearest: the reference's row of each pair
+    max_gap: float | None = None  # interpolate: the longest reference gap it bridged over
 
     @property
     def pairs(self) -> int:
@@ -133,7 +134,9 @@ def associate_interpolated(
         pos = p[k] + s[:, None] * (p[k + 1] - p[k])
         quat = geometry.slerp(q[k], q[k + 1], s)
     ref_at = PoseTrajectory(ref.name, est.t_s[rows], pos, quat)
-    return Association(ref_at, est.select(rows), "interpolate", int(inside.sum()), int(bridged.sum()), est_index=rows)
+    return Association(
+        ref_at, est.select(rows), "interpolate", int(inside.sum()), int(bridged.sum()), est_index=rows, max_gap=max_gap
+    )
 
 
 def default_max_gap(ref: PoseTrajectory, est: PoseTrajectory, periods: float = 3.0) -> float:

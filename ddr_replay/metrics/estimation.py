@@ -132,11 +132,7 @@ def estimation_errors(
         "association": {
             "method": a.method,
             "dropped_in_gaps": a.dropped_in_gaps,
-            **(
-                {"max_gap_s": settings.max_gap if settings.max_gap is not None else _gap(ref_p, est_p)}
-                if a.method == "interpolate"
-                else {"t_max_diff_s": tolerance_s}
-            ),
+            **({"max_gap_s": a.max_gap} if a.method == "interpolate" else {"t_max_diff_s": tolerance_s}),
         },
         "ape_translation_rmse": ev.errors.stats.rmse,
         "position": Stats.of(ev.errors.errors).to_json(),
@@ -148,9 +144,3 @@ def estimation_errors(
     if est.omega is not None and ref_w is not None:
         out["omega"] = Stats.of(est.omega[rows] - ref_w).to_json()
     return out
-
-
-def _gap(ref: PoseTrajectory, est: PoseTrajectory) -> float:
-    from ddr_replay.metrics.association import default_max_gap
-
-    return default_max_gap(ref, est)
