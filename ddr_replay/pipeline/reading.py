@@ -9,6 +9,7 @@ import numpy as np
 
 from ddr_replay.errors import TopicError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
+from ddr_replay.logs.trajectory_files import write_tum
 from ddr_replay.outputs import atomic_path, output_file
 from ddr_replay.pipeline.common import log_roles
 
@@ -128,7 +129,7 @@ def _export(log, topic: str, out: Path, fmt: str, time: str) -> dict:
                 path=log.path,
             )
         with atomic_path(out) as tmp:
-            _write_tum(tmp, series.t_ns, position, orientation)
+            write_tum(tmp, series.t_ns, position, orientation)
         return {"out": str(out), "format": fmt, "rows": len(series), "time_source": series.time_source}
     columns = series.columns()
     with atomic_path(out) as tmp:
@@ -179,7 +180,7 @@ def _export_tf(log, tf: tuple[str, str, str], out: Path, fmt: str, time: str) ->
     }
     with atomic_path(out) as tmp:
         if fmt == "tum":
-            _write_tum(tmp, t_ns, trans, rot)
+            write_tum(tmp, t_ns, trans, rot)
         else:
             write_table(columns, tmp, fmt)
     return {"out": str(out), "format": fmt, "rows": int(t_ns.size), "time_source": time, "columns": list(columns)}
@@ -192,10 +193,3 @@ def _format_from_suffix(out: Path) -> str:
     if suffix in ("txt", "tum"):
         return "tum"
     return "csv"
-
-
-def _write_tum(path: Path, t_ns: np.ndarray, position: np.ndarray, orientation: np.ndarray) -> None:
-    """TUM RGB-D format: ``timestamp tx ty tz qx qy qz qw``, timestamp in seconds (evo reads it)."""
-    from ddr_replay.logs.trajectory_files import write_tum
-
-    write_tum(path, t_ns, position, orientation)
