@@ -8,6 +8,8 @@ and how long `sync` takes on a 10-minute log (whole process).
    offset per topic. Goals: within 1 ms for the 100 Hz IMU, 3 ms for the 10 Hz pose-only lidar.
 2. Fused APE: `run` on the delayed sample log with and without `--sync`, next to `run` on its
    undelayed twin (same seed, no delays: the same motion). Goal: `run --sync` within 1 % of the twin.
+   Beside it the timing floor: the twin's own fused APE with one topic moved by +-1 standard error of
+   sync's offset, the spread that offsets of that precision cannot avoid.
 3. Speed: `ddr-replay sync LOG --json` on a 10-minute figure eight, whole process, cold (a new
    process each time), median of 5, next to `ddr-replay info LOG --json` (one pass over the same log)
    as the baseline; prints the ratio. Goal: under 2 s.
@@ -63,6 +65,31 @@ def fused_ape(log: Path, out: Path, *extra: str) -> float:
     return json.loads((out / "metrics.json").read_text())["estimation"]["sources"]["fused"]["ape_translation_rmse"]
 
 
+def timing_floor(twin: Path, work: Path) -> dict[tuple[float, ...], float]:
+    """The twin's fused APE with the topics sync applies offsets to moved by +-1 standard error of
+    the offset sync finds for each on the delayed sample log (every combination of signs): how much
+    the fused APE moves for timing errors that small. (The paper preset's process noise, 0.05 on every
+    state per second, outweighs every velocity measurement's variance within microseconds, so the
+    fused state follows the latest measurement, and which one is latest is decided at
+    sub-millisecond scale; at the simulator's shared millisecond stamps robot_localization's order
+    of equal stamps decides.)"""
+    from itertools import product
+
+    from ddr_replay.pipeline.syncing import sync
+
+    rows = {r["topic"]: r for r in sync(SAMPLE)["topics"]}
+    stds = [rows[t]["std_s"] for t in FLOOR_TOPICS]
+    out = {}
+    for signs in product((-1, 1), repeat=len(FLOOR_TOPICS)):
+        shifts = tuple(sign * std for sign, std in zip(signs, stds, strict=True))
+        extra = [a for t, d in zip(FLOOR_TOPICS, shifts, strict=True) for a in ("--time-offset", f"{t}={d:.6f}")]
+        out[shifts] = fused_ape(twin, work / "run_floor", *extra)
+    return out
+
+
+FLOOR_TOPICS = ("/imu", "/odom_rf2o", "/visual_odom")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", type=Path, default=None, help="keep the simulated logs here (default: a temporary folder)")
@@ -113,6 +140,16 @@ def main() -> None:
         f"  undelayed twin {a_twin:.5f} m | delayed, plain run {a_raw:.5f} m ({a_raw / a_twin - 1:+.1%}) | "
         f"delayed, run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}; goal within 1 %)"
     )
+    floor = timing_floor(twin, work)
+    lo, hi = min(floor.values()), max(floor.values())
+    print(
+        f"  timing floor: the twin itself with {', '.join(FLOOR_TOPICS)} moved by +-1 standard error of sync's "
+        f"offset (8 sign combinations): {lo:.5f} .. {hi:.5f} m ({lo / a_twin - 1:+.1%} .. {hi / a_twin - 1:+.1%}); "
+        + ("run --sync lies inside it" if lo <= a_sync <= hi else "run --sync lies outside it")
+    )
+    for shifts, ape in floor.items():
+        moved = ", ".join(f"{t} {d * 1e3:+.3f} ms" for t, d in zip(FLOOR_TOPICS, shifts, strict=True))
+        print(f"    {moved}: {ape:.5f} m ({ape / a_twin - 1:+.1%})")
 
     if not args.skip_speed:
         print("3. speed on a 10-minute log (whole process, cold, median of 5)")
