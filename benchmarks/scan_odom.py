@@ -110,6 +110,24 @@ def baseline(log_path: str, out: str) -> None:
     write_tum(Path(out), np.array(out_t, np.int64), np.column_stack([p[:, :2], np.zeros(len(p))]), q)
 
 
+def phases(scan_tum: Path, odom) -> tuple[float, tuple[float, float], tuple[float, float]]:
+    """Where the scans' path and /odom's differ: (the scans' stamp lag behind /odom (s), the path while
+    /odom moves under 2 cm/s (turning in place, at rest) as (scans, odom), the same while it drives).
+    The lag is the one that best matches the two headings' increments (a 0.02 s grid over +-1 s)."""
+    tum = np.loadtxt(scan_tum)
+    t, xy = tum[:, 0], tum[:, 1:3]
+    yaw = np.unwrap(2 * np.arctan2(tum[:, 6], tum[:, 7]))
+    to = (odom.t_ns - odom.t_ns[0]) / 1e9 + odom.t_ns[0] / 1e9
+    oyaw = np.unwrap(odom.yaw_rad)
+    lags = np.arange(-1.0, 1.0001, 0.02)
+    cost = [np.sum((np.diff(np.interp(t - lag, to, oyaw)) - np.diff(yaw)) ** 2) for lag in lags]
+    lag = float(lags[int(np.argmin(cost))])
+    oxy = np.column_stack([np.interp(t - lag, to, odom.position[:, k]) for k in (0, 1)])
+    step_s, step_o = np.hypot(*np.diff(xy, axis=0).T), np.hypot(*np.diff(oxy, axis=0).T)
+    slow = step_o / np.diff(t) < 0.02
+    return lag, (step_s[slow].sum(), step_o[slow].sum()), (step_s[~slow].sum(), step_o[~slow].sum())
+
+
 def ape_pct(truth_tum: Path, est_tum: Path, distance: float) -> float:
     done = subprocess.run(
         [*CLI, "ape", str(truth_tum), str(est_tum), "--align-origin", "--json"],
@@ -168,6 +186,12 @@ def main() -> None:
                 f"drive_square (real Neato log): scans path {s['path_length_m']:.3f} m vs /odom {length:.3f} m "
                 f"({100 * (s['path_length_m'] / length - 1):+.1f} %); {s['matched']} of {s['scans']} matched; "
                 f"process {ds_s:.2f} s = {duration / ds_s:.0f}x real time"
+            )
+            lag, slow, moving = phases(tmp / "ds.tum", odom)
+            print(
+                f"  the scans' stamps lag /odom by {lag:.2f} s; path while /odom turns in place or rests "
+                f"(< 2 cm/s): scans {slow[0]:.2f} m, /odom {slow[1]:.2f} m; while it drives: scans "
+                f"{moving[0]:.2f} m, /odom {moving[1]:.2f} m"
             )
 
 

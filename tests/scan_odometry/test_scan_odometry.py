@@ -220,11 +220,11 @@ def test_drive_square_heading_follows_odom():
 @pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 17's goal not reached: the scans' path is ~2x /odom's (7.0 m vs "
-    "3.57 m). One near wall and sparse clutter 3-4 m away: the along-wall position is known to ~1 cm "
-    "per scan (Hessian), and the registration keeps whatever the prior gives it along that valley; "
-    "deskew (any timing convention, even at /odom's velocity), mount, map-update and prior variants "
-    "stay within 5.3-8.7 m",
+    reason="issue 17's goal not reached: the scans' path is ~2x /odom's (7.0 m vs 3.57 m), and all of "
+    "the excess is where /odom turns in place or rests (scans 3.52 m, /odom 0.03 m; while driving 3.49 vs "
+    "3.53 m, benchmarks/scan_odom.py). Single-scan registration in those turns, scan to scan, moves 2.5-2.8 cm "
+    "(median) where /odom moves < 1 cm, whatever the deskew, mount, angle scale, range offset or a "
+    "correlative search; the Hessian says 2-3 mm (the self-check: 8x too confident)",
 )
 def test_drive_square_path_length_within_15_percent_of_odom():
     from ddr_replay.pipeline.scanning import derive
