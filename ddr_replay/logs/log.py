@@ -1,93 +1,82 @@
-"""``Log``: one recorded run, whatever its format, as topics you can inspect and read into records."""
+"""``Log``: one recorded run, whatever its format, as topics you can inspect and read into records.
+
+``open_log`` opens the files (``logs.opening``); a ``Log`` lists their topics (``logs.topics``),
+decodes messages into columns (``logs.columns``) and builds typed records from them
+(``logs.records_from_columns``), which it keeps: records are immutable, so a second read is free.
+"""
 
 from __future__ import annotations
 
-import contextlib
-import functools
 import logging
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
 from ddr_replay import records as rec
-from ddr_replay.errors import LogDamagedError, LogError, TopicError, UsageError
+from ddr_replay.errors import LogDamagedError, TopicError, UsageError
 from ddr_replay.logs import clock
-from ddr_replay.logs.columns import decode_columns, merge_groups
-from ddr_replay.logs.detect import classify, sniff
-from ddr_replay.logs.extract import EXTRACTORS, TF_TYPE, header_fields, transform_rows
-from ddr_replay.logs.rosbag2 import FolderInfo, decompress_files, make_tmpdir, read_folder
-from ddr_replay.logs.storage import Channel, ChannelStats, RawMessages, Storage
-from ddr_replay.logs.typesys import Decoder, TypeResolver, check_distro, is_service_event, load_msg_paths
+from ddr_replay.logs.columns import decode_columns
+from ddr_replay.logs.compression import decompress_message
+from ddr_replay.logs.extract import TF_TYPE
+from ddr_replay.logs.opening import (
+    SCENARIO_KEY,
+    OpenedFiles,
+    ReadOptions,
+    close_files,
+    open_files,
+    read_scenario,
+    salvage_storage,
+)
+from ddr_replay.logs.records_from_columns import concat_transforms, record_from_columns
+from ddr_replay.logs.storage import ChannelStats, RawMessages, Storage
+from ddr_replay.logs.topics import LogTopic, TopicInfo, group_topics
+from ddr_replay.logs.typesys import Decoder, TypeResolver, check_distro, load_msg_paths
 from ddr_replay.timebase import S
+
+__all__ = ["SCENARIO_KEY", "TIME_SOURCES", "Log", "ReadOptions", "TopicInfo", "open_log"]
 
 log = logging.getLogger("ddr_replay")
 
-SCENARIO_KEY = "ddr_replay.scenario"  # custom_data key (rosbag2) / metadata record (MCAP) of a scenario
 TIME_SOURCES = rec.TIME_SOURCES
+_T = TypeVar("_T")
 
 
-@dataclass(frozen=True)
-class ReadOptions:
-    """How to open a log: type sources and damage handling."""
-
-    distro: str | None = None  # ROS distribution typestore; None: the log's own, else humble / noetic
-    msg_paths: tuple[Path, ...] = ()  # folders with <package>/msg/<Type>.msg
-    salvage: bool = False  # read what precedes damage instead of failing
-    time_offsets: tuple[tuple[str, float], ...] = ()  # (topic, s): its stamps are s late; moved by -s on reading
-
-
-@dataclass(frozen=True)
-class TopicInfo:
-    name: str
-    msgtype: str
-    count: int  # messages stored
-    first_ns: int | None  # log time of the first and last message
-    last_ns: int | None
-    decodable: bool
-    problem: str | None
-    definition_source: str | None  # "log", "humble typestore", "irobot_create_msgs (bundled)", ...
-
-    @property
-    def rate_hz(self) -> float | None:
-        if self.count < 2 or self.first_ns is None or self.last_ns is None or self.last_ns <= self.first_ns:
-            return None
-        return (self.count - 1) / ((self.last_ns - self.first_ns) / 1e9)
-
-
-@dataclass
-class _Topic:
-    name: str
-    msgtype: str
-    channels: list[tuple[int, Channel]]  # (storage index, channel) of the chosen type
-    problem: str | None = None
-    skipped: bool = False  # never decoded (service events, non-CDR encodings)
-
-
-@dataclass
 class Log:
-    """An opened log. Use ``open_log``; close it (or use ``with``) to release files."""
+    """An opened log. Use ``open_log``; close it (or use ``with``) to release files.
 
-    path: Path
-    format: str  # "rosbag2", "rosbag1" or "mcap"
-    storage: str  # "sqlite3", "mcap" or "rosbag1"
-    files: list[Path]
-    options: ReadOptions
-    problems: list[str] = field(default_factory=list)
-    custom_data: dict[str, str] = field(default_factory=dict)
-    ros_distro: str | None = None
-    _storages: list[Storage] = field(default_factory=list, repr=False)
-    _topics: dict[str, _Topic] = field(default_factory=dict, repr=False)
-    _resolver: TypeResolver | None = field(default=None, repr=False)
-    _decoders: dict[str, Decoder] = field(default_factory=dict, repr=False)
-    _info: dict[str, TopicInfo] | None = field(default=None, repr=False)
-    _folder: FolderInfo | None = field(default=None, repr=False)
-    _tmp: object = field(default=None, repr=False)
-    _compressed_messages: bool = False
-    _records: dict = field(default_factory=dict, repr=False)
-    _raw: dict = field(default_factory=dict, repr=False)  # prefetched, until read
-    skipped_messages: dict[str, int] = field(default_factory=dict)  # topic -> undecodable messages (--salvage)
+    What the files say is fixed at opening (``path``, ``format``, ``storage``, ``files``,
+    ``custom_data``, ``scenario``); ``problems`` and ``skipped_messages`` grow as reading finds more.
+    """
+
+    def __init__(self, opened: OpenedFiles, options: ReadOptions) -> None:
+        self.path = opened.path
+        self.format = opened.format
+        self.storage = opened.storage
+        self.files = opened.files
+        self.options = options
+        self.custom_data = opened.custom_data
+        self.ros_distro = opened.ros_distro
+        self._problems = list(opened.problems)
+        self.skipped_messages: dict[str, int] = {}  # topic -> undecodable messages (salvage)
+        self.scenario, problem = read_scenario(opened.custom_data)  # info --json reports it
+        if problem:
+            self._note(problem)
+        self._storages = list(opened.storages)  # a storage found damaged is replaced by its salvage
+        self._folder = opened.folder
+        self._tmp = opened.tmp
+        self._compressed_messages = opened.compressed_messages
+        self._topics = group_topics(self._storages)
+        # caches, filled as topics are read
+        self._resolver: TypeResolver | None = None
+        self._decoders: dict[str, Decoder] = {}
+        self._info: dict[str, TopicInfo] | None = None
+        self._records: dict[tuple[str, str, bool], rec.TimeSeries] = {}
+        self._raw: dict[str, list[RawMessages]] = {}  # prefetched, until read
+
+    def __repr__(self) -> str:
+        return f"Log(path={str(self.path)!r}, format={self.format!r}, storage={self.storage!r})"
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def __enter__(self) -> Log:
@@ -97,14 +86,15 @@ class Log:
         self.close()
 
     def close(self) -> None:
-        for s in self._storages:
-            with contextlib.suppress(Exception):  # closing must not hide the real error
-                s.close()
+        close_files(self._storages, self._tmp)
         self._storages = []
         self._records.clear()
-        if self._tmp is not None:
-            self._tmp.cleanup()  # type: ignore[attr-defined]
-            self._tmp = None
+        self._tmp = None
+
+    @property
+    def problems(self) -> tuple[str, ...]:
+        """What the files, a rosbag2 folder's metadata and the reading so far found wrong."""
+        return tuple(self._problems)
 
     # -- what is in it ------------------------------------------------------------------------------
     @property
@@ -137,22 +127,6 @@ class Log:
         return [f"{s.path.name}: {s.salvage_note}" for s in self._storages if s.salvage_note] + [
             f"{topic}: {n} undecodable messages skipped" for topic, n in self.skipped_messages.items()
         ]
-
-    @property
-    def scenario(self) -> dict | None:
-        """The scenario a generated log carries (``info --json`` reports it), or None."""
-        text = self.custom_data.get(SCENARIO_KEY)
-        if not text:
-            return None
-        from ddr_replay.errors import ConfigError
-        from ddr_replay.jsonio import loads
-
-        try:
-            value = loads(text, "scenario in the log")
-        except ConfigError as err:
-            self._note(f"{err.message}; ignored")
-            return None
-        return value if isinstance(value, dict) else None
 
     def topics(self) -> dict[str, TopicInfo]:
         """Every topic with counts, log-time range and whether it decodes (one pass over the log)."""
@@ -195,8 +169,11 @@ class Log:
         stats = [self._call(i, lambda s: s.quick_stats()) for i in range(len(self._storages))]
         firsts = [f for _n, f, _l in stats if f is not None]
         lasts = [last for _n, _f, last in stats if last is not None]
-        start, end = (min(firsts), max(lasts)) if firsts else (None, None)
-        return sum(n for n, _f, _l in stats), start, end, 0.0 if start is None else (end - start) / 1e9
+        n = sum(n for n, _f, _l in stats)
+        if not firsts or not lasts:
+            return n, None, None, 0.0
+        start, end = min(firsts), max(lasts)
+        return n, start, end, (end - start) / 1e9
 
     @property
     def start_ns(self) -> int | None:
@@ -227,7 +204,7 @@ class Log:
             return self._decoders[topic]
         if t.skipped:
             raise TopicError(f"topic {topic} ({t.msgtype}) cannot be decoded: {t.problem}", path=self.path)
-        decoder, note = self._resolver_for().resolve(t.msgtype, *self._definition(t), sample)
+        decoder, note = self._resolver_for().resolve(t.msgtype, *t.definition(), sample)
         if decoder is None:
             raise TopicError(f"topic {topic} cannot be decoded: {note}", path=self.path)
         if note:
@@ -254,7 +231,8 @@ class Log:
                 by_storage.setdefault(i, {})[c.key] = name
         parts: dict[str, list[RawMessages]] = {name: [] for name in names}
         for i, key_topic in sorted(by_storage.items()):
-            raw = self._call(i, lambda s, keys=list(key_topic): read(s, keys))
+            keys = list(key_topic)
+            raw = self._call(i, lambda s: read(s, keys))  # noqa: B023 (called at once)
             if not raw.data:
                 continue
             topic_of = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
@@ -272,7 +250,7 @@ class Log:
         parts = []
         for i in sorted({i for i, _c in t.channels}):
             keys = [c.key for j, c in t.channels if j == i]
-            parts.append(self._call(i, lambda s, keys=keys: s.read(keys)))
+            parts.append(self._call(i, lambda s: s.read(keys)))  # noqa: B023 (called at once)
         return self._merge_parts([p for p in parts if p.data])
 
     def _merge_parts(self, parts: list[RawMessages]) -> RawMessages:
@@ -333,44 +311,8 @@ class Log:
             raw = self._decodable_only(topic, decoder, raw, err)
             n = len(raw.data)
             groups = decode_columns(decoder, raw.data, bulk=bulk)
-        if t.msgtype == TF_TYPE:
-            return self._transforms(topic, raw, groups, time)
-        entry = EXTRACTORS.get(t.msgtype)
-        # Types without a record may change shape from message to message (point clouds): ragged columns.
-        cols = (merge_groups(groups, n, ragged=entry is None) if n else None) or {}
-        if entry is None:
-            header_ns, frame_id = header_fields(cols, n, "header.stamp.sec" in cols)
-            fields = (
-                {k: v for k, v in cols.items() if not k.startswith("header.")} if "header.stamp.sec" in cols else cols
-            )
-            series: rec.TimeSeries = rec.GenericSamples(
-                topic=topic,
-                msgtype=t.msgtype,
-                time_source="log",
-                t_ns=raw.log_ns,
-                header_ns=header_ns,
-                log_ns=raw.log_ns,
-                frame_id=frame_id,
-                fields=fields,
-            )
-        else:
-            cls, has_header, extract = entry
-            header_ns, frame_id = header_fields(cols, n, has_header)
-            fields = extract(cols, n) if n else _empty_fields(cls)
-            series = cls(
-                topic=topic,
-                msgtype=t.msgtype,
-                time_source="log",
-                t_ns=raw.log_ns,
-                header_ns=header_ns,
-                log_ns=raw.log_ns,
-                frame_id=frame_id,
-                **fields,
-            )
-        series = self._offset(series)
-        return clock.order_by(
-            series, time, has_header=entry[1] if entry else "header.stamp.sec" in cols, where=self.path
-        )
+        series, has_header = record_from_columns(topic, t.msgtype, raw.log_ns, groups, n)
+        return clock.order_by(self._offset(series), time, has_header=has_header, where=self.path)
 
     @property
     def can_read_windows(self) -> bool:
@@ -417,28 +359,9 @@ class Log:
         if not names:
             return None
         parts = [self.read(n, time=time) for n in names]
-        return _concat_transforms(parts)  # type: ignore[arg-type]
+        return concat_transforms(parts)  # type: ignore[arg-type]
 
     # -- internals ----------------------------------------------------------------------------------
-    def _transforms(self, topic: str, raw: RawMessages, groups, time: str) -> rec.TransformSamples:
-        position, c = transform_rows(groups)
-        log_ns = raw.log_ns[position] if position.size else np.zeros(0, np.int64)
-        is_static = topic.rstrip("/").endswith("tf_static")
-        series = rec.TransformSamples(
-            topic=topic,
-            msgtype=TF_TYPE,
-            time_source="log",
-            t_ns=log_ns,
-            header_ns=c["stamp"],
-            log_ns=log_ns,
-            frame_id=c["parent"],
-            child_frame_id=c["child"],
-            translation=c["t"],
-            rotation=c["q"],
-            is_static=np.full(position.size, is_static),
-        )
-        return clock.order_by(self._offset(series), time, has_header=True, where=self.path)
-
     def _offset(self, series: S) -> S:
         """--time-offset: the topic's times moved by -SECONDS (ddr_replay.logs.offsets)."""
         from ddr_replay.logs.offsets import shifted, topic_of
@@ -448,7 +371,7 @@ class Log:
                 series = shifted(series, seconds)
         return series
 
-    def _require(self, topic: str) -> _Topic:
+    def _require(self, topic: str) -> LogTopic:
         if topic not in self._topics:
             names = ", ".join(sorted(self._topics)) or "none"
             raise TopicError(f"no topic {topic} in this log (topics: {names})", path=self.path)
@@ -467,7 +390,7 @@ class Log:
             )
         return self._resolver
 
-    def _decodable_only(self, topic: str, decoder, raw: RawMessages, err: Exception) -> RawMessages:
+    def _decodable_only(self, topic: str, decoder: Decoder, raw: RawMessages, err: Exception) -> RawMessages:
         """--salvage: the messages of ``raw`` that decode, one by one; those that do not are counted."""
         ok = []
         for j, data in enumerate(raw.data):
@@ -487,27 +410,17 @@ class Log:
         keep = np.asarray(ok, np.int64)
         return RawMessages(raw.keys[keep], raw.log_ns[keep], [raw.data[j] for j in ok])
 
-    @staticmethod
-    def _definition(topic: _Topic) -> tuple[str, str]:
-        for _i, c in topic.channels:
-            if c.definition:
-                return c.definition, c.definition_format
-        for _i, c in topic.channels:  # a stored schema that is empty: a type without fields
-            if c.definition_format:
-                return "", c.definition_format
-        return "", ""
-
-    def _check_decodable(self, topic: _Topic, sample: bytes | None) -> tuple[bool, str | None, str | None]:
+    def _check_decodable(self, topic: LogTopic, sample: bytes | None) -> tuple[bool, str | None, str | None]:
         if topic.skipped:
             return False, topic.problem, None
-        decoder, note = self._resolver_for().resolve(topic.msgtype, *self._definition(topic), sample)
+        decoder, note = self._resolver_for().resolve(topic.msgtype, *topic.definition(), sample)
         problem = "; ".join(p for p in (topic.problem, note) if p) or None
         if decoder is not None:
             self._decoders.setdefault(topic.name, decoder)
             return True, problem, decoder.source
         return False, problem, None
 
-    def _stamp_note(self, topic: _Topic, sample: bytes, first_log_ns: int | None) -> str | None:
+    def _stamp_note(self, topic: LogTopic, sample: bytes, first_log_ns: int | None) -> str | None:
         """Say when header stamps are zero or in another clock than the recorder's."""
         try:
             msg = self._decoders[topic.name].deserialize(sample)
@@ -537,10 +450,10 @@ class Log:
                 self._note(f"metadata.yaml counts {claimed} messages on {name}; the storage holds {held}")
 
     def _note(self, problem: str) -> None:
-        if problem not in self.problems:
-            self.problems.append(problem)
+        if problem not in self._problems:
+            self._problems.append(problem)
 
-    def _call(self, i: int, fn):
+    def _call(self, i: int, fn: Callable[[Storage], _T]) -> _T:
         """Run ``fn(storage)``; with --salvage, a storage found damaged mid-read is salvaged and retried."""
         try:
             return fn(self._storages[i])
@@ -548,7 +461,7 @@ class Log:
             if not self.options.salvage or self._storages[i].salvage_note:
                 raise
             damaged = self._storages[i]
-            salvaged = _salvage(damaged.path)
+            salvaged = salvage_storage(damaged.path)
             damaged.close()
             self._storages[i] = salvaged
             self._info = None
@@ -562,240 +475,28 @@ class Log:
     def _maybe_decompress(self, data: bytes) -> bytes:
         if not self._compressed_messages:
             return data
-        return _decompress_message(data)
-
-
-def _empty_fields(cls: type[rec.TimeSeries]) -> dict:
-    import dataclasses
-
-    shapes = {
-        "position": (0, 3),
-        "orientation": (0, 4),
-        "linear_velocity": (0, 3),
-        "angular_velocity": (0, 3),
-        "linear": (0, 3),
-        "angular": (0, 3),
-        "linear_acceleration": (0, 3),
-        "pose_covariance": (0, 6, 6),
-        "twist_covariance": (0, 6, 6),
-        "covariance": (0, 6, 6),
-        "orientation_covariance": (0, 3, 3),
-        "angular_velocity_covariance": (0, 3, 3),
-        "linear_acceleration_covariance": (0, 3, 3),
-    }
-    base = {f.name for f in dataclasses.fields(rec.TimeSeries)}
-    out = {}
-    for f in dataclasses.fields(cls):
-        if f.name in base:
-            continue
-        out[f.name] = np.zeros(shapes.get(f.name, (0,)), dtype=object if f.name.endswith("frame_id") else float)
-    return out
-
-
-def _concat_transforms(parts: list[rec.TransformSamples]) -> rec.TransformSamples:
-    if len(parts) == 1:
-        return parts[0]
-    cat = {
-        k: np.concatenate([getattr(p, k) for p in parts])
-        for k in ("t_ns", "header_ns", "log_ns", "frame_id", "child_frame_id", "translation", "rotation", "is_static")
-    }
-    order = np.argsort(cat["t_ns"], kind="stable")
-    sources = {p.time_source for p in parts}
-    return rec.TransformSamples(
-        topic=",".join(p.topic for p in parts),
-        msgtype=TF_TYPE,
-        time_source=sources.pop() if len(sources) == 1 else "mixed",
-        **{k: v[order] for k, v in cat.items()},
-    )
-
-
-@functools.cache
-def _zstd():
-    try:
-        from compression import zstd  # Python 3.14+
-    except ImportError:
-        from backports import zstd  # rosbags' own dependency before 3.14
-    return zstd
-
-
-@functools.cache
-def _message_decompressor():
-    import zstandard  # mcap's dependency: one reusable context, 40x faster per message than a new one
-
-    return zstandard.ZstdDecompressor()
-
-
-def _decompress_message(data: bytes) -> bytes:
-    """One zstd frame of a per-message compressed bag."""
-    import zstandard
-
-    try:
-        return _message_decompressor().decompress(data)
-    except zstandard.ZstdError:  # a frame without its content size (streamed): the general reader
-        return _zstd().decompress(data)
-
-
-# -- opening -----------------------------------------------------------------------------------------
-def _open_storage(path: Path, salvage: bool) -> Storage:
-    from ddr_replay.logs.storage.mcap_storage import McapStorage, is_ros2_profile, load_mcap_generic
-    from ddr_replay.logs.storage.rosbag1_storage import Rosbag1Storage
-    from ddr_replay.logs.storage.sqlite_storage import Sqlite3Storage
-
-    kind = sniff(path)
-    try:
-        if kind == "sqlite3":
-            return Sqlite3Storage(path)
-        if kind == "mcap":
-            if not is_ros2_profile(path):
-                return load_mcap_generic(path, salvage=salvage)
-            try:
-                return McapStorage(path)
-            except LogDamagedError:
-                # rosbags refuses files with schemas it does not know (protobuf, jsonschema): the record
-                # reader says whether the file is really damaged; if not, those topics are reported
-                return load_mcap_generic(path, salvage=False)
-        if kind == "rosbag1":
-            return Rosbag1Storage(path)
-    except LogDamagedError:
-        if not salvage:
-            raise
-        return _salvage(path)
-    if kind == "empty":
-        raise LogDamagedError("storage file is empty (0 bytes)", path=path)
-    raise LogError(f"not a storage file this reader knows (signature: {kind})", path=path)
-
-
-def _salvage(path: Path) -> Storage:
-    from ddr_replay.logs.storage.mcap_storage import load_mcap_generic
-    from ddr_replay.logs.storage.rosbag1_storage import salvage_rosbag1
-    from ddr_replay.logs.storage.sqlite_storage import salvage_sqlite3
-
-    kind = sniff(path)
-    if kind == "sqlite3":
-        return salvage_sqlite3(path)
-    if kind == "mcap":
-        return load_mcap_generic(path, salvage=True)
-    if kind == "rosbag1":
-        return salvage_rosbag1(path)
-    raise LogDamagedError(f"nothing to salvage: not a known storage (signature: {kind})", path=path)
+        return decompress_message(data)
 
 
 def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
     """Open a log by path: a rosbag2 folder (or its metadata.yaml), a bare ``.db3`` / ``.mcap`` storage
     file, a plain MCAP file or a ROS 1 ``.bag``. Nothing is ever written into or beside the input."""
-    options = options or ReadOptions()
-    path = Path(path)
-    kind = classify(path)
-    problems: list[str] = []
-    folder_info = None
-    tmp = None
-    if kind == "rosbag2-folder":
-        folder = path if path.is_dir() else path.parent
-        folder_info = read_folder(folder)
-        problems += folder_info.problems
-        files = folder_info.files
-        if not files:
-            why = [p for p in folder_info.problems if p.startswith("metadata.yaml names storage file")]
-            raise LogError(
-                "rosbag2 folder holds no storage file (.db3 or .mcap)" + "".join(f"; {w}" for w in why), path=folder
-            )
-        if folder_info.compression_mode == "file":
-            tmp = make_tmpdir()
-            files = decompress_files(files, Path(tmp.name))
-        path = folder
-    else:
-        files = [path]
-
-    storages: list[Storage] = []
-    try:
-        for f in files:
-            storages.append(_open_storage(f, options.salvage))
-    except BaseException:
-        for s in storages:
-            s.close()
-        if tmp is not None:
-            tmp.cleanup()
-        raise
-
-    kinds = sorted({s.kind for s in storages})
-    storage_kind = kinds[0] if len(kinds) == 1 else "+".join(kinds)
-    if kind == "rosbag1":
-        fmt = "rosbag1"
-    elif kind == "mcap":
-        fmt = "rosbag2" if "rosbag2" in _metadata_names(storages[0]) else "mcap"
-    else:
-        fmt = "rosbag2"
-    custom: dict[str, str] = {}
-    for s in storages:
-        custom.update(s.custom_data)
-    if folder_info is not None:
-        custom.update(folder_info.custom_data)
-        if folder_info.storage_identifier and folder_info.storage_identifier != storage_kind:
-            problems.append(
-                f"metadata.yaml says storage {folder_info.storage_identifier}; the files are {storage_kind}"
-            )
-
-    result = Log(
-        path=path,
-        format=fmt,
-        storage=storage_kind,
-        files=list(files),
-        options=options,
-        problems=problems,
-        custom_data=custom,
-        ros_distro=folder_info.ros_distro if folder_info else None,
-        _storages=storages,
-        _folder=folder_info,
-        _tmp=tmp,
-        _compressed_messages=bool(folder_info and folder_info.compression_mode == "message"),
-    )
-    result._topics = _group_topics(storages)
     from ddr_replay.logs.offsets import topic_of
 
-    missing = [spec for spec, _s in options.time_offsets if topic_of(spec) not in result._topics]
+    options = options or ReadOptions()
+    result = Log(open_files(Path(path), options.salvage), options)
+    missing = [spec for spec, _s in options.time_offsets if topic_of(spec) not in result.topic_names]
     if missing:
         result.close()
         raise TopicError(
             f"--time-offset {missing[0]}: no topic {topic_of(missing[0])} in this log (topics: "
-            f"{', '.join(sorted(result._topics)) or 'none'})",
-            path=path,
+            f"{', '.join(result.topic_names) or 'none'})",
+            path=result.path,
         )
     notes = result.salvage_notes
     if notes and result.quick_summary()[0] == 0:
         result.close()
-        raise LogDamagedError(f"--salvage recovered no message: {'; '.join(notes)}", path=path)
+        raise LogDamagedError(f"--salvage recovered no message: {'; '.join(notes)}", path=result.path)
     for note in notes:
-        log.warning("%s: --salvage %s", path, note)
+        log.warning("%s: --salvage %s", result.path, note)
     return result
-
-
-def _metadata_names(storage: Storage) -> set[str]:
-    return set(getattr(storage, "metadata_records", ()) or ())
-
-
-def _group_topics(storages: list[Storage]) -> dict[str, _Topic]:
-    by_topic: dict[str, list[tuple[int, Channel]]] = {}
-    for i, s in enumerate(storages):
-        for c in s.channels:
-            by_topic.setdefault(c.topic, []).append((i, c))
-    topics = {}
-    for name, chans in by_topic.items():
-        counts: dict[str, int] = {}
-        for _i, c in chans:
-            counts[c.msgtype] = counts.get(c.msgtype, 0) + (c.count or 0)
-        msgtype = max(counts, key=lambda k: (counts[k], k))
-        chosen = [(i, c) for i, c in chans if c.msgtype == msgtype]
-        topic = _Topic(name, msgtype, chosen)
-        others = sorted(set(counts) - {msgtype})
-        if others:
-            topic.problem = f"also recorded as {', '.join(others)}; those messages are skipped"
-        serializations = {c.serialization for _i, c in chosen}
-        if is_service_event(msgtype):
-            topic.problem, topic.skipped = f"service event topic ({msgtype}); skipped", True
-        elif not msgtype:
-            topic.problem, topic.skipped = "no schema (schemaless channel); skipped", True
-        elif serializations - {"cdr", "ros1"}:
-            enc = ", ".join(sorted(serializations - {"cdr", "ros1"}))
-            topic.problem, topic.skipped = f"message encoding {enc} is not ROS CDR; skipped", True
-        topics[name] = topic
-    return topics

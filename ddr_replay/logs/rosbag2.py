@@ -7,13 +7,12 @@ takes topics, counts and times from the storage files and reports where metadata
 
 from __future__ import annotations
 
-import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
 
 from ddr_replay.errors import ConfigError
-from ddr_replay.logs.detect import sniff, storage_files_in
+from ddr_replay.logs.detect import storage_files_in
 from ddr_replay.yamlio import load_yaml, read_text
 
 SUPPORTED_VERSIONS = range(1, 10)
@@ -107,22 +106,6 @@ def read_folder(folder: Path) -> FolderInfo:
             info.problems.append(f"reading the storage files found in the folder instead: {names}")
         info.files = found
     return info
-
-
-def decompress_files(files: list[Path], tmpdir: Path) -> list[Path]:
-    """File-compressed bags: each ``x.db3.zstd`` is decompressed into ``tmpdir`` (never beside the input)."""
-    from backports import zstd  # rosbags' own dependency on Python < 3.14
-
-    out = []
-    for path in files:
-        if sniff(path) != "zstd":
-            out.append(path)
-            continue
-        target = tmpdir / path.name.removesuffix(".zstd")
-        with path.open("rb") as src, zstd.open(src, "rb") as zin, target.open("wb") as dst:
-            shutil.copyfileobj(zin, dst)
-        out.append(target)
-    return out
 
 
 def make_tmpdir() -> tempfile.TemporaryDirectory:

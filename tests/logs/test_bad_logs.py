@@ -233,3 +233,22 @@ def test_salvage_reaches_ekf_outputs_and_sweep(tmp_path):
     assert result["failed"] == 0, result
     assert any("read with --salvage" in n for n in result["notes"])
     assert "Salvaged logs" in (tmp_path / "sweep" / "summary.md").read_text()
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_a_scenario_that_is_not_json_is_a_problem_known_at_opening(tmp_path, storage):
+    """The scenario text a generated log carries is read once, when the log opens: a broken one is
+    None and one problem, whether or not anybody asks for the scenario, and asking changes nothing."""
+    from ddr_replay.logs.log import SCENARIO_KEY
+    from ddr_replay.logs.messages import MessageFactory
+    from ddr_replay.logs.writer import LogWriter
+
+    path = tmp_path / "log"
+    with LogWriter(path, storage=storage, custom_data={SCENARIO_KEY: '{"preset": '}) as w:
+        w.write("/cmd_vel", T0, MessageFactory(w.ts).twist((0.1, 0.0, 0.0), (0.0, 0.0, 0.2)))
+    with open_log(path) as log:
+        found = [p for p in log.problems if "scenario in the log" in p]
+        assert len(found) == 1 and found[0].endswith("; ignored"), log.problems
+        before = log.problems
+        assert log.scenario is None and log.scenario is None
+        assert log.problems == before

@@ -60,12 +60,12 @@ def test_message_frames_with_and_without_their_content_size():
     not, and such a frame still decompresses (through the general reader)."""
     import zstandard
 
-    from ddr_replay.logs.log import _decompress_message
+    from ddr_replay.logs.compression import decompress_message
 
     payload = bytes(range(256)) * 7
     sized = zstandard.ZstdCompressor().compress(payload)
     stream = zstandard.ZstdCompressor(write_content_size=False).compressobj()
     unsized = stream.compress(payload) + stream.flush()
     assert zstandard.get_frame_parameters(unsized).content_size == zstandard.CONTENTSIZE_UNKNOWN
-    assert _decompress_message(sized) == payload
-    assert _decompress_message(unsized) == payload
+    assert decompress_message(sized) == payload
+    assert decompress_message(unsized) == payload
