@@ -368,6 +368,41 @@ def atomic_path(out: Path) -> Iterator[Path]:
         raise
 
 
+def arrow_table(columns: dict) -> Any:
+    """``pa.table(columns)`` without importing pandas: pyarrow's ``pa.array`` imports it on its first
+    call (0.2-0.5 s of a process) to ask whether each column is a pandas one. Numeric, boolean and
+    string numpy columns are handed over as Arrow buffers, the same values and types ``pa.table``
+    gives them; any other column (lists per row, None among objects) goes through ``pa.array``."""
+    import numpy as np
+    import pyarrow as pa
+
+    def array(values: Any) -> Any:
+        if not isinstance(values, np.ndarray) or values.ndim != 1:
+            return pa.array(values)
+        n, kind = len(values), values.dtype.kind
+        if kind in "iuf" and values.dtype.isnative:
+            data = np.ascontiguousarray(values)
+            return pa.Array.from_buffers(pa.from_numpy_dtype(data.dtype), n, [None, pa.py_buffer(data)])
+        if kind == "b":
+            bits = np.packbits(values, bitorder="little")
+            return pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(bits)])
+        if kind in "OU":
+            items = values.tolist()
+            if items and set(map(type, items)) == {str}:  # (an empty object column is pa.array's null type)
+                try:
+                    encoded = [s.encode() for s in items]
+                except UnicodeEncodeError:  # a lone surrogate: pa.array says so
+                    return pa.array(values)
+                offsets = np.zeros(n + 1, np.int64)
+                np.cumsum(np.fromiter(map(len, encoded), np.int64, n), out=offsets[1:])
+                if offsets[-1] < 2**31:  # string's 32-bit offsets (pa.array would split larger ones)
+                    buffers = [None, pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(encoded))]
+                    return pa.Array.from_buffers(pa.string(), n, buffers)
+        return pa.array(values)
+
+    return pa.Table.from_arrays([array(v) for v in columns.values()], names=list(columns))
+
+
 class ParquetRows:
     """A Parquet file written batch by batch (``write`` a dict of columns), atomically: it appears at
     ``out`` on ``close`` only, and not at all when nothing was written or ``discard`` is called.
@@ -380,10 +415,9 @@ class ParquetRows:
         self.rows = 0
 
     def write(self, columns: dict) -> None:
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pa.table(columns)
+        table = arrow_table(columns)
         if self._writer is None:
             self._tmp = temp_beside(self.out)
             self._writer = pq.ParquetWriter(str(self._tmp), table.schema)
@@ -407,18 +441,19 @@ class ParquetRows:
         return True
 
     def discard(self) -> None:
-        if self._writer is not None and self._tmp is not None:  # (the two are set together)
+        if self._writer is not None:
             with contextlib.suppress(Exception):
                 self._writer.close()
+            self._writer = None
+        if self._tmp is not None:  # (also when an interrupt came between the temporary and its writer)
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(self._tmp)
-            self._writer = None
+            self._tmp = None
 
 
 def write_parquet(columns: dict, out: Path) -> None:
     """One table of columns to ``out``, atomically (pyarrow directly: no pandas frame in between)."""
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     with atomic_path(out) as tmp:
-        pq.write_table(pa.table(columns), tmp)
+        pq.write_table(arrow_table(columns), tmp)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +12,7 @@ import numpy as np
 from ddr_replay.errors import TopicError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.trajectory_files import write_tum
-from ddr_replay.outputs import atomic_path, output_file
+from ddr_replay.outputs import arrow_table, atomic_path, output_file
 from ddr_replay.pipeline.common import log_roles
 
 EXPORT_FORMATS = ("csv", "parquet", "tum")
@@ -103,7 +105,8 @@ def export(
         from ddr_replay.pipeline.evaluating import parse_tf_source
 
         log.prefetch([t for t in topics if parse_tf_source(t) is None])  # one pass over the storage
-        files = [_export(log, t, folder / names[t], fmt, time) | {"topic": t} for t in topics]
+        files = _overlapped([partial(_read_for_export, log, t, folder / names[t], fmt, time) for t in topics])
+        files = [f | {"topic": t} for f, t in zip(files, topics, strict=True)]
     return {"out": str(out), "format": fmt, "rows": sum(f["rows"] for f in files), "files": files, "time_source": time}
 
 
@@ -113,6 +116,34 @@ def _file_stem(topic: str) -> str:
 
 
 def _export(log, topic: str, out: Path, fmt: str, time: str) -> dict:
+    return _read_for_export(log, topic, out, fmt, time)()
+
+
+def _overlapped(exporters: list[Callable[[], Callable[[], dict]]]) -> list[dict]:
+    """Each topic read here while the one before is written in a thread (pyarrow's copies, encoding
+    and compression let go of the GIL: the second core). At most two topics in memory."""
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    done: list[dict] = []
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="export-write") as pool:
+        writing: Future | None = None
+        try:
+            for read in exporters:
+                write = read()
+                if writing is not None:
+                    done.append(writing.result())
+                writing = pool.submit(write)
+            if writing is not None:
+                done.append(writing.result())
+        finally:  # a failed read: the write under way ends before the output folder is cleaned up
+            if writing is not None:
+                with contextlib.suppress(BaseException):
+                    writing.result()
+    return done
+
+
+def _read_for_export(log, topic: str, out: Path, fmt: str, time: str) -> Callable[[], dict]:
+    """Reads ``topic`` now; returns what writes it."""
     from ddr_replay.pipeline.evaluating import parse_tf_source
 
     tf = parse_tf_source(topic)
@@ -128,19 +159,27 @@ def _export(log, topic: str, out: Path, fmt: str, time: str) -> dict:
                 "PoseWithCovarianceStamped)",
                 path=log.path,
             )
-        with atomic_path(out) as tmp:
-            write_tum(tmp, series.t_ns, position, orientation)
-        return {"out": str(out), "format": fmt, "rows": len(series), "time_source": series.time_source}
+
+        def write_trajectory() -> dict:
+            with atomic_path(out) as tmp:
+                write_tum(tmp, series.t_ns, position, orientation)
+            return {"out": str(out), "format": fmt, "rows": len(series), "time_source": series.time_source}
+
+        return write_trajectory
     columns = series.columns()
-    with atomic_path(out) as tmp:
-        write_table(columns, tmp, fmt)
-    return {
-        "out": str(out),
-        "format": fmt,
-        "rows": len(series),
-        "columns": list(columns),
-        "time_source": series.time_source,
-    }
+
+    def write() -> dict:
+        with atomic_path(out) as tmp:
+            write_table(columns, tmp, fmt)
+        return {
+            "out": str(out),
+            "format": fmt,
+            "rows": len(series),
+            "columns": list(columns),
+            "time_source": series.time_source,
+        }
+
+    return write
 
 
 def write_table(columns: dict[str, np.ndarray], path: Path, fmt: str) -> None:
@@ -148,7 +187,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path, fmt: str) -> None:
     columns (one list per row) go through pandas for CSV, which writes each list as text."""
     import pyarrow as pa
 
-    table = pa.table(columns)
+    table = arrow_table(columns)  # (pa.table would import pandas first)
     if fmt == "parquet":
         import pyarrow.parquet as pq
 
@@ -164,7 +203,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path, fmt: str) -> None:
             pacsv.write_csv(table, f, pacsv.WriteOptions(include_header=False, quoting_style="needed"))
 
 
-def _export_tf(log, tf: tuple[str, str, str], out: Path, fmt: str, time: str) -> dict:
+def _export_tf(log, tf: tuple[str, str, str], out: Path, fmt: str, time: str) -> Callable[[], dict]:
     """A TF chain ``TOPIC:PARENT.CHILD`` as a trajectory: the child's pose in the parent frame at the
     stamps of the chain's densest dynamic transform."""
     from ddr_replay.pipeline.evaluating import tf_chain
@@ -178,12 +217,16 @@ def _export_tf(log, tf: tuple[str, str, str], out: Path, fmt: str, time: str) ->
         **dict(zip(("x", "y", "z"), trans.T, strict=True)),
         **dict(zip(("qx", "qy", "qz", "qw"), rot.T, strict=True)),
     }
-    with atomic_path(out) as tmp:
-        if fmt == "tum":
-            write_tum(tmp, t_ns, trans, rot)
-        else:
-            write_table(columns, tmp, fmt)
-    return {"out": str(out), "format": fmt, "rows": int(t_ns.size), "time_source": time, "columns": list(columns)}
+
+    def write() -> dict:
+        with atomic_path(out) as tmp:
+            if fmt == "tum":
+                write_tum(tmp, t_ns, trans, rot)
+            else:
+                write_table(columns, tmp, fmt)
+        return {"out": str(out), "format": fmt, "rows": int(t_ns.size), "time_source": time, "columns": list(columns)}
+
+    return write
 
 
 def _format_from_suffix(out: Path) -> str:
