@@ -273,12 +273,33 @@ def run_one(
     options: ReadOptions | None = None,
     roles: dict[str, str] | None = None,
     stage: Callable[[str], None] | None = None,
+    side_processes: bool = True,
 ) -> dict:
-    """The whole way for one log into ``out_dir`` (created; the caller checked it may be written)."""
+    """The whole way for one log into ``out_dir`` (created; the caller checked it may be written).
+
+    ``side_processes``: the recording and the figures are written by processes of their own, started
+    now so that they import rerun and matplotlib while this one reads and fuses (where the machine has
+    a second core; ``pipeline.side_process``)."""
+    from ddr_replay.pipeline.side_process import SideProcess, worth_it
+
+    cfg = cfg or RunConfig()
+    sides: dict[str, SideProcess] = {}
+    if side_processes and worth_it():
+        if cfg.recording:
+            sides["recording"] = SideProcess(["ddr_replay.viz.recording"])
+        if cfg.figures:
+            sides["figures"] = SideProcess(["ddr_replay.viz.figures"])
+    try:
+        return _run_one(path, out_dir, cfg, options=options, roles=roles, stage=stage, sides=sides)
+    finally:
+        for side in sides.values():  # a run that failed: they stop, and what they wrote goes
+            side.cancel()
+
+
+def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> dict:
     from ddr_replay.pipeline.views import scene_of
     from ddr_replay.scenario.native import to_native
 
-    cfg = cfg or RunConfig()
     say = stage or (lambda _name: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -363,17 +384,38 @@ def run_one(
         files["recording"] = "replay.rrd"
         scene = scene.for_figures()  # the rest of it can go
 
-    # One after the other: in threads they slowed each other down, and their peaks of memory added
-    # up. What each one freed goes back before the next (``release_freed``).
-    for name, job in (
-        ("tables", tables_job),
-        ("recording", recording_job if cfg.recording else None),
-        ("figures", figures_job if cfg.figures else None),
-    ):
-        if job is not None:
-            output_s[name] = round(timed(job)(), 4)
-            release_freed()
-            say({"tables": "writing"}.get(name, name))
+    if sides:  # side by side: the recording and the figures in their processes, the tables here
+        from ddr_replay.viz.figures import write_figures
+        from ddr_replay.viz.recording import write_recording
+
+        assert scene is not None  # made when a recording or figures are asked for
+        if "recording" in sides:
+            sides["recording"].submit(write_recording, scene, out / "replay.rrd")
+        if "figures" in sides:
+            sides["figures"].submit(write_figures, [scene.for_figures()], out, cfg.figure_format)
+        scene = None
+        output_s["tables"] = round(timed(tables_job)(), 4)
+        say("writing")
+        for name, side in sides.items():
+            value, _written, seconds = side.result()
+            output_s[name] = round(seconds, 4)
+            if name == "recording":
+                files["recording"] = "replay.rrd"
+            else:
+                for written in value:
+                    files[Path(written).stem] = Path(written).name
+            say(name)
+    else:  # one after the other, in this process: in threads they slowed each other down, and their
+        # peaks of memory added up. What each one freed goes back before the next (``release_freed``).
+        for name, job in (
+            ("tables", tables_job),
+            ("recording", recording_job if cfg.recording else None),
+            ("figures", figures_job if cfg.figures else None),
+        ):
+            if job is not None:
+                output_s[name] = round(timed(job)(), 4)
+                release_freed()
+                say({"tables": "writing"}.get(name, name))
     lap("outputs")
     order = list(FILE_WHAT)
     ordered = sorted(files, key=lambda k: order.index(k) if k in order else len(order))
@@ -455,7 +497,7 @@ def _worker(args):
     path, out, cfg, options, roles = args
     try:
         with written_files(out, markers=("report.md",)):  # a failed log leaves nothing that looks done
-            return run_one(path, out, cfg, options=options, roles=roles)
+            return run_one(path, out, cfg, options=options, roles=roles, side_processes=False)  # the cores run logs
     except DdrReplayError as err:
         return {"error": str(err), "log": {"path": str(path)}, "out_dir": str(out)}
 

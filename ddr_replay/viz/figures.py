@@ -19,6 +19,12 @@ def _figure(**kwargs):
     return Figure(**kwargs)
 
 
+def preload() -> None:
+    """Imports what drawing and saving a figure needs (a side process does it ahead of its job)."""
+    import matplotlib.backends.backend_agg  # savefig's PNG canvas
+    import matplotlib.figure  # noqa: F401
+
+
 MAX_POINTS = 4000  # per plotted line: more is invisible at figure size and slow to draw
 
 

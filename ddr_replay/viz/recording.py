@@ -76,6 +76,12 @@ def blueprint(scene: Scene, three_d: bool):
     return rrb.Blueprint(rrb.Horizontal(left, rrb.Vertical(*right)) if right else left, collapse_panels=True)
 
 
+def preload() -> None:
+    """Imports what writing a recording needs (a side process does it ahead of its job)."""
+    import rerun
+    import rerun.blueprint  # noqa: F401
+
+
 def write_recording(scene: Scene, out: str | Path) -> dict:
     """Write ``scene`` to ``out`` (atomically); returns what was logged."""
     import rerun as rr

@@ -1,0 +1,191 @@
+"""One output written by a second process while this one works (the machine's second core).
+
+A command starts the side process as it begins; the side process imports what the output needs
+(matplotlib, rerun: about half a second each) while the command reads and fuses, then runs the one
+job it is given (a function and its arguments, pickled through a pipe) and sends back what it returned,
+the files it wrote and its seconds. A fresh interpreter (not a fork): nothing of this process's threads
+or libraries' state is inherited.
+
+Where the side process cannot start, or ends without an answer (killed, crashed), the job runs here,
+in this process, as it would have without one; an exception the job raised there is raised here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+_ROOT = str(Path(__file__).resolve().parents[2])  # the folder holding the ddr_replay package
+
+
+def worth_it() -> bool:
+    """Whether a side process can run beside this one: two cores or more, and not a pool's daemon."""
+    import multiprocessing
+
+    return (os.cpu_count() or 1) >= 2 and not multiprocessing.current_process().daemon
+
+
+class SideProcess:
+    """A second interpreter that imports ``preload`` (modules; each one's ``preload()`` is called when
+    it has one) at once, then runs one ``submit``-ted job; ``result`` waits for it."""
+
+    def __init__(self, preload: Sequence[str]) -> None:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (_ROOT, env.get("PYTHONPATH")) if p)
+        self._job: tuple[Callable[..., Any], tuple] | None = None
+        self._sender: threading.Thread | None = None
+        self._send_error: BaseException | None = None
+        try:
+            self._proc: subprocess.Popen | None = subprocess.Popen(
+                [sys.executable, "-m", __name__, *preload],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                env=env,
+            )
+        except OSError:  # no process to be had: the job will run here
+            self._proc = None
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> None:
+        """Hands ``fn(*args)`` over (``fn`` a module-level function); returns at once: a thread
+        writes the pickled job into the pipe while the side process may still be importing."""
+        self._job = (fn, args)
+        if self._proc is None:
+            return
+        proc = self._proc
+
+        def send() -> None:
+            try:
+                assert proc.stdin is not None
+                pickle.dump((fn.__module__, fn.__qualname__, args), proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                proc.stdin.close()
+            except BaseException as err:  # a broken pipe (the process died): the job runs here
+                self._send_error = err
+
+        self._sender = threading.Thread(target=send, name="side-process-send", daemon=True)
+        self._sender.start()
+
+    def result(self) -> tuple[Any, list[Path], float]:
+        """(what the job returned, the files it wrote, its seconds), once it is done."""
+        from ddr_replay.outputs import written_files
+
+        assert self._job is not None, "submit a job first"
+        answer = self._answer()
+        if answer is None:  # no side process, or it died without an answer: the job runs here
+            fn, args = self._job
+            t0 = time.perf_counter()
+            with written_files() as files:
+                value = fn(*args)
+            return value, list(files), time.perf_counter() - t0
+        ok, value, files, seconds = answer
+        if not ok:
+            raise value
+        from ddr_replay.outputs import _record
+
+        for path in files:  # this process's written_files removes them if the command fails later
+            _record(path)
+        return value, files, seconds
+
+    def _answer(self) -> tuple | None:
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return None
+        try:
+            if self._sender is not None:
+                self._sender.join()
+            if self._send_error is not None:
+                return None
+            assert proc.stdout is not None
+            try:
+                return pickle.load(proc.stdout)
+            except (EOFError, pickle.UnpicklingError):
+                return None
+        finally:
+            _end(proc, stop=False)
+
+    def cancel(self) -> None:
+        """Stops the side process as Ctrl-C would (its temporary files go) and removes what its job
+        wrote: the command failed before it took the result. Nothing when the result was taken."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        _end(proc, stop=True)
+        if self._sender is not None:
+            self._sender.join()
+        if self._job is not None:
+            with contextlib.suppress(Exception):  # an answer that came anyway
+                assert proc.stdout is not None
+                for path in pickle.load(proc.stdout)[2]:
+                    with contextlib.suppress(OSError):
+                        os.unlink(path)
+        _close_pipes(proc)
+
+
+def _end(proc: subprocess.Popen, *, stop: bool) -> None:
+    if stop and proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    if not stop:
+        _close_pipes(proc)
+
+
+def _close_pipes(proc: subprocess.Popen) -> None:
+    for pipe in (proc.stdin, proc.stdout):
+        if pipe is not None:
+            with contextlib.suppress(OSError):
+                pipe.close()
+
+
+def _serve(preload: Sequence[str]) -> int:
+    from ddr_replay.outputs import written_files
+
+    answers = os.fdopen(os.dup(1), "wb")  # the answer's channel; what the libraries print goes to stderr
+    os.dup2(2, 1)
+    for name in preload:
+        try:
+            module = importlib.import_module(name)
+            if hasattr(module, "preload"):
+                module.preload()
+        except Exception:  # nothing said here: the job meets the same problem and reports it
+            break
+    try:
+        module_name, qualname, args = pickle.load(sys.stdin.buffer)
+    except EOFError:  # the command ended (or failed) before its outputs
+        return 0
+    fn: Any = importlib.import_module(module_name)
+    for part in qualname.split("."):
+        fn = getattr(fn, part)
+    t0 = time.perf_counter()
+    try:
+        with written_files() as files:
+            value = fn(*args)
+        answer: tuple = (True, value, files, time.perf_counter() - t0)
+    except Exception as err:  # raised in the command's process, as if the job had run there
+        answer = (False, err, [], time.perf_counter() - t0)
+    try:
+        data = pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as err:  # an unpicklable result or exception: said as text
+        data = pickle.dumps((False, RuntimeError(f"side process: {answer[1]!r} ({err})"), [], answer[3]))
+    answers.write(data)
+    answers.close()
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(_serve(sys.argv[1:]))
+    except KeyboardInterrupt:  # Ctrl-C reaches the whole process group; the command reports it
+        sys.exit(130)

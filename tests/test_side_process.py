@@ -1,0 +1,78 @@
+"""pipeline.side_process: a job run by a second interpreter gives back what it returned, the files it
+wrote and its exceptions, as if it had run in this process."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ddr_replay.errors import OutputError
+from ddr_replay.outputs import atomic_path, written_files
+from ddr_replay.pipeline.side_process import SideProcess
+
+
+def write_file(path: Path, text: str) -> dict:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return {"pid": os.getpid(), "modules": "json" in sys.modules}
+
+
+def fail(path: Path) -> None:
+    raise OutputError("disk full", path=path)
+
+
+def die_unless_here(value: int) -> tuple[int, int]:
+    if str(os.getpid()) != os.environ["TEST_PARENT_PID"]:  # the side process ends without an answer
+        os._exit(3)
+    return value, os.getpid()
+
+
+def test_job_runs_in_another_process_and_its_files_are_tracked_here(tmp_path):
+    out = tmp_path / "a.txt"
+    side = SideProcess(["json"])
+    side.submit(write_file, out, "hello")
+    with pytest.raises(RuntimeError), written_files() as tracked:
+        value, files, seconds = side.result()
+        assert value["pid"] != os.getpid() and value["modules"]  # another interpreter, preloaded
+        assert files == [out] and out.read_text() == "hello" and seconds >= 0
+        raise RuntimeError("the command fails after its outputs")
+    assert tracked == [out] and not out.exists()  # this process's written_files removed it
+
+
+def test_an_exception_of_the_job_is_raised_here(tmp_path):
+    side = SideProcess([])
+    side.submit(fail, tmp_path / "x")
+    with pytest.raises(OutputError, match="disk full") as err:
+        side.result()
+    assert err.value.path == tmp_path / "x"
+
+
+def test_a_side_process_that_dies_leaves_the_job_to_this_process(monkeypatch):
+    monkeypatch.setenv("TEST_PARENT_PID", str(os.getpid()))
+    side = SideProcess([])
+    side.submit(die_unless_here, 7)
+    value, files, _s = side.result()
+    assert value == (7, os.getpid()) and files == []
+
+
+def test_cancel_removes_what_the_job_wrote(tmp_path):
+    out = tmp_path / "b.txt"
+    side = SideProcess([])
+    side.submit(write_file, out, "x")
+    for _ in range(200):  # the job has written its file (or is about to)
+        if out.exists():
+            break
+        time.sleep(0.05)
+    side.cancel()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cancel_before_any_job_ends_the_process():
+    side = SideProcess(["json"])
+    proc = side._proc
+    side.cancel()
+    assert proc is not None and proc.poll() is not None
