@@ -19,7 +19,20 @@ F = TypeVar("F", bound=Callable)
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # 128 + the signal, as a shell reports it
-_ENVIRONMENT = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EFBIG}
+# errors of the environment (a disk, a path, a device), not of the program: one line naming the path
+_ENVIRONMENT = {
+    errno.ENOSPC,
+    errno.EROFS,
+    errno.EACCES,
+    errno.EPERM,
+    errno.EDQUOT,
+    errno.EFBIG,
+    errno.EIO,
+    errno.ELOOP,
+    errno.ENAMETOOLONG,
+    errno.ENXIO,
+    errno.ENODEV,
+}
 _terminated = [False]
 
 
@@ -56,6 +69,65 @@ def install_signal_handlers() -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
 
 
+def _click(module: str):
+    """A module of the click that typer runs on (typer 0.28 carries its own copy, typer._click)."""
+    import importlib
+
+    return importlib.import_module(typer.Context.__mro__[1].__module__.rsplit(".", 1)[0] + "." + module)
+
+
+def _utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:  # a byte that is not UTF-8, carried as a surrogate escape
+        return False
+    return True
+
+
+def check_values() -> None:
+    """Values every option and argument must have, whatever its command: no empty (or blank) string
+    (``--format ''`` used to mean "from the file name", ``--preset ''`` the scenario's), and text and
+    paths in UTF-8 (a path with another byte would come back in reports and JSON, which are UTF-8).
+    One line naming the option and the value."""
+    ctx = _click("globals").get_current_context(silent=True)
+    if ctx is None:
+        return
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name or "")
+        for item in value if isinstance(value, list | tuple) else [value]:
+            options = [o for o in param.opts if o.startswith("-")]
+            name = max(options, key=len) if options else (param.name or "").upper()  # an argument
+            if isinstance(item, str) and not item.strip():
+                raise fail(f"{name} {item!r}: must not be empty")
+            if isinstance(item, str | os.PathLike) and not _utf8(os.fspath(item)):
+                shown = ascii(os.fspath(item))[1:-1]
+                raise fail(f"{name} {shown}: not valid UTF-8; use a name of UTF-8 characters")
+
+
+def run_app(app: typer.Typer, args: list[str], prog_name: str) -> None:
+    """Run ``app`` and exit: click's own usage errors (a bad option value, an unknown option, a missing
+    argument) become one line on stderr, as the library's errors do, instead of click's usage block."""
+    click = _click("exceptions")
+    try:
+        code = app(args=args, prog_name=prog_name, standalone_mode=False)
+    except click.NoArgsIsHelpError as err:
+        err.show()  # the bare command: its help, as click does
+        sys.exit(EXIT_BAD_INPUT)
+    except click.UsageError as err:
+        where = err.ctx.command_path if err.ctx is not None else prog_name
+        message = " ".join(err.format_message().split())
+        print(f"ddr-replay: error: {where}: {message} (`{where} -h` shows the usage)", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    except click.ClickException as err:
+        print(f"ddr-replay: error: {' '.join(err.format_message().split())}", file=sys.stderr)
+        sys.exit(err.exit_code)
+    except typer.Abort:
+        sys.exit(EXIT_SIGTERM if _terminated[0] else EXIT_SIGINT)
+    if code == EXIT_SIGINT and _terminated[0]:
+        code = EXIT_SIGTERM  # a SIGTERM before a command's handler ran: click reports any interrupt as 130
+    sys.exit(code if type(code) is int else EXIT_OK)
+
+
 def fail(message: str, code: int = EXIT_BAD_INPUT) -> typer.Exit:
     print(f"ddr-replay: error: {message}", file=sys.stderr)
     return typer.Exit(code)
@@ -67,6 +139,7 @@ def handles_errors(fn: F) -> F:
         from ddr_replay.errors import DdrReplayError
 
         try:
+            check_values()
             return fn(*args, **kwargs)
         except DdrReplayError as err:
             raise fail(" ".join(str(err).split())) from None

@@ -107,10 +107,10 @@ def global_flags_first(args: list[str]) -> list[str]:
 
 def main() -> None:
     """Console-script entry point."""
-    from cli.errors import install_signal_handlers
+    from cli.errors import install_signal_handlers, run_app
 
     install_signal_handlers()
-    app(args=global_flags_first(sys.argv[1:]), prog_name="ddr-replay")
+    run_app(app, global_flags_first(sys.argv[1:]), "ddr-replay")
 
 
 if __name__ == "__main__":

@@ -109,7 +109,8 @@ def _notes_and_outputs(console, summary: dict) -> None:
 
 
 def _num(v, fmt=".4f") -> str:
-    return "-" if v is None else format(v, fmt)
+    """``v`` formatted, or "-" when there is none (None, or NaN: not computable, e.g. from one tick)."""
+    return "-" if v is None or v != v else format(v, fmt)
 
 
 def control_summary(summary: dict) -> None:
@@ -127,7 +128,7 @@ def control_summary(summary: dict) -> None:
         f"  command vs logged: v RMSE {_num(e['v_rmse'])} (max {_num(e['v_max'])}) m/s, "
         f"omega RMSE {_num(e['omega_rmse'])} (max {_num(e['omega_max'])}) rad/s, lag {_num(e['lag_s'], '.3f')} s"
     )
-    console.print(f"  one-step predicted tracking error: {summary['one_step_tracking_error_m']:.4f} m")
+    console.print(f"  one-step predicted tracking error: {_num(summary['one_step_tracking_error_m'])} m")
     if "sweep" in summary:
         table = Table(show_edge=False, pad_edge=False)
         for col in ("eta", "v RMSE", "omega RMSE", "lag s", "one-step tracking m", "v~ RMS v", "v~ RMS omega"):

@@ -9,6 +9,11 @@ from pathlib import Path
 
 from ddr_replay.errors import ConfigError, UsageError
 
+# The largest magnitude a number without an upper bound may have: far beyond any physical value here
+# (metres, seconds, kilograms, gains, variances), and small enough that squares and products of a few
+# stay finite (1e308 passed every check and came out as NaN results with exit 0).
+MAX_MAGNITUDE = 1e15
+
 
 def _describe(low, high, low_open: bool, high_open: bool, integer: bool) -> str:
     kind = "an integer" if integer else "a finite number"
@@ -50,6 +55,8 @@ def number(
         high is not None and (number_ >= high if high_open else number_ > high)
     ):
         raise error(f"{name} {value!r}: must be {allowed}", path=path)
+    if high is None and abs(number_) > MAX_MAGNITUDE:
+        raise error(f"{name} {value!r}: must be {allowed}, at most {MAX_MAGNITUDE:g} in magnitude", path=path)
     return int(number_) if integer else number_
 
 

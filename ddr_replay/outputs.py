@@ -70,10 +70,18 @@ def _within(out: Path, src: Path) -> bool:
     return out == src or (src.is_dir() and src in out.parents)
 
 
+def _resolved(path: str | Path) -> Path:
+    """``path`` made absolute, its symbolic links followed as far as they go (a loop stops there)."""
+    try:
+        return Path(path).resolve()
+    except (OSError, RuntimeError):  # a symbolic link loop (RuntimeError before Python 3.13)
+        return Path(os.path.abspath(path))
+
+
 def check_not_input(out: Path, inputs: Iterable[str | Path], what: str = "output") -> None:
-    resolved = Path(out).resolve()
+    resolved = _resolved(out)
     for src in inputs:
-        src = Path(src).resolve()
+        src = _resolved(src)
         if _within(resolved, src):
             raise OutputError(f"{what} would be written into the input log {src}; choose another path", path=out)
 
@@ -130,35 +138,90 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def process_start(pid: int) -> str | None:
+    """When process ``pid`` started (field 22 of /proc/PID/stat, clock ticks since boot), or None where
+    there is no /proc. A pid can be reused; the pair (pid, start) names one process."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as f:
+            fields = f.read().rsplit(")", 1)[1].split()  # the command name, in (), may hold spaces
+        return fields[19]  # field 22; the fields after the name start at field 3
+    except (OSError, IndexError):
+        return None
+
+
+def _holder(lock: Path) -> tuple[int | None, str | None, str]:
+    """(pid, start, command) of a lock file: "PID COMMAND" and, where /proc exists, "start START"."""
+    try:
+        lines = lock.read_text(encoding="utf-8", errors="replace").splitlines()
+        first = lines[0].split(maxsplit=1)
+        pid = int(first[0])
+    except (OSError, ValueError, IndexError):
+        return None, None, "ddr-replay"
+    start = next((ln.split()[1] for ln in lines[1:] if ln.startswith("start ") and len(ln.split()) == 2), None)
+    return pid, start, first[1].strip() if len(first) > 1 else "ddr-replay"
+
+
+def _create_with(path: Path, content: str) -> None:
+    """Create ``path`` holding ``content``, or FileExistsError: it appears complete (a hard link of a
+    written temporary), so that another writer never reads a lock that is still empty and takes it
+    for a stale one. Where hard links are not allowed, O_EXCL and a write."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(content)
+        os.chmod(tmp, 0o644)
+        try:
+            os.link(tmp, path)
+            return
+        except FileExistsError:
+            raise
+        except OSError as err:
+            if err.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EMLINK, errno.ENOSYS):
+                raise
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(content)
+
+
 @contextlib.contextmanager
 def output_lock(lock: Path, command: str = "ddr-replay") -> Iterator[Path]:
-    """Hold ``lock`` (created with O_EXCL, holding "PID COMMAND") for the block. A lock whose process
-    is alive is an error naming it; a stale one (its process is gone) is taken over with a note."""
+    """Hold ``lock`` (created with O_EXCL, holding "PID COMMAND" and the process's start time) for the
+    block. A lock whose process is alive is an error naming it; a stale one (its process is gone, or
+    its pid now belongs to a process that started at another time) is taken over with a note."""
     lock = Path(lock)
+    start = process_start(os.getpid())
+    content = f"{os.getpid()} {command}\n" + (f"start {start}\n" if start else "")
     for _attempt in range(3):
         try:
-            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            _create_with(lock, content)
         except FileExistsError:
-            try:
-                holder = lock.read_text(encoding="utf-8", errors="replace").split(maxsplit=1)
-                pid = int(holder[0])
-            except (OSError, ValueError, IndexError):
-                pid, holder = None, []
-            if pid is not None and pid != os.getpid() and _alive(pid):
-                doing = holder[1].strip() if len(holder) > 1 else "ddr-replay"
+            pid, start, doing = _holder(lock)
+            alive = pid is not None and pid != os.getpid() and _alive(pid)
+            reused = alive and pid is not None and start is not None and process_start(pid) not in (None, start)
+            if alive and not reused:
                 raise OutputError(
                     f"is being written by process {pid} ({doing}); wait for it to finish, "
                     f"or remove {lock} if that process is not ddr-replay",
                     path=lock.parent,
                 ) from None
-            _log.warning(f"taking over the stale lock {lock}" + (f" of process {pid}, which is gone" if pid else ""))
+            why = (
+                f" of process {pid}, whose number now belongs to another process"
+                if reused
+                else f" of process {pid}, which is gone"
+                if pid
+                else ""
+            )
+            _log.warning(f"taking over the stale lock {lock}{why}")
             with contextlib.suppress(FileNotFoundError):
                 lock.unlink()
             continue
+        except FileNotFoundError:
+            continue  # our temporary went (a writer holding the folder cleaned it up): try again
         except OSError as err:
             raise _as_output_error(err, lock.parent) from None
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(f"{os.getpid()} {command}\n")
         break
     else:
         raise OutputError(f"cannot take the lock {lock}", path=lock.parent)
@@ -235,25 +298,49 @@ def output_dir(
     check_not_input(out, inputs, "output folder")
     if out.exists() and not out.is_dir():
         raise OutputError("exists and is not a folder", path=out)
+    created = _missing_folders(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
+        _remove_empty(created)
         raise _as_output_error(err, out) from None
-    with output_lock(out / LOCK_NAME, command):
-        clean_leftovers(out)
-        if not force:
-            present = sorted(
-                e.name for e in out.iterdir() if not is_ours(e.name) and (targets is None or e.name in targets)
-            )
-            if present:
-                raise OutputError(
-                    "output folder is not empty (it holds "
-                    f"{', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
-                    "pass --force to replace this command's files in it",
-                    path=out,
+    try:
+        with output_lock(out / LOCK_NAME, command):
+            clean_leftovers(out)
+            if not force:
+                present = sorted(
+                    e.name for e in out.iterdir() if not is_ours(e.name) and (targets is None or e.name in targets)
                 )
-        with written_files(out, markers):
-            yield out
+                if present:
+                    raise OutputError(
+                        "output folder is not empty (it holds "
+                        f"{', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
+                        "pass --force to replace this command's files in it",
+                        path=out,
+                    )
+            with written_files(out, markers):
+                yield out
+    except BaseException:
+        _remove_empty(created)  # a failed command leaves no empty folder it made (a full disk, say)
+        raise
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """``path`` and those of its parents that do not exist yet, deepest first."""
+    missing = []
+    for p in (path, *path.parents):
+        if os.path.lexists(p):
+            break
+        missing.append(p)
+    return missing
+
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    for folder in folders:  # deepest first; one that holds anything stays, and so do its parents
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 @contextlib.contextmanager

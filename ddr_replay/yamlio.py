@@ -130,6 +130,10 @@ def read_text(path: str | Path, *, limit: int = MAX_TEXT) -> str:
     reading it. Missing, unreadable or not UTF-8: a ConfigError naming the file."""
     path = Path(path)
     if not path.is_file():
+        if path.is_dir():
+            raise ConfigError("is a folder, not a file", path=path)
+        if path.exists():  # a fifo would block the read, a device never ends
+            raise ConfigError("is not a regular file (a fifo, a device or a socket)", path=path)
         raise ConfigError("no such file", path=path)
     try:
         size = path.stat().st_size

@@ -143,19 +143,28 @@ class Path2D:
 
 def path_from_file(path: str | Path) -> Path2D:
     """TUM (``t x y z qx qy qz qw``, seconds) or CSV with columns t (or t_ns), x, y."""
+    import warnings
+
+    from ddr_replay.checks import MAX_MAGNITUDE
+    from ddr_replay.yamlio import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError("reference path file does not exist", path=path)
-    text = path.read_text(encoding="utf-8", errors="replace")
+    text = read_text(path)  # missing, a folder, a fifo, unreadable: one line naming it
     try:
-        path2d = _read_path(path, text)
+        with warnings.catch_warnings():  # numpy warns of an empty file on stderr; the error below says it
+            warnings.simplefilter("ignore")
+            path2d = _read_path(path, text)
     except (ValueError, KeyError, IndexError) as err:  # pandas' / numpy's parse errors
         raise ConfigError(
             f"reference file does not parse ({str(err).splitlines()[0] if str(err) else err})", path=path
         ) from None
     t, px, py = path2d.t, path2d.px, path2d.py
-    if t.size < 2 or not (np.isfinite(t).all() and np.isfinite(px).all() and np.isfinite(py).all()):
-        raise ConfigError("reference file: needs at least 2 poses, every t, x, y a finite number", path=path)
+    values = np.concatenate([t, px, py])
+    if t.size < 2 or not (np.isfinite(values).all() and (np.abs(values) <= MAX_MAGNITUDE).all()):
+        raise ConfigError(
+            f"reference file: needs at least 2 poses, every t, x, y a finite number of at most {MAX_MAGNITUDE:g}",
+            path=path,
+        )
     if not (np.diff(t) > 0).all():
         raise ConfigError("reference file: times must increase from row to row", path=path)
     return path2d

@@ -29,6 +29,7 @@ import numpy as np
 
 from ddr_replay import geometry
 from ddr_replay import records as rec
+from ddr_replay.checks import MAX_MAGNITUDE
 from ddr_replay.errors import UsageError
 from ddr_replay.records import RoleMap
 
@@ -95,8 +96,8 @@ def parse_fault(spec: str) -> Fault:
     fault = _parse_fault(spec)
     numbers = [v for _n, v in fault.values] + [fault.factor, fault.at_s, *fault.jump]
     numbers += [t for w in fault.windows for t in w]
-    if not all(np.isfinite(numbers)):
-        raise UsageError(f"--fault {spec!r}: every number must be finite")
+    if not all(np.isfinite(numbers)) or any(abs(v) > MAX_MAGNITUDE for v in numbers):
+        raise UsageError(f"--fault {spec!r}: every number must be finite, at most {MAX_MAGNITUDE:g} in magnitude")
     if fault.kind == "noise" and any(v < 0 for _n, v in fault.values):
         raise UsageError(f"--fault {spec!r}: a noise standard deviation must be >= 0")
     if fault.kind == "inflate" and not fault.factor > 0:

@@ -7,6 +7,7 @@ rosbag2's metadata record, else a plain MCAP file.
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 
 from ddr_replay.errors import LogError
@@ -20,8 +21,11 @@ STORAGE_SUFFIXES = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")
 
 def sniff(path: Path) -> str:
     """ "sqlite3", "mcap", "rosbag1", "zstd", "empty" or "unknown" for one file."""
-    with path.open("rb") as f:
-        head = f.read(16)
+    try:
+        with path.open("rb") as f:
+            head = f.read(16)
+    except OSError as err:
+        raise LogError(f"cannot be read ({err.strerror or err})", path=path) from None
     if not head:
         return "empty"
     if head.startswith(SQLITE_MAGIC):
@@ -63,7 +67,14 @@ def _is_rosbag2_storage(path: Path) -> bool:
 def classify(path: Path) -> str:
     """ "rosbag2-folder", "sqlite3", "mcap" or "rosbag1"; raises LogError for anything else."""
     if not path.exists():
+        try:
+            path.stat()
+        except OSError as err:
+            if err.errno == errno.ELOOP:
+                raise LogError("is a loop of symbolic links", path=path) from None
         raise LogError("no such file or folder", path=path)
+    if not (path.is_dir() or path.is_file()):  # a fifo would block the read, a device never ends
+        raise LogError("is not a regular file or a folder (a fifo, a device or a socket); not a log", path=path)
     if path.is_dir():
         if (path / "metadata.yaml").is_file():
             return "rosbag2-folder"

@@ -85,10 +85,18 @@ def read_table(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def read_trajectory_file(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """TUM by default; CSV and Parquet tables by their suffix."""
+    from ddr_replay.checks import MAX_MAGNITUDE
+
     path = Path(path)
-    if path.suffix.lower() in (".csv", ".parquet"):
-        return read_table(path)
-    return read_tum(path)
+    t, position, orientation = read_table(path) if path.suffix.lower() in (".csv", ".parquet") else read_tum(path)
+    huge = np.abs(position) > MAX_MAGNITUDE  # finite, but its squares overflow: NaN errors, exit 0
+    if huge.any():
+        row = int(np.flatnonzero(huge.any(axis=1))[0])
+        raise UsageError(
+            f"pose {row + 1}: position {position[row].tolist()} exceeds {MAX_MAGNITUDE:g} m; not a trajectory",
+            path=path,
+        )
+    return t, position, orientation
 
 
 def write_tum(path: Path, t_ns: np.ndarray, position: np.ndarray, orientation: np.ndarray) -> None:

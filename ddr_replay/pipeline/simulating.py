@@ -37,6 +37,7 @@ def simulate(
     from ddr_replay.simulation import SimulationConfig
     from ddr_replay.simulation import simulate as run_simulation
     from ddr_replay.simulation.sensors import VoFailure
+    from ddr_replay.simulation.simulator import MAX_DURATION_S
 
     if storage not in STORAGES or storage == "rosbag1":
         raise UsageError(f"--storage {storage!r}: choose sqlite3, mcap or mcap-file")
@@ -47,8 +48,12 @@ def simulate(
             failures.append(VoFailure(float(a), float(b)))
         except ValueError:
             raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start") from None
-        if not sep or failures[-1].end_s <= failures[-1].start_s:
-            raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start")
+        start, end = failures[-1].start_s, failures[-1].end_s
+        if not sep or not (0 <= start < end <= MAX_DURATION_S):  # NaN fails every comparison
+            raise UsageError(
+                f"--vo-failure {text!r}: write START-END in seconds since the log's start, "
+                f"0 <= START < END <= {MAX_DURATION_S:g}"
+            )
     cfg = SimulationConfig(
         preset=preset,
         controller=controller,

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ddr_replay.batch import Grid, TaskStore, load_grid, run_tasks, task_id
 from ddr_replay.batch.grid import SIMULATE_KEYS, split_point
-from ddr_replay.errors import ConfigError, DdrReplayError, OutputError
+from ddr_replay.errors import ConfigError, DdrReplayError, OutputError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.outputs import atomic_path, is_ours, output_dir
 from ddr_replay.pipeline.running import RunConfig, replay
@@ -130,6 +130,8 @@ def plan(
 
 def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None) -> None:
     """Parameter names that cannot work are errors now, naming the grid file, not one per task later."""
+    from ddr_replay.checks import metric_options
+    from ddr_replay.estimation.faults import parse_fault
     from ddr_replay.pipeline.running import ekf_config_of
     from ddr_replay.scenario.controller_config import controller_preset, with_overrides
     from ddr_replay.scenario.native import with_ekf_changes
@@ -154,7 +156,11 @@ def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadO
             gains = {k: v for k, v in parts["simulate"].items() if k not in SIMULATE_KEYS}
             if gains:
                 with_overrides(controller_preset(preset), gains, where="grid: simulate")
-        except ConfigError as err:
+            if parts["metrics"]:  # a NaN window bound would make every task's metrics NaN
+                metric_options({**base.metrics, **parts["metrics"]}, where="grid: metrics")
+            for spec in parts["fault"].get("fault", []):
+                parse_fault(spec)
+        except (ConfigError, UsageError) as err:
             raise ConfigError(err.message, path=grid.source) from None
 
 

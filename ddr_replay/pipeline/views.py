@@ -32,6 +32,8 @@ def scene(
     from ddr_replay.scenario.loader import load_ekf_config
 
     log_path = Path(path)
+    if ekf_config is not None:
+        load_ekf_config(ekf_config)  # a configuration the user named is checked, not noted away below
     with open_log(log_path, options) as log:
         role_map = log_roles(log, roles=roles)
         ekf_run = control = None

@@ -50,6 +50,11 @@ FILES = {
     "refnan.toml": '[run]\nreference = "circle:0,0,nan,1"\n',
     "gain.toml": '[controller]\nk1 = "x"\n',
     "steady.toml": "[metrics]\nsteady_from = nan\n",
+    "nan_metric_grid.yaml": "grid:\n  metrics.steady_from: [.nan]\n",
+    "fault_grid.yaml": "grid:\n  fault: ['vo:noise:-1']\n",
+    "empty.tum": "",
+    "huge.tum": "".join(f"{t}.0 1e308 0 0 0 0 0 1\n" for t in range(5)),
+    "ok.tum": "".join(f"{t}.0 {t} 0 0 0 0 0 1\n" for t in range(5)),
 }
 
 # (args, exit code, fragment of the message). {log}: a small log written here; {sample}: a sample log
@@ -111,6 +116,38 @@ CASES = [
     ),
     (["sweep", "{log}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw5", "--workers", "0"], 2, "--workers 0"),
     (["info", "{bomblog}"], 0, "metadata.yaml unusable"),
+    # issue 14, second campaign. click's own usage errors: one line naming the option, as ours
+    (["simulate", "-o", "{tmp}/s1", "--seed", "abc"], 2, "'--seed': 'abc' is not a valid int"),
+    (["metrics", "{sample}", "--steady-from", "abc"], 2, "'--steady-from': 'abc'"),
+    (["info", "{sample}", "--bogus"], 2, "No such option: --bogus"),
+    (["info"], 2, "Missing argument"),
+    # an empty value is a mistake, never "the default"
+    (["export", "{log}", "--topic", "/odom", "-o", "{tmp}/e.csv", "--format", ""], 2, "--format '': must not be"),
+    (["control", "{log}", "--state", "wheel_odom", "--preset", ""], 2, "--preset ''"),
+    (["metrics", "{sample}", "--truth", ""], 2, "--truth ''"),
+    (["ape", "{tmp}/ok.tum", "{tmp}/ok.tum", "--project-to-plane", " "], 2, "--project-to-plane ' '"),
+    # finite but absurd magnitudes overflowed into NaN results with exit 0
+    (["control", "{log}", "--state", "wheel_odom", "--set", "m=1e308"], 2, "m 1e+308: must be a finite number"),
+    (["control", "{log}", "--state", "wheel_odom", "--reference", "circle:0,0,1,1e308"], 2, "reference.omega"),
+    (["ekf", "{log}", "--preset", "paper", "--fault", "wheel:bias:1e308"], 2, "at most 1e+15 in magnitude"),
+    (["metrics", "{sample}", "--reference", "circle:0,0.5,1e308,0.5"], 2, "reference.r 1e+308"),
+    (["metrics", "{sample}", "--reference", "file:{tmp}/huge.tum"], 2, "huge.tum"),
+    (["ape", "{tmp}/huge.tum", "{tmp}/ok.tum"], 2, "exceeds 1e+15 m"),
+    (["simulate", "-o", "{tmp}/s2", "--duration", "3", "--vo-failure", "nan-2"], 2, "--vo-failure 'nan-2'"),
+    # inputs that are not regular files: a fifo blocked the read forever, a device or /proc a traceback
+    (["info", "{tmp}/fifo"], 2, "not a regular file or a folder"),
+    (["info", "/dev/null"], 2, "/dev/null: is not a regular file"),
+    (["info", "/proc/self/mem"], 2, "/proc/self/mem: cannot be read"),
+    (["export", "{tmp}/loop1", "--topic", "/odom", "-o", "{tmp}/l.csv"], 2, "loop of symbolic links"),
+    (["ekf", "{log}", "--config", "{tmp}/fifo"], 2, "fifo: is not a regular file"),
+    (["metrics", "{sample}", "--reference", "file:{tmp}/fifo"], 2, "fifo: is not a regular file"),
+    (["metrics", "{sample}", "--reference", "file:{tmp}/empty.tum"], 2, "empty.tum"),
+    (["metrics", "{sample}", "--reference", "file:/proc/self/mem"], 2, "/proc/self/mem: cannot read"),
+    # a configuration the user named is checked even where its failure used to be a note
+    (["view", "{log}", "--save", "{tmp}/v.rrd", "--ekf-config", "{tmp}/nope.yaml"], 2, "nope.yaml: no such file"),
+    # a sweep grid's metric options and faults are checked as the options are
+    (["sweep", "{log}", "--grid", "{tmp}/nan_metric_grid.yaml", "-o", "{tmp}/sw6"], 2, "metrics.steady_from nan"),
+    (["sweep", "{log}", "--grid", "{tmp}/fault_grid.yaml", "-o", "{tmp}/sw7"], 2, "--fault 'vo:noise:-1'"),
 ]
 
 
@@ -123,6 +160,9 @@ def outcomes(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bad")
     for name, text in FILES.items():
         (tmp / name).write_text(text)
+    os.mkfifo(tmp / "fifo")
+    os.symlink("loop2", tmp / "loop1")
+    os.symlink("loop1", tmp / "loop2")
     log = write_create3_log(tmp / "log", "mcap", n=30, scenario={"preset": "create3", "seed": 3})
     badscenario = write_create3_log(tmp / "badscenario", "mcap", n=30, scenario={"preset": "nope"})
     bomblog = write_create3_log(tmp / "bomblog", "sqlite3", n=5)
