@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError, EstimationError, TransformError
+from ddr_replay.estimation.codes import EVENT_PREDICT
 from ddr_replay.estimation.measurement import (
+    BLOCK_OFFSET,
     DROP_NON_FINITE,
     DROP_NONE,
     PART_ACCEL,
@@ -35,6 +38,10 @@ from ddr_replay.estimation.state import (
 )
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 from ddr_replay.transforms import TransformBuffer
+
+if TYPE_CHECKING:
+    from ddr_replay.estimation.engine_common import ProcessInputs
+    from ddr_replay.estimation.schedule import Schedule
 
 MASK_EPS = 1e-6  # a rotated update-vector row counts as "on" from this norm
 
@@ -536,8 +543,8 @@ def covariance_counts(series: rec.TimeSeries, sensor: SensorConfig) -> dict[tupl
     ``sensor`` fuses: ("not_provided", part) an IMU part whose covariance[0] is -1 (REP 145: the part
     is left out, ``prepare_imu``), ("negative_variance", field) a negative diagonal variance on a
     fused axis (the engines' updates take its absolute value, at least 1e-9, as robot_localization's
-    ekf.cpp does; the measurement that initializes the filter copies it as it is, as the node does; a
-    fixed covariance replaces the message's and is not counted). Counted over every
+    ekf.cpp does; in the measurement that initializes the filter it is replaced, see
+    ``initial_variance_fix``; a fixed covariance replaces the message's and is not counted). Counted over every
     message the topic delivered, so that the whole-log and the windowed replays count alike."""
     uv = np.asarray(sensor.update_vector, bool)
     out: dict[tuple[str, str], int] = {}
@@ -570,6 +577,45 @@ def covariance_counts(series: rec.TimeSeries, sensor: SensorConfig) -> dict[tupl
     elif isinstance(series, rec.TwistSamples) and uv[6:12].any():
         put(("negative_variance", "twist"), _negative_rows(series.covariance, uv[6:12]))
     return out
+
+
+INITIAL_NEGATIVE = "initial_negative_variance"  # the covariance-count reason of initial_variance_fix
+
+
+def initial_variance_fix(
+    meas: Measurements, schedule: Schedule, inputs: ProcessInputs
+) -> tuple[Measurements, dict[int, dict[tuple[str, str], int]]]:
+    """The first measurement initializes the filter: its values and covariance are copied into the
+    state and P. robot_localization copies a negative variance as it is, which makes P indefinite;
+    here that element takes the configured initial_estimate_covariance (``inputs.P0``'s diagonal),
+    its covariances with the others zeroed, in the measurements both engines read, so that they stay
+    identical. Returns the measurements (a copy when changed) and the count to report, as
+    {sensor index: {(INITIAL_NEGATIVE, "x, yaw"): 1}} naming the state elements replaced."""
+    from ddr_replay.estimation.state import STATE_NAMES
+
+    if inputs.initialized or not len(schedule):
+        return meas, {}
+    events = np.flatnonzero(schedule.kind != EVENT_PREDICT)
+    if not len(events):
+        return meas, {}
+    j = int(schedule.index[events[0]])
+    part = int(meas.part[j])
+    o, k = BLOCK_OFFSET[part], 3 if part == PART_ACCEL else 6
+    block = meas.block[j]
+    negative = [
+        i
+        for i in range(k)
+        if meas.mask[j, o + i] and block[i, i] < 0 and not (meas.two_d[j] and o + i in TWO_D_INDICES)
+    ]
+    if not negative:
+        return meas, {}
+    fixed = meas.block.copy()
+    for i in negative:
+        fixed[j, i, :k] = 0.0
+        fixed[j, :k, i] = 0.0
+        fixed[j, i, i] = float(inputs.P0[o + i, o + i])
+    names = ", ".join(STATE_NAMES[o + i] for i in negative)
+    return dataclasses.replace(meas, block=fixed), {int(meas.sensor[j]): {(INITIAL_NEGATIVE, names): 1}}
 
 
 # -- dispatch -----------------------------------------------------------------------------------------

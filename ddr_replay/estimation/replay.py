@@ -24,7 +24,14 @@ from ddr_replay.estimation import faults as faults_mod
 from ddr_replay.estimation.codes import FUSED, JUDGED, Event, Status
 from ddr_replay.estimation.engine_common import ControlInputs, EngineResult, ProcessInputs
 from ddr_replay.estimation.measurement import DROP_NON_FINITE, DROP_NONE, PART_NAMES, Measurements
-from ddr_replay.estimation.prepare import Frames, _arrival_keep, covariance_counts, prepare_sensor
+from ddr_replay.estimation.prepare import (
+    INITIAL_NEGATIVE,
+    Frames,
+    _arrival_keep,
+    covariance_counts,
+    initial_variance_fix,
+    prepare_sensor,
+)
 from ddr_replay.estimation.schedule import Schedule, stamp_order, timer_order
 from ddr_replay.estimation.state import AX, STATE_NAMES, TWO_D_INDICES
 from ddr_replay.records import RoleMap
@@ -406,7 +413,12 @@ def drop_notes(
 def _covariance_notes(what: str, counts: dict[tuple[str, str], int], total: int) -> list[str]:
     notes = []
     for (reason, part), n in sorted(counts.items(), key=lambda kv: (kv[0][0] != "not_provided", kv[0])):
-        if reason == "not_provided":
+        if reason == INITIAL_NEGATIVE:
+            notes.append(
+                f"{what}: the measurement that initialized the filter had a negative variance for {part}; "
+                "P took the configured initial_estimate_covariance there (robot_localization copies it as it is)"
+            )
+        elif reason == "not_provided":
             notes.append(
                 f"{what}: {part}_covariance[0] = -1 (REP 145: not provided) on {n} of {total} messages; "
                 + ("that part is not fused" if n == total else "that part of those messages is not fused")
@@ -420,7 +432,7 @@ def _covariance_notes(what: str, counts: dict[tuple[str, str], int], total: int)
             notes.append(
                 f"{what}: negative variance on the diagonal of {field_name} on {n} of {total} messages; "
                 "treated as its absolute value (at least 1e-9) in the updates, as robot_localization's EKF "
-                "does (a measurement that initializes the filter copies it as it is)"
+                "does"
             )
     return notes
 
@@ -536,6 +548,7 @@ def replay_ekf(
         gravity=cfg.gravitational_acceleration,
         control=control,
     )
+    meas, initial = initial_variance_fix(meas, schedule, inputs)
     if engine == "fast":
         from ddr_replay.estimation import engine_fast
 
@@ -556,7 +569,7 @@ def replay_ekf(
         arrival_offset,
         out_of_order=out_of_order,
         derived=tuple(t for t in topics if t in set(derived)),
-        covariance={i: covariance_counts(series[t], s) for i, s, t in resolved},
+        covariance={i: {**covariance_counts(series[t], s), **initial.get(i, {})} for i, s, t in resolved},
     )
     run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
     return run

@@ -16,7 +16,7 @@ import numpy as np
 from ddr_replay import records as rec
 from ddr_replay.estimation.engine_common import EngineResult, ProcessInputs
 from ddr_replay.estimation.measurement import Measurements
-from ddr_replay.estimation.prepare import Frames, _arrival_keep, prepare_sensor
+from ddr_replay.estimation.prepare import Frames, _arrival_keep, initial_variance_fix, prepare_sensor
 from ddr_replay.estimation.schedule import Schedule, publication_period, stamp_order
 from ddr_replay.scenario.ekf_config import EkfConfig, SensorConfig
 
@@ -51,6 +51,7 @@ class StreamingEkf:
         self.batch: tuple[Measurements, Schedule, EngineResult] | None = None  # what the last advance fused
         self._carry: Measurements | None = None  # prepared rows that wait for the next advance
         self._origin: int | None = None  # the first stamp: where the publication periods start
+        self.initial_counts: dict[int, dict[tuple[str, str], int]] = {}  # prepare.initial_variance_fix
 
     def add(self, topic: str, samples: rec.TimeSeries) -> None:
         if topic in self._pending and len(samples):
@@ -120,6 +121,8 @@ class StreamingEkf:
                 meas = meas.take(np.flatnonzero(~late))
         if len(meas):
             schedule = stamp_order(meas, self.cfg, self._origin)
+            meas, initial = initial_variance_fix(meas, schedule, self.state)
+            self.initial_counts.update(initial)  # (only the batch that initializes has any)
             result = self._run(meas, schedule, self.state)
             if result.final_x is None or result.final_P is None:
                 raise RuntimeError("the EKF engine returned no final state")  # both engines always set it

@@ -280,7 +280,10 @@ class FusedRun:
                 sums[i] = dataclasses.replace(
                     sums[i],
                     dropped=dataclasses.replace(sums[i].dropped, out_of_order=late),
-                    covariance=dict(self._ekf.covariance.get(i, {})),
+                    covariance={
+                        **self._ekf.covariance.get(i, {}),
+                        **self._ekf.stream.initial_counts.get(i, {}),  # prepare.initial_variance_fix
+                    },
                 )
         return sums
 

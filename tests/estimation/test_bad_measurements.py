@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ddr_replay.estimation.codes import EVENT_MEASUREMENT, STATUS_INITIALIZED
 from ddr_replay.estimation.engine_common import ProcessInputs
 from ddr_replay.estimation.measurement import DROP_NON_FINITE, Measurements
 from ddr_replay.estimation.prepare import prepare_sensor
@@ -237,9 +238,10 @@ def _marked_log(path, gyro_var, accel_var, pose_x_var):
     )
 
 
-ABS = (
-    "treated as its absolute value (at least 1e-9) in the updates, as robot_localization's EKF does "
-    "(a measurement that initializes the filter copies it as it is)"
+ABS = "treated as its absolute value (at least 1e-9) in the updates, as robot_localization's EKF does"
+INITIAL = (
+    "odom0 (/odom): the measurement that initialized the filter had a negative variance for x; P took the "
+    "configured initial_estimate_covariance there (robot_localization copies it as it is)"
 )
 
 
@@ -261,6 +263,7 @@ def test_covariance_markers_are_counted_and_said_alike_in_windows(tmp_path, cfg)
         f"imu0 (/imu): negative variance on the diagonal of linear_acceleration_covariance on {n_imu} of "
         f"{n_imu} messages; " + ABS,
         f"odom0 (/odom): negative variance on the diagonal of pose covariance on {n_odom} of {n_odom} messages; " + ABS,
+        INITIAL,
     ]
     for run in (whole, windowed):
         assert sorted(n for n in run.notes if "covariance" in n) == sorted(expected)
@@ -269,13 +272,17 @@ def test_covariance_markers_are_counted_and_said_alike_in_windows(tmp_path, cfg)
             "not_provided": {"angular_velocity": half},
             "negative_variance": {"linear_acceleration": n_imu},
         }
-        assert stats["odom0"]["covariance"] == {"not_provided": {}, "negative_variance": {"pose": n_odom}}
+        assert stats["odom0"]["covariance"] == {
+            "not_provided": {},
+            "negative_variance": {"pose": n_odom},
+            "initial_negative_variance": {"x": 1},
+        }
         assert stats["imu0"]["parts"]["twist"]["measurements"] == n_imu - half
     assert windowed.notes == whole.notes
     assert windowed.sensor_stats()["imu0"]["covariance"] == whole.sensor_stats()["imu0"]["covariance"]
 
     # a negative variance updates as its absolute value: the same states as the positive one (the
-    # pose's initializes the filter's covariance as it is, so that log is not compared)
+    # pose's initializes the filter, where it takes initial_estimate_covariance: see the test below)
     for engine in ("fast", "filterpy"):
         states = []
         for name, accel_var in (("negative", -1e-4), ("positive", 1e-4)):
@@ -293,3 +300,23 @@ def test_covariance_markers_are_counted_and_said_alike_in_windows(tmp_path, cfg)
         f"imu0 (/imu): angular_velocity_covariance[0] = -1 (REP 145: not provided) on {n_imu} of {n_imu} "
         "messages; that part is not fused"
     ) in run.notes
+
+
+def test_a_negative_variance_never_initializes_p(tmp_path, cfg):
+    """The first measurement initializes P from its covariance; a negative variance there takes the
+    configured initial_estimate_covariance instead (P stays positive), alike in both engines."""
+    p0 = float(np.asarray(cfg.initial_estimate_covariance, float)[0, 0])
+    runs = {}
+    for engine in ("fast", "filterpy"):
+        with open_log(_marked_log(tmp_path / f"init_{engine}", 1e-6, 1e-4, -0.25)) as log:
+            runs[engine] = run_ekf(log, cfg, engine=engine)
+    for engine, run in runs.items():
+        first = int(np.flatnonzero(run.result.status == STATUS_INITIALIZED)[0])
+        event = int(np.flatnonzero((run.schedule.kind == EVENT_MEASUREMENT) & (run.schedule.index == first))[0])
+        assert run.measurements.sensor[first] == 0 and run.measurements.mask[first, 0]  # /odom's x initializes
+        assert run.result.p_diag[event, 0] == p0, engine  # not -0.25, and not its absolute value
+        assert (run.result.p_diag[np.isfinite(run.result.p_diag[:, 0])] >= 0).all(), engine
+        assert INITIAL in run.notes
+        assert run.sensor_stats()["odom0"]["covariance"]["initial_negative_variance"] == {"x": 1}
+    np.testing.assert_allclose(runs["fast"].result.x, runs["filterpy"].result.x, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(runs["fast"].result.p_diag, runs["filterpy"].result.p_diag, rtol=1e-9, atol=1e-15)
