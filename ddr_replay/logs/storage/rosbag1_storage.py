@@ -12,6 +12,8 @@ import struct
 from collections.abc import Collection
 from pathlib import Path
 
+import numpy as np
+
 from ddr_replay.errors import LogDamagedError
 from ddr_replay.logs.storage import (
     Channel,
@@ -88,7 +90,42 @@ class Rosbag1Storage:
         return (n, int(self._reader.start_time), int(self._reader.end_time) - 1) if n else (0, None, None)
 
     def read(self, keys: Collection[int]) -> RawMessages:
-        return collect((conn.id, t, data) for conn, t, data in self._iterate(keys))
+        """The messages of ``keys``, chunk by chunk: each chunk that holds one is decompressed once and
+        its records parsed straight from the bytes (rosbags' reader seeks and parses a header object
+        per message, and decompresses a chunk again each time its messages interleave with another's).
+        The order is rosbags': log time, then the order of ``keys``, then the order in the bag."""
+        order = [k for k in dict.fromkeys(keys) if k in self._conns]
+        if not order:
+            return RawMessages.empty()
+        if not self._reader.chunk_infos:  # (a bag without chunks: rosbags' reader)
+            return collect((conn.id, t, data) for conn, t, data in self._iterate(order))
+        wanted = set(order)
+        k: list[int] = []
+        t: list[int] = []
+        d: list[bytes] = []
+        bio = self._reader.bio
+        assert bio is not None  # opened in __init__
+        for info in self._reader.chunk_infos:
+            if not any(info.connection_counts.get(c, 0) for c in wanted):
+                continue
+            chunk = self._reader.chunks[info.pos]
+            try:
+                bio.seek(chunk.datapos)
+                raw = chunk.decompressor(bio.read(chunk.datasize))
+            except Exception as err:  # the codecs' own errors (bz2, lz4): damaged data
+                raise _damaged(self.path, f"a chunk at byte {info.pos} does not decompress ({err})") from None
+            try:
+                _message_records(raw, wanted, k, t, d)
+            except (_Truncated, struct.error, ValueError, KeyError) as err:
+                raise _damaged(self.path, f"a chunk at byte {info.pos}: {err}") from None
+        keys_a = np.asarray(k, np.int64)
+        times = np.asarray(t, np.int64)
+        rank = np.zeros(max(order) + 1, np.int64)
+        rank[order] = np.arange(len(order))
+        rows = np.lexsort((rank[keys_a], times))  # stable: the bag's order among equals
+        if np.array_equal(rows, np.arange(rows.size)):
+            return RawMessages(keys_a, times, d)
+        return RawMessages(keys_a[rows], times[rows], [d[j] for j in rows.tolist()])
 
     can_read_ranges = False  # (rosbags' reader has no range reads; each would scan the bag)
 
@@ -117,6 +154,46 @@ def _fields(header: bytes) -> dict[str, bytes]:
         out[name.decode("ascii", errors="replace")] = value
         pos += n
     return out
+
+
+_U32 = struct.Struct("<I").unpack_from
+_TIME = struct.Struct("<II").unpack_from
+
+
+def _message_records(raw: bytes, wanted: set[int], keys: list[int], times: list[int], data: list[bytes]) -> None:
+    """The message data records of a decompressed chunk whose connection is ``wanted``, appended in
+    the chunk's order (connection records, the chunk's other kind, are passed over)."""
+    pos, end = 0, len(raw)
+    while pos < end:
+        (hlen,) = _U32(raw, pos)
+        field, header_end = pos + 4, pos + 4 + hlen
+        op = conn = stamp = None
+        while field < header_end:
+            (n,) = _U32(raw, field)
+            eq = raw.index(b"=", field + 4, field + 4 + n)
+            name = raw[field + 4 : eq]
+            if name == b"op":
+                op = raw[eq + 1]
+            elif name == b"conn":
+                (conn,) = _U32(raw, eq + 1)
+            elif name == b"time":
+                sec, nsec = _TIME(raw, eq + 1)
+                stamp = sec * 1_000_000_000 + nsec
+            field += 4 + n
+        if field != header_end:
+            raise _Truncated("record header overruns its length")
+        (dlen,) = _U32(raw, header_end)
+        start = header_end + 4
+        if start + dlen > end:
+            raise _Truncated("record data cut")
+        if op == OP_MSG_DATA:
+            if conn is None or stamp is None:
+                raise _Truncated("message record without conn or time")
+            if conn in wanted:
+                keys.append(conn)
+                times.append(stamp)
+                data.append(raw[start : start + dlen])
+        pos = start + dlen
 
 
 def _records(buf: bytes, start: int = 0, *, partial_last: bool = False):
