@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from processes import ddr_replay, median_s
+from processes import ddr_replay, load, timed_cpu
 from read_speed import generate  # the same log as the reading benchmark
 
 DESERIALIZE = """
@@ -63,11 +63,13 @@ def main() -> None:
         args.format,
         "--force",
     ]
-    t_export = median_s(export, args.runs)
-    t_rosbags = median_s([sys.executable, "-c", DESERIALIZE, str(log)], args.runs)
-    print(f"{args.count} Odometry + {args.count} Imu (MCAP), median of {args.runs} whole processes:")
-    print(f"  ddr-replay export /odom /imu -> {args.format}: {t_export:.2f} s")
-    print(f"  rosbags deserialize every message:      {t_rosbags:.2f} s")
+    before = load()
+    t_export, c_export, _ = timed_cpu(export, args.runs)
+    t_rosbags, c_rosbags, _ = timed_cpu([sys.executable, "-c", DESERIALIZE, str(log)], args.runs)
+    print(f"{args.count} Odometry + {args.count} Imu (MCAP), median of {args.runs} whole processes")
+    print(f"  ({before}; after: {load()})")
+    print(f"  ddr-replay export /odom /imu -> {args.format}: {t_export:.2f} s (CPU {c_export:.2f} s)")
+    print(f"  rosbags deserialize every message:      {t_rosbags:.2f} s (CPU {c_rosbags:.2f} s)")
     print(f"  ratio {t_rosbags / t_export:.2f}x (goal >= 2x)")
     tmp.cleanup()
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 from end_to_end import log_of
-from processes import ddr_replay, median_s
+from processes import ddr_replay, load, timed_cpu
 
 READ_ONLY = """
 import sys
@@ -41,17 +41,18 @@ def main() -> None:
     log = log_of(root, args.minutes)
     ddr = ddr_replay()
     out = Path(tmp.name) / "out"
-    t_run = median_s([*ddr, "-q", "run", str(log), "-o", str(out), "--force"], args.runs)
-    t_read = median_s([sys.executable, "-c", READ_ONLY, str(log)], args.runs)
+    before = load()
+    t_run, c_run, _ = timed_cpu([*ddr, "-q", "run", str(log), "-o", str(out), "--force"], args.runs)
+    t_read, c_read, _ = timed_cpu([sys.executable, "-c", READ_ONLY, str(log)], args.runs)
     seconds = 60 * args.minutes
-    print(f"{args.minutes:g}-minute log, median of {args.runs} whole processes:")
+    print(f"{args.minutes:g}-minute log, median of {args.runs} whole processes ({before}; after: {load()}):")
     print(
-        f"  ddr-replay run (EKF, control, metrics, recording, figures, report): {t_run:.2f} s, "
-        f"{seconds / t_run:.0f}x real time (goal >= 250x)"
+        f"  ddr-replay run (EKF, control, metrics, recording, figures, report): {t_run:.2f} s "
+        f"(CPU {c_run:.2f} s), {seconds / t_run:.0f}x real time (goal >= 250x)"
     )
     print(
-        f"  a process that only reads every message:                         {t_read:.2f} s; "
-        f"run / read {t_run / t_read:.1f}x"
+        f"  a process that only reads every message:                         {t_read:.2f} s "
+        f"(CPU {c_read:.2f} s); run / read {t_run / t_read:.1f}x"
     )
     tmp.cleanup()
 
