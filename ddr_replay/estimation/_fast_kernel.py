@@ -4,6 +4,7 @@ importing this module compiles it, or loads it from numba's on-disk cache."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -13,6 +14,79 @@ from ddr_replay.estimation.codes import EVENT_PREDICT, STATUS_EMPTY, STATUS_INIT
 njit = nb.njit(cache=True, fastmath=False, nogil=True)
 PI = math.pi
 TWO_PI = 2.0 * math.pi
+
+
+class Events(NamedTuple):
+    """The schedule, one entry per event (``estimation.schedule.Schedule``), with its commands."""
+
+    kind: np.ndarray  # (e,) EVENT_MEASUREMENT or EVENT_PREDICT
+    row: np.ndarray  # (e,) measurement row, -1 for a prediction
+    t_ns: np.ndarray  # (e,)
+    output: np.ndarray  # (e,) bool: the node publishes after this event
+    command: np.ndarray  # (e, 6) the command in force (use_control)
+
+
+class Rows(NamedTuple):
+    """The measurement rows (``estimation.measurement.Measurements``), C-contiguous."""
+
+    z: np.ndarray  # (m, 15)
+    mask: np.ndarray  # (m, 15) bool
+    block: np.ndarray  # (m, 6, 6) the part's covariance block
+    part: np.ndarray  # (m,) 0 pose, 1 twist, 2 acceleration
+    two_d: np.ndarray  # (m,) bool
+    threshold2: np.ndarray  # (m,) squared Mahalanobis gate
+    lever: np.ndarray  # (m, 3)
+    gravity_from_state: np.ndarray  # (m,) bool
+
+
+class Model(NamedTuple):
+    """The process model: noise, its velocity scaling, gravity, and two_d_mode's fixed states."""
+
+    Q: np.ndarray  # (15, 15)
+    dynamic_q: bool
+    gravity: float
+    two_d_idx: np.ndarray
+    two_d_var: float
+
+
+class Control(NamedTuple):
+    """use_control: which axes it drives and their acceleration limits and gains (6 each)."""
+
+    enabled: bool
+    axes: np.ndarray  # (6,) bool
+    acc_lim: np.ndarray
+    acc_gain: np.ndarray
+    dec_lim: np.ndarray
+    dec_gain: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """Where the kernel writes (``engine_common.EngineResult``'s arrays)."""
+
+    t_ns: np.ndarray
+    x: np.ndarray
+    p_diag: np.ndarray
+    output_event: np.ndarray
+    pose_cov: np.ndarray
+    twist_cov: np.ndarray
+    status: np.ndarray
+    nis: np.ndarray
+    innovation: np.ndarray
+    logdet_s: np.ndarray
+
+
+class PredictWork(NamedTuple):
+    """predict's scratch arrays, allocated once per run."""
+
+    F: np.ndarray  # (15, 15) transition
+    J: np.ndarray  # (15, 15) its Jacobian
+    T: np.ndarray  # (15, 15) J P
+    TT: np.ndarray  # (15, 15) its transpose
+    U: np.ndarray  # (15, 15) J T^T
+    nz: np.ndarray  # (15, 15) J's nonzero columns per row
+    nnz: np.ndarray  # (15,) their count
+    uacc: np.ndarray  # (6,) control accelerations
+    xn: np.ndarray  # (15,) the predicted state
 
 
 def _table(rows: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
@@ -84,34 +158,19 @@ def sparse_times(J: np.ndarray, nz: np.ndarray, nnz: np.ndarray, B: np.ndarray, 
 
 @njit
 def predict(
-    x: np.ndarray,
-    P: np.ndarray,
-    dt: float,
-    Q: np.ndarray,
-    dynamic: bool,
-    use_ctrl: bool,
-    cmd: np.ndarray,
-    ccfg: np.ndarray,
-    acc_lim: np.ndarray,
-    acc_gain: np.ndarray,
-    dec_lim: np.ndarray,
-    dec_gain: np.ndarray,
-    F: np.ndarray,
-    J: np.ndarray,
-    T: np.ndarray,
-    TT: np.ndarray,
-    U: np.ndarray,
-    nz: np.ndarray,
-    nnz: np.ndarray,
-    uacc: np.ndarray,
-    xn: np.ndarray,
+    x: np.ndarray, P: np.ndarray, dt: float, model: Model, ctrl: Control, cmd: np.ndarray, w: PredictWork
 ) -> None:
+    """x and P advanced by ``dt`` seconds (in place), with the command ``cmd`` where use_control."""
+    Q, dynamic, use_ctrl, ccfg = model.Q, model.dynamic_q, ctrl.enabled, ctrl.axes
+    F, J, T, TT, U, nz, nnz, uacc, xn = w.F, w.J, w.T, w.TT, w.U, w.nz, w.nnz, w.uacc, w.xn
     for i in range(6):
         uacc[i] = 0.0
     if use_ctrl:
         for i in range(6):
             if ccfg[i]:
-                uacc[i] = control_acc(x[6 + i], cmd[i], acc_lim[i], acc_gain[i], dec_lim[i], dec_gain[i])
+                uacc[i] = control_acc(
+                    x[6 + i], cmd[i], ctrl.acc_lim[i], ctrl.acc_gain[i], ctrl.dec_lim[i], ctrl.dec_gain[i]
+                )
     sr, cr = math.sin(x[3]), math.cos(x[3])
     sp, cp = math.sin(x[4]), math.cos(x[4])
     sy, cy = math.sin(x[5]), math.cos(x[5])
@@ -246,54 +305,34 @@ def invert(S: np.ndarray, m: int, Sinv: np.ndarray) -> float:
 
 @njit
 def kernel(
-    kinds: np.ndarray,
-    ev_index: np.ndarray,
-    ev_t: np.ndarray,
-    ev_output: np.ndarray,
-    cmds: np.ndarray,
-    z_all: np.ndarray,
-    mask_all: np.ndarray,
-    block_all: np.ndarray,
-    part_all: np.ndarray,
-    twod_all: np.ndarray,
-    thr2_all: np.ndarray,
-    lever_all: np.ndarray,
-    grav_all: np.ndarray,
+    events: Events,
+    rows: Rows,
+    model: Model,
+    ctrl: Control,
     x: np.ndarray,
     P: np.ndarray,
-    Q: np.ndarray,
-    dynamic: bool,
-    gravity: float,
-    use_ctrl: bool,
-    ccfg: np.ndarray,
-    acc_lim: np.ndarray,
-    acc_gain: np.ndarray,
-    dec_lim: np.ndarray,
-    dec_gain: np.ndarray,
     initialized: bool,
     last: int | np.int64,
-    out_t: np.ndarray,
-    out_x: np.ndarray,
-    out_pd: np.ndarray,
-    out_ev: np.ndarray,
-    out_pose: np.ndarray,
-    out_twist: np.ndarray,
-    status: np.ndarray,
-    nis: np.ndarray,
-    innov: np.ndarray,
-    two_d_idx: np.ndarray,
-    two_d_var: float,
-    logdet_s: np.ndarray,
+    out: Outputs,
 ) -> tuple[bool, int | np.int64]:
-    F = np.eye(15)
-    J = np.eye(15)
-    T = np.zeros((15, 15))
-    TT = np.zeros((15, 15))
-    U = np.zeros((15, 15))
-    nz = np.zeros((15, 15), np.int64)
-    nnz = np.zeros(15, np.int64)
-    uacc = np.zeros(6)
-    xn = np.zeros(15)
+    """Every event of the schedule in order: x and P (in place) from ``initialized`` at ``last``;
+    returns whether the filter is initialised and its last time afterwards."""
+    kinds, ev_index, ev_t, ev_output, cmds = events
+    z_all, mask_all, block_all, part_all, twod_all, thr2_all, lever_all, grav_all = rows
+    gravity, two_d_idx, two_d_var = model.gravity, model.two_d_idx, model.two_d_var
+    out_t, out_x, out_pd, out_ev, out_pose, out_twist, status, nis, innov, logdet_s = out
+    work = PredictWork(
+        np.eye(15),
+        np.eye(15),
+        np.zeros((15, 15)),
+        np.zeros((15, 15)),
+        np.zeros((15, 15)),
+        np.zeros((15, 15), np.int64),
+        np.zeros(15, np.int64),
+        np.zeros(6),
+        np.zeros(15),
+    )
+    T = work.T  # the update's K R product reuses it
     R = np.zeros((15, 15))
     S = np.zeros((15, 15))
     Sinv = np.zeros((15, 15))
@@ -310,29 +349,7 @@ def kernel(
         t = ev_t[e]
         if kinds[e] == EVENT_PREDICT:
             if initialized and t > last:
-                predict(
-                    x,
-                    P,
-                    (t - last) * 1e-9,
-                    Q,
-                    dynamic,
-                    use_ctrl,
-                    cmds[e],
-                    ccfg,
-                    acc_lim,
-                    acc_gain,
-                    dec_lim,
-                    dec_gain,
-                    F,
-                    J,
-                    T,
-                    TT,
-                    U,
-                    nz,
-                    nnz,
-                    uacc,
-                    xn,
-                )
+                predict(x, P, (t - last) * 1e-9, model, ctrl, cmds[e], work)
                 last = t
         else:
             jm = ev_index[e]
@@ -379,29 +396,7 @@ def kernel(
             else:
                 delta = t - last
                 if delta > 0:
-                    predict(
-                        x,
-                        P,
-                        delta * 1e-9,
-                        Q,
-                        dynamic,
-                        use_ctrl,
-                        cmds[e],
-                        ccfg,
-                        acc_lim,
-                        acc_gain,
-                        dec_lim,
-                        dec_gain,
-                        F,
-                        J,
-                        T,
-                        TT,
-                        U,
-                        nz,
-                        nnz,
-                        uacc,
-                        xn,
-                    )
+                    predict(x, P, delta * 1e-9, model, ctrl, cmds[e], work)
                 m = 0
                 for i in range(15):
                     if mask_all[jm, i] and math.isfinite(z[i]):

@@ -19,64 +19,50 @@ _TWO_D = np.array(TWO_D_INDICES, np.int64)
 
 
 def run(meas: Measurements, schedule: Schedule, inputs: ProcessInputs) -> EngineResult:
-    from ddr_replay.estimation._fast_kernel import kernel
+    from ddr_replay.estimation._fast_kernel import Control, Events, Model, Outputs, Rows, kernel
 
     e = len(schedule)
-    result = EngineResult.allocate(e, len(meas), int(schedule.output.sum()))
+    r = EngineResult.allocate(e, len(meas), int(schedule.output.sum()))
     x = np.array(inputs.x0, dtype=float, order="C", copy=True)
     P = np.array(inputs.P0, dtype=float, order="C", copy=True)  # one compiled signature: C order always
     c = inputs.control
     if c is None:
-        cmds, use_ctrl = np.zeros((e, 6)), False
-        ccfg, lims = np.zeros(6, bool), (np.zeros(6),) * 4
+        cmds = np.zeros((e, 6))
+        ctrl = Control(False, np.zeros(6, bool), *(np.zeros(6),) * 4)
     else:
-        cmds, use_ctrl = np.ascontiguousarray(c.command, float), True
-        ccfg, lims = (
+        cmds = np.ascontiguousarray(c.command, float)
+        ctrl = Control(
+            True,
             np.asarray(c.config, bool),
-            (
-                np.asarray(c.acc_lim, float),
-                np.asarray(c.acc_gain, float),
-                np.asarray(c.dec_lim, float),
-                np.asarray(c.dec_gain, float),
-            ),
+            np.asarray(c.acc_lim, float),
+            np.asarray(c.acc_gain, float),
+            np.asarray(c.dec_lim, float),
+            np.asarray(c.dec_gain, float),
         )
     initialized, last = kernel(
-        schedule.kind,
-        schedule.index,
-        schedule.t_ns,
-        schedule.output,
-        cmds,
-        np.ascontiguousarray(meas.z),
-        np.ascontiguousarray(meas.mask),
-        np.ascontiguousarray(meas.block),
-        meas.part,
-        meas.two_d,
-        meas.threshold2,
-        np.ascontiguousarray(meas.lever),
-        meas.gravity_from_state,
+        Events(schedule.kind, schedule.index, schedule.t_ns, schedule.output, cmds),
+        Rows(
+            np.ascontiguousarray(meas.z),
+            np.ascontiguousarray(meas.mask),
+            np.ascontiguousarray(meas.block),
+            meas.part,
+            meas.two_d,
+            meas.threshold2,
+            np.ascontiguousarray(meas.lever),
+            meas.gravity_from_state,
+        ),
+        Model(
+            np.ascontiguousarray(inputs.Q, float), bool(inputs.dynamic_q), float(inputs.gravity), _TWO_D, TWO_D_VARIANCE
+        ),
+        ctrl,
         x,
         P,
-        np.ascontiguousarray(inputs.Q, float),
-        bool(inputs.dynamic_q),
-        float(inputs.gravity),
-        use_ctrl,
-        ccfg,
-        *lims,
         bool(inputs.initialized),
         np.int64(inputs.last_t_ns),
-        result.t_ns,
-        result.x,
-        result.p_diag,
-        result.output_event,
-        result.pose_cov,
-        result.twist_cov,
-        result.status,
-        result.nis,
-        result.innovation,
-        _TWO_D,
-        TWO_D_VARIANCE,
-        result.logdet_s,
+        Outputs(
+            r.t_ns, r.x, r.p_diag, r.output_event, r.pose_cov, r.twist_cov, r.status, r.nis, r.innovation, r.logdet_s
+        ),
     )
-    result.final_x, result.final_P = x, P
-    result.initialized, result.last_t_ns = bool(initialized), int(last)
-    return result
+    r.final_x, r.final_P = x, P
+    r.initialized, r.last_t_ns = bool(initialized), int(last)
+    return r
