@@ -69,7 +69,7 @@ def control(
     from cli import render
     from ddr_replay import pipeline
     from ddr_replay.errors import UsageError
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import parse_role_overrides
 
     etas = None
     if eta is not None:
@@ -158,9 +158,9 @@ def simulate(
     from cli.progress import progress
     from ddr_replay import pipeline
     from ddr_replay.checks import option
-    from ddr_replay.simulation.simulator import MAX_DURATION_S
+    from ddr_replay.pipeline import MAX_SIMULATION_S
 
-    option(duration, "--duration", low=0, low_open=True, high=MAX_DURATION_S)
+    option(duration, "--duration", low=0, low_open=True, high=MAX_SIMULATION_S)
     option(seed, "--seed", low=0, high=2**63 - 1, integer=True)
     if eta is not None:
         option(eta, "--eta", low=0)

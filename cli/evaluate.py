@@ -75,12 +75,10 @@ def _run(metric: str, params: dict) -> None:
 
     from cli.options import State, _read_options
     from ddr_replay import jsonio
-    from ddr_replay.logs.roles import parse_role_overrides
-    from ddr_replay.metrics.evaluation import Settings
-    from ddr_replay.pipeline import evaluating
+    from ddr_replay.pipeline import EvaluationSettings, evaluating, parse_role_overrides
 
-    fields = {f.name for f in dataclasses.fields(Settings)}
-    settings = Settings(**{k: v for k, v in params.items() if k in fields})
+    fields = {f.name for f in dataclasses.fields(EvaluationSettings)}
+    settings = EvaluationSettings(**{k: v for k, v in params.items() if k in fields})
     p = params
     inputs = p["inputs"]
     ev, summary = evaluating.evaluate(

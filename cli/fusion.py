@@ -73,7 +73,7 @@ def ekf(
     """Re-run robot_localization's EKF on a log, configured by its own YAML, a native file or a preset."""
     from cli import render
     from ddr_replay import pipeline
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import parse_role_overrides
 
     summary = pipeline.ekf(
         log,

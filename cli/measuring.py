@@ -36,7 +36,7 @@ FailIf = Annotated[
 
 def _gates(fail_if: list[str] | None, values: dict[str, float | None]) -> None:
     from cli.errors import fail
-    from ddr_replay.metrics.gates import parse_gate
+    from ddr_replay.pipeline import parse_gate
 
     # Gate.failed reports a None (not measured) value as a failure; its signature says float only.
     numbers = cast(dict[str, float], values)
@@ -100,7 +100,7 @@ def metrics(
     from cli import render
     from ddr_replay import pipeline
     from ddr_replay.checks import metric_options
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import parse_role_overrides
 
     metric_options(
         dict(
@@ -167,11 +167,10 @@ def table(
     from ddr_replay import pipeline
     from ddr_replay.checks import metric_options
     from ddr_replay.errors import UsageError
-    from ddr_replay.logs.detect import expand_logs
-    from ddr_replay.metrics.table import FORMATS, render
+    from ddr_replay.pipeline import TABLE_FORMATS, expand_logs, render_table
 
-    if fmt not in FORMATS:
-        raise UsageError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    if fmt not in TABLE_FORMATS:
+        raise UsageError(f"--format {fmt!r}: choose one of {', '.join(TABLE_FORMATS)}")
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error))
     sides = []
     for arg in (baseline, candidate):
@@ -190,5 +189,5 @@ def table(
         auto_window=auto_window,
         velocity_error=velocity_error,
     )
-    sys.stdout.write(render(result, fmt))
+    sys.stdout.write(render_table(result, fmt))
     _gates(fail_if, {r["metric"]: r["candidate"] for r in result["rows"]})

@@ -55,9 +55,7 @@ TimeOffsetOpt = Annotated[
 
 
 def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool, time_offset: list[str] | None = None):
-    from ddr_replay.logs import ReadOptions
-    from ddr_replay.logs.offsets import parse_offsets
-    from ddr_replay.logs.typesys import check_distro
+    from ddr_replay.pipeline import ReadOptions, check_distro, parse_offsets
 
     return ReadOptions(
         distro=check_distro(distro),

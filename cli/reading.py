@@ -41,8 +41,7 @@ def info(
     from cli import render
     from cli.progress import progress
     from ddr_replay import pipeline
-    from ddr_replay.logs.detect import expand_logs
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import expand_logs, parse_role_overrides
 
     options = _read_options(distro, msg_path, salvage)
     overrides = parse_role_overrides(role or [])

@@ -6,7 +6,7 @@ import sys
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
-from ddr_replay.estimation.replay import describe_drops
+from ddr_replay.pipeline import describe_drops
 
 if TYPE_CHECKING:
     from rich.console import JustifyMethod

@@ -84,9 +84,8 @@ def run(
     from cli.progress import progress
     from ddr_replay import pipeline
     from ddr_replay.checks import option
-    from ddr_replay.logs.detect import expand_logs
-    from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.outputs import output_dir
+    from ddr_replay.pipeline import expand_logs, parse_role_overrides
 
     if workers is not None:
         option(workers, "--workers", low=1, high=MAX_WORKERS, integer=True)
@@ -173,9 +172,8 @@ def sweep(
 
     from cli.progress import progress
     from ddr_replay import pipeline
-    from ddr_replay.batch.executors import SCHEDULER_ENV, check_scheduler
     from ddr_replay.checks import option
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import SCHEDULER_ENV, check_scheduler, parse_role_overrides
 
     if workers is not None:
         option(workers, "--workers", low=1, high=MAX_WORKERS, integer=True)

@@ -78,15 +78,13 @@ def tune(
     from cli.options import State, _read_options
     from cli.progress import progress
     from ddr_replay import jsonio
-    from ddr_replay.batch.executors import SCHEDULER_ENV, check_scheduler
     from ddr_replay.checks import option
     from ddr_replay.errors import UsageError
-    from ddr_replay.estimation.tuning import OBJECTIVES
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import SCHEDULER_ENV, TUNE_OBJECTIVES, check_scheduler, parse_role_overrides
     from ddr_replay.pipeline.tuning import tune as run_tune
 
-    if objective is not None and objective not in OBJECTIVES:
-        raise UsageError(f"--objective {objective!r}: choose {', '.join(OBJECTIVES)}")
+    if objective is not None and objective not in TUNE_OBJECTIVES:
+        raise UsageError(f"--objective {objective!r}: choose {', '.join(TUNE_OBJECTIVES)}")
     option(trials, "--trials", low=1, high=100_000, integer=True)
     option(seed, "--seed", low=0, high=2**32 - 1, integer=True)
     if workers is not None:

@@ -47,7 +47,7 @@ def view(
     from ddr_replay import pipeline
     from ddr_replay.checks import option
     from ddr_replay.errors import UsageError
-    from ddr_replay.logs.roles import parse_role_overrides
+    from ddr_replay.pipeline import parse_role_overrides
 
     option(port, "--port", low=0, high=65535, integer=True)
     if not (save or spawn or serve):

@@ -27,7 +27,7 @@ BASE = {
 }
 
 # What each layer may import besides itself and BASE. ``pipeline`` wires the stages; ``cli`` sits on
-# it. ``simulation`` is the one stage that uses others: its closed loop runs the controller, the
+# it and reaches the stages only through it (``ddr_replay.pipeline`` names their parsers and choices). ``simulation`` is the one stage that uses others: its closed loop runs the controller, the
 # streaming EKF and (``simulate --room``) the scan odometry of its simulated scans, and writes the log
 # that the chain reads back (logs.messages, logs.writer).
 ALLOWED: dict[str, set[str]] = {
@@ -41,7 +41,7 @@ ALLOWED: dict[str, set[str]] = {
     "batch": set(),
     "simulation": {"control", "estimation", "logs", "scan_odometry"},
     "pipeline": {"logs", "estimation", "control", "metrics", "scan_odometry", "viz", "batch", "simulation"},
-    "cli": {"pipeline", "logs", "estimation", "control", "metrics", "scan_odometry", "viz", "batch", "simulation"},
+    "cli": {"pipeline"},
 }
 
 # Third-party libraries confined to one place (module path prefixes that may import them).
@@ -137,8 +137,22 @@ def test_third_party_libraries_stay_in_their_stage():
         ("ddr_replay.simulation.simulator", "ddr_replay.logs.writer.LogWriter", True),
         ("ddr_replay.pipeline.fusion", "ddr_replay.estimation.replay_ekf", True),
         ("ddr_replay.metrics.table", "cli.render", False),
+        ("cli.measuring", "ddr_replay.metrics.gates.parse_gate", False),
+        ("cli.options", "ddr_replay.logs.ReadOptions", False),
+        ("cli.measuring", "ddr_replay.pipeline.parse_gate", True),
+        ("cli.errors", "ddr_replay.errors.DdrReplayError", True),
     ],
 )
 def test_the_rule_table_judges_known_edges(source, target, allowed):
     mine, theirs = layer(source), layer(target)
     assert (theirs == mine or theirs == "base" or theirs in ALLOWED[mine]) is allowed
+
+
+def test_every_name_the_pipeline_offers_resolves():
+    """The names of ``ddr_replay.pipeline`` load on first use, from a table of strings: each one
+    listed must import (a typo would fail only when a command first asks for it)."""
+    import ddr_replay.pipeline as pipeline
+
+    missing = [name for name in pipeline.__all__ if not hasattr(pipeline, name)]
+    assert not missing, missing
+    assert set(pipeline.__all__) == set(pipeline._HOME)
