@@ -65,8 +65,20 @@ def _redeliver() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def _unraisable(hook):
+    def quiet(info) -> None:
+        # a SIGTERM that landed in a callback whose exceptions Python ignores (an at-fork hook of the
+        # worker pool, a finalizer): not a bug to print; _redeliver raises it again where it unwinds
+        if isinstance(info.exc_value, Terminated):
+            return
+        hook(info)
+
+    return quiet
+
+
 def install_signal_handlers() -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
+    sys.unraisablehook = _unraisable(sys.unraisablehook)
 
 
 def _click(module: str):
@@ -136,13 +148,14 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> typer.Exit:
 def handles_errors(fn: F) -> F:
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
+        from cli.flags import as_flags
         from ddr_replay.errors import DdrReplayError
 
         try:
             check_values()
             return fn(*args, **kwargs)
         except DdrReplayError as err:
-            raise fail(" ".join(str(err).split())) from None
+            raise fail(" ".join(as_flags(str(err), fn).split())) from None  # the library's names as flags
         except KeyboardInterrupt as err:
             # temporaries are gone and child processes ended by now: the blocks below unwound
             _delivered[0] = True

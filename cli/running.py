@@ -218,3 +218,10 @@ def sweep(
         )
         if best and best["mean"] is not None:
             print(f"best by {summary['rank']}: {jsonio.dumps(best['point'])} ({best['mean']:.4f})", file=sys.stderr)
+    if summary["failed"]:  # as `run` does: a sweep whose tasks failed is not a success, even under -q
+        from cli.errors import fail
+
+        raise fail(
+            f"{summary['failed']} of {summary['tasks']} tasks failed, e.g. {summary['first_error']} (the others' "
+            f"results are in {output}; --retry-failed runs the failed ones again)"
+        )

@@ -121,7 +121,7 @@ def check_output(out: Path, *, inputs: Iterable[str | Path] = (), force: bool = 
         raise OutputError(f"folder {out.parent} {what}", path=out)
     check_replaceable(out)
     if out.exists() and not force:
-        raise OutputError("output exists; pass --force to overwrite it", path=out)
+        raise OutputError("output exists; pass `force` to overwrite it", path=out)
     return out
 
 
@@ -315,7 +315,7 @@ def output_dir(
                     raise OutputError(
                         "output folder is not empty (it holds "
                         f"{', '.join(present[:3])}{' ...' if len(present) > 3 else ''}); "
-                        "pass --force to replace this command's files in it",
+                        "pass `force` to replace this command's files in it",
                         path=out,
                     )
             with written_files(out, markers):
@@ -358,25 +358,30 @@ def output_file(
     out = Path(out)
     check_path_text(out)
     check_not_input(out, inputs)
-    if log_folder:
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise _as_output_error(err, out) from None
-        check_log_target(out, force)
-    else:
-        check_output(out, force=force)
-    with output_lock(out.parent / f".{out.name}.ddr-replay.lock", command):
-        clean_leftovers(out.parent, prefix=f".{out.name}.")
-        with written_files():
-            yield out
+    created = _missing_folders(out.parent) if log_folder else []
+    try:
+        if log_folder:
+            try:
+                out.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                raise _as_output_error(err, out) from None
+            check_log_target(out, force)
+        else:
+            check_output(out, force=force)
+        with output_lock(out.parent / f".{out.name}.ddr-replay.lock", command):
+            clean_leftovers(out.parent, prefix=f".{out.name}.")
+            with written_files():
+                yield out
+    except BaseException:
+        _remove_empty(created)  # the parents it made for a log that failed
+        raise
 
 
 def check_log_target(out: Path, force: bool) -> None:
     if not (out.exists() or out.is_symlink()):
         return
     if not force:
-        raise OutputError("exists; pass --force to replace it", path=out)
+        raise OutputError("exists; pass `force` to replace it", path=out)
     if out.is_symlink() or not out.is_dir():
         check_replaceable(out)
         if out.is_symlink():

@@ -4,6 +4,7 @@ nothing that looks complete. Every command runs as the user runs it, in a subpro
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import stat
@@ -31,7 +32,7 @@ def cli(*args, umask: int | None = None, quiet: bool = True) -> subprocess.Compl
     )
 
 
-def start(*args) -> subprocess.Popen:
+def start(*args, new_session: bool = False) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "cli.main", "-q", *map(str, args)],
         cwd=ROOT,
@@ -39,6 +40,7 @@ def start(*args) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=new_session,  # its own process group: its workers are in it
     )
 
 
@@ -208,7 +210,7 @@ def test_sigterm_mid_run_exits_143_and_leaves_nothing(sim, tmp_path):
     _stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 143, stderr
     assert "Traceback" not in stderr and "terminated" in stderr
-    assert list(out.iterdir()) == []  # no temporary, no lock, no half of the outputs
+    assert not out.exists()  # no temporary, no lock, no half of the outputs, not the folder it made
 
 
 def test_leftovers_of_a_killed_run_do_not_block_a_rerun(sim, tmp_path):
@@ -276,3 +278,114 @@ def test_another_grid_needs_force(sim, tmp_path):
     assert (out / "results.parquet").read_bytes() == results
     assert cli("sweep", sim, "--grid", g2, "-o", out, "--workers", "1", "--force").returncode == 0
     assert (out / "results.parquet").read_bytes() != results and temps(out) == []
+
+
+# --- issue 14, second campaign --------------------------------------------------------------------
+
+
+def test_a_lock_whose_pid_was_reused_is_stale(sim, tmp_path):
+    """A lock names its process by pid and start time (field 22 of /proc/PID/stat): a live pid that
+    started at another time is not the writer, so its lock is stale."""
+    if not Path(f"/proc/{os.getpid()}/stat").exists():
+        pytest.skip("no /proc: a lock can only name its pid here")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".ddr-replay.lock").write_text(f"{os.getpid()} run\nstart 1\n")  # this pytest's pid: alive
+    proc = cli("control", sim, "--state", "wheel_odom", "-o", out, quiet=False)
+    assert proc.returncode == 0, proc.stderr
+    assert f"stale lock {out / '.ddr-replay.lock'} of process {os.getpid()}, whose number now belongs" in proc.stderr
+    assert (out / "summary.json").is_file() and temps(out) == []
+    # the true start time: the writer is alive, the second one refused
+    with open(f"/proc/{os.getpid()}/stat") as f:
+        start = f.read().rsplit(")", 1)[1].split()[19]
+    (out / ".ddr-replay.lock").write_text(f"{os.getpid()} run\nstart {start}\n")
+    one_line_error(cli("control", sim, "--state", "wheel_odom", "-o", out, "--force"), str(os.getpid()), "(run)")
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """mount(size, ro) -> a fresh tmpfs folder, unmounted at the end; skips where mounting is denied."""
+    mounted: list[Path] = []
+
+    def mount(options: str) -> Path:
+        where = tmp_path / f"fs{len(mounted)}"
+        where.mkdir()
+        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)], capture_output=True)
+        if proc.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.decode(errors='replace').strip()})")
+        mounted.append(where)
+        return where
+
+    yield mount
+    for where in mounted:
+        subprocess.run(["umount", str(where)], check=False)
+
+
+def _fill(folder: Path) -> None:
+    with contextlib.suppress(OSError), open(folder / "filler", "wb") as f:
+        while True:
+            f.write(b"x" * 4096)
+            f.flush()
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [
+        (["export", "{sim}", "--topic", "/odom", "-o", "{fs}/odom.csv"], "odom.csv"),
+        (["control", "{sim}", "--state", "wheel_odom", "-o", "{fs}/ctl"], "ctl"),
+        (["simulate", "-o", "{fs}/a/log", "--duration", "5"], "a"),
+        (["run", "{sim}", "-o", "{fs}/run", "--no-recording", "--no-figures"], "run"),
+    ],
+)
+@pytest.mark.parametrize("kind", ["read-only", "full"])
+def test_a_read_only_or_full_filesystem_is_one_line_and_leaves_nothing(sim, tmpfs, args, name, kind):
+    fs = tmpfs("size=1m,ro" if kind == "read-only" else "size=64k")
+    if kind == "full":
+        _fill(fs)
+    proc = cli(*[a.format(sim=sim, fs=fs) for a in args])
+    line = one_line_error(proc, str(fs))
+    assert ("Read-only file system" if kind == "read-only" else "No space left on device") in line
+    assert sorted(p.name for p in fs.iterdir()) == ([] if kind == "read-only" else ["filler"]), name
+
+
+def test_dev_full_as_an_output_is_refused_and_stays_a_device(sim):
+    one_line_error(cli("export", sim, "--topic", "/odom", "-o", "/dev/full"), "/dev/full", "character device")
+    one_line_error(cli("ape", sim, "/ground_truth", "/odom", "--plot", "/dev/full", "--force"), "/dev/full")
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+
+
+def _group(pgid: int) -> list[int]:
+    """The processes left in process group ``pgid`` (from /proc)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            with contextlib.suppress(OSError, IndexError, ValueError):
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                if int(fields[2]) == pgid and fields[0] != "Z":
+                    pids.append(int(entry.name))
+    return pids
+
+
+@pytest.mark.parametrize("command", ["sweep", "tune"])
+def test_sigterm_with_two_workers_exits_143_and_leaves_no_temps_and_no_children(sim, tmp_path, command):
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("needs /proc to list the process group")
+    out = tmp_path / "out"
+    if command == "sweep":
+        grid = tmp_path / "g.yaml"
+        grid.write_text("grid:\n  controller.eta: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n")
+        args = ["sweep", sim, sim, "--grid", grid, "-o", out, "--workers", "2"]
+    else:
+        args = ["tune", sim, "-o", out, "--trials", "40", "--workers", "2"]
+    proc = start(*args, new_session=True)
+    try:
+        wait_for(lambda: len(_group(proc.pid)) >= 3, "the two workers")  # the command and its workers
+        proc.send_signal(signal.SIGTERM)
+        _stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and "terminated" in stderr, stderr
+    wait_for(lambda: _group(proc.pid) == [], "the workers to end", limit_s=10)
+    assert [p for p in out.rglob("*") if p.name.endswith((".tmp", ".lock"))] == []

@@ -230,6 +230,7 @@ def sweep(
             "ran": len(todo),
             "resumed": len(tasks) - len(todo),
             "failed": sum(1 for r in rows if r.get("error")),
+            "first_error": next((f"{Path(r['log']).name}: {r['error']}" for r in rows if r.get("error")), None),
             "executor": executor,
             "elapsed_s": round(elapsed, 3),
             "rank": rank,

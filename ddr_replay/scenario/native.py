@@ -167,6 +167,8 @@ def _sensor(entry: dict, i: int, path: Path) -> SensorConfig:
     role, topic = entry.get("role"), entry.get("topic")
     if (role is None) == (topic is None):
         raise ConfigError(f"{where}: give either role or topic", path=path)
+    if topic is not None and not (isinstance(topic, str) and topic.strip()):
+        raise ConfigError(f"{where}.topic {topic!r}: must be a topic name (a string)", path=path)
     if role is not None and role not in ROLES:
         raise ConfigError(f"{where}.role: unknown role {role!r}{did_you_mean(role, ROLES)}", path=path)
     kind = entry.get("type") or (ROLE_KINDS.get(role, "auto") if role else "auto")

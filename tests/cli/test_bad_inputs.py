@@ -55,6 +55,7 @@ FILES = {
     "empty.tum": "",
     "huge.tum": "".join(f"{t}.0 1e308 0 0 0 0 0 1\n" for t in range(5)),
     "ok.tum": "".join(f"{t}.0 {t} 0 0 0 0 0 1\n" for t in range(5)),
+    "topic.yaml": "ekf:\n  sensor:\n    - {topic: .nan, fuse: [vx]}\n",
 }
 
 # (args, exit code, fragment of the message). {log}: a small log written here; {sample}: a sample log
@@ -147,7 +148,16 @@ CASES = [
     (["view", "{log}", "--save", "{tmp}/v.rrd", "--ekf-config", "{tmp}/nope.yaml"], 2, "nope.yaml: no such file"),
     # a sweep grid's metric options and faults are checked as the options are
     (["sweep", "{log}", "--grid", "{tmp}/nan_metric_grid.yaml", "-o", "{tmp}/sw6"], 2, "metrics.steady_from nan"),
-    (["sweep", "{log}", "--grid", "{tmp}/fault_grid.yaml", "-o", "{tmp}/sw7"], 2, "--fault 'vo:noise:-1'"),
+    (["sweep", "{log}", "--grid", "{tmp}/fault_grid.yaml", "-o", "{tmp}/sw7"], 2, "'vo:noise:-1': a noise standard"),
+    (["ekf", "{log}", "--config", "{tmp}/topic.yaml"], 2, "ekf.sensor[0].topic nan: must be a topic name"),
+    # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
+    (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
+    # a sweep whose every task failed said nothing under -q and exited 0
+    (
+        ["-q", "sweep", "{tinydb}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw8", "--workers", "1"],
+        2,
+        "1 of 1 tasks failed",
+    ),
 ]
 
 
@@ -166,10 +176,13 @@ def outcomes(tmp_path_factory):
     log = write_create3_log(tmp / "log", "mcap", n=30, scenario={"preset": "create3", "seed": 3})
     badscenario = write_create3_log(tmp / "badscenario", "mcap", n=30, scenario={"preset": "nope"})
     bomblog = write_create3_log(tmp / "bomblog", "sqlite3", n=5)
+    tinydb = write_create3_log(tmp / "tinydb", "sqlite3", n=5)
+    db = next(tinydb.glob("*.db3"))
+    db.write_bytes(db.read_bytes()[:100])
     (bomblog / "metadata.yaml").write_text(
         "rosbag2_bagfile_information:\n  version: 9\n  custom_data:\n    " + BOMB.replace("\n", "\n    ") + "\n"
     )
-    fill = {"log": log, "sample": SAMPLE, "tmp": tmp, "badscenario": badscenario, "bomblog": bomblog}
+    fill = {"log": log, "sample": SAMPLE, "tmp": tmp, "badscenario": badscenario, "bomblog": bomblog, "tinydb": tinydb}
     env = {**os.environ, "COLUMNS": "200"}
     env.pop("DDR_REPLAY_SCHEDULER", None)
 

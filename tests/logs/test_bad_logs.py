@@ -91,10 +91,16 @@ def test_truncated_sqlite_salvage_says_the_file_is_cut(tmp_path):
     assert "file cut short" in note and "no damage met" not in note
 
 
-def test_salvaged_run_records_it_and_repeats(tmp_path):
+def _cut_bag(tmp_path):
+    """A ROS 1 bag cut at 80 %: --salvage reads what precedes the cut."""
     bag = write_create3_log(tmp_path / "cut.bag", "rosbag1", n=120, scenario={"preset": "create3", "seed": 1})
     data = bag.read_bytes()
     bag.write_bytes(data[: int(len(data) * 0.8)])
+    return bag
+
+
+def test_salvaged_run_records_it_and_repeats(tmp_path):
+    bag = _cut_bag(tmp_path)
     out = tmp_path / "out"
     proc = cli("-q", "run", bag, "--salvage", "-o", out, "--no-recording", "--no-figures")
     assert proc.returncode == 0, proc.stderr
@@ -204,7 +210,14 @@ def bad_inputs(tmp_path, shared_data):
     ],
 )
 def test_unreadable_inputs_are_one_line_errors(bad_inputs, tmp_path, command):
-    words = {"as_dir": ["is a folder"], "broken": ["broken symbolic link"], "odd": ["not a ROS log"], "empty": ["no"]}
+    # a path that is not UTF-8 is refused at the boundary, as an output's is: it would come back in
+    # reports, summaries and "repeat this run" commands, which are UTF-8 text
+    words = {
+        "as_dir": ["is a folder"],
+        "broken": ["broken symbolic link"],
+        "odd": ["odd\\udcff", "not valid UTF-8"],
+        "empty": ["no"],
+    }
     for name, path in bad_inputs.items():
         if name == "empty" and command == ["info"]:
             proc = cli("info", path)
@@ -218,9 +231,7 @@ def test_salvage_reaches_ekf_outputs_and_sweep(tmp_path):
     from ddr_replay import pipeline
     from ddr_replay.pipeline.run_config import RunConfig
 
-    bag = write_create3_log(tmp_path / "cut.bag", "rosbag1", n=120, scenario={"preset": "create3", "seed": 1})
-    data = bag.read_bytes()
-    bag.write_bytes(data[: int(len(data) * 0.8)])
+    bag = _cut_bag(tmp_path)
     out = tmp_path / "ekf"
     proc = cli("-q", "ekf", bag, "--preset", "paper", "--salvage", "-o", out)
     assert proc.returncode == 0, proc.stderr
@@ -252,3 +263,18 @@ def test_a_scenario_that_is_not_json_is_a_problem_known_at_opening(tmp_path, sto
         before = log.problems
         assert log.scenario is None and log.scenario is None
         assert log.problems == before
+
+
+def test_sweep_with_a_salvaged_runs_config_reads_with_salvage(tmp_path):
+    """`sweep --config RUN/config.json` of a run read with --salvage reads its logs with --salvage too
+    (the CLI, as a user repeats it; without it the cut bag is refused)."""
+    bag = _cut_bag(tmp_path)
+    run = tmp_path / "run"
+    proc = cli("-q", "run", bag, "--salvage", "-o", run, "--no-recording", "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("grid:\n  ekf.sensor.vo.enabled: [true]\n")
+    one_line_error(cli("-q", "sweep", bag, "--grid", grid, "-o", tmp_path / "plain", "--workers", "1"), "--salvage")
+    proc = cli("sweep", bag, "--grid", grid, "--config", run / "config.json", "-o", tmp_path / "sw", "--workers", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "Salvaged logs" in (tmp_path / "sw" / "summary.md").read_text()

@@ -205,6 +205,8 @@ def _repaired_copy(path: Path, tmpdir: Path, cut: list[str]) -> Path:
     page_size = int.from_bytes(data[16:18], "big")
     page_size = 65536 if page_size == 1 else page_size
     pages = len(data) // page_size
+    if pages == 0:  # the header, and not one whole page after it
+        raise LogDamagedError("sqlite3 storage is damaged beyond salvage (not one whole page)", path=path)
     declared = int.from_bytes(data[28:32], "big")
     if declared > pages or len(data) % page_size:
         cut.append(f"file cut short: {pages} whole pages of {max(declared, pages + 1)}")
