@@ -76,3 +76,17 @@ def test_cancel_before_any_job_ends_the_process():
     proc = side._proc
     side.cancel()
     assert proc is not None and proc.poll() is not None
+
+
+def test_run_writes_the_same_outputs_with_and_without_side_processes(tmp_path, monkeypatch):
+    from ddr_replay.pipeline import running, side_process
+
+    log = Path(__file__).resolve().parents[1] / "sample_logs" / "create3_fbl_soft.mcap"
+    monkeypatch.setattr(side_process, "worth_it", lambda: True)  # whatever the machine's load
+    aside = running.run_one(log, tmp_path / "aside", side_processes=True)
+    here = running.run_one(log, tmp_path / "here", side_processes=False)
+    assert aside["files"] == here["files"] and {"recording", "trajectory", "velocity_errors"} <= set(aside["files"])
+    for name in ("trajectory.png", "velocity_errors.png", "fused.parquet", "control.parquet", "metrics.json"):
+        assert (tmp_path / "aside" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
+    assert (tmp_path / "aside" / "replay.rrd").stat().st_size > 0
+    assert set(aside["output_s"]) == set(here["output_s"]) == {"tables", "recording", "figures"}

@@ -278,8 +278,8 @@ def run_one(
     """The whole way for one log into ``out_dir`` (created; the caller checked it may be written).
 
     ``side_processes``: the recording and the figures are written by processes of their own, started
-    now so that they import rerun and matplotlib while this one reads and fuses (where the machine has
-    a second core; ``pipeline.side_process``)."""
+    now so that they import rerun and matplotlib while this one reads and fuses, where the machine has
+    a core to spare (``pipeline.side_process.worth_it``); the outputs are the same either way."""
     from ddr_replay.pipeline.side_process import SideProcess, worth_it
 
     cfg = cfg or RunConfig()

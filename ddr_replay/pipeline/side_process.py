@@ -29,10 +29,17 @@ _ROOT = str(Path(__file__).resolve().parents[2])  # the folder holding the ddr_r
 
 
 def worth_it() -> bool:
-    """Whether a side process can run beside this one: two cores or more, and not a pool's daemon."""
+    """Whether a side process can run beside this one: not a pool's daemon, and a core to spare (two
+    or more, the last minute's load average at least one below their number). On a machine already
+    busy a side process gains nothing and costs its interpreter's start (about 0.3 s of CPU)."""
     import multiprocessing
 
-    return (os.cpu_count() or 1) >= 2 and not multiprocessing.current_process().daemon
+    cores = os.cpu_count() or 1
+    try:
+        busy = os.getloadavg()[0]
+    except OSError:  # (no load average on this system)
+        busy = 0.0
+    return cores >= 2 and busy <= cores - 1 and not multiprocessing.current_process().daemon
 
 
 class SideProcess:
