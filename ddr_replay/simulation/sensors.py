@@ -36,6 +36,22 @@ def quat_yaw(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
+def se2_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a * b for planar poses (x, y, yaw); the yaw is not wrapped."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
+
+
+def reinitialised(vo_map: np.ndarray, pose: np.ndarray, jump) -> np.ndarray:
+    """The visual odometry's map frame after a re-initialisation: the pose it reports jumps by ``jump``
+    (x, y, yaw) and the motion from then on is reported in the new map, rotated with it (a rigid change
+    of frame: adding the yaw jump to the heading alone would report the robot moving sideways)."""
+    target = se2_compose(vo_map, pose) + np.asarray(jump, float)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    inverse = np.array([-(c * pose[0] + s * pose[1]), s * pose[0] - c * pose[1], -pose[2]])
+    return se2_compose(target, inverse)
+
+
 @dataclass(frozen=True)
 class VoFailure:
     """A visual-odometry failure episode: no messages from ``start_s`` to ``end_s`` (feature loss),
@@ -172,6 +188,7 @@ class Sensors:
         self.wheel_left = self.wheel_right = 0.0  # what the encoders see: m/s at the nominal radius
         self.angle_left = self.angle_right = 0.0  # rad, as the encoders count
         self.vo_pose = np.zeros(3)  # visual odometry's own integration of the true motion
+        self.vo_map = np.zeros(3)  # its map frame in odom (x, y, yaw): moved by each re-initialisation
         self.vo_scale = 0.0
         self._true_prev: tuple[float, float, float] | None = None
         self.scan_odometry: ScanOdometry | None = None
@@ -454,12 +471,13 @@ class Sensors:
                 if k not in self.vo_jumped:
                     self.vo_jumped.add(k)
                     self.vo_offset = self.vo_offset + np.asarray(f.jump)  # the map re-initialised elsewhere
+                    self.vo_map = reinitialised(self.vo_map, self.vo_pose, f.jump)
                 if t < f.end_s + f.inflated_s:
                     inflation = f.inflation
         if self.errors is not None:
             sigma = 0.0015
             noise = self.rng["/visual_odom"].normal(0, sigma, 3)
-            pose = self.vo_pose + self.vo_offset + np.array([noise[0], noise[1], 0.5 * noise[2]])
+            pose = se2_compose(self.vo_map, self.vo_pose) + np.array([noise[0], noise[1], 0.5 * noise[2]])
             var = sigma * sigma * inflation
             return self._pose_sample("/visual_odom", stamp, pose, np.diag([var, var, var * 0.25]))
         return self._pose_sensor(

@@ -145,3 +145,32 @@ def test_built_in_rooms_hold_every_presets_path(tmp_path):
                 assert room_for(cfg, controller_for(cfg)) == ROOMS[name]
     with pytest.raises(ConfigError, match="choose one of lab, corridor, cluttered"):
         load_room("kitchen")
+
+
+def test_visual_odometry_reinitialises_rigidly(tmp_path):
+    """After a feature loss the visual odometry's map re-initialises elsewhere: the reported pose jumps
+    by (0.35, -0.25, 0.3), and the motion after it is reported in the new map, rotated with it, so the
+    robot still moves along its heading there (a differential drive does not move sideways)."""
+    from ddr_replay.simulation.sensors import VoFailure
+
+    path = tmp_path / "vo"
+    simulate(SimulationConfig(duration_s=14.0, seed=5, room="lab", vo_failures=(VoFailure(5.0, 8.0),)), path)
+    with open_log(path) as log:
+        vo = log.read("/visual_odom")
+        gt = log.read("/ground_truth")
+    t = (vo.t_ns - gt.t_ns[0]) / 1e9
+    assert not np.any((t > 5.0) & (t < 8.0))  # feature loss: no poses
+    yaw = np.unwrap(2 * np.arctan2(vo.orientation[:, 2], vo.orientation[:, 3]))
+    true_xy = np.column_stack([np.interp(vo.t_ns, gt.t_ns, gt.position[:, i]) for i in (0, 1)])
+    true_yaw = np.interp(vo.t_ns, gt.t_ns, np.unwrap(2 * np.arctan2(gt.orientation[:, 2], gt.orientation[:, 3])))
+    error = np.column_stack([vo.position[:, :2] - true_xy, yaw - true_yaw])
+    before, after = np.flatnonzero(t < 5.0)[-1], np.flatnonzero(t >= 8.0)[0]
+    # the jump, on top of what VO's turn and scale errors add over the 3 s gap (about 1 % of 1 rad, 1 m)
+    assert error[after] - error[before] == pytest.approx([0.35, -0.25, 0.3], abs=0.03)
+    # the direction of each step in the VO's own body frame: along its heading, before and after
+    d = np.diff(vo.position[:, :2], axis=0)
+    along = np.cos(yaw[:-1]) * d[:, 0] + np.sin(yaw[:-1]) * d[:, 1]
+    across = -np.sin(yaw[:-1]) * d[:, 0] + np.cos(yaw[:-1]) * d[:, 1]
+    moving = (t[:-1] > 9.0) & (np.hypot(d[:, 0], d[:, 1]) > 0.005)
+    assert moving.sum() > 50
+    assert abs(np.median(np.arctan2(across[moving], along[moving]))) < 0.05  # a sideways map: about -0.3
