@@ -1,5 +1,7 @@
 """Errors the library raises for bad input; the CLI turns them into a one-line message and exit 2.
 
+A message names the parameter or setting at fault as Python spells it, in backticks
+(`` `time` 'sideways': choose header or log ``); the CLI shows each such name as its flag.
 Anything that is not a ``DdrReplayError`` is a bug and keeps its traceback.
 """
 

@@ -84,7 +84,7 @@ def check_scheduler(address: str) -> None:
     )
     if bad:
         raise UsageError(
-            f"--scheduler {address!r}: not a scheduler address; write tcp://HOST:PORT "
+            f"`scheduler` {address!r}: not a scheduler address; write tcp://HOST:PORT "
             f"(schemes: {', '.join(SCHEMES)}; ports 1-65535)"
         )
 
@@ -93,7 +93,7 @@ def _dask(fn: Callable, tasks: Sequence, done: Callable[[Any], None], scheduler)
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise UsageError("--scheduler needs Dask: pip install 'ddr-replay[dask]'") from None
+        raise UsageError("`scheduler` needs Dask: pip install 'ddr-replay[dask]'") from None
     if isinstance(scheduler, Client):
         client, own = scheduler, False
     else:
@@ -101,7 +101,7 @@ def _dask(fn: Callable, tasks: Sequence, done: Callable[[Any], None], scheduler)
         try:
             client = Client(str(scheduler), timeout=10)
         except (OSError, TimeoutError, ValueError, TypeError) as err:
-            raise UsageError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+            raise UsageError(f"`scheduler` {scheduler}: cannot connect ({err})") from None
         own = True
     try:
         futures = client.map(fn, list(tasks), pure=False)

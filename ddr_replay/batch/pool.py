@@ -35,7 +35,7 @@ class TaskPool:
             try:
                 from distributed import Client
             except ImportError:
-                raise UsageError("--scheduler needs Dask: pip install 'ddr-replay[dask]'") from None
+                raise UsageError("`scheduler` needs Dask: pip install 'ddr-replay[dask]'") from None
             if isinstance(self.scheduler, Client):
                 self._client = self.scheduler
             else:
@@ -43,7 +43,7 @@ class TaskPool:
                 try:
                     self._client = Client(str(self.scheduler), timeout=10)
                 except (OSError, TimeoutError, ValueError, TypeError) as err:
-                    raise UsageError(f"--scheduler {self.scheduler}: cannot connect ({err})") from None
+                    raise UsageError(f"`scheduler` {self.scheduler}: cannot connect ({err})") from None
                 self._own_client = True
             self.description = f"Dask at {self._client.scheduler.address}"
         elif self.workers > 1:

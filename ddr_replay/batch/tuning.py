@@ -74,7 +74,7 @@ def _native_sensor(native: dict, name: str, spec: str) -> dict:
     entries = [s for s in native["ekf"]["sensor"] if s["name"] == name]
     if not entries:
         names = ", ".join(s["name"] for s in native["ekf"]["sensor"])
-        raise UsageError(f"--params {spec!r}: no sensor named {name!r} (sensors: {names})")
+        raise UsageError(f"`params` {spec!r}: no sensor named {name!r} (sensors: {names})")
     return entries[0]
 
 
@@ -85,11 +85,11 @@ def _states(text: str, spec: str) -> tuple[str, ...]:
     for s in states:
         if s not in STATE_NAMES:
             raise UsageError(
-                f"--params {spec!r}: unknown state {s!r}"
+                f"`params` {spec!r}: unknown state {s!r}"
                 + did_you_mean(s, [*STATE_NAMES, *GROUPS], listing="states and groups")
             )
     if len(set(states)) != len(states):
-        raise UsageError(f"--params {spec!r}: a state named twice")
+        raise UsageError(f"`params` {spec!r}: a state named twice")
     return states
 
 
@@ -99,10 +99,10 @@ def _range(text: str, spec: str) -> tuple[float, float]:
         low, high = float(lo), float(hi)
     except ValueError:
         raise UsageError(
-            f"--params {spec!r}: write NAME=LOW:HIGH with two numbers, e.g. process_noise.vx=1e-4:1"
+            f"`params` {spec!r}: write NAME=LOW:HIGH with two numbers, e.g. process_noise.vx=1e-4:1"
         ) from None
     if not sep or not (math.isfinite(low) and math.isfinite(high)) or not 0 < low < high:
-        raise UsageError(f"--params {spec!r}: the range must be 0 < LOW < HIGH (the search is in log scale)")
+        raise UsageError(f"`params` {spec!r}: the range must be 0 < LOW < HIGH (the search is in log scale)")
     return low, high
 
 
@@ -130,7 +130,7 @@ def parse_param(spec: str, native: dict) -> Parameter:
             default = RANGES["rejection_threshold"]
     else:
         raise UsageError(
-            f"--params {spec!r}: write process_noise.STATE[+STATE], initial_covariance.STATE, "
+            f"`params` {spec!r}: write process_noise.STATE[+STATE], initial_covariance.STATE, "
             "sensor.NAME.covariance_scale or sensor.NAME.rejection_threshold (optionally =LOW:HIGH)"
         )
     low, high = _range(rng, spec) if eq else default
@@ -142,7 +142,7 @@ def parse_params(specs: Sequence[str], native: dict) -> list[Parameter]:
     names = [p.name for p in params]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        raise UsageError(f"--params: {dupes[0]} given twice")
+        raise UsageError(f"`params`: {dupes[0]} given twice")
     covered = [
         s
         for p in params
@@ -150,7 +150,7 @@ def parse_params(specs: Sequence[str], native: dict) -> list[Parameter]:
         for s in (f"{p.kind}.{x}" for x in p.states())
     ]
     if len(covered) != len(set(covered)):
-        raise UsageError("--params: a state's process noise (or initial covariance) is in two parameters")
+        raise UsageError("`params`: a state's process noise (or initial covariance) is in two parameters")
     return params
 
 

@@ -265,12 +265,12 @@ def circle_fit(
     ]
     if failed:
         raise ReferenceFitError(
-            f"--reference fit: the {source} is not a circle ({', '.join(failed)}): the fitted circle (centre "
+            f"`reference` fit: the {source} is not a circle ({', '.join(failed)}): the fitted circle (centre "
             f"({fitted.cx:.3f}, {fitted.cy:.3f}), "
             f"r {fitted.r:.3f} m, omega {fitted.omega:.3f} rad/s) leaves an RMS radial residual of {rms:.3f} m "
             f"({rel:.1%} of r), sweeps {revolutions:.2f} revolution"
             + (f", heading {heading:.3f} rad RMS off its tangent" if heading is not None else "")
-            + f"; a fit needs {FIT_RULE}. Give the reference with --reference circle:cx,cy,r,omega, file:PATH or "
+            + f"; a fit needs {FIT_RULE}. Give the reference with `reference` circle:cx,cy,r,omega, file:PATH or "
             "topic:/name"
         )
     return fitted, quality

@@ -70,7 +70,7 @@ def _windows(text: str, spec: str) -> tuple[tuple[float, float], ...]:
         except ValueError:  # "1.2.3"
             ok = False
         if not ok or m is None:
-            raise UsageError(f"--fault {spec!r}: window {part!r} is not START-END in seconds")
+            raise UsageError(f"`faults` {spec!r}: window {part!r} is not START-END in seconds")
         out.append((float(m.group(1)), float(m.group(2))))
     return tuple(out)
 
@@ -84,11 +84,11 @@ def _values(text: str, spec: str) -> tuple[tuple[str, float], ...]:
             name, _, value = item.partition("=")
             name = name.strip()
             if name not in FIELDS:
-                raise UsageError(f"--fault {spec!r}: unknown field {name!r} (fields: {', '.join(FIELDS)})")
+                raise UsageError(f"`faults` {spec!r}: unknown field {name!r} (fields: {', '.join(FIELDS)})")
             out.append((name, float(value)))
         return tuple(out)
     except ValueError:
-        raise UsageError(f"--fault {spec!r}: {text!r} is not a number or FIELD=NUMBER list") from None
+        raise UsageError(f"`faults` {spec!r}: {text!r} is not a number or FIELD=NUMBER list") from None
 
 
 def parse_fault(spec: str) -> Fault:
@@ -97,11 +97,11 @@ def parse_fault(spec: str) -> Fault:
     numbers = [v for _n, v in fault.values] + [fault.factor, fault.at_s, *fault.jump]
     numbers += [t for w in fault.windows for t in w]
     if not all(np.isfinite(numbers)) or any(abs(v) > MAX_MAGNITUDE for v in numbers):
-        raise UsageError(f"--fault {spec!r}: every number must be finite, at most {MAX_MAGNITUDE:g} in magnitude")
+        raise UsageError(f"`faults` {spec!r}: every number must be finite, at most {MAX_MAGNITUDE:g} in magnitude")
     if fault.kind == "noise" and any(v < 0 for _n, v in fault.values):
-        raise UsageError(f"--fault {spec!r}: a noise standard deviation must be >= 0")
+        raise UsageError(f"`faults` {spec!r}: a noise standard deviation must be >= 0")
     if fault.kind == "inflate" and not fault.factor > 0:
-        raise UsageError(f"--fault {spec!r}: the inflation factor must be > 0")
+        raise UsageError(f"`faults` {spec!r}: the inflation factor must be > 0")
     return fault
 
 
@@ -109,7 +109,7 @@ def _parse_fault(spec: str) -> Fault:
     parts = spec.split(":")
     if len(parts) < 3 or parts[1] not in KINDS:
         raise UsageError(
-            f"--fault {spec!r}: write SENSOR:KIND:ARGS with KIND one of {', '.join(KINDS)} (e.g. vo:drop:20-35)"
+            f"`faults` {spec!r}: write SENSOR:KIND:ARGS with KIND one of {', '.join(KINDS)} (e.g. vo:drop:20-35)"
         )
     sensor, kind, args = parts[0], parts[1], ":".join(parts[2:])
     body, _, window = args.partition("@")
@@ -125,7 +125,7 @@ def _parse_fault(spec: str) -> Fault:
         dx, dy, dyaw = (float(v) for v in delta.split(","))
         return Fault(sensor, kind, at_s=float(at), jump=(dx, dy, dyaw), text=spec)
     except ValueError:
-        raise UsageError(f"--fault {spec!r}: arguments do not parse (see `ddr-replay ekf --help`)") from None
+        raise UsageError(f"`faults` {spec!r}: arguments do not parse (see `ddr-replay ekf --help`)") from None
 
 
 def _topic_of(fault: Fault, sensors: dict[str, str], roles: RoleMap, labels: dict[str, str]) -> str:
@@ -141,7 +141,7 @@ def _topic_of(fault: Fault, sensors: dict[str, str], roles: RoleMap, labels: dic
     if topic is not None and topic in sensors.values():
         return topic
     known = ", ".join(sorted(set(sensors) | set(labels) | set(ALIASES)))
-    raise UsageError(f"--fault {fault.text!r}: no fused sensor {name!r} (use one of: {known})")
+    raise UsageError(f"`faults` {fault.text!r}: no fused sensor {name!r} (use one of: {known})")
 
 
 def _in_windows(t_s: np.ndarray, windows: tuple[tuple[float, float], ...]) -> np.ndarray:
@@ -193,13 +193,13 @@ def _perturb(
         amount = np.where(hit, amount, 0.0)
         if name in ("roll", "pitch", "yaw"):
             if not _has_orientation(series):
-                raise UsageError(f"--fault {fault.text!r}: {series.topic} has no orientation")
+                raise UsageError(f"`faults` {fault.text!r}: {series.topic} has no orientation")
             if name != "yaw":
-                raise UsageError(f"--fault {fault.text!r}: orientation faults are on yaw only")
+                raise UsageError(f"`faults` {fault.text!r}: orientation faults are on yaw only")
             yaw_delta += amount
             continue
         if name not in fields:
-            raise UsageError(f"--fault {fault.text!r}: {series.topic} ({series.msgtype}) has no field {name}")
+            raise UsageError(f"`faults` {fault.text!r}: {series.topic} ({series.msgtype}) has no field {name}")
         attr, col = fields[name]
         arr = changes.get(attr, getattr(series, attr).copy())
         arr[:, col] += amount
@@ -227,7 +227,7 @@ def _inflate(series: rec.TimeSeries, factor: float, hit: np.ndarray) -> rec.Time
 
 def _jump(series: rec.TimeSeries, fault: Fault, t_s: np.ndarray) -> rec.TimeSeries:
     if not isinstance(series, rec.OdometrySamples | rec.PoseSamples):
-        raise UsageError(f"--fault {fault.text!r}: {series.topic} carries no pose to jump")
+        raise UsageError(f"`faults` {fault.text!r}: {series.topic} carries no pose to jump")
     after = t_s >= fault.at_s
     dx, dy, dyaw = fault.jump
     c, s = np.cos(dyaw), np.sin(dyaw)

@@ -73,7 +73,7 @@ class Frames:
         except TransformError as err:
             raise EstimationError(
                 f"{why}: no transform from {source} to {target} in the log ({err}); "
-                f'give it with --static-tf "{target} {source} X Y Z ROLL PITCH YAW"'
+                f'give it with `static_tfs` "{target} {source} X Y Z ROLL PITCH YAW"'
             ) from None
         return matrix_from_quaternion(np.asarray(q)[None])[0], np.asarray(t, float)
 

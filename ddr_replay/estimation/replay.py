@@ -484,7 +484,7 @@ def control_inputs(cfg: EkfConfig, commands: rec.TwistSamples, schedule: Schedul
 def check_engine(engine: str) -> None:
     """A ``UsageError`` for an engine that is not one of ``ENGINES``."""
     if engine not in ENGINES:
-        raise UsageError(f"--engine {engine!r}: choose fast or filterpy")
+        raise UsageError(f"`engine` {engine!r}: choose fast or filterpy")
 
 
 def replay_ekf(

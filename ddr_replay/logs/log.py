@@ -282,7 +282,7 @@ class Log:
         Records are immutable, so a second read of the same topic returns the first one's record.
         """
         if time not in TIME_SOURCES:
-            raise UsageError(f"--time {time!r}: choose header or log")
+            raise UsageError(f"`time` {time!r}: choose header or log")
         key = (topic, time, bulk)
         if key not in self._records:
             series = self._read(topic, time=time, bulk=bulk)
@@ -304,7 +304,7 @@ class Log:
         except Exception as err:  # a message that does not decode names the topic
             if not self.options.salvage:
                 raise TopicError(
-                    f"topic {topic}: a message does not decode as {t.msgtype} ({err}); --salvage "
+                    f"topic {topic}: a message does not decode as {t.msgtype} ({err}); `salvage` "
                     "skips such messages one by one",
                     path=self.path,
                 ) from None
@@ -327,7 +327,7 @@ class Log:
         message), decoded as ``read`` decodes them but not kept: one pass over a long log in bounded
         memory. Each window's series is ordered by ``time`` within the window."""
         if time not in TIME_SOURCES:
-            raise UsageError(f"--time {time!r}: choose header or log")
+            raise UsageError(f"`time` {time!r}: choose header or log")
         _n, first, last, _d = self.quick_summary()
         names = [name for name in dict.fromkeys(topics) if not self._require(name).skipped]
         if first is None or last is None or not names:
@@ -467,7 +467,7 @@ class Log:
             self._info = None
             if sum(s.quick_stats()[0] for s in self._storages) == 0:
                 raise LogDamagedError(
-                    f"--salvage recovered no message: {salvaged.path.name}: {salvaged.salvage_note}", path=self.path
+                    f"`salvage` recovered no message: {salvaged.path.name}: {salvaged.salvage_note}", path=self.path
                 ) from err
             log.warning("%s: --salvage %s: %s", self.path, salvaged.path.name, salvaged.salvage_note)
             return fn(salvaged)
@@ -489,14 +489,14 @@ def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:
     if missing:
         result.close()
         raise TopicError(
-            f"--time-offset {missing[0]}: no topic {topic_of(missing[0])} in this log (topics: "
+            f"`time_offsets` {missing[0]}: no topic {topic_of(missing[0])} in this log (topics: "
             f"{', '.join(result.topic_names) or 'none'})",
             path=result.path,
         )
     notes = result.salvage_notes
     if notes and result.quick_summary()[0] == 0:
         result.close()
-        raise LogDamagedError(f"--salvage recovered no message: {'; '.join(notes)}", path=result.path)
+        raise LogDamagedError(f"`salvage` recovered no message: {'; '.join(notes)}", path=result.path)
     for note in notes:
         log.warning("%s: --salvage %s", result.path, note)
     return result

@@ -19,7 +19,7 @@ from ddr_replay.timebase import S
 MAX_OFFSET_S = 10.0  # |offset| above this is not a sensor delay but a clock problem (see clock.py)
 
 
-def parse_offsets(items: Iterable[str], option: str = "--time-offset") -> tuple[tuple[str, float], ...]:
+def parse_offsets(items: Iterable[str], option: str = "`time_offsets`") -> tuple[tuple[str, float], ...]:
     """``["/imu=0.03", ...]`` -> ``(("/imu", 0.03), ...)``; each topic once, finite, |s| <= 10."""
     out: dict[str, float] = {}
     for item in items:

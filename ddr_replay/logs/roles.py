@@ -71,7 +71,7 @@ def parse_role_overrides(items: Iterable[str]) -> dict[str, str]:
         role, sep, topic = item.partition("=")
         role, topic = role.strip(), topic.strip()
         if not sep or not role or not topic:
-            raise UsageError(f"--role {item!r}: write ROLE=TOPIC, e.g. wheel_odom=/odom")
+            raise UsageError(f"`roles` {item!r}: write ROLE=TOPIC, e.g. wheel_odom=/odom")
         check_role(role)
         out[role] = topic
     return out
@@ -109,10 +109,10 @@ def detect_roles(
     for role, topic in overrides.items():
         check_role(role)
         if topic not in topics:
-            raise UsageError(f"--role {role}={topic}: the log has no topic {topic}")
+            raise UsageError(f"`roles` {role}={topic}: the log has no topic {topic}")
         if topics[topic] not in ROLE_TYPES[role]:
             raise UsageError(
-                f"--role {role}={topic}: {topic} is {topics[topic]}, the role takes {', '.join(ROLE_TYPES[role])}"
+                f"`roles` {role}={topic}: {topic} is {topics[topic]}, the role takes {', '.join(ROLE_TYPES[role])}"
             )
         chosen[role], how[role] = topic, "user"
     taken = set(chosen.values())

@@ -69,7 +69,7 @@ def check_distro(distro: str | None) -> str | None:
     d = distro.strip().lower()
     if d not in ROS2_DISTROS + ROS1_DISTROS:
         known = ", ".join(ROS2_DISTROS + ROS1_DISTROS)
-        raise UsageError(f"--distro {distro!r} is not a ROS distribution rosbags knows ({known})")
+        raise UsageError(f"`distro` {distro!r} is not a ROS distribution rosbags knows ({known})")
     return d
 
 
@@ -90,10 +90,10 @@ def load_msg_paths(msg_paths: Sequence[Path]) -> dict[str, tuple[str, str]]:
     for root in msg_paths:
         root = Path(root)
         if not root.is_dir():
-            raise UsageError(f"--msg-path {root}: not a directory")
+            raise UsageError(f"`msg_paths` {root}: not a directory")
         found = _read_msg_dir(root)
         if not found:
-            raise UsageError(f"--msg-path {root}: holds no <package>/msg/<Type>.msg files")
+            raise UsageError(f"`msg_paths` {root}: holds no <package>/msg/<Type>.msg files")
         for name, (text, _path) in found.items():
             types.setdefault(name, (text, f"--msg-path {root}"))
     return types

@@ -50,7 +50,7 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool = False) -> tuple[np.
     if np.count_nonzero(d > np.finfo(float).eps) < m - 1:
         raise UsageError(
             f"alignment needs poses that span at least a line in {m}-D; the {n} associated positions are "
-            "degenerate (a robot that did not move?); drop -a/-s or use --align-origin"
+            "degenerate (a robot that did not move?); drop `align`/`correct_scale` or use `align_origin`"
         )
     S = np.eye(m)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0:
@@ -73,14 +73,14 @@ def align(
     """The estimate moved onto the reference (evo's ``-a``, ``-s``, ``--align_origin``, ``--n_to_align``):
     ``-a`` an SE(3) Umeyama fit, ``-a -s`` Sim(3), ``-s`` alone the scale only."""
     if n_to_align == 0 or n_to_align < -1:
-        raise UsageError(f"--n-to-align {n_to_align}: give a number of poses >= 1 (or -1 for all)")
+        raise UsageError(f"`n_to_align` {n_to_align}: give a number of poses >= 1 (or -1 for all)")
     if origin and (se3 or correct_scale):
-        raise UsageError("--align-origin cannot be combined with -a/--align or -s/--correct-scale")
+        raise UsageError("`align_origin` cannot be combined with `align` or `correct_scale`")
     if len(ref) != len(est):
         raise ValueError("align needs associated trajectories")
     if origin:
         if len(est) == 0:
-            raise UsageError("--align-origin: no associated poses")
+            raise UsageError("`align_origin`: no associated poses")
         T = homogeneous(ref.select(slice(0, 1)))[0] @ se3_inverse(homogeneous(est.select(slice(0, 1)))[0])
         return est.transformed(T[:3, :3], T[:3, 3]), Alignment("origin", T[:3, :3], T[:3, 3], 1.0, 1)
     if not (se3 or correct_scale):

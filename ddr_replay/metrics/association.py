@@ -78,9 +78,9 @@ def associate_nearest(
     ref: PoseTrajectory, est: PoseTrajectory, *, max_diff: float = 0.01, offset: float = 0.0
 ) -> Association:
     if not (np.isfinite(max_diff) and max_diff >= 0):
-        raise UsageError(f"--t-max-diff {max_diff}: give a finite number of seconds >= 0")
+        raise UsageError(f"`t_max_diff` {max_diff}: give a finite number of seconds >= 0")
     if not np.isfinite(offset):
-        raise UsageError(f"--t-offset {offset}: give a finite number of seconds")
+        raise UsageError(f"`t_offset` {offset}: give a finite number of seconds")
     est_longer = len(est) > len(ref)
     if est_longer:
         i_ref, i_est = matching_indices(ref.t_s, est.t_s + offset, max_diff)
@@ -89,7 +89,7 @@ def associate_nearest(
     if i_ref.size == 0:
         raise UsageError(
             f"no poses of {est.name} ({_time_range(est)}) within {max_diff:g} s of {ref.name} "
-            f"({_time_range(ref)}) with time offset {offset:g} s; check --t-max-diff, --t-offset and --time"
+            f"({_time_range(ref)}) with time offset {offset:g} s; check `t_max_diff`, `t_offset` and `time`"
         )
     return Association(
         ref.select(i_ref), est.select(i_est), "nearest", min(len(ref), len(est)), est_index=i_est, ref_index=i_ref
@@ -102,7 +102,7 @@ def associate_interpolated(
     """The reference interpolated at the estimate's stamps (plus ``offset``), never across a gap
     longer than ``max_gap`` seconds."""
     if not (np.isfinite(max_gap) and max_gap > 0):
-        raise UsageError(f"--max-gap {max_gap}: give a finite number of seconds > 0")
+        raise UsageError(f"`max_gap` {max_gap}: give a finite number of seconds > 0")
     order = np.argsort(ref.t_s, kind="stable")
     tr = ref.t_s[order]
     t = est.t_s + offset
@@ -120,7 +120,7 @@ def associate_interpolated(
     if rows.size == 0:
         raise UsageError(
             f"no stamps of {est.name} ({_time_range(est)}) inside {ref.name} ({_time_range(ref)}) "
-            f"without a gap over {max_gap:g} s; check --max-gap, --t-offset and --time"
+            f"without a gap over {max_gap:g} s; check `max_gap`, `t_offset` and `time`"
         )
     if tr.size == 1:
         pos, quat = (

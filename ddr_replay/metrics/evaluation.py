@@ -91,17 +91,17 @@ class Evaluation:
 def _restrict(ref: PoseTrajectory, t_start: float | None, t_end: float | None) -> PoseTrajectory:
     if t_start is None and t_end is None:
         return ref
-    for name, v in (("--t-start", t_start), ("--t-end", t_end)):
+    for name, v in (("`t_start`", t_start), ("`t_end`", t_end)):
         if v is not None and not np.isfinite(v):
             raise UsageError(f"{name} {v}: give a finite stamp in seconds")
     lo = ref.t_s[0] if t_start is None else t_start
     hi = ref.t_s[-1] if t_end is None else t_end
     if lo > hi:
-        raise UsageError(f"--t-start {lo} is after --t-end {hi}")
+        raise UsageError(f"`t_start` {lo} is after `t_end` {hi}")
     keep = (ref.t_s >= lo) & (ref.t_s <= hi)
     if not keep.any():
         raise UsageError(
-            f"no pose of {ref.name} between --t-start {lo} and --t-end {hi} "
+            f"no pose of {ref.name} between `t_start` {lo} and `t_end` {hi} "
             f"(its stamps run from {ref.t_s.min():.6f} to {ref.t_s.max():.6f} s)"
         )
     return ref.select(np.flatnonzero(keep))
@@ -121,7 +121,7 @@ def prepare(
         gap = settings.max_gap if settings.max_gap is not None else default_max_gap(ref, est)
         assoc = associate_interpolated(ref, est, max_gap=gap, offset=settings.t_offset)
     else:
-        raise UsageError(f"--association {settings.association!r}: choose nearest or interpolate")
+        raise UsageError(f"`association` {settings.association!r}: choose nearest or interpolate")
     est_aligned, alignment = align(
         assoc.ref,
         assoc.est,

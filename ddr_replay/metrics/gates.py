@@ -23,7 +23,7 @@ class Gate:
     def failed(self, values: dict[str, float]) -> str | None:
         """A one-line reason when the gate fails, else None."""
         if self.metric not in values:
-            raise UsageError(f"--fail-if {self.text!r}: no metric {self.metric} (metrics: {', '.join(values)})")
+            raise UsageError(f"`fail_if` {self.text!r}: no metric {self.metric} (metrics: {', '.join(values)})")
         actual = values[self.metric]
         if actual is None or not isinstance(actual, int | float) or not math.isfinite(actual):
             # NaN compares false with everything: a gate on it would always pass
@@ -36,13 +36,13 @@ class Gate:
 def parse_gate(text: str) -> Gate:
     m = _GATE.match(text)
     if not m:
-        raise UsageError(f'--fail-if {text!r}: write METRIC OP NUMBER, e.g. "E_x>0.05" (OP: > >= < <= ==)')
+        raise UsageError(f'`fail_if` {text!r}: write METRIC OP NUMBER, e.g. "E_x>0.05" (OP: > >= < <= ==)')
     try:
         bound = float(m.group(3))
     except ValueError:
-        raise UsageError(f"--fail-if {text!r}: {m.group(3)!r} is not a number") from None
+        raise UsageError(f"`fail_if` {text!r}: {m.group(3)!r} is not a number") from None
     if not math.isfinite(bound):
-        raise UsageError(f"--fail-if {text!r}: the bound {m.group(3)!r} must be a finite number")
+        raise UsageError(f"`fail_if` {text!r}: the bound {m.group(3)!r} must be a finite number")
     return Gate(m.group(1), m.group(2), bound, text)
 
 

@@ -79,7 +79,7 @@ class PoseErrors:
 
 def _check_relation(relation: str) -> None:
     if relation not in RELATIONS:
-        raise UsageError(f"--pose-relation {relation!r}: choose one of {', '.join(RELATIONS)}")
+        raise UsageError(f"`pose_relation` {relation!r}: choose one of {', '.join(RELATIONS)}")
 
 
 def _relation_errors(E: np.ndarray, relation: str) -> np.ndarray:
@@ -144,7 +144,7 @@ def _pairs_by_path(traj: PoseTrajectory, delta: float, tol: float, all_pairs: bo
 def _pairs_by_angle(traj: PoseTrajectory, delta: float, tol: float, degrees: bool, all_pairs: bool) -> np.ndarray:
     bound = 180.0 if degrees else np.pi
     if not 0.0 <= delta <= bound:
-        raise UsageError(f"--delta {delta:g}: an angle delta must be within [0, {bound:g}]")
+        raise UsageError(f"`delta` {delta:g}: an angle delta must be within [0, {bound:g}]")
     delta_r, tol_r = (np.deg2rad(delta), np.deg2rad(tol)) if degrees else (delta, tol)
     R = traj.rotations()
     if not all_pairs:
@@ -163,14 +163,14 @@ def rpe_pairs(
 ) -> np.ndarray:
     """(k, 2) pose index pairs ``delta`` apart in ``unit``: frames, metres of path, degrees or radians."""
     if unit not in DELTA_UNITS:
-        raise UsageError(f"--delta-unit {unit!r}: choose f (frames), m (metres), d (degrees) or r (radians)")
+        raise UsageError(f"`delta_unit` {unit!r}: choose f (frames), m (metres), d (degrees) or r (radians)")
     if not (np.isfinite(delta) and delta > 0):
-        raise UsageError(f"--delta {delta}: give a finite number > 0")
+        raise UsageError(f"`delta` {delta}: give a finite number > 0")
     if not (np.isfinite(delta_tol) and delta_tol >= 0):
-        raise UsageError(f"--delta-tol {delta_tol}: give a finite number >= 0")
+        raise UsageError(f"`delta_tol` {delta_tol}: give a finite number >= 0")
     if unit == "f":
         if float(delta) != int(delta):
-            raise UsageError(f"--delta {delta:g}: a delta in frames must be a whole number")
+            raise UsageError(f"`delta` {delta:g}: a delta in frames must be a whole number")
         pairs = _pairs_by_frames(len(traj), int(delta), all_pairs)
     elif unit == "m":
         pairs = _pairs_by_path(traj, delta, delta * delta_tol, all_pairs)
@@ -178,8 +178,8 @@ def rpe_pairs(
         pairs = _pairs_by_angle(traj, delta, delta * delta_tol, unit == "d", all_pairs)
     if pairs.shape[0] == 0:
         raise UsageError(
-            f"--delta {delta:g} ({unit}) gives no pose pairs among {len(traj)} poses; "
-            "try a smaller delta or a larger --delta-tol"
+            f"`delta` {delta:g} ({unit}) gives no pose pairs among {len(traj)} poses; "
+            "try a smaller delta or a larger `delta_tol`"
         )
     return pairs
 

@@ -83,7 +83,7 @@ class PoseTrajectory:
         rotation about the plane's normal by that axis's angle of the static-axes xyz Euler
         decomposition (for ``xy``: the yaw). evo's ``--project_to_plane``."""
         if plane not in PLANES:
-            raise UsageError(f"--project-to-plane {plane!r}: choose xy, xz or yz")
+            raise UsageError(f"`project_to_plane` {plane!r}: choose xy, xz or yz")
         null = {"xy": 2, "xz": 1, "yz": 0}[plane]
         pos = self.position.copy()
         pos[:, null] = 0.0

@@ -23,15 +23,15 @@ def parse_static_tf(text: str) -> tuple[str, str, np.ndarray, np.ndarray]:
 
     parts = text.split()
     if len(parts) != 8:
-        raise UsageError(f'--static-tf {text!r}: write "PARENT CHILD X Y Z ROLL PITCH YAW" (metres, radians)')
+        raise UsageError(f'`static_tfs` {text!r}: write "PARENT CHILD X Y Z ROLL PITCH YAW" (metres, radians)')
     try:
         x, y, z, roll, pitch, yaw = (float(v) for v in parts[2:])
     except ValueError:
-        raise UsageError(f"--static-tf {text!r}: X Y Z ROLL PITCH YAW must be numbers") from None
+        raise UsageError(f"`static_tfs` {text!r}: X Y Z ROLL PITCH YAW must be numbers") from None
     if not all(np.isfinite(v) for v in (x, y, z, roll, pitch, yaw)):
-        raise UsageError(f"--static-tf {text!r}: X Y Z ROLL PITCH YAW must be finite numbers")
+        raise UsageError(f"`static_tfs` {text!r}: X Y Z ROLL PITCH YAW must be finite numbers")
     if parts[0] == parts[1]:
-        raise UsageError(f"--static-tf {text!r}: PARENT and CHILD must be two frames")
+        raise UsageError(f"`static_tfs` {text!r}: PARENT and CHILD must be two frames")
     return parts[0], parts[1], np.array([x, y, z]), geometry.from_rpy(roll, pitch, yaw)
 
 
@@ -41,7 +41,7 @@ def parse_sets(items: Sequence[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise UsageError(f"--set {item!r}: write KEY=VALUE, e.g. --set k1=0.6")
+            raise UsageError(f"`overrides` {item!r}: write KEY=VALUE, e.g. k1=0.6")
         value = value.strip()
         try:
             parsed: object = float(value)

@@ -36,7 +36,7 @@ def parse_reference(text: str):
         try:
             check_reference(ref, "reference")
         except ConfigError as err:
-            raise UsageError(f"--reference {text!r}: {err.message}") from None
+            raise UsageError(f"`reference` {text!r}: {err.message}") from None
     return ref
 
 
@@ -47,7 +47,7 @@ def _parse_reference(text: str):
     try:
         values = [float(v) for v in args.split(",")] if kind in ("circle", "line", "figure8") else []
     except ValueError:
-        raise UsageError(f"--reference {text!r}: the values must be numbers") from None
+        raise UsageError(f"`reference` {text!r}: the values must be numbers") from None
     if kind == "circle" and len(values) in (4, 5):
         return ReferenceConfig(
             kind="circle",
@@ -68,7 +68,7 @@ def _parse_reference(text: str):
     if text == "fit":
         return "fit"
     raise UsageError(
-        f"--reference {text!r}: write circle:cx,cy,r,omega, line:x0,y0,heading,speed, "
+        f"`reference` {text!r}: write circle:cx,cy,r,omega, line:x0,y0,heading,speed, "
         "figure8:cx,cy,a,omega, file:PATH, topic:/name or fit"
     )
 
@@ -85,7 +85,7 @@ def controller_config(
     if preset is None and "preset" in scenario and scenario["preset"] not in PRESETS:
         raise ConfigError(
             f"the log's scenario: preset {scenario['preset']!r} is unknown (presets: {', '.join(PRESETS)}); "
-            "choose one with --preset"
+            "choose one with `preset`"
         )
     if "controller" in scenario and scenario["controller"] not in ("fbl", "intelligent"):
         raise ConfigError(
@@ -131,7 +131,7 @@ def controller_config(
         if "preset" in table:
             cfg = controller_preset(str(table.pop("preset")))
         cfg = with_overrides(cfg, table, where=str(path))
-    return with_overrides(cfg, overrides or {}, where="--set")
+    return with_overrides(cfg, overrides or {}, where="`overrides`")
 
 
 @dataclasses.dataclass
@@ -243,9 +243,9 @@ def resimulate_log(
     from ddr_replay.scenario.controller_config import ReferenceConfig
 
     if rate is not None:
-        option(rate, "--rate", low=0, low_open=True)
+        option(rate, "`rate`", low=0, low_open=True)
     for eta in etas or ():
-        option(eta, "--eta", low=0)
+        option(eta, "`eta`", low=0)
     notes: list[str] = []
     scenario = log.scenario
     cfg = controller_config(scenario, preset=preset, config=config, overrides=overrides)
@@ -300,7 +300,7 @@ def resimulate_log(
         hz = rate or cfg.rate_hz
         count = max(0.0, (float(states.t_ns[-1]) - t0) / 1e9) * hz
         if count > MAX_TICKS:  # bound the trace before allocating it
-            name = "--rate" if rate else "rate_hz"
+            name = "`rate`" if rate else "rate_hz"
             span = max(0.0, (float(states.t_ns[-1]) - t0) / 1e9)
             raise UsageError(
                 f"{name} {hz:g}: {count:.3g} ticks over the {span:.1f} s from the controller start, more "

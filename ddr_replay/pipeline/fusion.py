@@ -53,7 +53,7 @@ def ekf(
     log_path = Path(path)
     out = Path(out_dir) if out_dir is not None else None
     if write_log and out is None:
-        raise UsageError("--write-log needs -o DIR for the new log")
+        raise UsageError("`write_log` needs `out_dir` DIR for the new log")
     writing = (
         output_dir(out, inputs=[log_path], force=force, command="ekf", markers=("summary.json",))
         if out is not None
@@ -182,7 +182,7 @@ def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | No
         return run.states(), run
     topic = roles.get(source) if source in STATE_SOURCES else source
     if topic is None:
-        raise UsageError(f"--state {source}: the log has no {source} topic (set it with --role {source}=TOPIC)")
+        raise UsageError(f"`state` {source}: the log has no {source} topic (set it with `roles` {source}=TOPIC)")
     series = log.read(topic)
     if isinstance(series, rec.OdometrySamples):
         return rec.StateSamples(
@@ -208,4 +208,4 @@ def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | No
             v=np.cos(yaw) * vx + np.sin(yaw) * vy,
             omega=np.gradient(yaw, t),
         ), None
-    raise UsageError(f"--state {source}: {topic} is {series.msgtype}; give an Odometry or pose topic")
+    raise UsageError(f"`state` {source}: {topic} is {series.msgtype}; give an Odometry or pose topic")

@@ -149,7 +149,7 @@ def tracking_of(
     from ddr_replay.metrics.windows import steady_state_window
 
     if velocity_error not in ("inner", "feedforward"):
-        raise UsageError(f"--velocity-error {velocity_error!r}: choose inner or feedforward")
+        raise UsageError(f"`velocity_error` {velocity_error!r}: choose inner or feedforward")
     tr = res.trace
     pose, ref = tr.state[:, :3], tr.reference[:, :3]
     # inner: v - v_c, the inner loop's error (the paper's E_v, E_omega); else against the feed-forward v_d, omega_d

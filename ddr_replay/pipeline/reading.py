@@ -83,19 +83,19 @@ def export(
     the log in one pass (``files`` in the summary)."""
     topics = [topic] if isinstance(topic, str) else list(dict.fromkeys(topic))
     if not topics:
-        raise UsageError("--topic: name at least one topic")
+        raise UsageError("`topic`: name at least one topic")
     out = Path(out)
     several = len(topics) > 1
     fmt = (fmt or ("parquet" if several else _format_from_suffix(out))).lower()
     if fmt not in EXPORT_FORMATS:
-        raise UsageError(f"--format {fmt!r}: choose one of {', '.join(EXPORT_FORMATS)}")
+        raise UsageError(f"`fmt` {fmt!r}: choose one of {', '.join(EXPORT_FORMATS)}")
     log_path = Path(path)
     if not several:
         with output_file(out, inputs=[log_path], force=force, command="export"), open_log(log_path, options) as log:
             return _export(log, topics[0], out, fmt, time)
     names = {t: f"{_file_stem(t)}.{'txt' if fmt == 'tum' else fmt}" for t in topics}
     if len(set(names.values())) < len(names):
-        raise UsageError(f"--topic: {', '.join(topics)} would share file names in {out}")
+        raise UsageError(f"`topic`: {', '.join(topics)} would share file names in {out}")
     from ddr_replay.outputs import output_dir
 
     with (

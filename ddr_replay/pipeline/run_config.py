@@ -115,7 +115,8 @@ def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
         try:
             parse_reference(run["reference"])
         except DdrReplayError as err:
-            raise ConfigError(f"run.{err.message.lstrip('-')}", path=path) from None
+            # its messages start with the parameter, `reference`: here the key run.reference
+            raise ConfigError("run.reference" + err.message.removeprefix("`reference`"), path=path) from None
     if doc.get("controller"):
         try:
             with_overrides(

@@ -47,7 +47,7 @@ def laser_mount(
         except TransformError as err:
             raise TransformError(
                 f"the scans are in {frame}, and the log has no transform to {base_frame} ({err}); "
-                f'give it with --static-tf "{base_frame} {frame} X Y Z ROLL PITCH YAW"'
+                f'give it with `static_tfs` "{base_frame} {frame} X Y Z ROLL PITCH YAW"'
             ) from None
     return np.asarray(t, float), np.asarray(q, float)
 
@@ -59,12 +59,12 @@ def pick_scan_topic(log: Log, scan: str | None) -> str:
     if scan is not None:
         if scan not in types:
             raise TopicError(
-                f"--scan {scan}: the log has no such topic (LaserScan topics: "
+                f"`scan` {scan}: the log has no such topic (LaserScan topics: "
                 f"{', '.join(scan_topics(types)) or 'none'})",
                 path=log.path,
             )
         if types[scan] != LASER_SCAN:
-            raise TopicError(f"--scan {scan}: it is {types[scan]}, not {LASER_SCAN}", path=log.path)
+            raise TopicError(f"`scan` {scan}: it is {types[scan]}, not {LASER_SCAN}", path=log.path)
         return scan
     found = scan_topics(types)
     if not found:
@@ -120,9 +120,9 @@ def scan_odom(
     out = Path(out)
     fmt = (fmt or {".csv": "csv", ".parquet": "parquet"}.get(out.suffix.lower(), "tum")).lower()
     if fmt not in SCAN_ODOM_FORMATS:
-        raise UsageError(f"--format {fmt!r}: choose one of {', '.join(SCAN_ODOM_FORMATS)}")
+        raise UsageError(f"`fmt` {fmt!r}: choose one of {', '.join(SCAN_ODOM_FORMATS)}")
     if not topic.startswith("/") or topic.strip() != topic or len(topic) < 2:
-        raise UsageError(f"--topic {topic!r}: a topic name starts with / (e.g. /odom_scan)")
+        raise UsageError(f"`topic` {topic!r}: a topic name starts with / (e.g. /odom_scan)")
     tfs = [parse_static_tf(t) for t in static_tfs]
     log_path = Path(path)
     with contextlib.ExitStack() as stack:
@@ -133,7 +133,7 @@ def scan_odom(
             )
         log = stack.enter_context(open_log(log_path, options))
         if write_log is not None and topic in log.topic_names:
-            raise UsageError(f"--topic {topic}: the log has that topic already; choose another name")
+            raise UsageError(f"`topic` {topic}: the log has that topic already; choose another name")
         result, name = derive(
             log, scan, topic=topic, base_frame=base_frame, world_frame=world_frame, static_tfs=tfs, time_source=time
         )

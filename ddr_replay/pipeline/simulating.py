@@ -40,18 +40,18 @@ def simulate(
     from ddr_replay.simulation.simulator import MAX_DURATION_S
 
     if storage not in STORAGES or storage == "rosbag1":
-        raise UsageError(f"--storage {storage!r}: choose sqlite3, mcap or mcap-file")
+        raise UsageError(f"`storage` {storage!r}: choose sqlite3, mcap or mcap-file")
     failures = []
     for text in vo_failures:
         a, sep, b = text.partition("-")
         try:
             failures.append(VoFailure(float(a), float(b)))
         except ValueError:
-            raise UsageError(f"--vo-failure {text!r}: write START-END in seconds since the log's start") from None
+            raise UsageError(f"`vo_failures` {text!r}: write START-END in seconds since the log's start") from None
         start, end = failures[-1].start_s, failures[-1].end_s
         if not sep or not (0 <= start < end <= MAX_DURATION_S):  # NaN fails every comparison
             raise UsageError(
-                f"--vo-failure {text!r}: write START-END in seconds since the log's start, "
+                f"`vo_failures` {text!r}: write START-END in seconds since the log's start, "
                 f"0 <= START < END <= {MAX_DURATION_S:g}"
             )
     cfg = SimulationConfig(
@@ -85,4 +85,4 @@ def _delays(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
     """``--delay /imu=0.03``: that sensor's header stamps are 0.03 s late (and it publishes that late)."""
     from ddr_replay.logs.offsets import parse_offsets
 
-    return parse_offsets(items, "--delay")
+    return parse_offsets(items, "`delays`")

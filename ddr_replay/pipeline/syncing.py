@@ -114,11 +114,11 @@ def estimate(
     from ddr_replay.checks import option
     from ddr_replay.pipeline.evaluating import parse_tf_source
 
-    option(max_offset, "--max-offset", low=0.01, high=5.0)
+    option(max_offset, "`max_offset`", low=0.01, high=5.0)
     if reference is None:
         reference = log_roles(log, roles=roles).get("wheel_odom")
         if reference is None:
-            raise UsageError("no wheel odometry in this log: name the reference topic with --reference")
+            raise UsageError("no wheel odometry in this log: name the reference topic with `reference`")
     wanted = list(dict.fromkeys(topics)) if topics else [t for t in candidate_topics(log) if t != reference]
     wanted = [t for t in wanted if t != reference]
     tf_specs = {spec: parse_tf_source(spec) for spec in [reference, *wanted]}

@@ -78,7 +78,7 @@ class PreparedLog:
             role_map = log_roles(log, roles=roles)
             gt = truth or role_map.get("ground_truth")
             if gt is not None and gt not in log.topic_names:
-                raise UsageError(f"--truth {gt}: the log {Path(path).name} has no such topic")
+                raise UsageError(f"`truth` {gt}: the log {Path(path).name} has no such topic")
             return PreparedLog(str(path), log, CachedLog(log), role_map, gt, Tracks(log, [gt]))
         except BaseException:
             log.close()

@@ -40,7 +40,7 @@ def _base_config(ekf_config, ekf_preset, first_log, options):
     from ddr_replay.scenario.loader import load_ekf_config
 
     if ekf_config is not None and ekf_preset is not None:
-        raise UsageError("give either --ekf-config FILE or --ekf-preset NAME")
+        raise UsageError("give either `ekf_config` FILE or `ekf_preset` NAME")
     if ekf_config is not None or ekf_preset is not None:
         return load_ekf_config(ekf_config, preset=ekf_preset)
     with open_log(first_log, options) as log:
@@ -100,15 +100,15 @@ def tune(
     from ddr_replay.scenario.native import to_native, with_ekf_changes
 
     if objective is not None and objective not in OBJECTIVES:
-        raise UsageError(f"--objective {objective!r}: choose {', '.join(OBJECTIVES)}")
+        raise UsageError(f"`objective` {objective!r}: choose {', '.join(OBJECTIVES)}")
     if not 1 <= trials <= 100_000:
-        raise UsageError(f"--trials {trials}: from 1 to 100000")
+        raise UsageError(f"`trials` {trials}: from 1 to 100000")
     paths, notes = expand_logs([Path(p) for p in logs])
     held, held_notes = expand_logs([Path(p) for p in holdout]) if holdout else ([], [])
     notes += held_notes
     train_set = {str(Path(p).resolve()) for p in paths}
     if any(str(Path(p).resolve()) in train_set for p in held):
-        raise UsageError("--holdout: a hold-out log is also a training log; hold-out logs are never used to choose")
+        raise UsageError("`holdout`: a hold-out log is also a training log; hold-out logs are never used to choose")
     base_cfg = _base_config(ekf_config, ekf_preset, paths[0], options)
     native = to_native(base_cfg)
     survey = _survey(paths, base_cfg, options, roles, truth)
@@ -118,8 +118,8 @@ def tune(
     if objective in NEEDS_TRUTH and not with_truth:
         missing = next(s["log"] for s in survey if not s["truth"])
         raise UsageError(
-            f"--objective {objective} needs ground truth, and {Path(missing).name} has none: name a pose "
-            "topic with --truth TOPIC, or tune without it: --objective nis (or nll)"
+            f"`objective` {objective} needs ground truth, and {Path(missing).name} has none: name a pose "
+            "topic with `truth` TOPIC, or tune without it: `objective` nis (or nll)"
         )
     sensors = [s["name"] for i, s in enumerate(native["ekf"]["sensor"]) if any(i in v["topics"] for v in survey)]
     if params:
@@ -138,14 +138,14 @@ def tune(
     with output_dir(out, inputs=inputs, force=True, command="tune", markers=("report.md",)):
         if not force and not store_path.exists() and any(not is_ours(e.name) for e in out.iterdir()):
             raise OutputError(
-                "output folder holds something else than a tune; choose another or pass --force", path=out
+                "output folder holds something else than a tune; choose another or pass `force`", path=out
             )
         store = TaskStore(store_path)
         other = sum(1 for r in store.rows.values() if r.get("key") != key)
         if other and not force:
             raise OutputError(
                 f"holds another tune ({other} recorded evaluations with other logs, settings or seed); "
-                "pass --force to tune anew here, or choose another folder",
+                "pass `force` to tune anew here, or choose another folder",
                 path=out,
             )
         start = time.perf_counter()

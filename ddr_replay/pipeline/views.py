@@ -154,7 +154,7 @@ def view(path: str | Path, *, save: str | Path | None = None, force: bool = Fals
         return write_recording(scene(source, **scene_options), out)
     out = Path(save)
     if out.suffix != ".rrd":
-        raise UsageError(f"--save {out}: give a .rrd file name")
+        raise UsageError(f"`save` {out}: give a .rrd file name")
     with output_file(out, inputs=[source], force=force, command="view"):
         return write_recording(scene(source, **scene_options), out)
 
@@ -166,7 +166,7 @@ def figures(
     from ddr_replay.viz.figures import FORMATS, write_figures
 
     if fmt not in FORMATS:
-        raise UsageError(f"--format {fmt!r}: choose png or pdf")
+        raise UsageError(f"`fmt` {fmt!r}: choose png or pdf")
     out = Path(out_dir)
     targets = (f"trajectory.{fmt}", f"velocity_errors.{fmt}")  # other files in the folder are no concern
     with output_dir(out, inputs=paths, force=force, command="figures", targets=targets):

@@ -15,7 +15,7 @@ def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None
     from ddr_replay.scenario.robot_localization import load_robot_localization
 
     if (path is None) == (preset is None):
-        raise UsageError("give either --config FILE or --preset NAME")
+        raise UsageError("give either `config` FILE or `preset` NAME")
     if preset is not None:
         return load_preset(preset)
     assert path is not None  # exactly one of path and preset is given

@@ -173,7 +173,7 @@ def find_node(doc: dict, path: Path, node: str | None = None) -> tuple[str, dict
         return filters[0], nodes[filters[0]]
     if not filters:
         raise _err(path, f"no node holds filter parameters (nodes: {', '.join(nodes)})")
-    raise _err(path, f"several nodes hold filter parameters ({', '.join(filters)}); choose one with --node")
+    raise _err(path, f"several nodes hold filter parameters ({', '.join(filters)}); choose one with `node`")
 
 
 def _bool(params: dict, key: str, default: bool, path: Path) -> bool:

@@ -162,7 +162,7 @@ def load_room(room: str | RoomSpec) -> RoomSpec:
         return ROOMS[room]
     path = Path(room)
     if not path.suffix and not path.exists():
-        raise ConfigError(f"--room {room!r}: choose one of {', '.join(ROOMS)} or give a room file (.yaml)")
+        raise ConfigError(f"`room` {room!r}: choose one of {', '.join(ROOMS)} or give a room file (.yaml)")
     from ddr_replay.yamlio import load_config_file
 
     return room_of_mapping(load_config_file(path), path.stem, where=f"room file {path}")
@@ -179,7 +179,7 @@ def path_distance(segments: np.ndarray, points: np.ndarray) -> float:
     return float(np.sqrt(np.min(np.sum(d * d, axis=2))))
 
 
-def check_fits(spec: RoomSpec, path_xy: np.ndarray, range_max: float, where: str = "--room") -> None:
+def check_fits(spec: RoomSpec, path_xy: np.ndarray, range_max: float, where: str = "`room`") -> None:
     """The path stays ``CLEARANCE`` from every wall and box, and the room encloses its start (every
     direction from it meets a wall within the lidar's range): one-line errors otherwise."""
     segs = spec.room().segments

@@ -76,29 +76,29 @@ class SimulationConfig:
 
     def check(self) -> None:
         if not isinstance(self.preset, str) or self.preset not in ROBOTS:
-            raise UsageError(f"--preset {self.preset!r}: choose one of {', '.join(ROBOTS)}")
+            raise UsageError(f"`preset` {self.preset!r}: choose one of {', '.join(ROBOTS)}")
         if not isinstance(self.controller, str) or self.controller not in CONTROLLERS:
-            raise UsageError(f"--controller {self.controller!r}: choose fbl or intelligent")
+            raise UsageError(f"`controller` {self.controller!r}: choose fbl or intelligent")
         if not isinstance(self.floor, str) or self.floor not in FLOORS:
-            raise UsageError(f"--floor {self.floor!r}: choose one of {', '.join(FLOORS)}")
+            raise UsageError(f"`floor` {self.floor!r}: choose one of {', '.join(FLOORS)}")
         from ddr_replay.checks import option
 
-        option(self.duration_s, "--duration", low=0, low_open=True, high=MAX_DURATION_S)
-        option(self.seed, "--seed", low=0, high=2**63 - 1, integer=True)
+        option(self.duration_s, "`duration_s`", low=0, low_open=True, high=MAX_DURATION_S)
+        option(self.seed, "`seed`", low=0, high=2**63 - 1, integer=True)
         if self.eta is not None:
-            option(self.eta, "--eta", low=0)
+            option(self.eta, "`eta`", low=0)
         if self.controller == "fbl" and self.eta not in (None, 0.0):
-            raise UsageError("--eta applies to the intelligent controller; fbl is eta = 0")
+            raise UsageError("`eta` applies to the intelligent controller; fbl is eta = 0")
         if self.trajectory not in TRAJECTORIES:
-            raise UsageError(f"--trajectory {self.trajectory!r}: choose one of {', '.join(TRAJECTORIES)}")
+            raise UsageError(f"`trajectory` {self.trajectory!r}: choose one of {', '.join(TRAJECTORIES)}")
         rates = Sensors.RATES if self.room is None else Sensors.REALISTIC_RATES
         delayable = [t for t in rates if t != "/ground_truth"]
         for topic, seconds in self.delays:
             if topic not in delayable:
-                raise UsageError(f"--delay {topic}: the simulator's sensor topics are {', '.join(delayable)}")
-            option(seconds, f"--delay {topic}", low=-MAX_DELAY_S, high=MAX_DELAY_S)
+                raise UsageError(f"`delays` {topic}: the simulator's sensor topics are {', '.join(delayable)}")
+            option(seconds, f"`delays` {topic}", low=-MAX_DELAY_S, high=MAX_DELAY_S)
         if self.room is not None and not isinstance(self.room, str | RoomSpec):
-            raise UsageError(f"--room {self.room!r}: one of {', '.join(ROOMS)} or a room file")
+            raise UsageError(f"`room` {self.room!r}: one of {', '.join(ROOMS)} or a room file")
 
 
 def room_for(cfg: SimulationConfig, ctrl: ControllerConfig) -> RoomSpec | None:

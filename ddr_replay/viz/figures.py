@@ -127,7 +127,7 @@ def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
     if fmt not in (*FORMATS, "svg"):
         from ddr_replay.errors import UsageError
 
-        raise UsageError(f"--plot {path}: the suffix picks the format; use .png, .pdf or .svg")
+        raise UsageError(f"`plot` {path}: the suffix picks the format; use .png, .pdf or .svg")
     err = ev.errors
     unit = f" ({err.unit})" if err.unit else ""
     label = f"{err.metric.upper()} {err.relation}{unit}"

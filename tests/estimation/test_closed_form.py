@@ -228,7 +228,7 @@ def test_missing_sensor_transform_is_a_clear_error(tmp_path):
     from ddr_replay.errors import EstimationError
 
     t = np.arange(0, 0.5, 0.1)
-    with pytest.raises(EstimationError, match='--static-tf "base_link imu_link'):
+    with pytest.raises(EstimationError, match='`static_tfs` "base_link imu_link'):
         replay(
             tmp_path, {"/imu": imu_stream(t, wz=0.1, frame="imu_link")}, f"imu0: /imu\nimu0_config: {config(['vyaw'])}"
         )

@@ -120,7 +120,7 @@ def test_node_selection(tmp_path):
         "ekf_global:\n  ros__parameters:\n    odom0: /gps\n    odom0_config: " + config(["x"]) + "\n"
         "tester:\n  ros__parameters:\n    final_x: 1.0\n"
     )
-    with pytest.raises(ConfigError, match=r"several nodes hold filter parameters.*--node"):
+    with pytest.raises(ConfigError, match=r"several nodes hold filter parameters.*`node`"):
         load_robot_localization(path)
     assert load_robot_localization(path, node="ekf_global").sensors[0].topic == "/gps"
     with pytest.raises(ConfigError, match="did you mean ekf_local"):

@@ -127,7 +127,7 @@ def test_figures(tmp_path):
     assert Path(pdf[0]).read_bytes()[:4] == b"%PDF"
     from ddr_replay.errors import OutputError
 
-    with pytest.raises(OutputError, match="--force"):
+    with pytest.raises(OutputError, match="`force`"):
         pipeline.figures([fbl], tmp_path / "figs")
 
 
