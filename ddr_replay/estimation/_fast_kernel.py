@@ -4,7 +4,7 @@ importing this module compiles it, or loads it from numba's on-disk cache."""
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
@@ -12,6 +12,31 @@ import numpy as np
 from ddr_replay.estimation.codes import EVENT_PREDICT, STATUS_EMPTY, STATUS_INITIALIZED, STATUS_REJECTED, STATUS_USED
 
 njit = nb.njit(cache=True, fastmath=False, nogil=True)
+
+
+def lean_cache_load(dispatcher: Any) -> None:
+    """Load ``dispatcher``'s cached machine code without setting up numba's compiler. numba's cache
+    load first refreshes the CPU target: it imports every lowering and typing registry (arrays,
+    random, typed containers, and scipy.linalg for its BLAS check), 0.2-0.5 s of a process, which only
+    compiling needs. Running cached code needs the runtime (NRT) symbols alone. A cache miss still
+    compiles as ever (numba's compiler refreshes the target itself); with caching off, nothing changes."""
+    from numba.core.caching import FunctionCache
+    from numba.core.runtime import rtsys
+
+    if not isinstance(getattr(dispatcher, "_cache", None), FunctionCache):
+        return
+    cache: Any = dispatcher._cache
+    if not hasattr(cache, "_load_overload"):
+        return
+
+    def load_overload(sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)
+        with cache._guard_against_spurious_io_errors():
+            return cache._load_overload(sig, target_context)
+
+    cache.load_overload = load_overload
+
+
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 
@@ -491,3 +516,6 @@ def kernel(
                     out_twist[orow, i, j] = P[6 + i, 6 + j]
             orow += 1
     return initialized, last
+
+
+lean_cache_load(kernel)
