@@ -56,10 +56,8 @@ def info(
         }
         if log.salvage_notes:
             result["salvage"] = log.salvage_notes
-        scenario = log.scenario
-        if scenario is not None:
-            result["scenario"] = scenario
-        result["problems"] = list(log.problems)  # reading the scenario may add one
+        if log.scenario is not None:
+            result["scenario"] = log.scenario
         return result
 
 
