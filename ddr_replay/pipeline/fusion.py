@@ -13,8 +13,9 @@ from ddr_replay.errors import UsageError
 from ddr_replay.estimation.replay import Engine
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.outputs import atomic_path, check_log_target, output_dir, replace_with
+from ddr_replay.outputs import atomic_path, check_log_target, output_dir, replace_with, write_parquet
 from ddr_replay.pipeline.common import log_roles, parse_static_tf
+from ddr_replay.pipeline.csv_text import write_csv
 from ddr_replay.records import TimeSource
 
 
@@ -100,11 +101,10 @@ def ekf(
             summary["salvaged"] = log.salvage_notes
             summary["notes"] += [f"salvaged (read with --salvage): {note}" for note in log.salvage_notes]
         if out is not None:
-            frame = trace.to_dataframe()
-            with atomic_path(out / "fused.parquet") as tmp:
-                frame.to_parquet(tmp, index=False)
+            columns = trace.columns()  # (no pandas: its import is 0.2-0.5 s; run writes fused.parquet so too)
+            write_parquet(columns, out / "fused.parquet")
             with atomic_path(out / "fused.csv") as tmp:
-                frame.to_csv(tmp, index=False)
+                write_csv(columns, tmp)  # the text pandas' to_csv wrote
             with atomic_path(out / "config.json") as tmp:
                 written = run.config.to_json()
                 if salvaged:
