@@ -27,14 +27,21 @@ def _message_decompressor():
     return zstandard.ZstdDecompressor()
 
 
+class DecompressionError(ValueError):
+    """A message's bytes are not a zstd frame (damage): the caller names the topic."""
+
+
 def decompress_message(data: bytes) -> bytes:
-    """One zstd frame of a per-message compressed bag."""
+    """One zstd frame of a per-message compressed bag; :class:`DecompressionError` when it is damaged."""
     import zstandard
 
     try:
         result: bytes = _message_decompressor().decompress(data)
     except zstandard.ZstdError:  # a frame without its content size (streamed): the general reader
-        result = zstd_module().decompress(data)
+        try:
+            result = zstd_module().decompress(data)
+        except Exception as err:  # ZstdError of either module, or EOFError of a cut frame
+            raise DecompressionError(f"{type(err).__name__}: {err}") from None
     return result
 
 

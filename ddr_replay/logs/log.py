@@ -18,7 +18,7 @@ from ddr_replay import records as rec
 from ddr_replay.errors import LogDamagedError, TopicError, UsageError
 from ddr_replay.logs import clock
 from ddr_replay.logs.columns import decode_columns
-from ddr_replay.logs.compression import decompress_message
+from ddr_replay.logs.compression import DecompressionError, decompress_message
 from ddr_replay.logs.extract import TF_TYPE
 from ddr_replay.logs.opening import (
     SCENARIO_KEY,
@@ -142,7 +142,11 @@ class Log:
                 firsts = [(s.first_ns, s.first_raw) for s in sts if s.first_ns is not None]
                 first_ns, first_raw = min(firsts, key=lambda x: x[0]) if firsts else (None, None)
                 lasts = [s.last_ns for s in sts if s.last_ns is not None]
-                first_raw = self._maybe_decompress(first_raw) if first_raw is not None else None
+                if first_raw is not None and self._compressed_messages:
+                    try:
+                        first_raw = decompress_message(first_raw)
+                    except DecompressionError:  # damage: the read says so (or skips it with salvage)
+                        first_raw = None
                 decodable, problem, source = self._check_decodable(topic, first_raw)
                 if decodable and first_raw is not None:
                     stamp_note = self._stamp_note(topic, first_raw, first_ns)
@@ -246,14 +250,14 @@ class Log:
         """Serialized messages of ``topic`` in log-time order (across split files and channels)."""
         t = self._require(topic)
         if topic in self._raw:
-            return self._merge_parts(self._raw.pop(topic))
+            return self._merge_parts(self._raw.pop(topic), topic)
         parts = []
         for i in sorted({i for i, _c in t.channels}):
             keys = [c.key for j, c in t.channels if j == i]
             parts.append(self._call(i, lambda s: s.read(keys)))  # noqa: B023 (called at once)
-        return self._merge_parts([p for p in parts if p.data])
+        return self._merge_parts([p for p in parts if p.data], topic)
 
-    def _merge_parts(self, parts: list[RawMessages]) -> RawMessages:
+    def _merge_parts(self, parts: list[RawMessages], topic: str) -> RawMessages:
         if not parts:
             return RawMessages.empty()
         if len(parts) == 1:
@@ -264,8 +268,32 @@ class Log:
             data = [d for p in parts for d in p.data]
             raw = RawMessages(np.concatenate([p.keys for p in parts])[order], t_all[order], [data[j] for j in order])
         if self._compressed_messages:
-            raw = RawMessages(raw.keys, raw.log_ns, [self._maybe_decompress(d) for d in raw.data])
+            raw = self._decompressed(raw, topic)
         return raw
+
+    def _decompressed(self, raw: RawMessages, topic: str) -> RawMessages:
+        """Per-message compression undone; a message that does not decompress is damage: an error
+        naming the topic, or with salvage left out and counted as an undecodable message."""
+        data, bad = [], []
+        for j, d in enumerate(raw.data):
+            try:
+                data.append(decompress_message(d))
+            except DecompressionError as err:
+                if not self.options.salvage:
+                    raise LogDamagedError(
+                        f"topic {topic}: the message logged at {int(raw.log_ns[j])} ns does not decompress "
+                        f"({err}); `salvage` skips such messages one by one",
+                        path=self.path,
+                    ) from None
+                bad.append(j)
+        if not bad:
+            return RawMessages(raw.keys, raw.log_ns, data)
+        note = f"topic {topic}: {len(bad)} of {len(raw.data)} messages do not decompress; skipped (--salvage)"
+        self._note(note)
+        self.skipped_messages[topic] = self.skipped_messages.get(topic, 0) + len(bad)
+        log.warning("%s: %s", self.path, note)
+        keep = np.setdiff1d(np.arange(len(raw.data)), bad)
+        return RawMessages(raw.keys[keep], raw.log_ns[keep], data)
 
     def messages(self, topic: str) -> Iterator[tuple[int, object]]:
         """(log time, rosbags message object) of every message of ``topic``: for types without records."""
@@ -339,7 +367,9 @@ class Log:
                 return s.read_range(keys, a, a + step)
 
             parts = self._read_topics(names, read)
-            yield {name: self._decode(name, self._merge_parts(p), time=time, bulk=True) for name, p in parts.items()}
+            yield {
+                name: self._decode(name, self._merge_parts(p, name), time=time, bulk=True) for name, p in parts.items()
+            }
 
     def read_many(self, topics: Sequence[str], *, time: str = "header") -> dict[str, rec.TimeSeries]:
         """Several topics on one clock: topics stamped in another clock domain than the majority (or not
@@ -405,7 +435,7 @@ class Log:
             f"({type(err).__name__}); skipped (--salvage)"
         )
         self._note(note)
-        self.skipped_messages[topic] = bad
+        self.skipped_messages[topic] = self.skipped_messages.get(topic, 0) + bad
         log.warning("%s: %s", self.path, note)
         keep = np.asarray(ok, np.int64)
         return RawMessages(raw.keys[keep], raw.log_ns[keep], [raw.data[j] for j in ok])
@@ -471,11 +501,6 @@ class Log:
                 ) from err
             log.warning("%s: --salvage %s: %s", self.path, salvaged.path.name, salvaged.salvage_note)
             return fn(salvaged)
-
-    def _maybe_decompress(self, data: bytes) -> bytes:
-        if not self._compressed_messages:
-            return data
-        return decompress_message(data)
 
 
 def open_log(path: str | Path, options: ReadOptions | None = None) -> Log:

@@ -134,6 +134,31 @@ def test_one_undecodable_message_is_skipped_with_salvage(tmp_path):
         assert any("1 of 30 messages do not decode" in p for p in log.problems)
 
 
+def test_a_message_that_does_not_decompress_is_damage_named_by_topic(tmp_path):
+    """A per-message compressed bag (the sample log's zstd) whose /odom message 8 is not a zstd frame."""
+    import shutil
+
+    folder = tmp_path / "z"
+    shutil.copytree(ROOT / "sample_logs" / "create3_fbl_smooth", folder)
+    db = next(folder.glob("*.db3"))
+    con = sqlite3.connect(db)
+    (topic_id,) = con.execute("SELECT id FROM topics WHERE name = '/odom'").fetchone()
+    (n,) = con.execute("SELECT count(*) FROM messages WHERE topic_id = ?", (topic_id,)).fetchone()
+    (row,) = con.execute(
+        "SELECT id FROM messages WHERE topic_id = ? ORDER BY id LIMIT 1 OFFSET 7", (topic_id,)
+    ).fetchone()
+    con.execute("UPDATE messages SET data = ? WHERE id = ?", (b"\x00not a zstd frame" * 4, row))
+    con.commit()
+    con.close()
+    proc = cli("export", folder, "--topic", "/odom", "-o", tmp_path / "a.csv")
+    one_line_error(proc, "/odom", "does not decompress", "--salvage")
+    assert not (tmp_path / "a.csv").exists()
+    with open_log(folder, ReadOptions(salvage=True)) as log:
+        assert len(log.read("/odom")) == n - 1
+        assert log.skipped_messages == {"/odom": 1}
+        assert any(f"1 of {n} messages do not decompress" in p for p in log.problems)
+
+
 def _mcaps(tmp_path):
     from mcap.writer import Writer
     from mcap_ros2.writer import Writer as Ros2Writer
