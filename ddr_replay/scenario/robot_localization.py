@@ -131,6 +131,36 @@ NO_OFFLINE_MEANING = {
     "_queue_size": "subscriber queue depth (an offline replay sees every message)",
     "_nodelay": "ROS 1 transport option",
 }
+# What the node declares them as: a value it would refuse is refused here too, though unused.
+NO_OFFLINE_MEANING_TYPE = {
+    "transform_time_offset": "seconds",
+    "transform_timeout": "seconds",
+    "history_length": "seconds",
+    "_queue_size": "count",
+    "debug_out_file": "string",
+    "tf_prefix": "string",
+    "filter_type": "string",
+    "qos_overrides": "mapping",
+}
+
+
+def _check_unused_value(params: dict, key: str, kind: str, path: Path) -> None:
+    value = params[key]
+    if kind == "seconds":
+        if _float(params, key, 0.0, path) < 0:
+            raise _err(path, f"{key} must be >= 0 seconds, not {value!r}")
+    elif kind == "count":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise _err(path, f"{key} must be an integer >= 1, not {value!r}")
+    elif kind == "string":
+        _str(params, key, "", path)
+    elif kind == "mapping":
+        if not isinstance(value, dict):
+            raise _err(path, f"{key} must be a mapping, not {value!r}")
+    else:
+        _bool(params, key, False, path)
+
+
 FILTER_HINTS = (
     "odom0",
     "imu0",
@@ -189,10 +219,10 @@ def _float(params: dict, key: str, default: float, path: Path) -> float:
         raise _err(path, f"{key} must be a number, not {value!r}")
     if math.isnan(value) or (math.isinf(value) and not key.endswith("rejection_threshold")):
         raise _err(path, f"{key} must be a finite number, not {value!r}")
-    if (key.endswith(("rejection_threshold", "timeout")) and value < 0) or (
-        key.endswith("rejection_threshold") and value == 0
-    ):
+    if key.endswith("rejection_threshold") and value <= 0:
         raise _err(path, f"{key} must be > 0, not {value!r}")
+    if key.endswith("timeout") and value < 0:
+        raise _err(path, f"{key} must be >= 0, not {value!r}")
     return float(value)
 
 
@@ -263,8 +293,10 @@ def _check_keys(params: dict, path: Path) -> list[str]:
         if key not in valid:
             raise _err(path, f"unknown parameter {key!r}{did_you_mean(key, valid)}")
         m = _SENSOR_KEY.match(key)
-        reason = NO_OFFLINE_MEANING.get(m.group(3) if m else key)
+        name = m.group(3) if m else key
+        reason = NO_OFFLINE_MEANING.get(name)
         if reason:
+            _check_unused_value(params, key, NO_OFFLINE_MEANING_TYPE.get(name, "bool"), path)
             notes.append(f"{key}: read, no offline meaning ({reason})")
     return notes
 

@@ -106,6 +106,25 @@ def test_bad_values(tmp_path):
         load_robot_localization(rl_yaml(tmp_path / "c.yaml", "frequency: 30.0"))
 
 
+@pytest.mark.parametrize(
+    "line, words",
+    [
+        ("odom0_queue_size: -5", "odom0_queue_size must be an integer >= 1"),
+        ("odom0_queue_size: 2.5", "odom0_queue_size must be an integer >= 1"),
+        ("transform_time_offset: .nan", "transform_time_offset must be a finite number"),
+        ("transform_timeout: -1.0", "transform_timeout must be >= 0"),
+        ("publish_tf: 'yes'", "publish_tf must be true or false"),
+        ("print_diagnostics: 1", "print_diagnostics must be true or false"),
+        ("tf_prefix: 5", "tf_prefix must be a string"),
+        ("odom0_nodelay: 3", "odom0_nodelay must be true or false"),
+    ],
+)
+def test_values_without_offline_meaning_are_still_checked(tmp_path, line, words):
+    """robot_localization declares these typed and would refuse such values: so does the reader."""
+    with pytest.raises(ConfigError, match=words):
+        load_robot_localization(rl_yaml(tmp_path / "a.yaml", f"odom0: /odom\nodom0_config: {config(['vx'])}\n{line}"))
+
+
 def test_enumeration_stops_at_the_first_gap(tmp_path):
     body = f"odom0: /odom\nodom0_config: {config(['vx'])}\nodom2: /other\nodom2_config: {config(['vx'])}"
     cfg = load_robot_localization(rl_yaml(tmp_path / "ekf.yaml", body))
