@@ -149,7 +149,7 @@ def whole_processes(folder: Path, runs: int) -> None:
     bag = folder / "test1_like.bag"
     if not bag.exists():
         test1_like(bag)
-    # no -o: the oracle writes nothing either (fused.csv, through pandas, costs seconds of its own)
+    # no -o: the oracle writes nothing either (fused.csv and .parquet cost about 1 s of their own: float text)
     ekf_cmd = [*ddr_replay(), "-q", "ekf", str(bag), "--config", str(bag.with_suffix(".yaml")), "--json"]
     oracle_cmd = [sys.executable, str(Path(__file__).parent / "ekf_oracle.py"), str(bag), "/odom", "/imu/data"]
     before = load()
