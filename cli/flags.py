@@ -12,7 +12,12 @@ from collections.abc import Callable
 _NAME = re.compile(r"`([a-z][a-z0-9_]*)`")
 # Library names that are neither a command's parameter nor its flag spelled in Python: the
 # parameter they are, and how a message writes it.
-_ALIASES = {"overrides": ("set", "--set"), "out_dir": ("output", "-o"), "out": ("output", "-o")}
+_ALIASES = {
+    "overrides": ("set", "--set"),
+    "out_dir": ("output", "-o"),
+    "out": ("output", "-o"),
+    "preset": ("ekf_preset", "--ekf-preset"),  # run, metrics, tune, ...: `ekf` calls it --preset
+}
 
 
 @functools.cache

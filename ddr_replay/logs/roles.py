@@ -79,7 +79,7 @@ def parse_role_overrides(items: Iterable[str]) -> dict[str, str]:
 
 def check_role(role: str) -> None:
     if role not in ROLES:
-        raise UsageError(f"unknown role {role!r}{did_you_mean(role, ROLES, listing='roles')}")
+        raise UsageError(f"`roles` {role!r}: unknown role{did_you_mean(role, ROLES, listing='roles')}")
 
 
 def _words(topic: str) -> set[str]:

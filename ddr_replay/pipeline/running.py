@@ -77,7 +77,15 @@ def ekf_config_of(cfg: RunConfig, scenario: dict | None):
         return load_ekf_config(preset=cfg.ekf_preset)
     named = (scenario or {}).get("ekf", "")
     if isinstance(named, str) and named.startswith("preset "):
-        return load_ekf_config(preset=named.removeprefix("preset "))
+        from ddr_replay.errors import ConfigError
+        from ddr_replay.scenario.presets import PRESETS
+
+        name = named.removeprefix("preset ")
+        if name not in PRESETS:  # the log's word, not an option's
+            raise ConfigError(
+                f"the log's scenario names the EKF preset {name!r}, which is not one of {', '.join(PRESETS)}"
+            )
+        return load_ekf_config(preset=name)
     return load_ekf_config(preset="paper")
 
 

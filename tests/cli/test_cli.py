@@ -70,7 +70,7 @@ def test_info_role_override(log_path):
     [
         (["info", "/no/such/log"], "/no/such/log: no such file or folder"),
         (["info", "{log}", "--distro", "rolling2"], "--distro 'rolling2' is not a ROS distribution"),
-        (["info", "{log}", "--role", "wheel=/odom"], "unknown role 'wheel'"),
+        (["info", "{log}", "--role", "wheel=/odom"], "--role 'wheel': unknown role"),
         (["info", "{log}", "--msg-path", "/no/such/dir"], "--msg-path /no/such/dir: not a directory"),
         (["export", "{log}", "--topic", "/nope", "-o", "{tmp}/x.csv"], "no topic /nope in this log"),
         (["export", "{log}", "--topic", "/cmd_vel", "-o", "{tmp}/x.tum"], "TUM needs poses"),
