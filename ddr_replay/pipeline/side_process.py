@@ -29,17 +29,31 @@ _ROOT = str(Path(__file__).resolve().parents[2])  # the folder holding the ddr_r
 
 
 def worth_it() -> bool:
-    """Whether a side process can run beside this one: not a pool's daemon, and a core to spare (two
-    or more, the last minute's load average at least one below their number). On a machine already
-    busy a side process gains nothing and costs its interpreter's start (about 0.3 s of CPU)."""
+    """Whether a side process can run beside this one: not a pool's daemon, and a core to spare now
+    (two or more usable cores, and fewer other processes running than cores less one). On a machine
+    already busy a side process gains nothing and costs its interpreter's start (about 0.3 s of CPU)."""
     import multiprocessing
 
-    cores = os.cpu_count() or 1
     try:
-        busy = os.getloadavg()[0]
+        cores = len(os.sched_getaffinity(0))  # the cores this process may use (containers, taskset)
+    except AttributeError:
+        cores = os.cpu_count() or 1
+    return cores >= 2 and _others_running() <= cores - 2 and not multiprocessing.current_process().daemon
+
+
+def _others_running() -> float:
+    """Processes running or runnable besides this one, now (/proc/loadavg's fourth field; the last
+    minute's load average where there is no /proc: a benchmark's own back-to-back runs keep that
+    average near 1 on an idle machine, so the instantaneous count is the better signal)."""
+    try:
+        running = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
+        return running - 1  # this process is one of them
+    except (OSError, IndexError, ValueError):
+        pass
+    try:
+        return os.getloadavg()[0]
     except OSError:  # (no load average on this system)
-        busy = 0.0
-    return cores >= 2 and busy <= cores - 1 and not multiprocessing.current_process().daemon
+        return 0.0
 
 
 class SideProcess:
