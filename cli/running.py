@@ -220,8 +220,10 @@ def sweep(
             print(f"best by {summary['rank']}: {jsonio.dumps(best['point'])} ({best['mean']:.4f})", file=sys.stderr)
     if summary["failed"]:  # as `run` does: a sweep whose tasks failed is not a success, even under -q
         from cli.errors import fail
+        from cli.flags import as_flags
 
+        first = as_flags(str(summary["first_error"]), sweep)  # the library's names, as this command spells them
         raise fail(
-            f"{summary['failed']} of {summary['tasks']} tasks failed, e.g. {summary['first_error']} (the others' "
+            f"{summary['failed']} of {summary['tasks']} tasks failed, e.g. {first} (the others' "
             f"results are in {output}; --retry-failed runs the failed ones again)"
         )

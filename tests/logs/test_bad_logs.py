@@ -299,7 +299,9 @@ def test_sweep_with_a_salvaged_runs_config_reads_with_salvage(tmp_path):
     assert proc.returncode == 0, proc.stderr
     grid = tmp_path / "grid.yaml"
     grid.write_text("grid:\n  ekf.sensor.vo.enabled: [true]\n")
-    one_line_error(cli("-q", "sweep", bag, "--grid", grid, "-o", tmp_path / "plain", "--workers", "1"), "--salvage")
+    one_line_error(  # sweep has no --salvage: the base run configuration's salvage setting
+        cli("-q", "sweep", bag, "--grid", grid, "-o", tmp_path / "plain", "--workers", "1"), "; salvage reads"
+    )
     proc = cli("sweep", bag, "--grid", grid, "--config", run / "config.json", "-o", tmp_path / "sw", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     assert "Salvaged logs" in (tmp_path / "sw" / "summary.md").read_text()

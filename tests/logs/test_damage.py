@@ -40,7 +40,7 @@ def truncate(path, fraction: float) -> None:
 def test_truncated_file_is_a_clear_error(tmp_path, storage, suffix):
     path = write_create3_log(tmp_path / f"run{suffix}", storage, n=N)
     truncate(path, 0.6)
-    with pytest.raises(LogDamagedError, match=r"damaged or truncated.*--salvage") as err:
+    with pytest.raises(LogDamagedError, match=r"damaged or truncated.*`salvage`") as err:
         pipeline.info(path)
     assert storage_file(path).name in str(err.value)
 

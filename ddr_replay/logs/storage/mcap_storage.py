@@ -34,7 +34,7 @@ _FORMATS = {"ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl"}
 
 def _damaged(path: Path, what: str) -> LogDamagedError:
     return LogDamagedError(
-        f"MCAP file is damaged or truncated ({what}); --salvage reads the messages before the damage",
+        f"MCAP file is damaged or truncated ({what}); `salvage` reads the messages before the damage",
         path=path,
     )
 

@@ -33,7 +33,7 @@ OP_MSG_DATA, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2
 
 def _damaged(path: Path, what: str) -> LogDamagedError:
     return LogDamagedError(
-        f"ROS 1 bag is damaged or truncated ({what}); --salvage reads the messages before the damage",
+        f"ROS 1 bag is damaged or truncated ({what}); `salvage` reads the messages before the damage",
         path=path,
     )
 

@@ -38,7 +38,7 @@ def _connect(path: Path) -> tuple[sqlite3.Connection, tempfile.TemporaryDirector
 
 def _damaged(path: Path, err: Exception | str) -> LogDamagedError:
     return LogDamagedError(
-        f"sqlite3 storage is damaged or truncated ({err}); --salvage reads the messages before the damage",
+        f"sqlite3 storage is damaged or truncated ({err}); `salvage` reads the messages before the damage",
         path=path,
     )
 
