@@ -31,6 +31,12 @@ def die_unless_here(value: int) -> tuple[int, int]:
     return value, os.getpid()
 
 
+def write_then_linger(path: Path, seconds: float) -> None:
+    """Writes its output, then takes its time before answering (as a big recording's last flush)."""
+    write_file(path, "done")
+    time.sleep(seconds)
+
+
 def test_job_runs_in_another_process_and_its_files_are_tracked_here(tmp_path):
     out = tmp_path / "a.txt"
     side = SideProcess(["json"])
@@ -90,3 +96,33 @@ def test_run_writes_the_same_outputs_with_and_without_side_processes(tmp_path, m
         assert (tmp_path / "aside" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
     assert (tmp_path / "aside" / "replay.rrd").stat().st_size > 0
     assert set(aside["output_s"]) == set(here["output_s"]) == {"tables", "recording", "figures"}
+
+
+def test_interrupted_while_waiting_for_the_answer_the_job_is_stopped_and_its_file_removed(tmp_path):
+    """Ctrl-C or SIGTERM while this process waits for the answer: the side process has written its
+    file but not said so. ``cancel`` (what a failed run calls) ends it and removes the file."""
+    import signal
+
+    out = tmp_path / "replay.rrd"
+    side = SideProcess([])
+    side.submit(write_then_linger, out, 30.0, outputs=[out])
+    pid = side._proc.pid
+    deadline = time.monotonic() + 20
+    while not out.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert out.exists()
+
+    def interrupt(_signum, _frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    signal.setitimer(signal.ITIMER_REAL, 0.3)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            side.result()
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+    side.cancel()
+    assert not out.exists()
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)

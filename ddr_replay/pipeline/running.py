@@ -292,12 +292,12 @@ def run_one(
 
     cfg = cfg or RunConfig()
     sides: dict[str, SideProcess] = {}
-    if side_processes and worth_it():
-        if cfg.recording:
-            sides["recording"] = SideProcess(["ddr_replay.viz.recording"])
-        if cfg.figures:
-            sides["figures"] = SideProcess(["ddr_replay.viz.figures"])
-    try:
+    try:  # (started inside: a signal while the second one starts still ends the first)
+        if side_processes and worth_it():
+            if cfg.recording:
+                sides["recording"] = SideProcess(["ddr_replay.viz.recording"])
+            if cfg.figures:
+                sides["figures"] = SideProcess(["ddr_replay.viz.figures"])
         return _run_one(path, out_dir, cfg, options=options, roles=roles, stage=stage, sides=sides)
     finally:
         for side in sides.values():  # a run that failed: they stop, and what they wrote goes
@@ -393,14 +393,15 @@ def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> 
         scene = scene.for_figures()  # the rest of it can go
 
     if sides:  # side by side: the recording and the figures in their processes, the tables here
-        from ddr_replay.viz.figures import write_figures
+        from ddr_replay.viz.figures import FIGURE_STEMS, write_figures
         from ddr_replay.viz.recording import write_recording
 
         assert scene is not None  # made when a recording or figures are asked for
         if "recording" in sides:
-            sides["recording"].submit(write_recording, scene, out / "replay.rrd")
+            sides["recording"].submit(write_recording, scene, out / "replay.rrd", outputs=[out / "replay.rrd"])
         if "figures" in sides:
-            sides["figures"].submit(write_figures, [scene.for_figures()], out, cfg.figure_format)
+            names = [out / f"{stem}.{cfg.figure_format}" for stem in FIGURE_STEMS]
+            sides["figures"].submit(write_figures, [scene.for_figures()], out, cfg.figure_format, outputs=names)
         scene = None
         output_s["tables"] = round(timed(tables_job)(), 4)
         say("writing")

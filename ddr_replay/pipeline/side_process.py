@@ -66,6 +66,7 @@ class SideProcess:
         self._job: tuple[Callable[..., Any], tuple] | None = None
         self._sender: threading.Thread | None = None
         self._send_error: BaseException | None = None
+        self._outputs: list[Path] = []
         try:
             self._proc: subprocess.Popen | None = subprocess.Popen(
                 [sys.executable, "-m", __name__, *preload],
@@ -76,10 +77,13 @@ class SideProcess:
         except OSError:  # no process to be had: the job will run here
             self._proc = None
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> None:
+    def submit(self, fn: Callable[..., Any], *args: Any, outputs: Sequence[Path] = ()) -> None:
         """Hands ``fn(*args)`` over (``fn`` a module-level function); returns at once: a thread
-        writes the pickled job into the pipe while the side process may still be importing."""
+        writes the pickled job into the pipe while the side process may still be importing.
+        ``outputs``: the files the job may write, removed by ``cancel`` when the side process ends
+        without saying what it wrote (interrupted between writing a file and its answer)."""
         self._job = (fn, args)
+        self._outputs = [Path(o) for o in outputs]
         if self._proc is None:
             return
         proc = self._proc
@@ -112,26 +116,35 @@ class SideProcess:
             raise value
         from ddr_replay.outputs import _record
 
-        for path in files:  # this process's written_files removes them if the command fails later
-            _record(path)
+        try:
+            for path in files:  # this process's written_files removes them if the command fails later
+                _record(path)
+        except BaseException:  # interrupted before they were all handed over: they go now
+            for path in {*files, *self._outputs}:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
+            raise
         return value, files, seconds
 
     def _answer(self) -> tuple | None:
-        proc, self._proc = self._proc, None
+        """The job's answer, or None (no side process, or it died without one). The process counts
+        as done with only once the answer is in: interrupted while waiting, ``cancel`` still stops
+        it and removes what it wrote."""
+        proc = self._proc
         if proc is None:
             return None
-        try:
-            if self._sender is not None:
-                self._sender.join()
-            if self._send_error is not None:
-                return None
+        if self._sender is not None:
+            self._sender.join()
+        answer = None
+        if self._send_error is None:
             assert proc.stdout is not None
             try:
-                return pickle.load(proc.stdout)
+                answer = pickle.load(proc.stdout)
             except (EOFError, pickle.UnpicklingError):
-                return None
-        finally:
-            _end(proc, stop=False)
+                answer = None
+        self._proc = None
+        _end(proc, stop=False)
+        return answer
 
     def cancel(self) -> None:
         """Stops the side process as Ctrl-C would (its temporary files go) and removes what its job
@@ -143,11 +156,13 @@ class SideProcess:
         if self._sender is not None:
             self._sender.join()
         if self._job is not None:
+            written: list[Path] = list(self._outputs)  # no answer: whatever of the job's files is there
             with contextlib.suppress(Exception):  # an answer that came anyway
                 assert proc.stdout is not None
-                for path in pickle.load(proc.stdout)[2]:
-                    with contextlib.suppress(OSError):
-                        os.unlink(path)
+                written += [Path(p) for p in pickle.load(proc.stdout)[2]]
+            for path in written:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
         _close_pipes(proc)
 
 

@@ -39,6 +39,9 @@ def _save(fig, path: Path, fmt: str) -> None:
         fig.savefig(tmp, format=fmt)
 
 
+FIGURE_STEMS = ("trajectory", "velocity_errors")  # the files write_figures may write, FMT aside
+
+
 def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") -> list[str]:
     """``trajectory.FMT`` and ``velocity_errors.FMT`` in ``out_dir`` (one column per scene)."""
     out = Path(out_dir)
