@@ -29,10 +29,15 @@ def lean_cache_load(dispatcher: Any) -> None:
     if not hasattr(cache, "_load_overload"):
         return
 
+    numba_load = cache.load_overload
+
     def load_overload(sig: Any, target_context: Any) -> Any:
-        rtsys.initialize(target_context)
-        with cache._guard_against_spurious_io_errors():
-            return cache._load_overload(sig, target_context)
+        try:
+            rtsys.initialize(target_context)
+            with cache._guard_against_spurious_io_errors():
+                return cache._load_overload(sig, target_context)
+        except Exception:  # numba's private names moved (another release): its own load, as ever
+            return numba_load(sig, target_context)
 
     cache.load_overload = load_overload
 
