@@ -27,7 +27,8 @@ BASE = {
 }
 
 # What each layer may import besides itself and BASE. ``pipeline`` wires the stages; ``cli`` sits on
-# it and reaches the stages only through it (``ddr_replay.pipeline`` names their parsers and choices). ``simulation`` is the one stage that uses others: its closed loop runs the controller, the
+# it and reaches the stages only through it (``ddr_replay.pipeline`` names their parsers and
+# choices). ``simulation`` is the one stage that uses others: its closed loop runs the controller, the
 # streaming EKF and (``simulate --room``) the scan odometry of its simulated scans, and writes the log
 # that the chain reads back (logs.messages, logs.writer).
 ALLOWED: dict[str, set[str]] = {
