@@ -16,7 +16,7 @@ _ALIASES = {
     "overrides": ("set", "--set"),
     "out_dir": ("output", "-o"),
     "out": ("output", "-o"),
-    "preset": ("ekf_preset", "--ekf-preset"),  # run, metrics, tune, ...: `ekf` calls it --preset
+    "ekf_preset": ("preset", "--preset"),  # `ekf` calls its EKF preset --preset (run, tune: --ekf-preset)
 }
 
 
@@ -51,6 +51,8 @@ def as_flags(message: str, command: Callable[..., object]) -> str:
 
     def flag(m: re.Match[str]) -> str:
         name = m.group(1)
+        if name in flags:  # the command's own name first: an alias only where the command lacks it
+            return flags[name]
         if name in _ALIASES and _ALIASES[name][0] in flags:
             return _ALIASES[name][1]
         # a plural setting (ReadOptions.msg_paths) is a repeatable flag (--msg-path); a Python name

@@ -120,7 +120,7 @@ REFERENCE_KINDS = ("circle", "line", "figure8", "path")
 
 def controller_preset(name: str) -> ControllerConfig:
     if name not in PRESETS:
-        raise ConfigError(f"unknown controller preset {name!r} (presets: {', '.join(PRESETS)})")
+        raise ConfigError(f"`preset` {name!r}: unknown controller preset (presets: {', '.join(PRESETS)})")
     return PRESETS[name]
 
 

@@ -33,5 +33,5 @@ PRESETS = {"paper": PAPER}
 
 def load_preset(name: str) -> EkfConfig:
     if name not in PRESETS:
-        raise ConfigError(f"`preset` {name!r}: unknown preset (presets: {', '.join(PRESETS)})")
+        raise ConfigError(f"`ekf_preset` {name!r}: unknown EKF preset (presets: {', '.join(PRESETS)})")
     return from_mapping(PRESETS[name], Path(f"preset:{name}"), source=f"preset {name}")

@@ -72,7 +72,7 @@ def test_outputs_and_filtered_log(case):
     ("args", "message"),
     [
         ([], "give either --config FILE or --preset NAME"),
-        (["--preset", "papr"], "--preset 'papr': unknown preset"),
+        (["--preset", "papr"], "--preset 'papr': unknown EKF preset"),
         (["--config", "{cfg}", "--engine", "gpu"], "--engine 'gpu'"),
         (["--config", "{cfg}", "--static-tf", "a b 1 2"], "PARENT CHILD X Y Z ROLL PITCH YAW"),
         (["--config", "{cfg}", "--fault", "odom0:melt:1"], "KIND one of"),

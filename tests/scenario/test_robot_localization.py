@@ -153,5 +153,5 @@ def test_loader_dispatch(tmp_path):
     native.write_text('[ekf]\n[[ekf.sensor]]\nrole = "wheel_odom"\nfuse = ["vx"]\n')
     assert load_ekf_config(native).sensors[0].topic == "role:wheel_odom"
     assert load_ekf_config(preset="paper").two_d_mode is True
-    with pytest.raises(ConfigError, match="unknown preset"):
+    with pytest.raises(ConfigError, match="unknown EKF preset"):
         load_ekf_config(preset="nope")
