@@ -125,6 +125,10 @@ CASES = [
     # an empty value is a mistake, never "the default"
     (["export", "{log}", "--topic", "/odom", "-o", "{tmp}/e.csv", "--format", ""], 2, "--format '': must not be"),
     (["control", "{log}", "--state", "wheel_odom", "--preset", ""], 2, "--preset ''"),
+    (["metrics", "{log}", "--preset", "bogus"], 2, "--preset 'bogus': unknown controller preset"),
+    (["ekf", "{log}", "--preset", "bogus"], 2, "--preset 'bogus': unknown EKF preset"),
+    (["run", "{log}", "--ekf-preset", "bogus", "-o", "{tmp}/ep"], 2, "--ekf-preset 'bogus': unknown EKF preset"),
+    (["info", "{log}", "--role", "bogus=/odom"], 2, "--role 'bogus': unknown role"),
     (["metrics", "{sample}", "--truth", ""], 2, "--truth ''"),
     (["ape", "{tmp}/ok.tum", "{tmp}/ok.tum", "--project-to-plane", " "], 2, "--project-to-plane ' '"),
     # finite but absurd magnitudes overflowed into NaN results with exit 0
