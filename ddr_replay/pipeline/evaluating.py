@@ -15,7 +15,7 @@ from typing import cast
 import numpy as np
 
 from ddr_replay import records as rec
-from ddr_replay.errors import TopicError, UsageError
+from ddr_replay.errors import TopicError, TransformError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
 from ddr_replay.metrics.evaluation import Evaluation, Settings, evaluate_ape, evaluate_rpe
@@ -66,7 +66,10 @@ def tf_chain(
     static = log.transforms(time=time, static_only=True)
     if static is not None and static.topic != topic:
         tf = rec.TransformSamples.concat([tf, static])
-    return TransformBuffer(tf).trajectory(parent, child)
+    try:
+        return TransformBuffer(tf).trajectory(parent, child)
+    except TransformError as err:  # named with the source asked for and the log it was asked of
+        raise TransformError(f"{topic}:{parent}.{child}: {err.message}", path=log.path) from None
 
 
 def _tf_trajectory(log: Log, spec: str, topic: str, parent: str, child: str, time: str) -> PoseTrajectory:

@@ -100,7 +100,7 @@ def test_no_match_is_one_line_naming_both_sources_and_ranges(tf_log):
     [
         (("/truth", "/imu"), "no topic /imu"),
         (("/truth", "/tf:odom"), "TOPIC:PARENT.CHILD"),
-        (("/truth", "/tf:odom.nowhere"), "'nowhere' is not in the TF tree"),
+        (("/truth", "/tf:odom.nowhere"), "/tf:odom.nowhere: frame 'nowhere' is not in the TF tree"),
         (("/truth", "/tf_static:base_footprint.base_link"), "static"),
         (("/truth", "/odom", "-r", "bogus"), "--pose-relation 'bogus'"),
         (("/truth", "/odom", "-a", "--align-origin"), "--align-origin cannot be combined"),
