@@ -274,10 +274,11 @@ class Log:
     def _decompressed(self, raw: RawMessages, topic: str) -> RawMessages:
         """Per-message compression undone; a message that does not decompress is damage: an error
         naming the topic, or with salvage left out and counted as an undecodable message."""
-        data, bad = [], []
+        data, ok = [], []
         for j, d in enumerate(raw.data):
             try:
                 data.append(decompress_message(d))
+                ok.append(j)
             except DecompressionError as err:
                 if not self.options.salvage:
                     raise LogDamagedError(
@@ -285,15 +286,9 @@ class Log:
                         f"({err}); `salvage` skips such messages one by one",
                         path=self.path,
                     ) from None
-                bad.append(j)
-        if not bad:
+        if len(ok) == len(raw.data):
             return RawMessages(raw.keys, raw.log_ns, data)
-        note = f"topic {topic}: {len(bad)} of {len(raw.data)} messages do not decompress; skipped (--salvage)"
-        self._note(note)
-        self.skipped_messages[topic] = self.skipped_messages.get(topic, 0) + len(bad)
-        log.warning("%s: %s", self.path, note)
-        keep = np.setdiff1d(np.arange(len(raw.data)), bad)
-        return RawMessages(raw.keys[keep], raw.log_ns[keep], data)
+        return self._skipped(topic, raw, ok, data, "do not decompress")
 
     def messages(self, topic: str) -> Iterator[tuple[int, object]]:
         """(log time, rosbags message object) of every message of ``topic``: for types without records."""
@@ -429,16 +424,18 @@ class Log:
                 ok.append(j)
             except Exception:  # damaged bytes fail in any way
                 continue
+        what = f"do not decode as {self._require(topic).msgtype} ({type(err).__name__})"
+        return self._skipped(topic, raw, ok, [raw.data[j] for j in ok], what)
+
+    def _skipped(self, topic: str, raw: RawMessages, ok: list[int], data: list[bytes], what: str) -> RawMessages:
+        """--salvage: ``raw`` kept at rows ``ok`` (their bytes ``data``); the others counted and noted."""
         bad = len(raw.data) - len(ok)
-        note = (
-            f"topic {topic}: {bad} of {len(raw.data)} messages do not decode as {self._require(topic).msgtype} "
-            f"({type(err).__name__}); skipped (--salvage)"
-        )
+        note = f"topic {topic}: {bad} of {len(raw.data)} messages {what}; skipped (--salvage)"
         self._note(note)
         self.skipped_messages[topic] = self.skipped_messages.get(topic, 0) + bad
         log.warning("%s: %s", self.path, note)
         keep = np.asarray(ok, np.int64)
-        return RawMessages(raw.keys[keep], raw.log_ns[keep], [raw.data[j] for j in ok])
+        return RawMessages(raw.keys[keep], raw.log_ns[keep], data)
 
     def _check_decodable(self, topic: LogTopic, sample: bytes | None) -> tuple[bool, str | None, str | None]:
         if topic.skipped:
