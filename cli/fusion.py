@@ -11,6 +11,7 @@ from cli.errors import handles_errors
 from cli.options import (
     DistroOpt,
     MsgPathOpt,
+    NoScanOdomOpt,
     RoleOpt,
     SalvageOpt,
     TimeOffsetOpt,
@@ -62,13 +63,7 @@ def ekf(
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
     time_offset: TimeOffsetOpt = None,
-    no_scan_odom: Annotated[
-        bool,
-        typer.Option(
-            "--no-scan-odom",
-            help="Do not derive lidar odometry from a LaserScan topic when the log has no lidar odometry.",
-        ),
-    ] = False,
+    no_scan_odom: NoScanOdomOpt = False,
 ) -> None:
     """Re-run robot_localization's EKF on a log, configured by its own YAML, a native file or a preset."""
     from cli import render

@@ -53,6 +53,14 @@ TimeOffsetOpt = Annotated[
     ),
 ]
 
+NoScanOdomOpt = Annotated[
+    bool,
+    typer.Option(
+        "--no-scan-odom",
+        help="Do not derive lidar odometry from a LaserScan topic when the log has no lidar odometry.",
+    ),
+]
+
 
 def _read_options(distro: str | None, msg_path: list[Path] | None, salvage: bool, time_offset: list[str] | None = None):
     from ddr_replay.pipeline import ReadOptions, check_distro, parse_offsets

@@ -15,6 +15,7 @@ from cli.options import (
     MAX_WORKERS,
     DistroOpt,
     MsgPathOpt,
+    NoScanOdomOpt,
     RoleOpt,
     SalvageOpt,
     State,
@@ -70,13 +71,7 @@ def run(
             "report.md shows the table.",
         ),
     ] = False,
-    no_scan_odom: Annotated[
-        bool,
-        typer.Option(
-            "--no-scan-odom",
-            help="Do not derive lidar odometry from a LaserScan topic when the log has no lidar odometry.",
-        ),
-    ] = False,
+    no_scan_odom: NoScanOdomOpt = False,
 ) -> None:
     """The whole way: read, EKF, controller re-simulation, metrics, recording, figures, report.md."""
     import dataclasses
