@@ -51,6 +51,14 @@ def scan_odom(
     time: Annotated[
         str, typer.Option("--time", help="Order and stamp by header (the scan's stamp) or log (receive) time.")
     ] = "header",
+    map_scans: Annotated[
+        int,
+        typer.Option(
+            "--map-scans",
+            help="Register against the last N scans only (1: scan-to-scan, as RF2O; 0: the local map of every "
+            "scan within range, KISS-ICP's).",
+        ),
+    ] = 0,
     force: Annotated[bool, typer.Option("--force", help="Replace the outputs if they exist.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False,
     distro: DistroOpt = None,
@@ -73,6 +81,7 @@ def scan_odom(
         world_frame=world_frame,
         static_tfs=static_tf or [],
         time=time,
+        map_scans=map_scans,
         force=force,
         options=_read_options(distro, msg_path, salvage),
     )

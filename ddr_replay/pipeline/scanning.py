@@ -109,6 +109,7 @@ def scan_odom(
     world_frame: str = "odom",
     static_tfs: Sequence[str] = (),
     time: str = "header",
+    map_scans: int = 0,
     force: bool = False,
     options: ReadOptions | None = None,
 ) -> dict:
@@ -123,6 +124,8 @@ def scan_odom(
         raise UsageError(f"`fmt` {fmt!r}: choose one of {', '.join(SCAN_ODOM_FORMATS)}")
     if not topic.startswith("/") or topic.strip() != topic or len(topic) < 2:
         raise UsageError(f"`topic` {topic!r}: a topic name starts with / (e.g. /odom_scan)")
+    if isinstance(map_scans, bool) or not isinstance(map_scans, int) or not 0 <= map_scans <= 1000:
+        raise UsageError(f"`map_scans` {map_scans!r}: a whole number of scans, 0 (the local map) to 1000")
     tfs = [parse_static_tf(t) for t in static_tfs]
     log_path = Path(path)
     with contextlib.ExitStack() as stack:
@@ -134,8 +137,17 @@ def scan_odom(
         log = stack.enter_context(open_log(log_path, options))
         if write_log is not None and topic in log.topic_names:
             raise UsageError(f"`topic` {topic}: the log has that topic already; choose another name")
+        from ddr_replay.scan_odometry import ScanOdometryConfig
+
         result, name = derive(
-            log, scan, topic=topic, base_frame=base_frame, world_frame=world_frame, static_tfs=tfs, time_source=time
+            log,
+            scan,
+            topic=topic,
+            base_frame=base_frame,
+            world_frame=world_frame,
+            static_tfs=tfs,
+            time_source=time,
+            config=ScanOdometryConfig(map_scans=map_scans),
         )
         odo = result.odometry
         with atomic_path(out) as tmp:

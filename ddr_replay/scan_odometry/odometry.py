@@ -14,6 +14,7 @@ pose with the registration's covariance, body-frame twist from consecutive poses
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import time
@@ -24,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from ddr_replay import geometry
 from ddr_replay import records as rec
+from ddr_replay.errors import ConfigError
 from ddr_replay.geometry import wrap_angle
 from ddr_replay.scan_odometry.points import all_scan_points, deskew, valid_beams, voxel_downsample, voxel_keys
 from ddr_replay.scan_odometry.registration import UNCONSTRAINED_VAR, Match, register, rotation
@@ -50,6 +52,30 @@ class ScanOdometryConfig:
     # undo the motion during a scan (beam times from time_increment), at the last velocity: off, it made
     # drive_square worse
     deskew: bool = False
+    # the local map holds the last this many scans (0: every scan within max_range, KISS-ICP's map);
+    # 1 registers each scan to the one before (scan-to-scan, as RF2O): drifts with distance and turns
+    map_scans: int = 0
+
+    @classmethod
+    def from_mapping(cls, values: dict, where: str) -> ScanOdometryConfig:
+        """The configuration a (possibly untrusted) mapping spells: each value checked (ConfigError)."""
+        from ddr_replay.checks import flag, number
+
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        out: dict = {}
+        for key, value in values.items():
+            if key not in known:
+                raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
+            name = f"{where} {key}"
+            if key == "deskew":
+                out[key] = flag(value, name)
+            elif value is None and key in ("voxel", "max_range", "min_sigma"):
+                out[key] = None
+            elif known[key].type == "int":
+                out[key] = int(number(value, name, low=0 if key == "map_scans" else 1, high=100_000, integer=True))
+            else:
+                out[key] = number(value, name, low=0, low_open=True, high=1000)
+        return cls(**out)
 
 
 @dataclass
@@ -87,15 +113,21 @@ def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class LocalMap:
-    """Points in voxels of ``voxel`` metres, at most ``per_voxel`` each; a KD-tree rebuilt on change."""
+    """Points in voxels of ``voxel`` metres, at most ``per_voxel`` each; a KD-tree rebuilt on change.
+    With ``scans`` > 0 only the last that many scans' points (a sliding window of scans)."""
 
-    def __init__(self, voxel: float, per_voxel: int, max_range: float) -> None:
+    def __init__(self, voxel: float, per_voxel: int, max_range: float, scans: int = 0) -> None:
         self.voxel, self.per_voxel, self.max_range = voxel, per_voxel, max_range
         self.points = np.zeros((0, 2))
         self.tree: cKDTree | None = None
+        self._window: collections.deque[np.ndarray] | None = collections.deque(maxlen=scans) if scans else None
 
     def add(self, world_points: np.ndarray, centre: np.ndarray) -> None:
-        pts = np.vstack([self.points, world_points])
+        if self._window is not None:
+            self._window.append(world_points)
+            pts = np.vstack(self._window)
+        else:
+            pts = np.vstack([self.points, world_points])
         keep = np.sum((pts - centre) ** 2, axis=1) <= self.max_range**2
         pts = pts[keep]
         keys = voxel_keys(pts, self.voxel)
@@ -121,7 +153,7 @@ class ScanOdometry:
 
     def __post_init__(self) -> None:
         c = self.config
-        self.map = LocalMap(self.voxel, c.points_per_voxel, self.max_range)
+        self.map = LocalMap(self.voxel, c.points_per_voxel, self.max_range, c.map_scans)
         self.threshold = _Threshold(
             c.initial_sigma, c.min_sigma if c.min_sigma is not None else self.voxel, c.min_motion
         )

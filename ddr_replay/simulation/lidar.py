@@ -53,6 +53,7 @@ class LidarModel:
     mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, yaw of the laser in the base frame
     upside_down: bool = False  # mounted rolled by pi: beam angles run clockwise seen from above
     quantum: float = 0.0  # m: ranges rounded to multiples of this (0: not rounded)
+    intensities: bool = True  # False: an empty intensities array (LaserScan's "no intensities")
     extra: dict = field(default_factory=dict)
 
     @property

@@ -26,7 +26,7 @@ from ddr_replay.simulation.plant import PlantState
 from ddr_replay.simulation.robots import RobotParams
 
 if TYPE_CHECKING:
-    from ddr_replay.scan_odometry.odometry import ScanOdometry
+    from ddr_replay.scan_odometry.odometry import ScanOdometry, ScanOdometryConfig
     from ddr_replay.scan_odometry.registration import Match
 
 BIG = 1e6  # variance of what a message does not measure (REP 105 style)
@@ -82,6 +82,15 @@ LIDAR = LidarModel(
     quantum=1.0 / 1024.0,
 )
 LIDAR_HEIGHT = 0.15
+
+
+def rf2o_like(lidar: LidarModel = LIDAR) -> ScanOdometryConfig:
+    """The realistic suite's /odom_rf2o: each scan registered to the one before, as RF2O does (a map of
+    the room would localise the lidar to millimetres, which no scan-to-scan odometry does: it drifts
+    with distance and turns, about 1 % of the distance here)."""
+    from ddr_replay.scan_odometry.odometry import ScanOdometryConfig
+
+    return ScanOdometryConfig(max_range=lidar.range_max, map_scans=1)
 
 
 @dataclass(frozen=True)
@@ -159,6 +168,7 @@ class Sensors:
         room: Room | None = None,
         errors: ErrorModel | None = None,
         lidar: LidarModel = LIDAR,
+        scan_odometry: ScanOdometryConfig | None = None,
     ) -> None:
         self.robot = robot
         # the realistic sensor suite (a room): scans, scan odometry, drifting wheel and visual odometry
@@ -194,12 +204,11 @@ class Sensors:
         self.scan_odometry: ScanOdometry | None = None
         self._last_match: Match | None = None  # the registration of the last scan, for /odom_rf2o
         if room is not None:
-            from ddr_replay.scan_odometry.odometry import ScanOdometry, ScanOdometryConfig, default_voxel
+            from ddr_replay.scan_odometry.odometry import ScanOdometry, default_voxel
 
-            # the scan odometry's local map: KISS-ICP's, over the lidar's range (in a room: the whole room)
-            self.scan_odometry = ScanOdometry(
-                ScanOdometryConfig(max_range=lidar.range_max), default_voxel(lidar.range_max), lidar.range_max
-            )
+            config = scan_odometry or rf2o_like(lidar)
+            voxel = config.voxel or default_voxel(lidar.range_max)
+            self.scan_odometry = ScanOdometry(config, voxel, config.max_range or lidar.range_max)
 
     @classmethod
     def realistic_rates(cls, lidar: LidarModel = LIDAR) -> dict[str, tuple[float, float]]:
@@ -435,13 +444,20 @@ class Sensors:
             return None
         m = self.lidar
         ranges = scan_ranges(self.room.segments, (s.x, s.y, s.theta), m, self.rng["/scan"])
-        j = np.flatnonzero(np.isfinite(ranges) & (ranges >= m.range_min) & (ranges < m.range_max))
-        r = ranges[j].astype(float)
+        # the points as a reader of the message gets them (its float32 fields), so that the log's
+        # scans registered again give /odom_rf2o to the bit: scan to scan, a micrometre moves points
+        # across voxels, and the difference grows into millimetres
+        f32 = np.float32
+        r32 = ranges.astype(f32)
+        j = np.flatnonzero(np.isfinite(r32) & (r32 >= f32(m.range_min)) & (r32 < f32(m.range_max)))
+        r = r32[j].astype(float)
         sign = -1.0 if m.upside_down else 1.0
-        a = m.mount[2] + sign * (m.angle_min + j * m.angle_increment)
+        a = m.mount[2] + sign * (float(f32(m.angle_min)) + j * float(f32(m.angle_increment)))
         points = np.column_stack([m.mount[0] + r * np.cos(a), m.mount[1] + r * np.sin(a)])
         self._last_match = self.scan_odometry.add(stamp, points)
-        intensities = np.where(np.isfinite(ranges), 47.0, 0.0).astype(np.float32)
+        intensities = (
+            np.where(np.isfinite(ranges), 47.0, 0.0).astype(np.float32) if m.intensities else np.zeros(0, np.float32)
+        )
         return Sample(
             "/scan",
             "sensor_msgs/msg/LaserScan",

@@ -15,6 +15,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,9 +42,13 @@ from ddr_replay.simulation.sensors import (
     VoFailure,
     message_of,
     records_of,
+    rf2o_like,
     static_transforms,
 )
 from ddr_replay.transforms import TransformBuffer
+
+if TYPE_CHECKING:
+    from ddr_replay.scan_odometry import ScanOdometryConfig
 
 START_NS = 1_767_225_600_000_000_000  # 2026-01-01 00:00:00 UTC: every simulated log starts here
 PHYSICS_DT_MS = 1.0
@@ -73,6 +78,8 @@ class SimulationConfig:
     room: str | RoomSpec | None = None
     lidar: LidarModel | None = None  # the suite's lidar (None: sensors.LIDAR); a log's scenario sets it
     errors: ErrorModel | None = None  # the suite's error model (None: sensors.ERRORS); likewise
+    # the suite's /odom_rf2o registration (None: sensors.rf2o_like, scan-to-scan); likewise
+    scan_odometry: ScanOdometryConfig | None = None
 
     def check(self) -> None:
         if not isinstance(self.preset, str) or self.preset not in ROBOTS:
@@ -128,6 +135,10 @@ def _sensor_models(scenario: dict) -> dict:
             out["lidar"] = LidarModel(**lidar)
         if isinstance(models.get("errors"), dict):
             out["errors"] = ErrorModel(**models["errors"])
+        if isinstance(models.get("scan_odometry"), dict):
+            from ddr_replay.scan_odometry import ScanOdometryConfig
+
+            out["scan_odometry"] = ScanOdometryConfig.from_mapping(models["scan_odometry"], "the log's scan_odometry")
     except (TypeError, ValueError) as err:
         raise ConfigError(f"the log's sensor_models: {err}") from None
     return out
@@ -223,6 +234,7 @@ def _realistic_scenario(cfg: SimulationConfig, room: RoomSpec) -> dict:
             "lidar": {k: v for k, v in dataclasses.asdict(lidar).items() if k != "extra"},
             "lidar_height": LIDAR_HEIGHT,
             "errors": dataclasses.asdict(cfg.errors or ERRORS),
+            "scan_odometry": dataclasses.asdict(cfg.scan_odometry or rf2o_like(lidar)),
         },
     }
 
@@ -261,6 +273,7 @@ def simulate(
         room=None if room is None else room.room(),
         errors=cfg.errors,
         lidar=lidar,
+        scan_odometry=cfg.scan_odometry,
     )
     tfs = static_transforms(lidar if room is not None else None)
     ekf_cfg = load_preset("paper")

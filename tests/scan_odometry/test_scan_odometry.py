@@ -18,7 +18,7 @@ from ddr_replay.logs.messages import MessageFactory
 from ddr_replay.logs.scans import read_scans
 from ddr_replay.logs.typesys import writer_typestore
 from ddr_replay.logs.writer import LogWriter
-from ddr_replay.scan_odometry import scan_odometry
+from ddr_replay.scan_odometry import ScanOdometryConfig, scan_odometry
 from ddr_replay.scan_odometry.odometry import between
 from ddr_replay.simulation.lidar import LidarModel, scan_messages, simulate_scans
 from tests.scan_odometry.rooms import relative, room, scans_of, trajectory
@@ -63,6 +63,19 @@ def test_loop_ape_within_half_a_percent_of_the_distance():
     pos, _yaw = errors(res, t_ns, poses)
     distance = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
     assert np.sqrt(np.mean(pos**2)) <= 0.005 * distance
+
+
+def test_scan_to_scan_drifts_where_the_local_map_does_not():
+    # map_scans=1 registers each scan to the one before (RF2O's way): errors add up along the path,
+    # about half a percent of the distance here, where the local map holds them to millimetres
+    t_ns, poses, scans = scans_of("loop", 40)
+    mapped = scan_odometry(scans)
+    chained = scan_odometry(scans, config=ScanOdometryConfig(map_scans=1))
+    distance = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
+    rmse = [float(np.sqrt(np.mean(errors(r, t_ns, poses)[0] ** 2))) for r in (mapped, chained)]
+    assert chained.matched == mapped.matched == len(scans) - 1
+    assert rmse[1] > 5 * rmse[0]
+    assert 0.001 * distance < rmse[1] < 0.02 * distance
 
 
 def test_corridor_covariance_is_large_along_the_corridor():
@@ -188,6 +201,9 @@ def test_cli_errors_exit_2(tmp_path):
     assert runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--scan", "/nope"]).exit_code == 2
     assert runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--scan", "/odom"]).exit_code == 2
     assert runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--format", "xml"]).exit_code == 2
+    for bad in ("-1", "1001", "1.5"):
+        r = runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out), "--map-scans", bad])
+        assert r.exit_code == 2 and "--map-scans" in r.output
     missing_tf = runner.invoke(app, ["scan-odom", str(tmp_path / "log"), "-o", str(out)])
     assert missing_tf.exit_code == 2 and "--static-tf" in missing_tf.output
     given = runner.invoke(

@@ -51,20 +51,28 @@ def test_scan_at_the_rplidars_rate_with_noise_and_dropouts(lab):
 
 def test_lidar_odometry_is_the_scan_odometry_of_the_scans(lab):
     from ddr_replay.pipeline.scanning import derive
+    from ddr_replay.scan_odometry import ScanOdometryConfig
 
     with open_log(lab) as log:
         scans = read_scans(log, "/scan")
         rf2o = log.read("/odom_rf2o")
         gt = log.read("/ground_truth")
-        offline, _ = derive(log)
+        recorded = log.scenario["sensor_models"]["scan_odometry"]
+        assert recorded["map_scans"] == 1  # RF2O's way: each scan registered to the one before
+        offline, _ = derive(log, config=ScanOdometryConfig.from_mapping(recorded, "scan_odometry"))
+        mapped, _ = derive(log)  # scan-odom's default: KISS-ICP's local map of the whole room
     assert np.isin(rf2o.t_ns, scans.t_ns).all() and len(rf2o) >= len(scans) - 2  # stamped as its scan
-    # the log's scans registered again (offline, from the log alone) give the same track
+    # the log's scans registered again (offline, from the log alone, as the scenario says) give the same track
     o = offline.odometry
     same = np.isin(o.t_ns, rf2o.t_ns)
     assert np.abs(o.position[same, :2] - rf2o.position[:, :2]).max() < 0.005
-    # and it is close to the truth (a room localises): millimetres to a centimetre or two
+    # scan to scan drifts with distance and turns; against a map of the room the lidar localises
     i = np.searchsorted(gt.t_ns, rf2o.t_ns).clip(0, len(gt) - 1)
-    assert np.abs(rf2o.position[:, :2] - gt.position[i, :2]).max() < 0.05
+    drift = np.abs(rf2o.position[:, :2] - gt.position[i, :2]).max()
+    m = mapped.odometry
+    j = np.searchsorted(gt.t_ns, m.t_ns).clip(0, len(gt) - 1)
+    localised = np.abs(m.position[:, :2] - gt.position[j, :2]).max()
+    assert localised < 0.02 < drift < 0.2
     cov = rf2o.pose_covariance
     assert np.all(cov[:, 0, 0] >= 1e-6) and np.all(cov[:, 2, 2] == 1e6)
 
