@@ -8,9 +8,11 @@ message of every chunk that is complete.
 from __future__ import annotations
 
 import bz2
+import dataclasses
 import struct
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -38,24 +40,67 @@ def _damaged(path: Path, what: str) -> LogDamagedError:
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class _Chunk:
+    """One chunk: where its data is, how it is compressed, and its messages per connection."""
+
+    pos: int
+    datapos: int
+    datasize: int
+    decompress: Callable[[bytes], bytes]
+    counts: dict[int, int]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Index:
+    """What opening a bag gives: its connections, chunks and time range (rosbags' ``Reader`` terms)."""
+
+    channels: list[Channel]
+    chunks: list[_Chunk]
+    start_ns: int
+    end_ns: int  # one past the last message, as rosbags' end_time
+
+
 class Rosbag1Storage:
     kind = "rosbag1"
 
     def __init__(self, path: Path) -> None:
-        from rosbags.rosbag1 import Reader, ReaderError
-
         self.path = path
         self.salvage_note: str | None = None
         self.custom_data: dict[str, str] = {}
-        self._reader = Reader(path)
+        self._reader: Any = None  # rosbags' Reader, for what the quick index does not take
+        index = None
         try:
-            self._reader.open()
+            self._bio: BinaryIO = path.open("rb")
+        except OSError:
+            pass  # (rosbags' reader words it)
+        else:
+            try:
+                index = _quick_index(self._bio)
+            except Exception:  # anything unusual: rosbags' reader judges it (and words its errors)
+                index = None
+            if index is None:
+                self._bio.close()
+        if index is None:
+            index = self._rosbags_index(path)
+        self.channels = index.channels
+        self._chunks = index.chunks
+        self._range = (index.start_ns, index.end_ns)
+        self._conns = {c.key: c for c in self.channels}
+
+    def _rosbags_index(self, path: Path) -> _Index:
+        from rosbags.rosbag1 import Reader, ReaderError
+
+        self._reader = reader = Reader(path)
+        try:
+            reader.open()
         except ReaderError as err:
             raise _damaged(path, str(err).rstrip(".")) from None
         except (OSError, ValueError, IndexError, KeyError, TypeError, struct.error) as err:
             raise _damaged(path, f"{type(err).__name__}: {err}") from None
-        self._conns = {c.id: c for c in self._reader.connections}
-        self.channels = [
+        assert reader.bio is not None
+        self._bio = reader.bio
+        channels = [
             Channel(
                 c.id,
                 c.topic,
@@ -65,13 +110,22 @@ class Rosbag1Storage:
                 "ros1",
                 c.msgcount,
             )
-            for c in self._reader.connections
+            for c in reader.connections
         ]
+        chunks = [
+            _Chunk(info.pos, c.datapos, c.datasize, c.decompressor, dict(info.connection_counts))
+            for info in reader.chunk_infos
+            for c in (reader.chunks[info.pos],)
+        ]
+        n = int(reader.message_count)
+        return _Index(channels, chunks, int(reader.start_time) if n else 0, int(reader.end_time) if n else 0)
 
     def _iterate(self, keys: Collection[int]):
         from rosbags.rosbag1 import ReaderError
 
-        conns = [self._conns[k] for k in keys if k in self._conns]
+        assert self._reader is not None  # (a bag without chunks: opened by rosbags)
+        by_id = {c.id: c for c in self._reader.connections}
+        conns = [by_id[k] for k in keys if k in by_id]
         if not conns:
             return
         try:
@@ -86,8 +140,8 @@ class Rosbag1Storage:
 
     def quick_stats(self) -> tuple[int, int | None, int | None]:
         """(messages, first and last log time) from the bag's index."""
-        n = int(self._reader.message_count)
-        return (n, int(self._reader.start_time), int(self._reader.end_time) - 1) if n else (0, None, None)
+        n = sum(c.count or 0 for c in self.channels)
+        return (n, self._range[0], self._range[1] - 1) if n else (0, None, None)
 
     def read(self, keys: Collection[int]) -> RawMessages:
         """The messages of ``keys``, chunk by chunk: each chunk that holds one is decompressed once and
@@ -97,27 +151,25 @@ class Rosbag1Storage:
         order = [k for k in dict.fromkeys(keys) if k in self._conns]
         if not order:
             return RawMessages.empty()
-        if not self._reader.chunk_infos:  # (a bag without chunks: rosbags' reader)
+        if not self._chunks:  # (a bag without chunks: rosbags' reader)
             return collect((conn.id, t, data) for conn, t, data in self._iterate(order))
         wanted = set(order)
         k: list[int] = []
         t: list[int] = []
         d: list[bytes] = []
-        bio = self._reader.bio
-        assert bio is not None  # opened in __init__
-        for info in self._reader.chunk_infos:
-            if not any(info.connection_counts.get(c, 0) for c in wanted):
+        bio = self._bio
+        for chunk in self._chunks:
+            if not any(chunk.counts.get(c, 0) for c in wanted):
                 continue
-            chunk = self._reader.chunks[info.pos]
             try:
                 bio.seek(chunk.datapos)
-                raw = chunk.decompressor(bio.read(chunk.datasize))
+                raw = chunk.decompress(bio.read(chunk.datasize))
             except Exception as err:  # the codecs' own errors (bz2, lz4): damaged data
-                raise _damaged(self.path, f"a chunk at byte {info.pos} does not decompress ({err})") from None
+                raise _damaged(self.path, f"a chunk at byte {chunk.pos} does not decompress ({err})") from None
             try:
                 _message_records(raw, wanted, k, t, d)
             except (_Truncated, struct.error, ValueError, KeyError) as err:
-                raise _damaged(self.path, f"a chunk at byte {info.pos}: {err}") from None
+                raise _damaged(self.path, f"a chunk at byte {chunk.pos}: {err}") from None
         keys_a = np.asarray(k, np.int64)
         times = np.asarray(t, np.int64)
         rank = np.zeros(max(order) + 1, np.int64)
@@ -133,7 +185,10 @@ class Rosbag1Storage:
         return range_of(self.read(keys), start_ns, end_ns)
 
     def close(self) -> None:
-        self._reader.close()
+        if self._reader is not None:
+            self._reader.close()
+        else:
+            self._bio.close()
 
 
 class _Truncated(Exception):  # noqa: N818 - a signal to stop reading, not an error
@@ -157,14 +212,127 @@ def _fields(header: bytes) -> dict[str, bytes]:
 
 
 _U32 = struct.Struct("<I").unpack_from
+_U64 = struct.Struct("<Q").unpack_from
 _TIME = struct.Struct("<II").unpack_from
+
+
+def _lz4(data: bytes) -> bytes:
+    from lz4.frame import decompress
+
+    return decompress(data)
+
+
+_CODECS: dict[bytes, Callable[[bytes], bytes]] = {b"none": bytes, b"bz2": bz2.decompress, b"lz4": _lz4}
+
+
+def _header(bio: BinaryIO) -> tuple[dict[str, bytes], int]:
+    """The fields of the record header at the file position, and the length of its data (the
+    position is then at the data)."""
+    (hlen,) = _U32(bio.read(4))
+    fields = _fields(bio.read(hlen))
+    (dlen,) = _U32(bio.read(4))
+    return fields, dlen
+
+
+def _quick_index(bio: BinaryIO) -> _Index | None:
+    """The bag's connections and chunks from its header, the index records at ``index_pos`` and each
+    chunk's own header, as rosbags' ``Reader.open`` has them, without the per-message index records
+    (rosbags parses one per message; the chunks' records are parsed when read instead). None, or an
+    exception, for anything but a plain indexed bag with chunks: rosbags' reader judges those."""
+    if bio.read(len(MAGIC)) != MAGIC:
+        return None
+    fields, _dlen = _header(bio)
+    if fields.get("op") != bytes([OP_BAG_HEADER]) or fields.get("encryptor"):
+        return None
+    (index_pos,) = _U64(fields["index_pos"])
+    (conn_count,) = _U32(fields["conn_count"])
+    (chunk_count,) = _U32(fields["chunk_count"])
+    if index_pos == 0 or chunk_count == 0:
+        return None
+    bio.seek(index_pos)
+    tail = bio.read()
+    channels: dict[int, Channel] = {}
+    infos: list[tuple[int, int, int, dict[int, int]]] = []
+    for rec_fields, data in _records(tail):
+        op = rec_fields.get("op", b"\0")[0]
+        if op == OP_CONNECTION and len(channels) < conn_count:
+            (conn,) = _U32(rec_fields["conn"])
+            header = _fields(data)
+            msgdef = header["message_definition"].decode()
+            if "md5sum" not in header:  # (rosbags requires it)
+                return None
+            channels[conn] = Channel(
+                conn,
+                _normalize_topic(rec_fields["topic"].decode()),
+                normalize_msgtype(header["type"].decode()),
+                msgdef,
+                "msg" if msgdef else "",
+                "ros1",
+                0,
+            )
+        elif op == OP_CHUNK_INFO and len(infos) < chunk_count:
+            if _U32(rec_fields["ver"])[0] != 1:
+                return None
+            (count,) = _U32(rec_fields["count"])
+            sec, nsec = _TIME(rec_fields["start_time"])
+            esec, ensec = _TIME(rec_fields["end_time"])
+            counts = {c: n for c, n in struct.iter_unpack("<II", data[: 8 * count])}
+            start, end = (sec * 1_000_000_000 + nsec, esec * 1_000_000_000 + ensec + 1) if count else (2**63 - 1, 0)
+            infos.append((_U64(rec_fields["chunk_pos"])[0], start, end, counts))
+        else:
+            return None
+    if len(channels) != conn_count or len(infos) != chunk_count:
+        return None
+    chunks = []
+    for pos, _s, _e, counts in infos:
+        bio.seek(pos)
+        fields, size = _header(bio)
+        if fields.get("op") != bytes([OP_CHUNK]) or fields.get("compression") not in _CODECS:
+            return None
+        chunks.append(_Chunk(pos, bio.tell(), size, _CODECS[fields["compression"]], counts))
+    totals = dict.fromkeys(channels, 0)
+    for _p, _s, _e, counts in infos:
+        for conn, n in counts.items():
+            totals[conn] += n  # (a connection the index does not list: KeyError, rosbags judges)
+    listed = [dataclasses.replace(c, count=totals[k]) for k, c in channels.items()]
+    return _Index(listed, chunks, min(i[1] for i in infos), max(i[2] for i in infos))
+
+
+def _normalize_topic(name: str) -> str:
+    """rosbags' topic normalisation: one leading slash kept, empty parts dropped."""
+    return f"{'/' * (name[0] == '/')}{'/'.join(x for x in name.split('/') if x)}"
+
+
+# A message data record's header as rosbags and as ROS's recorder write it (op, conn, time in either
+# order): the whole record head, names and lengths included, in one unpack; other headers take the
+# general walk.
+_MSG_HEAD = struct.Struct("<I8s9sI9sIII")
+_MSG_HEAD_ROS = struct.Struct("<I9sII9sI8sI")
+_OP_FIELD = b"\x04\x00\x00\x00op=\x02"
+_CONN_NAME = b"\x09\x00\x00\x00conn="
+_TIME_NAME = b"\x0d\x00\x00\x00time="
 
 
 def _message_records(raw: bytes, wanted: set[int], keys: list[int], times: list[int], data: list[bytes]) -> None:
     """The message data records of a decompressed chunk whose connection is ``wanted``, appended in
     the chunk's order (connection records, the chunk's other kind, are passed over)."""
     pos, end = 0, len(raw)
+    head, head_ros, size = _MSG_HEAD.unpack_from, _MSG_HEAD_ROS.unpack_from, _MSG_HEAD.size
     while pos < end:
+        if pos + size <= end:
+            hlen, a, b, conn, c, sec, nsec, dlen = head(raw, pos)
+            if hlen != 38 or a != _OP_FIELD or b != _CONN_NAME or c != _TIME_NAME:
+                hlen, c, sec, nsec, b, conn, a, dlen = head_ros(raw, pos)
+            if hlen == 38 and a == _OP_FIELD and b == _CONN_NAME and c == _TIME_NAME:
+                start = pos + size
+                if start + dlen > end:
+                    raise _Truncated("record data cut")
+                if conn in wanted:
+                    keys.append(conn)
+                    times.append(sec * 1_000_000_000 + nsec)
+                    data.append(raw[start : start + dlen])
+                pos = start + dlen
+                continue
         (hlen,) = _U32(raw, pos)
         field, header_end = pos + 4, pos + 4 + hlen
         op = conn = stamp = None
