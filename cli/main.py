@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import logging
 import sys
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any
 
 import typer
 
@@ -22,15 +23,20 @@ from cli.options import (  # noqa: F401  (re-exported: cli.main's names before t
 )
 from ddr_replay import __version__
 
-app = typer.Typer(
-    name="ddr-replay",
-    help="Replay differential-drive robot logs offline: read, fuse, re-simulate, measure, view.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,  # help texts are plain text: "[/LOG]" or "[x]" in one must not be read as markup
-    context_settings={"help_option_names": ["-h", "--help"]},
-)
+
+def _new_app() -> typer.Typer:
+    return typer.Typer(
+        name="ddr-replay",
+        help="Replay differential-drive robot logs offline: read, fuse, re-simulate, measure, view.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        rich_markup_mode=None,  # help texts are plain text: "[/LOG]" or "[x]" in one must not be read as markup
+        context_settings={"help_option_names": ["-h", "--help"]},
+    )
+
+
+app = _new_app()
 
 
 def _version(value: bool) -> None:
@@ -50,7 +56,6 @@ def _configure_logging(quiet: bool, verbose: int) -> None:
     logger.propagate = False
 
 
-@app.callback()
 def _main(
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
@@ -62,6 +67,9 @@ def _main(
 ) -> None:
     State.quiet, State.verbose = quiet, verbose
     _configure_logging(quiet, verbose)
+
+
+app.callback()(_main)
 
 
 from cli import control as _control  # noqa: E402  (each group of commands in its own module)
@@ -78,22 +86,26 @@ from cli.measuring import _gates  # noqa: E402, F401  (re-exported)
 from cli.running import MAX_WORKERS  # noqa: E402, F401  (re-exported)
 from cli.views import _free_port, _serve_until_stopped, serve_url  # noqa: E402, F401  (re-exported)
 
-app.command(name="info")(_reading.info)
-app.command(name="export")(_reading.export)
-app.command(name="ekf")(_fusion.ekf)
-app.command(name="control")(_control.control)
-app.command(name="simulate")(_control.simulate)
-app.command(name="metrics")(_measuring.metrics)
-app.command(name="table")(_measuring.table)
-app.command(name="view")(_views.view)
-app.command(name="figures")(_views.figures)
-app.command(name="run")(_running.run)
-app.command(name="sweep")(_running.sweep)
-app.command(name="ape")(_evaluate.ape)
-app.command(name="rpe")(_evaluate.rpe)
-app.command(name="tune")(_tune.tune)
-app.command(name="scan-odom")(_scan_odom.scan_odom)
-app.command(name="sync")(_sync.sync)
+COMMANDS: dict[str, Callable[..., Any]] = {
+    "info": _reading.info,
+    "export": _reading.export,
+    "ekf": _fusion.ekf,
+    "control": _control.control,
+    "simulate": _control.simulate,
+    "metrics": _measuring.metrics,
+    "table": _measuring.table,
+    "view": _views.view,
+    "figures": _views.figures,
+    "run": _running.run,
+    "sweep": _running.sweep,
+    "ape": _evaluate.ape,
+    "rpe": _evaluate.rpe,
+    "tune": _tune.tune,
+    "scan-odom": _scan_odom.scan_odom,
+    "sync": _sync.sync,
+}
+for _name, _command in COMMANDS.items():
+    app.command(name=_name)(_command)
 
 GLOBAL_FLAGS = {"-q", "--quiet", "-v", "--verbose", "-vv"}
 
@@ -105,12 +117,27 @@ def global_flags_first(args: list[str]) -> list[str]:
     return [a for a in head if a in GLOBAL_FLAGS] + [a for a in head if a not in GLOBAL_FLAGS] + tail
 
 
+def app_for(args: list[str]) -> typer.Typer:
+    """The app that runs ``args`` (global flags first): where they name a command after global flags
+    only, an app of that command alone, else the whole app (help, version, an unknown command). Typer
+    reads every command's signature when it builds the CLI: 30 ms of each process for all 16."""
+    first = next((i for i, a in enumerate(args) if a not in GLOBAL_FLAGS), len(args))
+    name = args[first] if first < len(args) else None
+    if name not in COMMANDS:
+        return app
+    one = _new_app()
+    one.callback()(_main)
+    one.command(name=name)(COMMANDS[name])
+    return one
+
+
 def main() -> None:
     """Console-script entry point."""
     from cli.errors import install_signal_handlers, run_app
 
     install_signal_handlers()
-    run_app(app, global_flags_first(sys.argv[1:]), "ddr-replay")
+    args = global_flags_first(sys.argv[1:])
+    run_app(app_for(args), args, "ddr-replay")
 
 
 if __name__ == "__main__":
