@@ -12,14 +12,12 @@ exact types. Anything else returns None and the caller runs numba as ever (which
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import importlib
 import importlib.machinery
 import importlib.util
+import marshal
 import os
-import pickle
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -29,7 +27,7 @@ import numpy as np
 _HERE = Path(__file__).resolve().parent
 # What the compiled code depends on: the kernel, the codes it compares against, its argument types.
 _SOURCES = ("_fast_kernel.py", "codes.py", "kernel_args.py")
-_FORMAT = 1
+_FORMAT = 2
 _EXTENSIONS = ("_helperlib", "core.runtime._nrt_python", "_dynfunc")
 # The installed files that identify a numba and an llvmlite (a reinstall or upgrade rewrites them).
 _INSTALLED = {
@@ -54,9 +52,7 @@ def _dependencies() -> tuple | None:
     """Everything the image is valid for, or None (numba or llvmlite not installed, NUMBA_* set)."""
     if any(k.startswith("NUMBA_") for k in os.environ):
         return None  # numba's settings (cache dir, CPU, optimisation) change what it compiles
-    sources = hashlib.sha256()
-    for name in _SOURCES:
-        sources.update((_HERE / name).read_bytes())
+    sources = tuple((_HERE / name).read_bytes() for name in _SOURCES)
     files = []
     for package, names in _INSTALLED.items():
         spec = importlib.util.find_spec(package)
@@ -68,7 +64,7 @@ def _dependencies() -> tuple | None:
             if not found:
                 return None
             files += [(str(f), f.stat().st_size, f.stat().st_mtime_ns) for f in found]
-    return (_FORMAT, sys.version, sources.hexdigest(), tuple(files))
+    return (_FORMAT, sys.version, sources, tuple(files))
 
 
 def _llvmlite() -> Any:
@@ -120,13 +116,16 @@ def save(name: str, dispatcher: Any, args: tuple) -> None:
             "module": cres.fndesc.modname,
             "object": object_code,
         }
+        import tempfile
+
         for path in _paths(name):
             with contextlib.suppress(OSError):
                 path.parent.mkdir(parents=True, exist_ok=True)
                 fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
                 try:
+                    os.fchmod(fd, 0o644)  # (a cache as numba's: readable by all)
                     with os.fdopen(fd, "wb") as f:
-                        pickle.dump(image, f, protocol=pickle.HIGHEST_PROTOCOL)
+                        marshal.dump(image, f)  # (plain values only: nothing runs when read)
                     os.replace(tmp, path)
                 finally:
                     with contextlib.suppress(FileNotFoundError):
@@ -153,7 +152,7 @@ def _load(name: str) -> tuple[Callable[..., Any], tuple] | None:
     image = None
     for path in _paths(name):
         with contextlib.suppress(OSError), path.open("rb") as f:
-            image = pickle.load(f)
+            image = marshal.load(f)
             break
     if image is None or image["deps"] != deps or image["host"] != _host():
         return None

@@ -153,6 +153,7 @@ class EkfRun:
     derived: tuple[str, ...] = ()  # topics fused from memory (``extra_series``), not from the log
     covariance: dict[int, dict[tuple[str, str], int]] = field(default_factory=dict)  # prepare.covariance_counts
     _trace: rec.EstimateTrace | None = field(default=None, repr=False)
+    _sums: dict[int, SensorSums] | None = field(default=None, repr=False)
 
     def trace(self) -> rec.EstimateTrace:
         """The state after every fused measurement (or timer prediction)."""
@@ -262,7 +263,12 @@ class EkfRun:
 
     def stat_sums(self) -> dict[int, SensorSums]:
         """The sums behind ``sensor_stats`` (sensor index -> ``SensorSums``): they add up over the
-        batches of a windowed replay."""
+        batches of a windowed replay. Worked out once (the replay's notes and its summary both ask)."""
+        if self._sums is None:
+            self._sums = self._make_sums()
+        return dict(self._sums)
+
+    def _make_sums(self) -> dict[int, SensorSums]:
         m, r = self.measurements, self.result
         sums: dict[int, SensorSums] = {}
         for i, sensor in enumerate(self.config.sensors):
