@@ -480,6 +480,11 @@ def arrow_table(columns: dict) -> Any:
             return pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(bits)])
         if kind in "OU":
             items = values.tolist()
+            constant = _one_text(items)  # one text in every row (a frame id): the buffers below, no loop
+            if constant is not None and len(constant) * n < 2**31:
+                offsets = np.arange(n + 1, dtype=np.int32) * np.int32(len(constant))
+                buffers = [None, pa.py_buffer(offsets), pa.py_buffer(constant * n)]
+                return pa.Array.from_buffers(pa.string(), n, buffers)
             if items and set(map(type, items)) == {str}:  # (an empty object column is pa.array's null type)
                 try:
                     encoded = [s.encode() for s in items]
@@ -493,6 +498,18 @@ def arrow_table(columns: dict) -> Any:
         return pa.array(values)
 
     return pa.Table.from_arrays([array(v) for v in columns.values()], names=list(columns))
+
+
+def _one_text(items: list) -> bytes | None:
+    """The UTF-8 of the one string every item equals (list.count compares by identity first: fast for a
+    column filled with one object), else None."""
+    first = items[0] if items else None
+    if type(first) is not str:
+        return None
+    try:
+        return first.encode() if items.count(first) == len(items) else None
+    except (ValueError, TypeError, UnicodeEncodeError):  # an array among the items; a lone surrogate
+        return None
 
 
 class ParquetRows:

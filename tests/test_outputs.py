@@ -87,3 +87,24 @@ def test_temporary_names_are_ours_only():
     assert is_temp_name(".fused.parquet.k1ll3d00.tmp") and is_temp_name(".sim.ab_cd123.tmp")
     assert not is_temp_name("fused.parquet.k1ll3d00.tmp") and not is_temp_name(".notes.tmp")
     assert not is_temp_name(".fused.parquet.K1LL3D00.tmp")
+
+
+def test_arrow_table_text_columns_are_what_pyarrow_makes_of_them():
+    import pyarrow as pa
+
+    from ddr_replay.outputs import arrow_table
+
+    one = np.empty(1000, dtype=object)
+    one.fill("base_link")  # one object in every row, as the bulk decoder fills a frame id
+    columns = {
+        "one": one,
+        "equal": np.array(["odom"] * 999 + ["od" + "om"], dtype=object),  # equal, not all the same object
+        "accents": np.array(["bâse_lïnk"] * 1000, dtype=object),
+        "mixed": np.array(["a"] * 999 + ["b"], dtype=object),
+        "empty": np.array([""] * 1000, dtype=object),
+    }
+    table = arrow_table(columns)
+    for name, values in columns.items():
+        expected = pa.array(values.tolist())
+        assert table.column(name).combine_chunks().equals(expected), name
+        assert table.column(name).type == pa.string()

@@ -13,11 +13,13 @@ Paths follow the message: ``pose.pose.position.x``, ``pose.covariance`` (an ``(n
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ddr_replay.logs.storage.packed import PackedData, distinct
 from ddr_replay.logs.typesys import Decoder
 
 _PRIMITIVES: dict[str, tuple[str, int]] = {
@@ -175,32 +177,70 @@ def _runs(numbers: list[tuple[str, int, str, tuple[int, ...]]]) -> list[tuple[in
     return runs
 
 
-def _decode_block(block: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:
-    """Columns of ``block`` ((k, size) uint8, every row of the layout's shape)."""
-    k = block.shape[0]
+class _Block:
+    """Messages of one length as a ``(k, size)`` uint8 array."""
+
+    def __init__(self, block: np.ndarray) -> None:
+        self.block = block
+
+    def __len__(self) -> int:
+        return self.block.shape[0]
+
+    def row(self, i: int) -> bytes:
+        return self.block[i].tobytes()
+
+    def span(self, offset: int, width: int) -> np.ndarray:
+        """Bytes ``offset`` to ``offset + width`` of every message, ``(k, width)``."""
+        return self.block[:, offset : offset + width]
+
+    def take(self, rows: np.ndarray) -> _Block:
+        return _Block(self.block[rows])
+
+
+class _Spans(_Block):
+    """Messages of one length where a storage read them (``PackedData``): each span is gathered from
+    the buffers, and no block of the whole messages is made."""
+
+    def __init__(self, packed: PackedData, rows: np.ndarray) -> None:
+        self.packed, self.rows = packed, rows
+
+    def __len__(self) -> int:
+        return self.rows.size
+
+    def row(self, i: int) -> bytes:
+        return self.packed[int(self.rows[i])]
+
+    def span(self, offset: int, width: int) -> np.ndarray:
+        return self.packed.gather(self.rows, offset, width)
+
+    def take(self, rows: np.ndarray) -> _Spans:
+        return _Spans(self.packed, self.rows[rows])
+
+
+def _decode_block(block: _Block, layout: Layout) -> dict[str, np.ndarray]:
+    """Columns of ``block`` (every message of the layout's shape)."""
+    k = len(block)
     cols: dict[str, np.ndarray] = {}
     present = [entry for entry in layout.numbers if entry[3] != (0,)]
-    runs = _runs(present)
-    if runs:
-        flat = block.reshape(-1) if block.flags.c_contiguous else np.ascontiguousarray(block).reshape(-1)
-        for offset, code, members in runs:
-            dtype = np.dtype(code)
-            width = sum(c for _p, _f, c in members)
-            # A (k, width) strided view of the run in every row, copied out row by row.
-            view = np.ndarray(
-                (k, width), dtype=dtype, buffer=flat, offset=offset, strides=(layout.size, dtype.itemsize)
-            )
-            values = view.copy() if dtype.isnative else view.astype(dtype.newbyteorder("="))
-            for path, first, count in members:
-                if path.endswith("\0"):
-                    cols[path[:-1]] = values[:, first]
-                else:
-                    cols[path] = values[:, first : first + count]
+    for offset, code, members in _runs(present):
+        dtype = np.dtype(code)
+        width = sum(c for _p, _f, c in members)
+        # The run's bytes in every message, copied out, then seen as numbers: as bytes, since the
+        # numbers are rarely aligned in a message (CDR aligns from byte 4), and numpy copies unaligned
+        # float64s one at a time, 5x slower.
+        values = np.ascontiguousarray(block.span(offset, width * dtype.itemsize)).view(dtype)
+        if not dtype.isnative:
+            values = values.astype(dtype.newbyteorder("="))
+        for path, first, count in members:
+            if path.endswith("\0"):
+                cols[path[:-1]] = values[:, first]
+            else:
+                cols[path] = values[:, first : first + count]
     for path, _o, code, shape in layout.numbers:
         if shape == (0,):
             cols[path] = np.zeros((k, 0), np.dtype(code).newbyteorder("="))
     for path, offset, length in layout.strings:
-        text = block[:, offset : offset + length]
+        text = block.span(offset, length)
         if k == 0 or length == 0 or bool(np.all(text == text[0])):
             value = text[0].tobytes().decode("utf-8", errors="replace") if k and length else ""
             column = np.empty(k, dtype=object)
@@ -211,37 +251,42 @@ def _decode_block(block: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:
     return {path: cols[path] for path in layout.paths}
 
 
-def decode_bulk(decoder: Decoder, data: list[bytes], *, max_layouts: int = 8) -> tuple[list[Group], np.ndarray]:
+def decode_bulk(decoder: Decoder, data: Sequence[bytes], *, max_layouts: int = 8) -> tuple[list[Group], np.ndarray]:
     """Groups decoded in bulk, and the positions left for one-by-one decoding."""
     n = len(data)
     groups: list[Group] = []
     leftover: list[np.ndarray] = []
     if n == 0:
         return groups, np.zeros(0, np.int64)
-    lengths = np.fromiter(map(len, data), np.int64, n)
-    for size in np.unique(lengths):
+    packed = data if isinstance(data, PackedData) else None  # (then no bytes object per message)
+    lengths = packed.lengths if packed is not None else np.fromiter(map(len, data), np.int64, n)
+    for size in distinct(lengths):
         rows = np.flatnonzero(lengths == size)
-        buf = b"".join(data) if rows.size == n else b"".join([data[i] for i in rows])
-        block = np.frombuffer(buf, np.uint8).reshape(rows.size, int(size))
+        block: _Block
+        if packed is not None:
+            block = _Spans(packed, rows)
+        else:
+            buf = b"".join(data) if rows.size == n else b"".join([data[i] for i in rows.tolist()])
+            block = _Block(np.frombuffer(buf, np.uint8).reshape(rows.size, int(size)))
         todo = np.arange(rows.size)
         for _ in range(max_layouts):
             if todo.size == 0:
                 break
-            sample = block[todo[0]].tobytes()
+            sample = block.row(int(todo[0]))
             layout = plan_layout(decoder, sample)
             if layout is None:
                 break
             whole = todo.size == rows.size  # the common case: no copy of the rows
-            sub = block if whole else block[todo]
+            sub = block if whole else block.take(todo)
             ok = np.ones(todo.size, bool)
             ref = np.frombuffer(sample, np.uint8)
             for off in layout.prefixes:
-                ok &= np.all(sub[:, off : off + 4] == ref[off : off + 4], axis=1)
+                ok &= np.all(sub.span(off, 4) == ref[off : off + 4], axis=1)
             if ok.all():
                 groups.append(Group(rows[todo], _decode_block(sub, layout)))
                 todo = todo[:0]
                 break
-            groups.append(Group(rows[todo[ok]], _decode_block(sub[ok], layout)))
+            groups.append(Group(rows[todo[ok]], _decode_block(sub.take(np.flatnonzero(ok)), layout)))
             todo = todo[~ok]
         if todo.size:
             leftover.append(rows[todo])
@@ -275,7 +320,7 @@ def _flatten_value(value, node: int, desc, typestore, path: str, out: dict[str, 
                 _flatten_value(item, sub_node, sub_desc, typestore, f"{path}[{i}]", out)
 
 
-def decode_one_by_one(decoder: Decoder, data: list[bytes], rows: np.ndarray) -> list[Group]:
+def decode_one_by_one(decoder: Decoder, data: Sequence[bytes], rows: np.ndarray) -> list[Group]:
     """Deserialize with rosbags and flatten; rows with the same paths and shapes form one group."""
     buckets: dict[tuple, list[tuple[int, dict[str, Any]]]] = {}
     for i in rows:
@@ -298,7 +343,7 @@ def decode_one_by_one(decoder: Decoder, data: list[bytes], rows: np.ndarray) -> 
     return groups
 
 
-def decode_columns(decoder: Decoder, data: list[bytes], *, bulk: bool = True) -> list[Group]:
+def decode_columns(decoder: Decoder, data: Sequence[bytes], *, bulk: bool = True) -> list[Group]:
     """All messages of ``data`` as column groups; ``bulk=False`` forces the rosbags path (for tests)."""
     if bulk:
         groups, rest = decode_bulk(decoder, data)

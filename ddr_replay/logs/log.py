@@ -31,6 +31,7 @@ from ddr_replay.logs.opening import (
 )
 from ddr_replay.logs.records_from_columns import concat_transforms, record_from_columns
 from ddr_replay.logs.storage import ChannelStats, RawMessages, Storage
+from ddr_replay.logs.storage.packed import concatenated
 from ddr_replay.logs.topics import LogTopic, TopicInfo, group_topics
 from ddr_replay.logs.typesys import Decoder, TypeResolver, check_distro, load_msg_paths
 from ddr_replay.timebase import S
@@ -239,9 +240,8 @@ class Log:
             raw = self._call(i, lambda s: read(s, keys))  # noqa: B023 (called at once)
             if not raw.data:
                 continue
-            topic_of = np.array([key_topic[int(k)] for k in raw.keys], dtype=object)
-            for name in set(key_topic.values()):
-                rows = np.flatnonzero(topic_of == name)
+            for name in dict.fromkeys(key_topic.values()):
+                rows = np.flatnonzero(np.isin(raw.keys, [k for k, n in key_topic.items() if n == name]))
                 if rows.size:
                     parts[name].append(raw.take(rows))
         return parts
@@ -265,8 +265,8 @@ class Log:
         else:
             t_all = np.concatenate([p.log_ns for p in parts])
             order = np.argsort(t_all, kind="stable")
-            data = [d for p in parts for d in p.data]
-            raw = RawMessages(np.concatenate([p.keys for p in parts])[order], t_all[order], [data[j] for j in order])
+            keys = np.concatenate([p.keys for p in parts])
+            raw = RawMessages(keys, t_all, concatenated([p.data for p in parts])).take(order)
         if self._compressed_messages:
             raw = self._decompressed(raw, topic)
         return raw

@@ -125,15 +125,15 @@ def close_files(storages: list[Storage], tmp: tempfile.TemporaryDirectory[str] |
 def open_storage(path: Path, salvage: bool) -> Storage:
     """The storage that reads the file ``path``, by its signature; with ``salvage``, a damaged file
     is read up to its damage."""
-    from ddr_replay.logs.storage.mcap_storage import McapStorage, is_ros2_profile, load_mcap_generic
-    from ddr_replay.logs.storage.rosbag1_storage import Rosbag1Storage
-    from ddr_replay.logs.storage.sqlite_storage import Sqlite3Storage
-
     kind = sniff(path)
-    try:
+    try:  # (each reader imported only for its own kind of file)
         if kind == "sqlite3":
+            from ddr_replay.logs.storage.sqlite_storage import Sqlite3Storage
+
             return Sqlite3Storage(path)
         if kind == "mcap":
+            from ddr_replay.logs.storage.mcap_storage import McapStorage, is_ros2_profile, load_mcap_generic
+
             if not is_ros2_profile(path):
                 return load_mcap_generic(path, salvage=salvage)
             try:
@@ -143,6 +143,8 @@ def open_storage(path: Path, salvage: bool) -> Storage:
                 # reader says whether the file is really damaged; if not, those topics are reported
                 return load_mcap_generic(path, salvage=False)
         if kind == "rosbag1":
+            from ddr_replay.logs.storage.rosbag1_storage import Rosbag1Storage
+
             return Rosbag1Storage(path)
     except LogDamagedError:
         if not salvage:

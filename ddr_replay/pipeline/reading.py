@@ -100,9 +100,7 @@ def export(
         output_dir(out, inputs=[log_path], force=force, command="export", targets=tuple(names.values())) as folder,
         open_log(log_path, options) as log,
     ):
-        from ddr_replay.pipeline.evaluating import parse_tf_source
-
-        log.prefetch([t for t in topics if parse_tf_source(t) is None])  # one pass over the storage
+        log.prefetch([t for t in topics if _tf_source(t) is None])  # one pass over the storage
         files = _overlapped([partial(_read_for_export, log, t, folder / names[t], fmt, time) for t in topics])
         files = [f | {"topic": t} for f, t in zip(files, topics, strict=True)]
     return {"out": str(out), "format": fmt, "rows": sum(f["rows"] for f in files), "files": files, "time_source": time}
@@ -113,38 +111,47 @@ def _file_stem(topic: str) -> str:
     return topic.strip("/").replace("/", "_").replace(":", "_") or "topic"
 
 
+def _tf_source(topic: str) -> tuple[str, str, str] | None:
+    """``parse_tf_source``, imported only for a name with a ``:`` (what any TF source has): the metrics
+    it lives beside take 7 ms of an export to import."""
+    if ":" not in topic:
+        return None
+    from ddr_replay.pipeline.evaluating import parse_tf_source
+
+    return parse_tf_source(topic)
+
+
 def _export(log, topic: str, out: Path, fmt: str, time: str) -> dict:
     return _read_for_export(log, topic, out, fmt, time)()
 
 
 def _overlapped(exporters: list[Callable[[], Callable[[], dict]]]) -> list[dict]:
-    """Each topic read here while the one before is written in a thread (pyarrow's copies, encoding
-    and compression let go of the GIL: the second core). At most two topics in memory."""
+    """Each topic read here while the ones before are written in threads (numpy's copies and pyarrow's
+    encoding and compression let go of the GIL: the second core). The last topic read is written
+    beside the one before, which is still being written then: at most three topics in memory."""
     from concurrent.futures import Future, ThreadPoolExecutor
 
     done: list[dict] = []
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="export-write") as pool:
-        writing: Future | None = None
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="export-write") as pool:
+        writing: list[Future] = []
         try:
             for read in exporters:
                 write = read()
-                if writing is not None:
-                    done.append(writing.result())
-                writing = pool.submit(write)
-            if writing is not None:
-                done.append(writing.result())
-        finally:  # a failed read: the write under way ends before the output folder is cleaned up
-            if writing is not None:
+                if len(writing) == 2:
+                    done.append(writing.pop(0).result())
+                writing.append(pool.submit(write))
+            while writing:
+                done.append(writing.pop(0).result())
+        finally:  # a failed read: the writes under way end before the output folder is cleaned up
+            for future in writing:
                 with contextlib.suppress(BaseException):
-                    writing.result()
+                    future.result()
     return done
 
 
 def _read_for_export(log, topic: str, out: Path, fmt: str, time: str) -> Callable[[], dict]:
     """Reads ``topic`` now; returns what writes it."""
-    from ddr_replay.pipeline.evaluating import parse_tf_source
-
-    tf = parse_tf_source(topic)
+    tf = _tf_source(topic)
     if tf is not None:
         return _export_tf(log, tf, out, fmt, time)
     series = log.read(topic, time=time)

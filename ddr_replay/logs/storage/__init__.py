@@ -8,7 +8,7 @@ the type decodes) in one pass.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Iterable
+from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -43,7 +43,7 @@ class RawMessages:
 
     keys: np.ndarray  # (n,) int64 channel keys
     log_ns: np.ndarray  # (n,) int64
-    data: list[bytes]
+    data: Sequence[bytes]  # a list, or a storage's chunks as they were read (storage.packed)
 
     @staticmethod
     def empty() -> RawMessages:
@@ -51,7 +51,10 @@ class RawMessages:
 
     def take(self, rows: np.ndarray) -> RawMessages:
         """The messages at ``rows`` (integer indices, in that order)."""
-        return RawMessages(self.keys[rows], self.log_ns[rows], [self.data[j] for j in rows])
+        from ddr_replay.logs.storage.packed import PackedData
+
+        data = self.data.take(rows) if isinstance(self.data, PackedData) else [self.data[j] for j in rows]
+        return RawMessages(self.keys[rows], self.log_ns[rows], data)
 
 
 class Storage(Protocol):
@@ -153,13 +156,15 @@ def collect(messages: Iterable[tuple[int, int, bytes]]) -> RawMessages:
 
 def stats_of(channels: list[Channel], raw: RawMessages) -> dict[int, ChannelStats]:
     """Per-channel count, first and last log time and first message of time-ordered ``raw``."""
+    from ddr_replay.logs.storage.packed import distinct
+
     stats = {c.key: ChannelStats() for c in channels}
-    for key, t, data in zip(raw.keys.tolist(), raw.log_ns.tolist(), raw.data, strict=True):
+    for key in distinct(raw.keys).tolist():
+        rows = np.flatnonzero(raw.keys == key)
         st = stats[key]
-        if st.count == 0:
-            st.first_ns, st.first_raw = t, bytes(data)
-        st.count += 1
-        st.last_ns = t
+        st.count = int(rows.size)
+        st.first_ns, st.last_ns = int(raw.log_ns[rows[0]]), int(raw.log_ns[rows[-1]])
+        st.first_raw = bytes(raw.data[int(rows[0])])
     return stats
 
 

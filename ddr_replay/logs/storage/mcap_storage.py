@@ -7,6 +7,7 @@ damaged files record by record: a truncated MCAP keeps every message before the 
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Collection
 from pathlib import Path
@@ -22,9 +23,9 @@ from ddr_replay.logs.storage import (
     collect,
     range_of,
     salvage_note,
-    sort_by_time,
     stats_of,
 )
+from ddr_replay.logs.storage.packed import PackedBuilder
 from ddr_replay.logs.typesys import normalize_msgtype
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -120,7 +121,7 @@ class McapStorage:
                     c.msgcount,
                 )
             )
-        self._parsed: dict = {}  # read_range's last chunks, parsed: (offset, channels) -> (keys, times, data)
+        self._parsed: dict = {}  # read_range's last chunks: (offset, channels) -> _read_chunk's arrays
         records = _read_metadata_records(path)
         self.metadata_records = set(records)
         self.custom_data = _custom_from_metadata(records)
@@ -150,19 +151,16 @@ class McapStorage:
 
     def read(self, keys: Collection[int]) -> RawMessages:
         wanted = {k for k in keys if k in self._conns}
-        k: list[int] = []
-        t: list[int] = []
-        d: list[bytes] = []
         if not wanted:
             return RawMessages.empty()
-        if self._reader.chunks:
-            for chunk in self._reader.chunks:
-                # A file written without message indexes has no per-chunk counts: read every chunk.
-                if not chunk.channel_count or any(chunk.channel_count.get(c, 0) for c in wanted):
-                    self._read_chunk(chunk, wanted, k, t, d)
-        else:
+        if not self._reader.chunks:
             return collect((conn.id, ts, data) for conn, ts, data in self._iterate(wanted))
-        return sort_by_time(k, t, d)
+        out = PackedBuilder()
+        for chunk in self._reader.chunks:
+            # A file written without message indexes has no per-chunk counts: read every chunk.
+            if not chunk.channel_count or any(chunk.channel_count.get(c, 0) for c in wanted):
+                out.add(*self._read_chunk(chunk, wanted))
+        return RawMessages(*out.result())
 
     @property
     def can_read_ranges(self) -> bool:
@@ -177,9 +175,7 @@ class McapStorage:
         if not self._reader.chunks:
             return range_of(self.read(wanted), start_ns, end_ns)
         cache = self._parsed
-        k: list[int] = []
-        t: list[int] = []
-        d: list[bytes] = []
+        out = PackedBuilder()
         for chunk in self._reader.chunks:
             if chunk.message_end_time < start_ns or chunk.message_start_time >= end_ns:
                 continue
@@ -187,29 +183,22 @@ class McapStorage:
                 continue
             key = (chunk.chunk_start_offset, wanted)
             if key not in cache:
-                chunk_keys: list[int] = []
-                chunk_times: list[int] = []
-                chunk_data: list[bytes] = []
-                self._read_chunk(chunk, set(wanted), chunk_keys, chunk_times, chunk_data)
                 if len(cache) >= 4:
                     cache.pop(next(iter(cache)))
-                cache[key] = (chunk_keys, np.asarray(chunk_times, np.int64), chunk_data)
-            ck, ct, cd = cache[key]
+                cache[key] = self._read_chunk(chunk, set(wanted))
+            buffer, ck, ct, cs, cn = cache[key]
             if chunk.message_start_time >= start_ns and chunk.message_end_time < end_ns:  # all of it
-                k += ck
-                t += ct.tolist()
-                d += cd
+                out.add(buffer, ck, ct, cs, cn)
                 del cache[key]  # no other range wants it
                 continue
-            for j in np.flatnonzero((ct >= start_ns) & (ct < end_ns)).tolist():
-                k.append(ck[j])
-                t.append(int(ct[j]))
-                d.append(cd[j])
-        return sort_by_time(k, t, d)
+            rows = np.flatnonzero((ct >= start_ns) & (ct < end_ns))
+            out.add(buffer, ck[rows], ct[rows], cs[rows], cn[rows])
+        return RawMessages(*out.result())
 
-    def _read_chunk(self, chunk, wanted: set[int], keys: list[int], times: list[int], data: list[bytes]) -> None:
-        """Message records of one chunk, parsed straight from the decompressed bytes (no per-record
-        objects): about twice as fast as rosbags' reader, which is what the typed extraction waits on."""
+    def _read_chunk(self, chunk, wanted: set[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The messages of ``wanted`` channels in one chunk, in record order: (buffer, channel keys, log
+        times, starts and lengths of their data in the buffer). The buffer is the decompressed chunk,
+        or only the wanted messages' bytes where they are less than half of it (bounded memory)."""
         from rosbags.rosbag2.errors import ReaderError
         from rosbags.rosbag2.storage_mcap import decompress
 
@@ -219,34 +208,134 @@ class McapStorage:
             bio.seek(chunk.chunk_start_offset + 9 + 24)
             (crc,) = struct.unpack("<I", bio.read(4))
             bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
-            compressed = bio.read(chunk.compressed_size)
-            raw = decompress(compressed, chunk.compression, chunk.uncompressed_size, crc)
+            if chunk.compression == "":  # straight into the array the messages will be read from
+                left = os.fstat(bio.fileno()).st_size - bio.tell()  # (a damaged size may claim more)
+                stored = np.empty(max(0, min(chunk.compressed_size, left)), np.uint8)
+                n = bio.readinto(stored.data)  # type: ignore[attr-defined]  # (rosbags opens it buffered)
+                decompress(stored.data[:n], "", chunk.uncompressed_size, crc)  # type: ignore[arg-type]  # its checks
+                raw = stored[:n]
+            else:
+                compressed = bio.read(chunk.compressed_size)
+                raw = np.frombuffer(decompress(compressed, chunk.compression, chunk.uncompressed_size, crc), np.uint8)
         except (ReaderError, OSError, ValueError, struct.error) as err:
             raise _damaged(self.path, str(err).rstrip(".")) from None
         except Exception as err:  # the codecs' own errors (zstd, lz4): damaged data
             raise _damaged(
                 self.path, f"a chunk at byte {chunk.chunk_start_offset} does not decompress ({str(err).rstrip('.')})"
             ) from None
+        found = _indexed_messages(raw, self._message_index(chunk))
+        keys, times, starts, lengths = found if found is not None else self._walk(raw)
+        rows = np.flatnonzero(np.isin(keys, list(wanted)))
+        keys, times, starts, lengths = keys[rows], times[rows], starts[rows], lengths[rows]
+        total = int(lengths.sum())
+        if 2 * total < raw.size:  # keep only the wanted messages' bytes
+            offsets = np.cumsum(lengths) - lengths
+            spans = np.repeat(starts - offsets, lengths) + np.arange(total)
+            raw, starts = raw[spans], offsets
+        return raw, keys, times, starts, lengths
+
+    def _walk(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Message records of a chunk, record by record (a chunk the message index does not describe)."""
+        buf = raw.tobytes()
         unpack_len, unpack_msg = struct.Struct("<Q").unpack_from, struct.Struct("<HIQ").unpack_from
-        pos, end = 0, len(raw)
+        keys: list[int] = []
+        times: list[int] = []
+        starts: list[int] = []
+        lengths: list[int] = []
+        pos, end = 0, len(buf)
         try:
             while pos < end:
-                op = raw[pos]
-                (length,) = unpack_len(raw, pos + 1)
+                op = buf[pos]
+                (length,) = unpack_len(buf, pos + 1)
                 if op == 0x05:
-                    cid, _seq, log_time = unpack_msg(raw, pos + 9)
-                    if cid in wanted:
-                        keys.append(cid)
-                        times.append(log_time)
-                        data.append(raw[pos + 31 : pos + 9 + length])
+                    cid, _seq, log_time = unpack_msg(buf, pos + 9)
+                    keys.append(cid)
+                    times.append(log_time)
+                    starts.append(pos + 31)
+                    lengths.append(max(0, min(length - 22, end - pos - 31)))
                 pos += 9 + length
         except struct.error:
             raise _damaged(self.path, "message record cut inside a chunk") from None
         if pos != end:
             raise _damaged(self.path, "chunk records overrun the chunk")
+        return (
+            np.asarray(keys, np.int64),
+            np.asarray(times, np.int64),
+            np.asarray(starts, np.int64),
+            np.asarray(lengths, np.int64),
+        )
+
+    def _message_index(self, chunk) -> list[np.ndarray] | None:
+        """The record offsets the chunk's message index records list, one array per channel; None
+        where there are none or they do not parse."""
+        if not chunk.message_index_offsets or not chunk.message_index_length:
+            return None
+        bio = self._reader.bio
+        assert bio is not None
+        try:
+            bio.seek(chunk.chunk_start_offset + chunk.chunk_length)
+            region = bio.read(chunk.message_index_length)
+        except (OSError, ValueError):
+            return None
+        offsets: list[np.ndarray] = []
+        pos = 0
+        while pos < len(region):
+            if pos + 15 > len(region) or region[pos] != 0x07:
+                return None
+            (length,) = struct.unpack_from("<Q", region, pos + 1)
+            (size,) = struct.unpack_from("<I", region, pos + 11)
+            if size % 16 or 6 + size > length or pos + 9 + length > len(region):
+                return None
+            entries = np.frombuffer(region, "<u8", size // 8, pos + 15)
+            offsets.append(entries[1::2])
+            pos += 9 + length
+        return offsets
 
     def close(self) -> None:
         self._reader.close()
+
+
+def _indexed_messages(
+    raw: np.ndarray, index: list[np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """A chunk's message records located by its message index, without walking them: (channel keys,
+    log times, starts and lengths of the data) in record order. None unless the records listed and a
+    few others between them (schemas and channels, walked here) tile the chunk from its first byte to
+    its last, and no other record is a message: then the record by record walk would meet exactly
+    these messages, and what it finds is what this gives."""
+    if not index:
+        return None
+    pos = np.sort(np.concatenate(index).astype(np.int64))
+    end = raw.size
+    if pos.size == 0 or pos[0] < 0 or pos[-1] > end - 31:  # (31: a message record's fixed part)
+        return None
+    head = np.lib.stride_tricks.sliding_window_view(raw, 31)[pos]  # op, length, channel, sequence, log time
+    length = head[:, 1:9].copy().view("<u8")[:, 0]
+    if np.any(head[:, 0] != 0x05) or np.any(length < 22) or np.any(length > end):
+        return None
+    length = length.astype(np.int64)
+    ends = pos + 9 + length
+    gaps = np.flatnonzero(ends[:-1] != pos[1:])
+    if len(gaps) > 64 or np.any(ends[gaps] > pos[gaps + 1]):
+        return None
+    spans = [(0, int(pos[0]))] + [(int(ends[g]), int(pos[g + 1])) for g in gaps] + [(int(ends[-1]), end)]
+    if not all(_no_messages(raw, a, b) for a, b in spans if a != b):
+        return None
+    times = head[:, 15:23].copy().view("<u8")[:, 0]
+    if np.any(times >= 2**63):  # (not int64: the walk says what it makes of them)
+        return None
+    keys = head[:, 9:11].copy().view("<u2")[:, 0].astype(np.int64)
+    return keys, times.astype(np.int64), pos + 31, length - 22
+
+
+def _no_messages(raw: np.ndarray, start: int, stop: int) -> bool:
+    """Whether the records from ``start`` end exactly at ``stop`` and none of them is a message."""
+    pos = start
+    while pos < stop:
+        if pos + 9 > raw.size or raw[pos] == 0x05:
+            return False
+        pos += 9 + int(raw[pos + 1 : pos + 9].view("<u8")[0])
+    return pos == stop
 
 
 def is_ros2_profile(path: Path) -> bool:
