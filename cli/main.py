@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import sys
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import typer
 
@@ -137,7 +137,36 @@ def main() -> None:
 
     install_signal_handlers()
     args = global_flags_first(sys.argv[1:])
-    run_app(app_for(args), args, "ddr-replay")
+    try:
+        run_app(app_for(args), args, "ddr-replay")
+    except SystemExit as done:
+        _exit(done.code)
+
+
+def _exit(code: object) -> NoReturn:
+    """``sys.exit(code)`` without the interpreter's teardown of every module and object, 30-40 ms of a
+    command that loaded numpy, llvmlite and the rest: the atexit handlers (logging's flush, Rerun's)
+    run and the standard streams are flushed, then the process ends. With another thread still
+    running, or no atexit runner in this Python, the ordinary exit."""
+    import atexit
+    import os
+    import threading
+
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if threading.active_count() > 1 or run_exitfuncs is None:
+        raise SystemExit(code)
+    if code is None or isinstance(code, int):
+        status = code or 0
+    else:
+        print(code, file=sys.stderr)
+        status = 1
+    run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (| head): Python's own exit says 120
+            status = status or 120
+    os._exit(status)
 
 
 if __name__ == "__main__":
