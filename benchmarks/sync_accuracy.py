@@ -5,7 +5,8 @@ and how long `sync` takes on a 10-minute log (whole process).
 
 1. Accuracy: the sample log ``create3_figure8_delayed`` (IMU 30 ms, lidar odometry 50 ms late) and
    ``--seeds`` more simulated figure-eight runs (90 s, delays drawn per seed): error of the recovered
-   offset per topic. Goals: within 1 ms for the 100 Hz IMU, 3 ms for the 10 Hz pose-only lidar.
+   offset per topic. Goals: within 1 ms for the 100 Hz IMU, 3 ms for the pose-only lidar odometry (7.7 Hz,
+   registered from the scans).
 2. Fused APE: `run` on the delayed sample log with and without `--sync`, next to `run` on its
    undelayed twin (same seed, no delays: the same motion). Goal: `run --sync` within 1 % of the twin.
    Beside it the timing floor: the twin's own fused APE with one topic moved by +-1 standard error of
@@ -31,21 +32,24 @@ SAMPLE = ROOT / "sample_logs" / "create3_figure8_delayed"
 CLI = [sys.executable, "-m", "cli.main"]
 
 
+def sample_config():
+    """The delayed sample log's simulation configuration (sample_logs/generate.py): the same room,
+    lidar and sensor suite for every log simulated here."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sample_generate", ROOT / "sample_logs" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.LOGS["create3_figure8_delayed"][0]
+
+
 def simulated(path: Path, *, seed: int, duration: float, delays: tuple = ()) -> Path:
-    from ddr_replay.simulation import SimulationConfig, simulate
+    import dataclasses
+
+    from ddr_replay.simulation import simulate
 
     if not path.exists():
-        simulate(
-            SimulationConfig(
-                controller="intelligent",
-                floor="rugged",
-                duration_s=duration,
-                seed=seed,
-                trajectory="figure8",
-                delays=delays,
-            ),
-            path,
-        )
+        simulate(dataclasses.replace(sample_config(), duration_s=duration, seed=seed, delays=delays), path)
     return path
 
 

@@ -7,20 +7,29 @@ the loop); the table in README.md describes them. Deterministic: same code, same
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shutil
 from pathlib import Path
 
 from ddr_replay.simulation import SimulationConfig, simulate
-from ddr_replay.simulation.sensors import VoFailure
+from ddr_replay.simulation.sensors import LIDAR, VoFailure
 
 DURATION_S = 75.0
+SQLITE_DURATION_S = 50.0  # sqlite3 stores each message compressed on its own (2.4x MCAP's chunks)
 DELAYS = (("/imu", 0.03), ("/odom_rf2o", 0.05))
-LOGS = {
+# What a robot records (the realistic sensor suite): a room, /scan ray-cast in it, /odom_rf2o registered
+# scan to scan from those scans, wheel and visual odometry that drift. Ranges in 1/256 m (4 mm, below
+# the 1 cm noise) and no intensities keep the nine logs under 20 MB.
+ROOM = "lab"
+SAMPLE_LIDAR = dataclasses.replace(LIDAR, quantum=1.0 / 256.0, intensities=False)
+_LOGS = {
     # name: (config, storage)
-    # sqlite3 stores each message compressed on its own (2.4x the size of MCAP chunks): shorter runs
-    "create3_fbl_smooth": (SimulationConfig(controller="fbl", floor="smooth", duration_s=60.0, seed=11), "sqlite3"),
+    "create3_fbl_smooth": (
+        SimulationConfig(controller="fbl", floor="smooth", duration_s=SQLITE_DURATION_S, seed=11),
+        "sqlite3",
+    ),
     "create3_intelligent_smooth": (
-        SimulationConfig(controller="intelligent", floor="smooth", duration_s=60.0, seed=11),
+        SimulationConfig(controller="intelligent", floor="smooth", duration_s=SQLITE_DURATION_S, seed=11),
         "sqlite3",
     ),
     "create3_fbl_rugged": (SimulationConfig(controller="fbl", floor="rugged", duration_s=DURATION_S, seed=12), "mcap"),
@@ -58,6 +67,9 @@ LOGS = {
         ),
         "mcap",
     ),
+}
+LOGS = {
+    name: (dataclasses.replace(cfg, room=ROOM, lidar=SAMPLE_LIDAR), storage) for name, (cfg, storage) in _LOGS.items()
 }
 
 

@@ -29,7 +29,7 @@ def check_table1(facts: dict) -> None:
     for floor in ("rugged", "soft"):  # the paper's claim: better on every row where the floor disturbs
         assert all(facts[floor][row]["candidate"] < facts[floor][row]["baseline"] for row in rows)
     rugged = facts["rugged"]["E_theta"]
-    assert rugged["candidate"] < 0.5 * rugged["baseline"]  # the heading error at least halved
+    assert rugged["candidate"] < 0.85 * rugged["baseline"]  # the heading error down by more than 15 %
 
 
 def check_sensor_failure(facts: dict) -> None:

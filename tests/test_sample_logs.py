@@ -73,7 +73,8 @@ def test_scenario_and_commands_reproduced(name):
         cfg.floor,
         cfg.seed,
     )
-    assert info["duration_s"] == pytest.approx(cfg.duration_s + 1.0, abs=0.1)
+    # the 1 s lead-in, and the last /odom_rf2o, which arrives 150 ms after its scan's stamp
+    assert cfg.duration_s + 1.0 <= info["duration_s"] <= cfg.duration_s + 1.0 + 0.16
     # a log with injected delays: the loop ran on true time, so its commands come back exactly once the
     # delays are undone (--time-offset TOPIC=DELAY: the sign convention of sync, end to end)
     from ddr_replay.logs import ReadOptions
@@ -81,3 +82,44 @@ def test_scenario_and_commands_reproduced(name):
     options = ReadOptions(time_offsets=cfg.delays)
     summary = pipeline.control(SAMPLES / name, options=options)
     assert summary["cmd_error"]["v_max"] < 1e-9 and summary["cmd_error"]["omega_max"] < 1e-9
+
+
+CIRCLE_AND_FIGURE8 = sorted(generator().LOGS)
+
+
+@pytest.mark.parametrize("name", CIRCLE_AND_FIGURE8)
+def test_fused_estimate_beats_every_single_source(name):
+    # every source drifts (scan-to-scan lidar odometry, wheel slip and scale, visual odometry scale):
+    # fusing them must beat each one against the simulator's ground truth
+    sources = pipeline.metrics(SAMPLES / name)["estimation"]["sources"]
+    ape = {k: v["ape_translation_rmse"] for k, v in sources.items()}
+    assert set(ape) >= {"wheel_odom", "lidar_odom", "visual_odom", "fused"}
+    assert ape["fused"] < min(v for k, v in ape.items() if k != "fused")
+
+
+def test_lidar_odometry_is_the_scan_to_scan_odometry_of_the_logs_scans(tmp_path):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+    from ddr_replay.logs import open_log
+    from ddr_replay.logs.trajectory_files import read_tum
+
+    log = SAMPLES / "create3_intelligent_rugged"
+    out = tmp_path / "scan.tum"
+    r = CliRunner().invoke(app, ["scan-odom", str(log), "--map-scans", "1", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    t_s, position, _q = read_tum(out)
+    with open_log(log) as lg:
+        rf2o = lg.read("/odom_rf2o")
+    assert len(t_s) == len(rf2o) > 500  # 76 s of scans at 7.7 Hz
+    np.testing.assert_allclose(t_s, rf2o.t_ns / 1e9, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(position[:, :2], rf2o.position[:, :2], rtol=0, atol=1e-6)
+
+
+def test_table_one_on_the_rugged_pair():
+    # the paper's claim on the sample pair: the intelligent controller beats FBL on all five rows
+    table = pipeline.table([SAMPLES / "create3_fbl_rugged"], [SAMPLES / "create3_intelligent_rugged"])
+    rows = {r["metric"]: r for r in table["rows"]}
+    assert set(rows) == {"E_x", "E_y", "E_theta", "E_v", "E_omega"}
+    for name, row in rows.items():
+        assert row["candidate"] < row["baseline"], name

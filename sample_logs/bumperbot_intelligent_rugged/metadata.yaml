@@ -20,19 +20,35 @@ rosbag2_bagfile_information:
       "robot": {"actuator_delay": 0.01, "cmd_timeout": 0.5, "inertia": 0.003, "mass":
       0.10054, "max_speed": 1.0, "max_wheel_accel": 2.0, "name": "bumperbot", "speed_bandwidth":
       10.0, "ticks_per_rev": 508.8, "torque_limit": 0.05, "wheel_base": 0.17, "wheel_radius":
-      0.034}, "seed": 14, "topics": {"cmd_vel": "/cmd_vel", "ground_truth": "/ground_truth",
-      "imu": "/imu", "lidar_odom": "/odom_rf2o", "visual_odom": "/visual_odom", "wheel_odom":
-      "/odom"}, "vo_failures": []}'
+      0.034}, "room": {"boxes": [[2.6, 3.2, 1.2, 0.7, 0.0], [-2.4, -1.5, 0.8, 0.5,
+      0.0], [2.4, -1.2, 0.3, 0.3, 0.0], [-1.8, 3.3, 0.5, 0.5, 0.6], [3.1, 1.0, 0.4,
+      1.0, 0.0]], "name": "lab", "walls": [[-3.0, -2.0, 3.5, -2.0], [3.5, -2.0, 3.5,
+      4.0], [3.5, 4.0, -3.0, 4.0], [-3.0, 4.0, -3.0, 1.8], [-3.0, 0.9, -3.0, -2.0],
+      [-3.0, 1.8, -3.6, 1.8], [-3.6, 1.8, -3.6, 0.9], [-3.6, 0.9, -3.0, 0.9]]}, "seed":
+      14, "sensor_models": {"errors": {"slip_per_speed": 0.01, "slip_per_turn": 0.02,
+      "slip_tau_s": 5.0, "slip_wander": 0.3, "vo_scale_std": 0.015, "vo_scale_tau_s":
+      20.0, "vo_turn_noise": 0.003, "vo_turn_scale": -0.01, "wheel_scale": 0.008},
+      "lidar": {"angle_min": -3.141592653589793, "beams": 360, "dropout": 0.015, "frame_id":
+      "laser_frame", "intensities": false, "mount": [0.05, 0.0, 0.0], "noise_std":
+      0.01, "quantum": 0.00390625, "range_max": 12.0, "range_min": 0.15, "rate_hz":
+      7.7, "upside_down": false}, "lidar_height": 0.15, "scan_odometry": {"dense_points":
+      150, "deskew": false, "initial_sigma": 0.3, "map_scans": 1, "max_gap_s": 2.0,
+      "max_iterations": 12, "max_range": 12.0, "min_inliers": 20, "min_motion": 0.01,
+      "min_points": 30, "min_sigma": null, "points_per_voxel": 1, "source_voxel_factor":
+      1.5, "voxel": null}}, "sensor_suite": "realistic", "topics": {"cmd_vel": "/cmd_vel",
+      "ground_truth": "/ground_truth", "imu": "/imu", "lidar_odom": "/odom_rf2o",
+      "scan": "/scan", "visual_odom": "/visual_odom", "wheel_odom": "/odom"}, "vo_failures":
+      []}'
   duration:
-    nanoseconds: 76035000000
+    nanoseconds: 76125000000
   files:
   - duration:
-      nanoseconds: 76035000000
-    message_count: 25070
+      nanoseconds: 76125000000
+    message_count: 25481
     path: bumperbot_intelligent_rugged.mcap
     starting_time:
       nanoseconds_since_epoch: 1767225600000000000
-  message_count: 25070
+  message_count: 25481
   relative_file_paths:
   - bumperbot_intelligent_rugged.mcap
   ros_distro: rosbags
@@ -96,17 +112,25 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 761
+  - message_count: 1141
     topic_metadata:
-      name: /odom_rf2o
+      name: /visual_odom
       offered_qos_profiles: []
       serialization_format: cdr
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 1141
+  - message_count: 586
     topic_metadata:
-      name: /visual_odom
+      name: /scan
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/LaserScan
+      type_description_hash: 
+        RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828
+  - message_count: 586
+    topic_metadata:
+      name: /odom_rf2o
       offered_qos_profiles: []
       serialization_format: cdr
       type: nav_msgs/msg/Odometry

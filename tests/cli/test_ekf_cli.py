@@ -98,9 +98,13 @@ def test_preset_on_a_sample_log():
     data = json.loads(result.stdout)
     assert set(data["sensors"]) == {"wheel", "lidar", "vo", "imu"}
     assert data["sensors"]["lidar"]["topic"] == "/odom_rf2o" and data["sensors"]["vo"]["topic"] == "/visual_odom"
-    # The robot drives the paper's circle: 0.25 m/s at 0.5 rad/s.
-    assert data["final"]["vx"] == pytest.approx(0.25, abs=0.03)
-    assert data["final"]["vyaw"] == pytest.approx(0.5, abs=0.05)
     with open_log(sample) as log:
         truth = log.read("/ground_truth")
+    # The robot drives the paper's circle (0.25 m/s at 0.5 rad/s, a little slower on the rugged
+    # floor): the fused velocities at the end are the true ones of the last half second
+    t, p = truth.t_ns[-11:] / 1e9, truth.position[-11:]
+    speed = np.hypot(*(p[-1, :2] - p[0, :2])) / (t[-1] - t[0])
+    yaw = np.unwrap(truth.yaw_rad[-11:])
+    assert 0.2 < speed < 0.25 and data["final"]["vx"] == pytest.approx(speed, abs=0.03)
+    assert data["final"]["vyaw"] == pytest.approx((yaw[-1] - yaw[0]) / (t[-1] - t[0]), abs=0.05)
     assert np.hypot(data["final"]["x"] - truth.position[-1, 0], data["final"]["y"] - truth.position[-1, 1]) < 0.1

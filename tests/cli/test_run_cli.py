@@ -126,8 +126,9 @@ def test_several_logs_in_parallel_with_a_summary(tmp_path):
     assert summary["workers"] == 2
     rows = {r["controller"]: r for r in summary["runs"]}
     assert set(rows) == {"intelligent", "fbl"} and not any(r["error"] for r in rows.values())
-    # The paper's claim on the rugged floor: the adaptive controller tracks the heading far better.
-    assert rows["intelligent"]["E_theta"] < 0.5 * rows["fbl"]["E_theta"]
+    # The paper's claim on the rugged floor: the adaptive controller tracks better (README's Table I).
+    for row in ("E_x", "E_y", "E_theta", "E_v", "E_omega"):
+        assert rows["intelligent"][row] < rows["fbl"][row], row
     table = (root / "summary.md").read_text()
     assert "create3_intelligent_rugged/report.md" in table and "create3_fbl_rugged/report.md" in table
     for name in ("create3_intelligent_rugged", "create3_fbl_rugged"):

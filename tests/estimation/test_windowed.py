@@ -124,7 +124,7 @@ def test_windows_hold_every_message_once():
     for name in ("create3_intelligent_vo_failure", "create3_intelligent_smooth"):
         with open_log(SAMPLES / name) as log:
             topics = ["/odom", "/imu", "/visual_odom", "/cmd_vel"]
-            parts = list(log.windows(topics, seconds=11.0))
+            parts = list(log.windows(topics, seconds=8.0))
             whole = {t: log.read(t) for t in topics}
         assert len(parts) > 5
         for topic in topics:

@@ -30,10 +30,16 @@ def test_quick_summary_matches_the_full_pass(shared_data, name):
 
 
 def test_quick_summary_of_sample_logs():
-    # The sample logs' documented content: 25070 messages over 76.0 s.
-    with open_log("sample_logs/create3_intelligent_rugged") as log:
+    # A sample log's content: its topics at their rates over the 1 s lead-in and 75 s of control (the
+    # last /odom_rf2o arrives 150 ms after its scan), as the full pass counts them
+    with open_log("sample_logs/create3_intelligent_rugged") as log, open_log(
+        "sample_logs/create3_intelligent_rugged"
+    ) as full:
         messages, _first, _last, duration = log.quick_summary()
-    assert messages == 25070 and duration == pytest.approx(76.0, abs=0.05)
+        counts = {name: t.count for name, t in full.topics().items()}
+    assert messages == sum(counts.values()) == full.message_count
+    assert counts["/imu"] == 7601 and counts["/odom"] == 1521 and counts["/scan"] == 586
+    assert 76.0 <= duration <= 76.16
 
 
 def test_prefetch_and_cache_give_what_a_plain_read_gives():

@@ -171,10 +171,11 @@ def test_fit_gives_the_scenarios_circle_and_its_residual(stripped):
     assert result.exit_code == 0, result.stderr
     data = json.loads(result.stdout)
     fit = data["reference_fit"]
+    # the fit sees the fused estimate, which drifts (its APE on this log: 4.4 cm): the centre within that
     for key, value in SCENARIO_CIRCLE.items():
-        assert fit[key] == pytest.approx(value, abs=0.02), key
+        assert fit[key] == pytest.approx(value, abs=0.02 if key == "omega" else 0.045), key
     # The path converges onto the circle from its start: a residual of a few cm, under the 15 % refusal.
-    assert 0 < fit["rms_residual_m"] < 0.05 and fit["rms_residual_rel"] == pytest.approx(
+    assert 0 < fit["rms_residual_m"] < 0.075 and fit["rms_residual_rel"] == pytest.approx(
         fit["rms_residual_m"] / fit["r"]
     )
     assert fit["revolutions"] > 5 and fit["heading_rms_rad"] < FIT_MAX_HEADING_RMS
@@ -290,12 +291,12 @@ CIRCLE_SAMPLES = sorted(
 
 @pytest.mark.parametrize("log", CIRCLE_SAMPLES)
 def test_every_sample_log_passes_the_fit(log):
-    """The thresholds leave room on every bundled circle run (README: at most 11 % of r, 0.17 rad)."""
+    """The thresholds leave room on every bundled circle run (README: at most 12 % of r, 0.17 rad)."""
     from ddr_replay import pipeline
 
     data = pipeline.metrics(Path("sample_logs") / log, reference="fit")
     fit = data["reference_fit"]
-    assert fit["rms_residual_rel"] < 0.115 and fit["heading_rms_rad"] < 0.18 and fit["revolutions"] > 3
+    assert fit["rms_residual_rel"] < 0.125 and fit["heading_rms_rad"] < 0.18 and fit["revolutions"] > 3
     assert isinstance(data["E_x"], float)
 
 
