@@ -32,9 +32,10 @@ def test_quick_summary_matches_the_full_pass(shared_data, name):
 def test_quick_summary_of_sample_logs():
     # A sample log's content: its topics at their rates over the 1 s lead-in and 75 s of control (the
     # last /odom_rf2o arrives 150 ms after its scan), as the full pass counts them
-    with open_log("sample_logs/create3_intelligent_rugged") as log, open_log(
-        "sample_logs/create3_intelligent_rugged"
-    ) as full:
+    with (
+        open_log("sample_logs/create3_intelligent_rugged") as log,
+        open_log("sample_logs/create3_intelligent_rugged") as full,
+    ):
         messages, _first, _last, duration = log.quick_summary()
         counts = {name: t.count for name, t in full.topics().items()}
     assert messages == sum(counts.values()) == full.message_count
