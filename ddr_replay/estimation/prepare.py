@@ -443,6 +443,12 @@ def _in_series(m: Measurements, rows: np.ndarray) -> Measurements:
     return dataclasses.replace(m, seq=rows[m.seq].astype(np.int64))
 
 
+def _rows(series: rec.ImuSamples, mask: np.ndarray) -> rec.ImuSamples:
+    """The rows of ``mask``: the series itself where that is all of them (preparation indexes, and so
+    copies, what it uses; a copy of every field of every message first is time for nothing)."""
+    return series if bool(mask.all()) else series.select(mask)
+
+
 def prepare_imu(
     series: rec.ImuSamples, sensor: SensorConfig, sensor_index: int, cfg: EkfConfig, frames: Frames
 ) -> list[Measurements]:
@@ -454,7 +460,7 @@ def prepare_imu(
     no_orientation = _not_provided(series.orientation_covariance)
 
     if uv[3:6].any():
-        part = series.select(~no_orientation)
+        part = _rows(series, ~no_orientation)
         cov6 = np.zeros((len(part), 6, 6))
         cov6[:, 3:, 3:] = part.orientation_covariance
         orientation_only = dataclasses.replace(sensor, update_vector=tuple(uv[0:6]) + (False,) * 9)
@@ -473,7 +479,7 @@ def prepare_imu(
 
     if uv[9:12].any():
         gyro = ~_not_provided(series.angular_velocity_covariance)
-        part = series.select(gyro)
+        part = _rows(series, gyro)
         cov6 = np.zeros((len(part), 6, 6))
         cov6[:, 3:, 3:] = part.angular_velocity_covariance
         flags6 = np.concatenate([[False, False, False], uv[9:12]])
@@ -495,7 +501,7 @@ def prepare_imu(
 
     if uv[12:15].any():
         ok = ~_not_provided(series.linear_acceleration_covariance)
-        part = series.select(ok)
+        part = _rows(series, ok)
         keep = _arrival_keep(part)
         a = part.linear_acceleration[keep].copy()
         gravity_from_state = np.zeros(keep.size, bool)

@@ -199,6 +199,14 @@ class EkfRun:
             out[name] = float(x[i])
         return out
 
+    def n_published(self) -> int:
+        """Rows of ``trace()`` the node would have published (``trace().published.sum()``, without
+        making the trace)."""
+        r = self.result
+        out_rows = np.zeros(len(self.schedule), bool)
+        out_rows[r.output_event] = True
+        return int(np.count_nonzero(out_rows & ~np.isnan(r.x[:, 0])))
+
     @property
     def n_measurements(self) -> int:
         """Measurements that went to the filter (not those dropped in preparation)."""

@@ -79,7 +79,6 @@ def ekf(
             time_source=cast(TimeSource, time),  # checked by the log's read
             extra_series=derived,
         )
-        trace = run.trace()
         summary: dict[str, Any] = {
             "log": str(log.path),
             "config": cfg.source,
@@ -89,7 +88,7 @@ def ekf(
             "sensors": run.sensor_stats(),
             "measurements": run.n_measurements,
             "events": len(run.schedule),
-            "published": int(trace.published.sum()),
+            "published": run.n_published(),
             "elapsed_s": round(run.elapsed_s, 4),
             "faults": [f.text for f in fault_list],
             "notes": run.notes + ([scan_info["note"]] if scan_info else []),
@@ -101,6 +100,7 @@ def ekf(
             summary["salvaged"] = log.salvage_notes
             summary["notes"] += [f"salvaged (read with --salvage): {note}" for note in log.salvage_notes]
         if out is not None:
+            trace = run.trace()  # (only for the files: the summary needs none of it)
             columns = trace.columns()  # (no pandas: its import is 0.2-0.5 s; run writes fused.parquet so too)
             write_parquet(columns, out / "fused.parquet")
             with atomic_path(out / "fused.csv") as tmp:
