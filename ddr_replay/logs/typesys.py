@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ddr_replay.errors import UsageError
 
@@ -168,7 +168,7 @@ class TypeResolver:
             store = get_typestore(Stores.EMPTY)
             try:
                 store.register(_parse_definitions(text, msgtype, fmt))
-                store.get_msgdef(msgtype)
+                _check_complete(store, msgtype)
                 self._stored[key] = store
             except Exception as err:  # rosbags raises many kinds on bad text
                 self._stored[key] = err
@@ -207,7 +207,7 @@ class TypeResolver:
             if sample is None:
                 return decoder, "; ".join(notes) or None
             try:
-                decoder.deserialize(sample)
+                _check_decodes(decoder, sample)
             except Exception as err:  # SerdeError, struct.error, IndexError, ...
                 if decoder.source == "log":
                     notes.append(f"stored definition of {msgtype} is wrong ({_short(err)})")
@@ -223,6 +223,35 @@ class TypeResolver:
                 f"no definition of {msgtype}: not stored in the log and not in the {self.distro} typestore{hint}"
             )
         return None, "; ".join(notes)
+
+
+def _check_complete(store: Typestore, msgtype: str) -> None:
+    """A KeyError naming the first type ``msgtype`` refers to that ``store`` lacks. (rosbags'
+    ``get_msgdef`` finds the same, but generates every (de)serializer of the type tree to do so,
+    15-25 ms a type, which only decoding one message at a time needs; it runs then, lazily.)"""
+    seen: set[str] = set()
+
+    def walk(name: str) -> None:
+        if name in seen:
+            return
+        seen.add(name)
+        for _field, (node, desc) in store.fielddefs[name][1]:
+            item: Any = (node, desc)
+            while int(item[0]) in (3, 4):  # ARRAY, SEQUENCE: ((node, desc), bound)
+                item = item[1][0]
+            if int(item[0]) == 2:  # NAME
+                walk(item[1])
+
+    walk(msgtype)
+
+
+def _check_decodes(decoder: Decoder, sample: bytes) -> None:
+    """Raise unless ``sample`` decodes: laid out exactly by the bulk decoder's walk of the definition
+    (``columns.plan_layout``, no code generated), else by rosbags' deserializer."""
+    from ddr_replay.logs.columns import plan_layout
+
+    if plan_layout(decoder, bytes(sample)) is None:
+        decoder.deserialize(sample)
 
 
 def _short(err: Exception) -> str:
