@@ -87,13 +87,19 @@ def per_trial_process(n: int = 3) -> float:
 
 def apes_and_rates(trials: int, quick: bool) -> None:
     grid = grid_baseline()
-    s = tune([SMOOTH], "ape", trials, holdout=[RUGGED])
-    h = s["holdout"][0]
+    unseen = sorted(p for p in (ROOT / "sample_logs").iterdir() if p.name.startswith(("create3", "bumperbot")))
+    unseen = [p for p in unseen if p != SMOOTH]
+    s = tune([SMOOTH], "ape", trials, holdout=unseen)
     print(
         f"APE  paper preset {s['before']:.4f} m; best of the 27-point grid {grid:.4f} m; tuned ({trials} trials) "
         f"{s['after']:.4f} m (ratio to the grid {s['after'] / grid:.2f})"
     )
-    print(f"     hold-out {RUGGED.name}: {h['before']['ape']:.4f} -> {h['after']['ape']:.4f} m")
+    better = 0
+    for h in s["holdout"]:  # every other sample log, never used to choose
+        b, a = h["before"]["ape"], h["after"]["ape"]
+        better += a < b
+        print(f"     hold-out {Path(h['log']).name}: {b:.4f} -> {a:.4f} m{'' if a < b else ' (worse)'}")
+    print(f"     the tuned configuration beats the defaults on {better} of the {len(unseen)} logs it never saw")
     rates = [tune([SMOOTH], "ape", 100 if not quick else 40)["trials_per_minute"] for _ in range(3)]
     proc_s = per_trial_process()
     rate = statistics.median(rates)
