@@ -54,6 +54,19 @@ def test_bulk_read_of_a_sample_log_gives_what_rosbags_reads():
     assert list(zip(raw.keys.tolist(), raw.log_ns.tolist(), raw.data, strict=True)) == _rosbags_messages(path)
 
 
+def test_a_sparse_topic_keeps_its_own_bytes_only():
+    """A chunk is kept whole only where the wanted messages fill at least half of it: what a read
+    holds is at most twice the messages' bytes, however many other topics share the chunks."""
+    storage = McapStorage(Path("sample_logs/create3_fbl_rugged/create3_fbl_rugged.mcap"))
+    try:
+        for channel in storage.channels:
+            data = storage.read([channel.key]).data
+            assert isinstance(data, PackedData) and len(data) == channel.count, channel.topic
+            assert sum(b.size for b in data.buffers) <= 2 * int(data.lengths.sum()), channel.topic
+    finally:
+        storage.close()
+
+
 def test_windows_give_the_messages_a_whole_read_gives():
     topics = ["/odom", "/imu", "/tf"]
     with open_log("sample_logs/create3_fbl_rugged") as log:
