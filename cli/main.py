@@ -144,29 +144,9 @@ def main() -> None:
 
 
 def _exit(code: object) -> NoReturn:
-    """``sys.exit(code)`` without the interpreter's teardown of every module and object, 30-40 ms of a
-    command that loaded numpy, llvmlite and the rest: the atexit handlers (logging's flush, Rerun's)
-    run and the standard streams are flushed, then the process ends. With another thread still
-    running, or no atexit runner in this Python, the ordinary exit."""
-    import atexit
-    import os
-    import threading
+    from ddr_replay.pipeline.exiting import exit_now
 
-    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
-    if threading.active_count() > 1 or run_exitfuncs is None:
-        raise SystemExit(code)
-    if code is None or isinstance(code, int):
-        status = code or 0
-    else:
-        print(code, file=sys.stderr)
-        status = 1
-    run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):  # a closed pipe (| head): Python's own exit says 120
-            status = status or 120
-    os._exit(status)
+    exit_now(code)  # (no teardown of every module: 30-40 ms of an ekf process)
 
 
 if __name__ == "__main__":

@@ -221,7 +221,10 @@ def _serve(preload: Sequence[str]) -> int:
 
 
 if __name__ == "__main__":
+    from ddr_replay.pipeline.exiting import exit_now
+
     try:
-        sys.exit(_serve(sys.argv[1:]))
+        code = _serve(sys.argv[1:])
     except KeyboardInterrupt:  # Ctrl-C reaches the whole process group; the command reports it
         sys.exit(130)
+    exit_now(code)  # the command waits for this process's end: not for matplotlib's and rerun's teardown
