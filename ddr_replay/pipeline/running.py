@@ -295,7 +295,9 @@ def run_one(
     try:  # (started inside: a signal while the second one starts still ends the first)
         if side_processes and worth_it():
             if cfg.recording:
-                sides["recording"] = SideProcess(["ddr_replay.viz.recording"])
+                # (pandas: pyarrow imports it at its first array, which rerun's logging is: 0.2 s
+                # after the job came, unless imported ahead)
+                sides["recording"] = SideProcess(["pandas", "ddr_replay.viz.recording"])
             if cfg.figures:
                 sides["figures"] = SideProcess(["ddr_replay.viz.figures"])
         return _run_one(path, out_dir, cfg, options=options, roles=roles, stage=stage, sides=sides)
