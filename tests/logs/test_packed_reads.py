@@ -160,3 +160,30 @@ def test_distinct_is_numpys_unique():
     values = np.random.default_rng(3).integers(-5, 40, 1000)
     np.testing.assert_array_equal(distinct(values), np.unique(values))
     assert distinct(np.zeros(0, np.int64)).size == 0
+
+
+def test_a_log_time_past_int64_is_damage(shared_data, tmp_path):
+    """A uint64 log time past 2^63 - 1 ns cannot be an int64 time: the file is damaged there (it was
+    an OverflowError traceback); salvage keeps the messages before it."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    from ddr_replay.errors import LogDamagedError
+    from ddr_replay.logs import ReadOptions
+
+    src = shared_data / "abitobot/rosbag/rosbag2_2025_05_09-18_01_02_0.mcap"  # uncompressed chunks
+    reader = McapReader(src)
+    reader.open()
+    chunk = list(reader.chunks)[1]
+    reader.close()
+    data = bytearray(src.read_bytes())
+    first = chunk.chunk_start_offset + 9 + 40 + len(chunk.compression)  # the chunk's first record
+    assert data[first] == 0x05
+    struct.pack_into("<Q", data, first + 15, 2**63 + 5)  # its log time
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with open_log(bad) as log, pytest.raises(LogDamagedError, match=r"log time 9223372036854775813 ns is past"):
+        log.read("/imu/data")
+    with open_log(bad, ReadOptions(salvage=True)) as log:
+        kept = log.read("/imu/data", time="log")
+        assert log.salvage_notes and "log time" in log.salvage_notes[0]
+    assert len(kept) > 0 and int(kept.log_ns.max()) < chunk.message_start_time  # only what precedes it

@@ -31,6 +31,7 @@ from ddr_replay.logs.typesys import normalize_msgtype
 MAGIC = b"\x89MCAP0\r\n"
 SCENARIO_RECORD = "ddr_replay.scenario"  # metadata record {"json": <scenario JSON>} in plain MCAP files
 _FORMATS = {"ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl"}
+_LAST_NS = 2**63 - 1  # log times are int64 nanoseconds (year 2262); a larger uint64 is damage
 
 
 def _damaged(path: Path, what: str) -> LogDamagedError:
@@ -258,6 +259,8 @@ class McapStorage:
             raise _damaged(self.path, "message record cut inside a chunk") from None
         if pos != end:
             raise _damaged(self.path, "chunk records overrun the chunk")
+        if times and max(times) > _LAST_NS:
+            raise _damaged(self.path, f"a message's log time {max(times)} ns is past {_LAST_NS}")
         return (
             np.asarray(keys, np.int64),
             np.asarray(times, np.int64),
@@ -322,7 +325,7 @@ def _indexed_messages(
     if not all(_no_messages(raw, a, b) for a, b in spans if a != b):
         return None
     times = head[:, 15:23].copy().view("<u8")[:, 0]
-    if np.any(times >= 2**63):  # (not int64: the walk says what it makes of them)
+    if np.any(times > _LAST_NS):  # (the walk says so)
         return None
     keys = head[:, 9:11].copy().view("<u2")[:, 0].astype(np.int64)
     return keys, times.astype(np.int64), pos + 31, length - 22
@@ -453,6 +456,8 @@ def load_mcap_generic(path: Path, *, salvage: bool) -> MemoryStorage:
             channels[cid] = (topic, sid, encoding)
         elif op == 0x05:
             cid, _seq, log_time = struct.unpack_from("<HIQ", rec, 0)
+            if log_time > _LAST_NS:
+                raise _Cut(f"a message's log time {log_time} ns is past {_LAST_NS}")
             messages.append((cid, log_time, bytes(rec[22:])))
         elif op == 0x0C:
             name, p = _string(rec, 0)
