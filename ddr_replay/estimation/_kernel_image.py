@@ -104,7 +104,7 @@ def save(name: str, dispatcher: Any, args: tuple) -> None:
                 return
             libdata = stored[0]
         _name, kind, (object_code, shared_bitcode) = libdata
-        if kind != "object" or b".numba.unresolved$" in shared_bitcode:
+        if kind != "object" or not _resolvable(shared_bitcode):
             return
         image = {
             "deps": deps,
@@ -208,17 +208,37 @@ def _extension(name: str) -> Any:
     return module
 
 
-def _add_symbols(ll: Any, helper: Any, nrt: Any, dynfunc: Any) -> None:
+def _symbols(helper: Any, nrt: Any, dynfunc: Any) -> dict[str, int]:
     """The symbols numba gives the linker (numba.core.base._load_global_helpers and NRT's set-up)."""
     import builtins
 
-    nrt.memsys_use_cpython_allocator()
-    ll.add_symbol("_Py_NoneStruct", id(None))
+    out = {"_Py_NoneStruct": id(None)}
     for table in (helper.c_helpers, dynfunc.c_helpers):
-        for py_name, address in table.items():
-            ll.add_symbol("numba_" + py_name, address)
+        out.update({"numba_" + py_name: address for py_name, address in table.items()})
     for obj in builtins.__dict__.values():
         if isinstance(obj, type) and issubclass(obj, BaseException):
-            ll.add_symbol(f"PyExc_{obj.__name__}", id(obj))
+            out[f"PyExc_{obj.__name__}"] = id(obj)
     for py_name, address in nrt.c_helpers.items():
-        ll.add_symbol(py_name if py_name.startswith("_") else "NRT_" + py_name, address)
+        out[py_name if py_name.startswith("_") else "NRT_" + py_name] = address
+    return out
+
+
+def _add_symbols(ll: Any, helper: Any, nrt: Any, dynfunc: Any) -> None:
+    nrt.memsys_use_cpython_allocator()
+    for name, address in _symbols(helper, nrt, dynfunc).items():
+        ll.add_symbol(name, address)
+
+
+def _resolvable(shared_bitcode: bytes) -> bool:
+    """Whether every function and variable the code declares is one the loader gives the linker
+    (``_symbols``) or one the process has (Python's C API, the C library): a symbol the linker cannot
+    resolve ends the process there, it raises nothing. (Those numba resolves at run time, or compiles
+    for the runtime itself, are neither: numba keeps such code.)"""
+    import ctypes
+
+    module = _llvmlite().parse_bitcode(shared_bitcode)
+    declared = {f.name for f in module.functions if f.is_declaration}
+    declared |= {g.name for g in module.global_variables if g.is_declaration}
+    given = _symbols(*(_extension(e) for e in _EXTENSIONS))
+    process = ctypes.CDLL(None)
+    return all(n.startswith("llvm.") or n in given or hasattr(process, n) for n in declared)

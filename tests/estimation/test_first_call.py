@@ -36,7 +36,7 @@ hits = -1 if sys.argv[2] == "image" else sum(fk.kernel._cache_hits.values())
 import numba  # compiling something new after either load sets the compiler up as ever
 dot = numba.njit(lambda a: np.dot(a, a))(np.ones(3))
 r = run.result
-again = run_ekf(open_log(sys.argv[1]), load_preset("paper")).result  # after numba's import: numba's dispatch
+again = run_ekf(open_log(sys.argv[1]), load_preset("paper")).result  # a second replay in the process, numba imported by now
 print(json.dumps({"loaded": loaded, "image": image, "hits": hits, "dot": dot, "x": r.x.tobytes().hex(),
                   "P": r.final_P.tobytes().hex(), "nis": r.nis.tobytes().hex(),
                   "again": again.final_P.tobytes().hex()}))
@@ -92,3 +92,23 @@ def test_signature_tells_apart_what_numba_compiles_apart():
         assert signature((other, True, 1.0)) != base
     assert signature((a, 1, 1.0)) != base  # an int is not a bool
     assert signature((a, True, np.float32(1.0))) != base
+
+
+def test_an_image_is_kept_only_when_the_loader_can_resolve_every_symbol():
+    """A symbol the linker cannot resolve would end the process (no exception to fall back on): the
+    image is saved only for code whose every declaration the loader gives or the process has."""
+    import llvmlite.binding as ll
+
+    from ddr_replay.estimation._kernel_image import _resolvable
+
+    def bitcode(*lines: str) -> bytes:
+        return ll.parse_assembly("".join(line + chr(10) for line in lines)).as_bitcode()
+
+    known = (
+        "declare ptr @PyTuple_New(i64)",  # Python's C API
+        "declare void @numba_gil_ensure(ptr)",  # numba's helpers
+        "declare double @llvm.cos.f64(double)",  # an intrinsic (the C library)
+    )
+    assert _resolvable(bitcode(*known))
+    assert not _resolvable(bitcode(*known, "declare void @nrt_compiled_at_run_time()"))
+    assert not _resolvable(bitcode('@".numba.unresolved$f" = external global ptr'))
