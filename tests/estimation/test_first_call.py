@@ -36,7 +36,7 @@ hits = -1 if sys.argv[2] == "image" else sum(fk.kernel._cache_hits.values())
 import numba  # compiling something new after either load sets the compiler up as ever
 dot = numba.njit(lambda a: np.dot(a, a))(np.ones(3))
 r = run.result
-again = run_ekf(open_log(sys.argv[1]), load_preset("paper")).result  # a second replay in the process, numba imported by now
+again = run_ekf(open_log(sys.argv[1]), load_preset("paper")).result  # again, numba imported by now
 print(json.dumps({"loaded": loaded, "image": image, "hits": hits, "dot": dot, "x": r.x.tobytes().hex(),
                   "P": r.final_P.tobytes().hex(), "nis": r.nis.tobytes().hex(),
                   "again": again.final_P.tobytes().hex()}))
