@@ -250,9 +250,10 @@ class EkfRun:
         measurement the gate judged; in float32, for the views (the statistics use ``stat_sums``)."""
         m, r = self.measurements, self.result
         out = {}
+        judged = _among(r.status, JUDGED)
         for i, sensor in enumerate(self.config.sensors):
             for p, pname in enumerate(PART_NAMES):
-                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & np.isin(r.status, JUDGED))
+                rows = np.flatnonzero((m.sensor == i) & (m.part == p) & judged)
                 if rows.size == 0:
                     continue
                 measured = cast(np.ndarray, m.mask[rows].any(axis=0))  # (k, 15) reduced over k: an array
@@ -290,13 +291,13 @@ class EkfRun:
                 sel = rows & (m.part == p)
                 if not sel.any() and not (mine & (m.part == p)).any():
                     continue
-                judged = np.isin(r.status[sel], JUDGED)
+                judged = _among(r.status[sel], JUDGED)
                 innov = r.innovation[sel][judged]
                 finite = np.isfinite(innov)
                 nis = r.nis[sel][judged]
                 parts[pname] = PartSums(
                     measurements=int(sel.sum()),
-                    used=int(np.count_nonzero(np.isin(r.status[sel], FUSED))),
+                    used=int(np.count_nonzero(_among(r.status[sel], FUSED))),
                     rejected=int(np.count_nonzero(r.status[sel] == Status.REJECTED)),
                     sq=(np.where(finite, innov, 0.0) ** 2).sum(axis=0),
                     n=finite.sum(axis=0),
@@ -307,7 +308,7 @@ class EkfRun:
                 )
             sums[i] = SensorSums(
                 measurements=int(rows.sum()),
-                used=int(np.count_nonzero(np.isin(status, FUSED))),
+                used=int(np.count_nonzero(_among(status, FUSED))),
                 rejected=int(np.count_nonzero(status == Status.REJECTED)),
                 empty=int(np.count_nonzero(status == Status.EMPTY)),
                 dropped=Dropped(
@@ -323,6 +324,15 @@ class EkfRun:
 
     def sensor_stats(self) -> dict[str, SensorStats]:
         return sensor_stats_of(self.config, self.topics, self.stat_sums())
+
+
+def _among(status: np.ndarray, codes: tuple[Status, ...]) -> np.ndarray:
+    """``np.isin(status, codes)`` for a few codes: one comparison each (isin's set-up is most of its
+    time on a window's rows, and the sums take it a dozen times a window)."""
+    out: np.ndarray = status == codes[0]
+    for code in codes[1:]:
+        out |= status == code
+    return out
 
 
 def add_stat_sums(a: dict[int, SensorSums], b: dict[int, SensorSums]) -> dict[int, SensorSums]:
