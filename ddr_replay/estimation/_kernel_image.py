@@ -123,7 +123,8 @@ def save(name: str, dispatcher: Any, args: tuple) -> None:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
                 try:
-                    os.fchmod(fd, 0o644)  # (a cache as numba's: readable by all)
+                    if hasattr(os, "fchmod"):  # (a cache as numba's: readable by all)
+                        os.fchmod(fd, 0o644)
                     with os.fdopen(fd, "wb") as f:
                         marshal.dump(image, f)  # (plain values only: nothing runs when read)
                     os.replace(tmp, path)
