@@ -373,10 +373,12 @@ def test_sigterm_with_two_workers_exits_143_and_leaves_no_temps_and_no_children(
     out = tmp_path / "out"
     if command == "sweep":
         grid = tmp_path / "g.yaml"
-        grid.write_text("grid:\n  controller.eta: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n")
+        # enough tasks that the signal finds them running (it is sent once both workers exist)
+        etas = ", ".join(f"{0.05 * k:.2f}" for k in range(40))
+        grid.write_text(f"grid:\n  controller.eta: [{etas}]\n")
         args = ["sweep", sim, sim, "--grid", grid, "-o", out, "--workers", "2"]
     else:
-        args = ["tune", sim, "-o", out, "--trials", "40", "--workers", "2"]
+        args = ["tune", sim, "-o", out, "--trials", "400", "--workers", "2"]
     proc = start(*args, new_session=True)
     try:
         wait_for(lambda: len(_group(proc.pid)) >= 3, "the two workers")  # the command and its workers
