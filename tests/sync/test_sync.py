@@ -176,3 +176,12 @@ def test_estimator_on_arrays():
         delays.rate_signal(t, rng.normal(0, 0.1, t.size), "x"), delays.rate_signal(t, rng.normal(0, 0.1, t.size), "x")
     )
     assert not noise.observable and noise.offset_s is None
+
+
+@pytest.mark.parametrize("n, extra", [(1000, 0), (997, 40), (4099, 501), (12, 3)])
+def test_cross_correlation_is_the_direct_sum(n, extra):
+    # out[L] = sum_i r[i] s[i + L]: the FFT's circular correlation must equal the plain sum at every lag
+    rng = np.random.default_rng(n)
+    r, s = rng.normal(size=n), rng.normal(size=n + extra)
+    direct = np.array([r @ s[lag : lag + n] for lag in range(extra + 1)])
+    np.testing.assert_allclose(delays._xcorr(r, s), direct, rtol=0, atol=1e-9 * n)
