@@ -257,20 +257,41 @@ def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
         ekf = windowed_ekf(log, ekf_cfg, roles=role_map, engine=cast("Engine", engine))  # a checked RunConfig's
     except DdrReplayError as err:  # the whole-log replay reports it (and skips the EKF) as it always did
         raise WholeLogNeeded(err.message) from None
+    from concurrent.futures import Future, ThreadPoolExecutor
+
     run = FusedRun(ekf, on_trace)
+    # Window k is fused in a thread while this one reads window k + 1 and keeps what batch k - 1 gave:
+    # the compiled kernel runs without the GIL. The windows are fused one at a time, in order, and the
+    # batches are kept in order, so the results are those of the loop one window after the other.
+    fusing: Future | None = None
     try:
-        for k, window in enumerate(log.windows(sorted(set(ekf.sensor_topics) | set(tracks.topics)), seconds=WINDOW_S)):
-            tracks.add(window)
-            run.add(ekf.feed(window))
-            if k % 10 == 9:
-                release_freed()
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddr-replay-ekf") as pool:
+            topics = sorted(set(ekf.sensor_topics) | set(tracks.topics))
+            for k, window in enumerate(log.windows(topics, seconds=WINDOW_S)):
+                tracks.add(window)
+                batch = fusing.result() if fusing is not None else None
+                fusing = pool.submit(ekf.feed, window)
+                run.add(batch)
+                if k % 10 == 9:
+                    release_freed()
+            batch, fusing = (fusing.result() if fusing is not None else None), None
+            run.add(batch)
         run.add(ekf.finish())
     except DdrReplayError as err:
-        if run.n_measurements == 0:  # nothing went out yet (an undecodable topic): as the whole log would
+        fused = _fused(fusing)  # (a window fused before the error came from reading the next one)
+        if run.n_measurements == 0 and (fused is None or fused.n_measurements == 0):
+            # nothing went out yet (an undecodable topic): as the whole log would
             raise WholeLogNeeded(err.message) from None
         raise  # a log damaged half-way: the run fails, naming it
     release_freed()
     return run
+
+
+def _fused(fusing) -> Any:
+    """The batch of a window whose fusing ended without an error, else None."""
+    if fusing is None or not fusing.done() or fusing.exception() is not None:
+        return None
+    return fusing.result()
 
 
 def run_one(
