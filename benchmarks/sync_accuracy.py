@@ -21,15 +21,14 @@ from __future__ import annotations
 import argparse
 import json
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
-from processes import median_s
+from processes import ddr_replay, median_s
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_logs" / "create3_figure8_delayed"
-CLI = [sys.executable, "-m", "cli.main"]
+CLI = ddr_replay()  # the installed command, as a user runs it
 
 
 def sample_config():
