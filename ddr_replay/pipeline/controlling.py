@@ -13,8 +13,9 @@ from ddr_replay import records as rec
 from ddr_replay.errors import ConfigError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.outputs import atomic_path, output_dir
+from ddr_replay.outputs import atomic_path, output_dir, write_parquet
 from ddr_replay.pipeline.common import log_roles
+from ddr_replay.pipeline.csv_text import write_csv
 from ddr_replay.pipeline.fusion import state_stream
 
 MAX_TICKS = 1_000_000  # controller ticks of one re-simulation (each keeps its state, command and weights)
@@ -183,11 +184,10 @@ def control_trace(
         result = _control_of(
             log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas
         )
-        frame = result.trace.to_dataframe()
-        with atomic_path(out / "control.parquet") as tmp:
-            frame.to_parquet(tmp, index=False)
+        columns = result.trace.columns()  # (no pandas: its import is 0.2-0.5 s of a process)
+        write_parquet(columns, out / "control.parquet")
         with atomic_path(out / "control.csv") as tmp:
-            frame.to_csv(tmp, index=False)
+            write_csv(columns, tmp)  # the text pandas' to_csv wrote
         with atomic_path(out / "summary.json") as tmp:
             tmp.write_text(jsonio.dumps(result.summary, indent=2))
         result.summary["outputs"] = {

@@ -11,8 +11,9 @@ import numpy as np
 from ddr_replay.errors import TopicError, TransformError, UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.outputs import atomic_path, output_file
+from ddr_replay.outputs import atomic_path, output_file, write_parquet
 from ddr_replay.pipeline.common import parse_static_tf
+from ddr_replay.pipeline.csv_text import write_csv
 
 SCAN_ODOM_FORMATS = ("tum", "csv", "parquet")
 SCAN_ODOM_TOPIC = "/odom_scan"
@@ -150,15 +151,16 @@ def scan_odom(
             config=ScanOdometryConfig(map_scans=map_scans),
         )
         odo = result.odometry
-        with atomic_path(out) as tmp:
-            if fmt == "tum":
-                from ddr_replay.logs.trajectory_files import write_tum
+        if fmt == "parquet":
+            write_parquet(odo.columns(), out)  # (no pandas: its import is 0.2-0.5 s of a process)
+        else:
+            with atomic_path(out) as tmp:
+                if fmt == "tum":
+                    from ddr_replay.logs.trajectory_files import write_tum
 
-                write_tum(tmp, odo.t_ns, odo.position, odo.orientation)
-            elif fmt == "csv":
-                odo.to_dataframe().to_csv(tmp, index=False)
-            else:
-                odo.to_dataframe().to_parquet(tmp, index=False)
+                    write_tum(tmp, odo.t_ns, odo.position, odo.orientation)
+                else:
+                    write_csv(odo.columns(), tmp)  # the text pandas' to_csv wrote
         summary = {
             "log": str(log.path),
             "topic": name,
