@@ -34,13 +34,19 @@ FailIf = Annotated[
 ]
 
 
-def _gates(fail_if: list[str] | None, values: dict[str, float | None]) -> None:
-    from cli.errors import fail
+def _parse_gates(fail_if: list[str] | None) -> list:
+    """The --fail-if bounds, checked before any work (a bad one is a one-line error, exit 2)."""
     from ddr_replay.pipeline import parse_gate
+
+    return [parse_gate(t) for t in fail_if or []]
+
+
+def _gates(gates: list, values: dict[str, float | None]) -> None:
+    from cli.errors import fail
 
     # Gate.failed reports a None (not measured) value as a failure; its signature says float only.
     numbers = cast(dict[str, float], values)
-    failures = [r for g in (parse_gate(t) for t in fail_if or []) if (r := g.failed(numbers))]
+    failures = [r for g in gates if (r := g.failed(numbers))]
     if failures:
         raise fail("gate failed: " + "; ".join(failures), code=1)
 
@@ -102,6 +108,7 @@ def metrics(
     from ddr_replay.checks import metric_options
     from ddr_replay.pipeline import parse_role_overrides
 
+    gates = _parse_gates(fail_if)
     metric_options(
         dict(
             steady_from=steady_from,
@@ -141,7 +148,7 @@ def metrics(
         from cli.errors import fail
 
         raise fail(f"--fail-if: no tracking metric to check: {untracked[0]}")
-    _gates(fail_if, {k: v for k, v in result.items() if v is None or isinstance(v, float)})
+    _gates(gates, {k: v for k, v in result.items() if v is None or isinstance(v, float)})
 
 
 @handles_errors
@@ -171,6 +178,7 @@ def table(
 
     if fmt not in TABLE_FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(TABLE_FORMATS)}")
+    gates = _parse_gates(fail_if)
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error))
     sides = []
     for arg in (baseline, candidate):
@@ -190,4 +198,4 @@ def table(
         velocity_error=velocity_error,
     )
     sys.stdout.write(render_table(result, fmt))
-    _gates(fail_if, {r["metric"]: r["candidate"] for r in result["rows"]})
+    _gates(gates, {r["metric"]: r["candidate"] for r in result["rows"]})

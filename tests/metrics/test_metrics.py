@@ -164,3 +164,10 @@ def test_metrics_json_and_gate_exit_codes():
     assert failed.exit_code == 1 and "gate failed: E_x" in failed.stderr
     ok = runner.invoke(app, ["-q", "metrics", "sample_logs/create3_intelligent_vo_failure", "--fail-if", "E_x>10"])
     assert ok.exit_code == 0
+    # a bound that is not a number is refused before any work: nothing measured, nothing printed
+    for args in (
+        ["metrics", "sample_logs/create3_intelligent_vo_failure"],
+        ["table", "sample_logs/create3_fbl_rugged", "sample_logs/create3_intelligent_rugged"],
+    ):
+        bad = runner.invoke(app, [*args, "--fail-if", "E_x>nan"])
+        assert bad.exit_code == 2 and "--fail-if 'E_x>nan'" in bad.stderr and bad.stdout == ""
