@@ -170,20 +170,32 @@ def control_trace(
 ) -> ControlResult:
     from ddr_replay import jsonio
 
+    def control_of(log: Log) -> ControlResult:
+        *_, result = resimulate_opened(
+            log,
+            roles=roles,
+            state=state,
+            ekf_config=ekf_config,
+            ekf_preset=ekf_preset,
+            preset=preset,
+            config=config,
+            overrides=overrides,
+            rate=rate,
+            reference=reference,
+            etas=etas,
+        )
+        return cast(ControlResult, result)  # (required: an unknown reference raised UsageError)
+
     log_path = Path(path)
     out = Path(out_dir) if out_dir is not None else None
     if out is None:
         with open_log(log_path, options) as log:
-            return _control_of(
-                log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas
-            )
+            return control_of(log)
     with (
         output_dir(out, inputs=[log_path], force=force, command="control", markers=("summary.json",)),
         open_log(log_path, options) as log,
     ):
-        result = _control_of(
-            log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas
-        )
+        result = control_of(log)
         columns = result.trace.columns()  # (no pandas: its import is 0.2-0.5 s of a process)
         write_parquet(columns, out / "control.parquet")
         with atomic_path(out / "control.csv") as tmp:
@@ -198,21 +210,22 @@ def control_trace(
     return result
 
 
-def _control_of(log, roles, state, ekf_config, ekf_preset, preset, config, overrides, rate, reference, etas):
+def resimulate_opened(
+    log: Log,
+    *,
+    roles: dict[str, str] | None = None,
+    state: str = "fused",
+    ekf_config: str | Path | None = None,
+    ekf_preset: str | None = None,
+    **resim,
+) -> tuple[rec.RoleMap, rec.StateSamples, object | None, ControlResult | None]:
+    """(role map, states, EKF run or None, ``resimulate_log``'s result) of an opened log: its roles
+    (``roles`` given by the user), the ``state`` stream the controller steps over (``fused`` runs the
+    EKF) and the re-simulation over it (``resim``: ``resimulate_log``'s keywords); what control and
+    metrics share."""
     role_map = log_roles(log, roles=roles)
     states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-    return resimulate_log(
-        log,
-        role_map,
-        states,
-        ekf_run,
-        preset=preset,
-        config=config,
-        overrides=overrides,
-        rate=rate,
-        reference=reference,
-        etas=etas,
-    )
+    return role_map, states, ekf_run, resimulate_log(log, role_map, states, ekf_run, **resim)
 
 
 def resimulate_log(

@@ -11,9 +11,7 @@ import numpy as np
 from ddr_replay.errors import UsageError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
-from ddr_replay.pipeline.common import log_roles
-from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_log
-from ddr_replay.pipeline.fusion import state_stream
+from ddr_replay.pipeline.controlling import NO_REFERENCE, resimulate_opened
 
 if TYPE_CHECKING:
     from ddr_replay.metrics.estimation import AssociationName, EstimationAlignment
@@ -69,13 +67,12 @@ def metrics(
     with an empty steady-state window (a short log), the estimation errors without ground truth."""
     skipped: list[str] = []
     with open_log(Path(path), options) as log:
-        role_map = log_roles(log, roles=roles)
-        states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
-        res = resimulate_log(
+        role_map, states, ekf_run, res = resimulate_opened(
             log,
-            role_map,
-            states,
-            ekf_run,
+            roles=roles,
+            state=state,
+            ekf_config=ekf_config,
+            ekf_preset=ekf_preset,
             preset=preset,
             config=config,
             overrides=overrides,
