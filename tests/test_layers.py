@@ -21,6 +21,7 @@ BASE = {
     "yamlio",
     "outputs",
     "memory",
+    "machine",
     "transforms",
     "timebase",
     "scenario",

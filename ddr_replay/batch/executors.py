@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from ddr_replay.errors import UsageError
+from ddr_replay.machine import usable_cores
 
 SCHEDULER_ENV = "DDR_REPLAY_SCHEDULER"
 
@@ -28,7 +29,7 @@ def run_tasks(
         scheduler = os.environ.get(SCHEDULER_ENV) or None
     if scheduler is not None and scheduler is not False:
         return _dask(fn, tasks, done, scheduler)
-    workers = max(1, min(workers or os.cpu_count() or 1, len(tasks) or 1))
+    workers = max(1, min(workers or usable_cores(), len(tasks) or 1))
     if workers == 1:
         for task in tasks:
             done(fn(task))

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 from ddr_replay.batch.executors import SCHEDULER_ENV, _end_workers, _worker_init, check_scheduler
 from ddr_replay.errors import UsageError
+from ddr_replay.machine import usable_cores
 
 if TYPE_CHECKING:
     from concurrent.futures import ProcessPoolExecutor
@@ -24,7 +25,7 @@ class TaskPool:
         if scheduler is None:
             scheduler = os.environ.get(SCHEDULER_ENV) or None
         self.scheduler = scheduler
-        self.workers = max(1, workers or os.cpu_count() or 1)
+        self.workers = max(1, workers or usable_cores())
         self._pool: ProcessPoolExecutor | None = None
         self._client: Any = None  # a distributed.Client (Dask is optional)
         self._own_client = False

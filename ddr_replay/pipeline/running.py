@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -553,7 +552,9 @@ def run_many(
     jobs = [(Path(p), out_root / n, cfg, options, roles) for p, n in zip(paths, names, strict=True)]
     for _p, out, *_rest in jobs:  # out_root/<log name> may be a log of out_root
         check_not_input(out, paths, "output folder")
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    from ddr_replay.machine import usable_cores
+
+    workers = max(1, min(workers or usable_cores(), len(jobs)))
     by_out: dict[str, dict] = {}
 
     def finished(result: dict) -> None:

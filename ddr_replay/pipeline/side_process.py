@@ -34,10 +34,9 @@ def worth_it() -> bool:
     already busy a side process gains nothing and costs its interpreter's start (about 0.3 s of CPU)."""
     import multiprocessing
 
-    try:
-        cores = len(os.sched_getaffinity(0))  # the cores this process may use (containers, taskset)
-    except AttributeError:
-        cores = os.cpu_count() or 1
+    from ddr_replay.machine import usable_cores
+
+    cores = usable_cores()
     return cores >= 2 and _others_running() <= cores - 2 and not multiprocessing.current_process().daemon
 
 
