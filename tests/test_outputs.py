@@ -108,3 +108,22 @@ def test_arrow_table_text_columns_are_what_pyarrow_makes_of_them():
         expected = pa.array(values.tolist())
         assert table.column(name).combine_chunks().equals(expected), name
         assert table.column(name).type == pa.string()
+
+
+def test_parquet_dictionary_encodes_text_columns_only(tmp_path):
+    # numbers (estimates, covariances) are nearly all distinct: a dictionary there only costs time;
+    # text (frame ids) repeats: a dictionary keeps it small. The values read back unchanged either way.
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from ddr_replay.outputs import write_parquet
+
+    columns = {"t": np.arange(5000.0) * 0.1, "frame_id": np.array(["odom"] * 5000)}
+    write_parquet(columns, tmp_path / "x.parquet")
+    meta = pq.ParquetFile(tmp_path / "x.parquet").metadata.row_group(0)
+    encodings = {meta.column(i).path_in_schema: set(meta.column(i).encodings) for i in range(meta.num_columns)}
+    assert not any("DICTIONARY" in e for e in encodings["t"])
+    assert any("DICTIONARY" in e for e in encodings["frame_id"])
+    back = pq.read_table(tmp_path / "x.parquet")
+    assert back.column("t").to_pylist() == columns["t"].tolist()
+    assert back.column("frame_id").to_pylist() == ["odom"] * 5000
