@@ -19,7 +19,7 @@ import numpy as np
 from processes import timed
 
 ROOT = Path(__file__).resolve().parent.parent
-DRIVE_SQUARE = Path("/work/shared/data/comprobo24/drive_square")
+DRIVE_SQUARE = ROOT.parent / "shared" / "data" / "comprobo24" / "drive_square"  # the shared real logs
 CLI = [str(Path(sys.executable).parent / "ddr-replay")]
 SECONDS = 180.0
 RATE = 7.7

@@ -23,7 +23,11 @@ from ddr_replay.scan_odometry.odometry import between
 from ddr_replay.simulation.lidar import LidarModel, scan_messages, simulate_scans
 from tests.scan_odometry.rooms import relative, room, scans_of, trajectory
 
-DRIVE_SQUARE = Path("/work/shared/data/comprobo24/drive_square")
+# the shared real logs beside the project (../shared/data), as tests/conftest.py finds them
+DRIVE_SQUARE = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "comprobo24" / "drive_square"
+needs_drive_square = pytest.mark.skipif(
+    not DRIVE_SQUARE.exists(), reason="../shared/data is absent (real logs are not part of the project)"
+)
 runner = CliRunner()
 
 
@@ -221,7 +225,7 @@ def test_cli_errors_exit_2(tmp_path):
     assert not (tmp_path / "nothing.tum").exists()
 
 
-@pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
+@needs_drive_square
 def test_drive_square_heading_follows_odom():
     from ddr_replay.pipeline.scanning import derive
 
@@ -233,7 +237,7 @@ def test_drive_square_heading_follows_odom():
     assert np.unwrap(res.odometry.yaw_rad)[-1] == pytest.approx(turned, abs=0.2)
 
 
-@pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
+@needs_drive_square
 @pytest.mark.xfail(
     strict=True,
     reason="issue 17's goal not reached: the scans' path is ~2x /odom's (7.0 m vs 3.57 m), and all of "
@@ -269,7 +273,7 @@ def test_covariance_is_consistent_in_the_room():
     assert res.covariance_scale < 1.5
 
 
-@pytest.mark.skipif(not DRIVE_SQUARE.exists(), reason="needs /work/shared/data")
+@needs_drive_square
 def test_drive_square_covariance_is_found_over_confident_and_not_fused():
     from ddr_replay.logs.roles import RoleMap
     from ddr_replay.pipeline.scanning import MAX_COVARIANCE_SCALE, derive, lidar_from_scans
