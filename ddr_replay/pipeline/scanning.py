@@ -125,8 +125,10 @@ def scan_odom(
         raise UsageError(f"`fmt` {fmt!r}: choose one of {', '.join(SCAN_ODOM_FORMATS)}")
     if not topic.startswith("/") or topic.strip() != topic or len(topic) < 2:
         raise UsageError(f"`topic` {topic!r}: a topic name starts with / (e.g. /odom_scan)")
-    if isinstance(map_scans, bool) or not isinstance(map_scans, int) or not 0 <= map_scans <= 1000:
-        raise UsageError(f"`map_scans` {map_scans!r}: a whole number of scans, 0 (the local map) to 1000")
+    from ddr_replay.checks import option
+    from ddr_replay.scan_odometry.odometry import MAX_MAP_SCANS
+
+    map_scans = int(option(map_scans, "`map_scans`", low=0, high=MAX_MAP_SCANS, integer=True))
     tfs = [parse_static_tf(t) for t in static_tfs]
     log_path = Path(path)
     with contextlib.ExitStack() as stack:

@@ -31,6 +31,7 @@ from ddr_replay.scan_odometry.points import all_scan_points, deskew, valid_beams
 from ddr_replay.scan_odometry.registration import UNCONSTRAINED_VAR, Match, register, rotation
 
 ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
+MAX_MAP_SCANS = 1000  # ScanOdometryConfig.map_scans: a window of scans, each kept whole (about 6 kB)
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,8 @@ class ScanOdometryConfig:
     # drive_square worse
     deskew: bool = False
     # the local map holds the last this many scans (0: every scan within max_range, KISS-ICP's map);
-    # 1 registers each scan to the one before (scan-to-scan, as RF2O): drifts with distance and turns
+    # 1 registers each scan to the one before (scan-to-scan, as RF2O): drifts with distance and turns;
+    # at most MAX_MAP_SCANS (the window keeps every point of each)
     map_scans: int = 0
 
     @classmethod
@@ -69,10 +71,12 @@ class ScanOdometryConfig:
             name = f"{where} {key}"
             if key == "deskew":
                 out[key] = flag(value, name)
-            elif value is None and key in ("voxel", "max_range", "min_sigma"):
+            elif value is None and "None" in str(known[key].type):  # the fields that default to "derived"
                 out[key] = None
+            elif key == "map_scans":
+                out[key] = int(number(value, name, low=0, high=MAX_MAP_SCANS, integer=True))
             elif known[key].type == "int":
-                out[key] = int(number(value, name, low=0 if key == "map_scans" else 1, high=100_000, integer=True))
+                out[key] = int(number(value, name, low=1, high=100_000, integer=True))
             else:
                 out[key] = number(value, name, low=0, low_open=True, high=1000)
         return cls(**out)
