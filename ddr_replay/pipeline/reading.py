@@ -196,6 +196,9 @@ def write_table(columns: dict[str, np.ndarray], path: Path, fmt: str) -> None:
     if fmt == "parquet":
         import pyarrow.parquet as pq
 
+        # pyarrow's dictionary on every column, unlike outputs.write_parquet (text only): logged messages
+        # repeat their covariances, which a dictionary holds smaller (/odom of the export benchmark:
+        # 6.5 MB with it, 8.2 MB without), where a filter's estimates are all distinct
         pq.write_table(table, path)
     elif any(pa.types.is_nested(f.type) for f in table.schema):
         table.to_pandas().to_csv(path, index=False)
