@@ -160,7 +160,8 @@ def _xcorr(r: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 
 def _smooth_length(n: int) -> int:
-    """The least length >= n whose only prime factors are 2, 3 and 5."""
+    """The least length >= n whose only prime factors are 2, 3 and 5 (scipy.fft.next_fast_len's job, but
+    importing scipy.fft takes 0.2 s, a third of a sync process)."""
     while True:
         m = n
         for p in (2, 3, 5):
