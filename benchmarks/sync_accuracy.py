@@ -25,21 +25,11 @@ import tempfile
 from pathlib import Path
 
 from processes import ddr_replay, median_s
+from samples import sample_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_logs" / "create3_figure8_delayed"
 CLI = ddr_replay()  # the installed command, as a user runs it
-
-
-def sample_config():
-    """The delayed sample log's simulation configuration (sample_logs/generate.py): the same room,
-    lidar and sensor suite for every log simulated here."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("sample_generate", ROOT / "sample_logs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.LOGS["create3_figure8_delayed"][0]
 
 
 def simulated(path: Path, *, seed: int, duration: float, delays: tuple = ()) -> Path:
@@ -48,7 +38,9 @@ def simulated(path: Path, *, seed: int, duration: float, delays: tuple = ()) -> 
     from ddr_replay.simulation import simulate
 
     if not path.exists():
-        simulate(dataclasses.replace(sample_config(), duration_s=duration, seed=seed, delays=delays), path)
+        # the delayed sample log's room, lidar and sensor suite, with this run's seed, length and delays
+        base = sample_config("create3_figure8_delayed")
+        simulate(dataclasses.replace(base, duration_s=duration, seed=seed, delays=delays), path)
     return path
 
 

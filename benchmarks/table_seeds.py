@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import sys
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
@@ -25,14 +24,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).parent))
+from samples import sample_config  # noqa: E402
+
 ROWS = ("E_x", "E_y", "E_theta", "E_v", "E_omega")
 
 
 def sample_configs():
-    spec = importlib.util.spec_from_file_location("sample_generate", ROOT / "sample_logs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.LOGS["create3_fbl_rugged"][0], module.LOGS["create3_intelligent_rugged"][0]
+    return sample_config("create3_fbl_rugged"), sample_config("create3_intelligent_rugged")
 
 
 def simulate_one(job: tuple[str, int, Path]) -> Path:
