@@ -126,3 +126,30 @@ def test_interrupted_while_waiting_for_the_answer_the_job_is_stopped_and_its_fil
     assert not out.exists()
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
+
+
+def test_this_process_s_own_busy_threads_are_not_counted_as_another_process_running():
+    """A thread of this process working outside the GIL (as numpy's OpenBLAS workers do) is runnable:
+    it is this process's, not a sign that the machine is busy."""
+    import hashlib
+    import threading
+
+    from ddr_replay.pipeline import side_process
+
+    if not Path("/proc/self/task").is_dir():
+        pytest.skip("no /proc on this system")
+    stop = threading.Event()
+    data = bytes(8 << 20)
+
+    def busy() -> None:
+        while not stop.is_set():
+            hashlib.sha256(data).digest()  # hashlib releases the GIL for large buffers
+
+    thread = threading.Thread(target=busy, daemon=True)
+    thread.start()
+    try:
+        time.sleep(0.05)
+        assert side_process._own_running() >= 2  # this thread and the hashing one
+    finally:
+        stop.set()
+        thread.join()

@@ -41,18 +41,38 @@ def worth_it() -> bool:
 
 
 def _others_running() -> float:
-    """Processes running or runnable besides this one, now (/proc/loadavg's fourth field; the last
-    minute's load average where there is no /proc: a benchmark's own back-to-back runs keep that
-    average near 1 on an idle machine, so the instantaneous count is the better signal)."""
+    """Threads of other processes running or runnable now: /proc/loadavg's fourth field (every
+    runnable thread of the machine) less this process's own (numpy's OpenBLAS workers stay runnable
+    for a while after numpy's import: counted, they told an idle two-core machine it was busy and the
+    side processes were skipped in most runs). The least of three readings 2 ms apart, so that a kernel
+    thread's moment of work does not count as a busy core. Where there is no /proc: the last minute's
+    load average (a benchmark's own back-to-back runs keep it near 1 on an idle machine)."""
     try:
-        running = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
-        return running - 1  # this process is one of them
+        readings = []
+        for k in range(3):
+            if k:
+                time.sleep(0.002)
+            running = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
+            readings.append(running - _own_running())
+        return max(0, min(readings))
     except (OSError, IndexError, ValueError):
         pass
     try:
         return os.getloadavg()[0]
     except OSError:  # (no load average on this system)
         return 0.0
+
+
+def _own_running() -> int:
+    """This process's threads that are running or runnable (state R in /proc/self/task/*/stat)."""
+    count = 0
+    for task in os.listdir("/proc/self/task"):
+        try:
+            stat = Path(f"/proc/self/task/{task}/stat").read_text()
+        except OSError:  # (the thread ended meanwhile)
+            continue
+        count += stat[stat.rindex(")") + 2 :].startswith("R")  # the state follows the command's "(name)"
+    return max(count, 1)  # (this thread, reading, is one)
 
 
 class SideProcess:
