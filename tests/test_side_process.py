@@ -88,7 +88,7 @@ def test_run_writes_the_same_outputs_with_and_without_side_processes(tmp_path, m
     from ddr_replay.pipeline import running, side_process
 
     log = Path(__file__).resolve().parents[1] / "sample_logs" / "create3_fbl_soft.mcap"
-    monkeypatch.setattr(side_process, "worth_it", lambda: True)  # whatever the machine's load
+    monkeypatch.setattr(side_process, "worth_it", lambda: True)  # whatever cores this process may use
     aside = running.run_one(log, tmp_path / "aside", side_processes=True)
     here = running.run_one(log, tmp_path / "here", side_processes=False)
     assert aside["files"] == here["files"] and {"recording", "trajectory", "velocity_errors"} <= set(aside["files"])
@@ -128,28 +128,13 @@ def test_interrupted_while_waiting_for_the_answer_the_job_is_stopped_and_its_fil
         os.kill(pid, 0)
 
 
-def test_this_process_s_own_busy_threads_are_not_counted_as_another_process_running():
-    """A thread of this process working outside the GIL (as numpy's OpenBLAS workers do) is runnable:
-    it is this process's, not a sign that the machine is busy."""
-    import hashlib
-    import threading
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity on this platform")
+def test_no_side_process_for_a_process_pinned_to_one_core():
+    import subprocess
 
-    from ddr_replay.pipeline import side_process
-
-    if not Path("/proc/self/task").is_dir():
-        pytest.skip("no /proc on this system")
-    stop = threading.Event()
-    data = bytes(8 << 20)
-
-    def busy() -> None:
-        while not stop.is_set():
-            hashlib.sha256(data).digest()  # hashlib releases the GIL for large buffers
-
-    thread = threading.Thread(target=busy, daemon=True)
-    thread.start()
-    try:
-        time.sleep(0.05)
-        assert side_process._own_running() >= 2  # this thread and the hashing one
-    finally:
-        stop.set()
-        thread.join()
+    code = (
+        "import os; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))});"
+        "from ddr_replay.pipeline.side_process import worth_it; print(worth_it())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False"]

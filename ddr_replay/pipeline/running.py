@@ -306,8 +306,8 @@ def run_one(
     """The whole way for one log into ``out_dir`` (created; the caller checked it may be written).
 
     ``side_processes``: the recording and the figures are written by processes of their own, started
-    now so that they import rerun and matplotlib while this one reads and fuses, where the machine has
-    a core to spare (``pipeline.side_process.worth_it``); the outputs are the same either way."""
+    now so that they import rerun and matplotlib while this one reads and fuses, where this process may use
+    two cores or more (``pipeline.side_process.worth_it``); the outputs are the same either way."""
     from ddr_replay.pipeline.side_process import SideProcess, worth_it
 
     cfg = cfg or RunConfig()

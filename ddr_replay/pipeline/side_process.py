@@ -29,50 +29,15 @@ _ROOT = str(Path(__file__).resolve().parents[2])  # the folder holding the ddr_r
 
 
 def worth_it() -> bool:
-    """Whether a side process can run beside this one: not a pool's daemon, and a core to spare now
-    (two or more usable cores, and fewer other processes running than cores less one). On a machine
-    already busy a side process gains nothing and costs its interpreter's start (about 0.3 s of CPU)."""
+    """Whether a side process can run beside this one: two or more usable cores, and not a pool's
+    daemon (the pool's workers fill the cores already). Whatever the machine's load: measured on two
+    cores with 1, 2 and 3 other busy processes, the 10-minute run took 2.1, 2.8 and 3.4 s with its side
+    processes against 2.4, 3.7 and 4.6 s without (for 0.15-0.2 s more CPU: the interpreters' start)."""
     import multiprocessing
 
     from ddr_replay.machine import usable_cores
 
-    cores = usable_cores()
-    return cores >= 2 and _others_running() <= cores - 2 and not multiprocessing.current_process().daemon
-
-
-def _others_running() -> float:
-    """Threads of other processes running or runnable now: /proc/loadavg's fourth field (every
-    runnable thread of the machine) less this process's own (numpy's OpenBLAS workers stay runnable
-    for a while after numpy's import: counted, they told an idle two-core machine it was busy and the
-    side processes were skipped in most runs). The least of three readings 2 ms apart, so that a kernel
-    thread's moment of work does not count as a busy core. Where there is no /proc: the last minute's
-    load average (a benchmark's own back-to-back runs keep it near 1 on an idle machine)."""
-    try:
-        readings = []
-        for k in range(3):
-            if k:
-                time.sleep(0.002)
-            running = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
-            readings.append(running - _own_running())
-        return max(0, min(readings))
-    except (OSError, IndexError, ValueError):
-        pass
-    try:
-        return os.getloadavg()[0]
-    except OSError:  # (no load average on this system)
-        return 0.0
-
-
-def _own_running() -> int:
-    """This process's threads that are running or runnable (state R in /proc/self/task/*/stat)."""
-    count = 0
-    for task in os.listdir("/proc/self/task"):
-        try:
-            stat = Path(f"/proc/self/task/{task}/stat").read_text()
-        except OSError:  # (the thread ended meanwhile)
-            continue
-        count += stat[stat.rindex(")") + 2 :].startswith("R")  # the state follows the command's "(name)"
-    return max(count, 1)  # (this thread, reading, is one)
+    return usable_cores() >= 2 and not multiprocessing.current_process().daemon
 
 
 class SideProcess:
