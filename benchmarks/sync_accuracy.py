@@ -83,6 +83,45 @@ def timing_floor(twin: Path, work: Path) -> dict[tuple[float, ...], float]:
 
 
 FLOOR_TOPICS = ("/imu", "/odom_rf2o", "/visual_odom")
+AVERAGING = {"sensor.lidar.covariance_scale": 1000.0, "sensor.vo.covariance_scale": 1000.0}
+
+
+def averaging(twin: Path, work: Path) -> None:
+    """Section 2 again with a filter that averages instead of following the latest measurement: the
+    paper preset with the differential sources' (lidar and visual odometry) covariance scaled by 1000,
+    which makes their velocities about as uncertain as differencing their pose noise warrants."""
+    import yaml
+
+    from ddr_replay.pipeline.syncing import observable_offsets, sync
+    from ddr_replay.scenario.native import to_native, with_ekf_changes
+    from ddr_replay.scenario.presets import load_preset
+
+    config = work / "averaging.yaml"
+    config.write_text(yaml.safe_dump(to_native(with_ekf_changes(load_preset("paper"), AVERAGING)), sort_keys=False))
+    use = ("--ekf-config", str(config))
+    found = sync(SAMPLE)
+    rows = {r["topic"]: r for r in found["topics"]}
+    applied = dict(observable_offsets(found, skip=("/ground_truth",)))
+    a_twin = fused_ape(twin, work / "avg_twin", *use)
+    a_sync = fused_ape(SAMPLE, work / "avg_sync", *use, "--sync")
+    without_vo = [a for t, d in applied.items() if t != "/visual_odom" for a in ("--time-offset", f"{t}={d:.6f}")]
+    a_two = fused_ape(SAMPLE, work / "avg_two", *use, *without_vo)
+    floor = []
+    from itertools import product
+
+    for signs in product((-1, 1), repeat=len(FLOOR_TOPICS)):
+        extra = [
+            a
+            for t, sign in zip(FLOOR_TOPICS, signs, strict=True)
+            for a in ("--time-offset", f"{t}={sign * rows[t]['std_s']:.6f}")
+        ]
+        floor.append(fused_ape(twin, work / "avg_floor", *use, *extra))
+    print(
+        "  with lidar and visual odometry covariance x1000 (a filter that averages): "
+        f"twin {a_twin:.5f} m | run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}) | "
+        f"sync's IMU and lidar offsets only {a_two:.5f} m ({a_two / a_twin - 1:+.1%}) | timing floor "
+        f"{min(floor) / a_twin - 1:+.1%} .. {max(floor) / a_twin - 1:+.1%}"
+    )
 
 
 def main() -> None:
@@ -145,6 +184,7 @@ def main() -> None:
     for shifts, ape in floor.items():
         moved = ", ".join(f"{t} {d * 1e3:+.3f} ms" for t, d in zip(FLOOR_TOPICS, shifts, strict=True))
         print(f"    {moved}: {ape:.5f} m ({ape / a_twin - 1:+.1%})")
+    averaging(twin, work)
 
     if not args.skip_speed:
         print("3. speed on a 10-minute log (whole process, cold, median of 5)")
