@@ -75,7 +75,15 @@ def resolved_config(cfg: EkfConfig, log_: Log, roles: RoleMap, extra=None) -> tu
     for note in list(cfg.notes) + notes:
         log.info("%s", note)
     if not resolved:
-        raise ConfigError("no configured sensor has a topic in this log", path=log_.path)
+        wanted = ", ".join(
+            f"{s.display} (role {s.topic[5:]})" if s.topic.startswith("role:") else f"{s.display} ({s.topic})"
+            for s in cfg.sensors
+        )
+        raise ConfigError(
+            f"no configured sensor has a topic in this log: the EKF's sensors are {wanted or 'none'}; set a role "
+            "with --role ROLE=TOPIC (`ddr-replay info LOG` lists the topics and the roles found)",
+            path=log_.path,
+        )
     sensors = list(cfg.sensors)
     for i, sensor, _t in resolved:
         sensors[i] = sensor

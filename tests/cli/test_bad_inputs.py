@@ -56,6 +56,7 @@ FILES = {
     "huge.tum": "".join(f"{t}.0 1e308 0 0 0 0 0 1\n" for t in range(5)),
     "ok.tum": "".join(f"{t}.0 {t} 0 0 0 0 0 1\n" for t in range(5)),
     "topic.yaml": "ekf:\n  sensor:\n    - {topic: .nan, fuse: [vx]}\n",
+    "vo_only.yaml": "ekf:\n  sensor:\n    - {role: visual_odom, fuse: [vx], name: camera}\n",
 }
 
 # (args, exit code, fragment of the message). {log}: a small log written here; {sample}: a sample log
@@ -157,6 +158,12 @@ CASES = [
     # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
     (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
     # a sweep whose every task failed said nothing under -q and exited 0
+    # no sensor of the configuration is in the log: each one with the role it looks for, and the option
+    (
+        ["ekf", "{log}", "--config", "{tmp}/vo_only.yaml"],
+        2,
+        "the EKF's sensors are camera (role visual_odom); set a role with --role",
+    ),
     (
         ["-q", "sweep", "{tinydb}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw8", "--workers", "1"],
         2,
