@@ -120,7 +120,8 @@ def run(
         if not State.quiet:
             for item in summary["skipped"]:
                 print(f"ddr-replay: skipped: {item}", file=sys.stderr)
-            print(f"wrote {out}/report.md (and {', '.join(sorted(summary['files'].values()))})", file=sys.stderr)
+            others = sorted(f for f in summary["files"].values() if f != "report.md")
+            print(f"wrote {out}/report.md (and {', '.join(others)})", file=sys.stderr)
         return
     writing = output_dir(
         root, inputs=[*logs, *paths], force=force, command="run", markers=("summary.md", "summary.json")

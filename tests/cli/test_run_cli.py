@@ -147,6 +147,8 @@ def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
     assert (out / "fused.parquet").is_file() and (out / "replay.rrd").is_file()
     assert not (out / "control.parquet").exists()
     assert "skipped: controller re-simulation" in result.stderr
+    wrote = next(ln for ln in result.stderr.splitlines() if ln.startswith("wrote "))
+    assert wrote.count("report.md") == 1 and all(p.name in wrote for p in out.iterdir())  # each file once
     metrics = json.loads((out / "metrics.json").read_text())
     assert len(metrics["skipped"]) == 2 and "E_x" not in metrics
 
