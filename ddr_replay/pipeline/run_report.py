@@ -142,6 +142,8 @@ def report(s: dict) -> str:
 
 def _sync_section(s: dict) -> list[str]:
     """report.md: the offsets `run --sync` estimated, and the offsets applied."""
+    from ddr_replay.pipeline.syncing import SIGNIFICANT
+
     lines = []
     sync = s.get("sync")
     if sync:
@@ -149,8 +151,8 @@ def _sync_section(s: dict) -> list[str]:
             "## Sensor time offsets (`ddr-replay sync`)",
             "",
             f"Against `{sync['reference']}` by yaw-rate cross-correlation; > 0: the topic's stamps are late. "
-            "Applied (moved by -offset): the observable ones at least 2 standard errors from zero, except "
-            "the ground truth's.",
+            f"Applied (moved by -offset): the observable ones at least {SIGNIFICANT:g} standard errors from zero, "
+            "except the ground truth's.",
             "",
             "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |",
             "|---|---|---|---|---|---|---|---|",

@@ -20,7 +20,11 @@ from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
 from ddr_replay.pipeline.common import log_roles
 
-SIGNIFICANT = 2.0  # run --sync applies an offset this many standard errors from zero, or more
+# run --sync applies an offset this many standard errors from zero, or more: Student's t quantile for
+# the jackknife's BLOCKS - 1 = 9 degrees of freedom at the two-sided 99.73 % of a normal's 3 sigma
+# (scipy.stats.t.ppf(0.99865, 9)). At 2 standard errors a topic in sync was moved by noise in 7.7 % of
+# logs (the t distribution's tail), at 3 in 1.5 %; here in 0.27 %.
+SIGNIFICANT = 4.09
 RATE_TYPES = (
     "sensor_msgs/msg/Imu",
     "nav_msgs/msg/Odometry",

@@ -4,6 +4,7 @@ says "not observable", pose-only sources, a topic on another clock, and the sign
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,3 +186,29 @@ def test_cross_correlation_is_the_direct_sum(n, extra):
     r, s = rng.normal(size=n), rng.normal(size=n + extra)
     direct = np.array([r @ s[lag : lag + n] for lag in range(extra + 1)])
     np.testing.assert_allclose(delays._xcorr(r, s), direct, rtol=0, atol=1e-9 * n)
+
+
+def test_run_sync_threshold_is_student_t_for_the_jackknife():
+    """An offset is applied at the two-sided 99.73 % (a normal's 3 sigma) of Student's t with the
+    jackknife's BLOCKS - 1 degrees of freedom."""
+    from scipy.stats import norm, t
+
+    from ddr_replay.pipeline.syncing import SIGNIFICANT
+
+    assert delays.BLOCKS == 10
+    quantile = t.ppf(1 - norm.sf(3), delays.BLOCKS - 1)  # 4.094
+    assert abs(SIGNIFICANT - quantile) < 0.005
+
+
+def test_run_sync_leaves_the_undelayed_visual_odometry_alone(tmp_path):
+    """The delayed sample log (its scenario: IMU 30 ms, lidar odometry 50 ms, visual odometry on time):
+    the two delays are applied; the visual odometry's estimate (about 3 standard errors, what a 10-block
+    jackknife gives by chance in 1.5 % of logs) is not."""
+    from ddr_replay.pipeline.syncing import observable_offsets
+
+    sample = Path(__file__).resolve().parents[2] / "sample_logs" / "create3_figure8_delayed"
+    with open_log(sample) as log:
+        assert log.scenario["delays"] == {"/imu": IMU_DELAY, "/odom_rf2o": LIDAR_DELAY}
+    applied = dict(observable_offsets(sync(sample), skip=("/ground_truth",)))
+    assert set(applied) == {"/imu", "/odom_rf2o"}
+    assert abs(applied["/imu"] - IMU_DELAY) < 0.001 and abs(applied["/odom_rf2o"] - LIDAR_DELAY) < 0.003
