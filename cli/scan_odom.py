@@ -98,3 +98,5 @@ def scan_odom(
         for key, path in summary["outputs"].items():
             if key != "format":
                 print(f"  wrote {key}: {path}", file=sys.stderr)
+    for warning in summary["warnings"]:  # (-q too: the path printed is not to be trusted)
+        print(f"ddr-replay: warning: {summary['topic']}: {warning}", file=sys.stderr)

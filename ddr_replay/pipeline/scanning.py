@@ -169,7 +169,11 @@ def scan_odom(
             **result.summary(),
             "registration_s": round(result.elapsed_s, 4),
             "outputs": {"trajectory": str(out), "format": fmt},
+            "warnings": [],
         }
+        why = untrusted(result)
+        if why is not None:
+            summary["warnings"].append(f"{why}: ekf and run would not fuse it; its poses and path length may be wrong")
         if write_log is not None:
             summary["outputs"]["log"] = _write_log(log, odo, Path(write_log), topic)
     summary["elapsed_s"] = round(_now() - start, 4)
@@ -212,6 +216,21 @@ def _write_log(log: Log, odo, target: Path, topic: str) -> str:
 
 def _now() -> float:
     return time.perf_counter()
+
+
+def untrusted(result) -> str | None:
+    """Why lidar odometry registered from scans is not to be trusted (ekf and run do not fuse it, and
+    scan-odom warns), or None."""
+    if len(result.odometry) < 2 or result.failed > MAX_FAILED_FRACTION * max(result.scans, 1):
+        return f"{result.failed} of {result.scans} scans failed to register (more than {MAX_FAILED_FRACTION:.0%})"
+    if result.covariance_scale > MAX_COVARIANCE_SCALE:
+        # Scaled up, the covariance is honest for the poses, not for their differences (the twist the EKF
+        # fuses): the scatter of a weakly constrained direction is correlated from scan to scan.
+        return (
+            f"its poses scatter {result.covariance_scale:.1f}x the variance their registration covariance "
+            f"allows (more than {MAX_COVARIANCE_SCALE:g}x: a weakly constrained scene or unmodelled scan skew)"
+        )
+    return None
 
 
 def lidar_from_scans(
@@ -262,7 +281,8 @@ def lidar_from_scans(
                 "note": f"lidar odometry from {scans[0]} not derived: {err.message} (--no-scan-odom: don't try)",
             },
         )
-    if len(result.odometry) < 2 or result.failed > MAX_FAILED_FRACTION * max(result.scans, 1):
+    why = untrusted(result)
+    if why is not None:
         return (
             role_map,
             {},
@@ -270,25 +290,8 @@ def lidar_from_scans(
                 "from": name,
                 "fused": False,
                 **result.summary(),
-                "note": f"lidar odometry derived from {name} NOT fused: {result.failed} of {result.scans} "
-                f"scans failed to register (more than {MAX_FAILED_FRACTION:.0%}); "
+                "note": f"lidar odometry derived from {name} NOT fused: {why}; "
                 "`ddr-replay scan-odom` writes it for a look",
-            },
-        )
-    if result.covariance_scale > MAX_COVARIANCE_SCALE:
-        # Scaled up, the covariance is honest for the poses, not for their differences (the twist the EKF
-        # fuses): the scatter of a weakly constrained direction is correlated from scan to scan.
-        return (
-            role_map,
-            {},
-            {
-                "from": name,
-                "fused": False,
-                **result.summary(),
-                "note": f"lidar odometry derived from {name} NOT fused: its poses scatter "
-                f"{result.covariance_scale:.1f}x the variance their registration covariance "
-                f"allows (more than {MAX_COVARIANCE_SCALE:g}x: a weakly constrained scene or "
-                "unmodelled scan skew); `ddr-replay scan-odom` writes it for a look",
             },
         )
     roles = RoleMap({**role_map.topics, "lidar_odom": topic}, {**role_map.how, "lidar_odom": f"derived from {name}"})

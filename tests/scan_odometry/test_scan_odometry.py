@@ -184,6 +184,7 @@ def test_cli_json_and_outputs(tmp_path):
     for key in ("topic", "scans", "matched", "path_length_m", "elapsed_s"):
         assert key in s
     assert s["topic"] == "/scan" and s["matched"] == s["scans"] - 1
+    assert s["warnings"] == []  # a well-constrained synthetic room: nothing to warn of
     distance = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
     assert s["path_length_m"] == pytest.approx(distance, rel=0.02)
     assert len(out.read_text().splitlines()) == s["scans"]
@@ -288,3 +289,15 @@ def test_drive_square_covariance_is_found_over_confident_and_not_fused():
 
         _roles, extra, info = lidar_from_scans(log, _Cfg(), RoleMap({}, {}))
     assert extra == {} and info["fused"] is False and "NOT fused" in info["note"]
+
+
+@needs_drive_square
+def test_scan_odom_warns_where_ekf_and_run_would_not_fuse(tmp_path):
+    """The Neato's square (path 7.0 m against /odom's 3.6 m): scan-odom writes the trajectory and
+    says, on stderr and in --json, that it is not to be trusted (exit 0: it did what was asked)."""
+    r = runner.invoke(app, ["-q", "scan-odom", str(DRIVE_SQUARE), "-o", str(tmp_path / "t.tum")])
+    assert r.exit_code == 0, r.output
+    warning = [ln for ln in r.stderr.splitlines() if ln.startswith("ddr-replay: warning: /scan:")]
+    assert len(warning) == 1 and "ekf and run would not fuse it" in warning[0]
+    j = runner.invoke(app, ["scan-odom", str(DRIVE_SQUARE), "-o", str(tmp_path / "u.tum"), "--json"])
+    assert len(json.loads(j.stdout)["warnings"]) == 1
