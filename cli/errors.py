@@ -43,12 +43,18 @@ class Terminated(KeyboardInterrupt):
 
 _delivered = [False]
 REDELIVER_S = 3.0  # longer than any unwinding takes (workers get 2 s)
+_installed_by = [0]  # the pid of the command's process
 
 
 def _on_sigterm(_signum, _frame) -> None:
     """SIGTERM unwinds as Ctrl-C does (temporaries removed, workers ended, locks released); exit 143.
     An exception raised in a signal handler can be swallowed by C code that clears errors; until the
     command has seen it, it is raised again every REDELIVER_S."""
+    if os.getpid() != _installed_by[0]:
+        # a worker forked by the command, signalled before its own handler is set (the pool's
+        # initializer): it holds no task yet, so it ends as the default action would, without a
+        # traceback of the interrupted at-fork machinery
+        os._exit(143)
     if _delivered[0]:
         return  # already unwinding: let the cleanup finish
     if not _terminated[0]:
@@ -77,6 +83,7 @@ def _unraisable(hook):
 
 
 def install_signal_handlers() -> None:
+    _installed_by[0] = os.getpid()
     signal.signal(signal.SIGTERM, _on_sigterm)
     sys.unraisablehook = _unraisable(sys.unraisablehook)
 

@@ -202,6 +202,32 @@ def test_outputs_respect_the_umask(sim, tmp_path, umask, mode):
 # --- rule 5: SIGTERM is Ctrl-C; leftovers of SIGKILL do not block --------------------------------------
 
 
+FORKED_CHILD = """
+import os, signal, sys, time
+from cli.errors import install_signal_handlers
+install_signal_handlers()
+pid = os.fork()
+if pid == 0:  # a worker before its own handler is set (the pool's initializer)
+    time.sleep(30)
+    os._exit(0)
+time.sleep(0.3)
+os.kill(pid, signal.SIGTERM)
+_, status = os.waitpid(pid, 0)
+print(os.waitstatus_to_exitcode(status))
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_sigterm_in_a_forked_worker_before_its_handler_ends_it_quietly():
+    """The command's SIGTERM handler raises in the command only: a process forked from it and signalled
+    before the pool's initializer ran exits 143 without a traceback (the CI once printed the at-fork
+    machinery's)."""
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", FORKED_CHILD], capture_output=True, text=True, cwd=root, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "143" and "Traceback" not in proc.stderr, proc.stderr
+
+
 def test_sigterm_mid_run_exits_143_and_leaves_nothing(sim, tmp_path):
     out = tmp_path / "run"
     proc = start("run", sim, "-o", out, "--no-recording", "--no-figures")
