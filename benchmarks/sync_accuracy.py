@@ -60,25 +60,23 @@ def fused_ape(log: Path, out: Path, *extra: str) -> float:
     return json.loads((out / "metrics.json").read_text())["estimation"]["sources"]["fused"]["ape_translation_rmse"]
 
 
-def timing_floor(twin: Path, work: Path) -> dict[tuple[float, ...], float]:
+def timing_floor(twin: Path, work: Path, rows: dict, *use: str) -> dict[tuple[float, ...], float]:
     """The twin's fused APE with the topics sync applies offsets to moved by +-1 standard error of
     the offset sync finds for each on the delayed sample log (every combination of signs): how much
     the fused APE moves for timing errors that small. (The paper preset's process noise, 0.05 on every
     state per second, outweighs every velocity measurement's variance within microseconds, so the
     fused state follows the latest measurement, and which one is latest is decided at
     sub-millisecond scale; at the simulator's shared millisecond stamps robot_localization's order
-    of equal stamps decides.)"""
+    of equal stamps decides.) ``rows``: sync's rows of the sample log by topic; ``use``: more options
+    of each run (the EKF configuration)."""
     from itertools import product
 
-    from ddr_replay.pipeline.syncing import sync
-
-    rows = {r["topic"]: r for r in sync(SAMPLE)["topics"]}
     stds = [rows[t]["std_s"] for t in FLOOR_TOPICS]
     out = {}
     for signs in product((-1, 1), repeat=len(FLOOR_TOPICS)):
         shifts = tuple(sign * std for sign, std in zip(signs, stds, strict=True))
         extra = [a for t, d in zip(FLOOR_TOPICS, shifts, strict=True) for a in ("--time-offset", f"{t}={d:.6f}")]
-        out[shifts] = fused_ape(twin, work / "run_floor", *extra)
+        out[shifts] = fused_ape(twin, work / "run_floor", *use, *extra)
     return out
 
 
@@ -86,36 +84,25 @@ FLOOR_TOPICS = ("/imu", "/odom_rf2o", "/visual_odom")
 AVERAGING = {"sensor.lidar.covariance_scale": 1000.0, "sensor.vo.covariance_scale": 1000.0}
 
 
-def averaging(twin: Path, work: Path) -> None:
+def averaging(twin: Path, work: Path, found: dict) -> None:
     """Section 2 again with a filter that averages instead of following the latest measurement: the
     paper preset with the differential sources' (lidar and visual odometry) covariance scaled by 1000,
     which makes their velocities about as uncertain as differencing their pose noise warrants."""
     import yaml
 
-    from ddr_replay.pipeline.syncing import observable_offsets, sync
+    from ddr_replay.pipeline.syncing import observable_offsets
     from ddr_replay.scenario.native import to_native, with_ekf_changes
     from ddr_replay.scenario.presets import load_preset
 
     config = work / "averaging.yaml"
     config.write_text(yaml.safe_dump(to_native(with_ekf_changes(load_preset("paper"), AVERAGING)), sort_keys=False))
     use = ("--ekf-config", str(config))
-    found = sync(SAMPLE)
-    rows = {r["topic"]: r for r in found["topics"]}
     applied = dict(observable_offsets(found, skip=("/ground_truth",)))
     a_twin = fused_ape(twin, work / "avg_twin", *use)
     a_sync = fused_ape(SAMPLE, work / "avg_sync", *use, "--sync")
     without_vo = [a for t, d in applied.items() if t != "/visual_odom" for a in ("--time-offset", f"{t}={d:.6f}")]
     a_two = fused_ape(SAMPLE, work / "avg_two", *use, *without_vo)
-    floor = []
-    from itertools import product
-
-    for signs in product((-1, 1), repeat=len(FLOOR_TOPICS)):
-        extra = [
-            a
-            for t, sign in zip(FLOOR_TOPICS, signs, strict=True)
-            for a in ("--time-offset", f"{t}={sign * rows[t]['std_s']:.6f}")
-        ]
-        floor.append(fused_ape(twin, work / "avg_floor", *use, *extra))
+    floor = timing_floor(twin, work, {r["topic"]: r for r in found["topics"]}, *use).values()
     print(
         "  with lidar and visual odometry covariance x1000 (a filter that averages): "
         f"twin {a_twin:.5f} m | run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}) | "
@@ -174,7 +161,10 @@ def main() -> None:
         f"  undelayed twin {a_twin:.5f} m | delayed, plain run {a_raw:.5f} m ({a_raw / a_twin - 1:+.1%}) | "
         f"delayed, run --sync {a_sync:.5f} m ({a_sync / a_twin - 1:+.1%}; goal within 1 %)"
     )
-    floor = timing_floor(twin, work)
+    from ddr_replay.pipeline.syncing import sync
+
+    found = sync(SAMPLE)
+    floor = timing_floor(twin, work, {r["topic"]: r for r in found["topics"]})
     lo, hi = min(floor.values()), max(floor.values())
     print(
         f"  timing floor: the twin itself with {', '.join(FLOOR_TOPICS)} moved by +-1 standard error of sync's "
@@ -184,7 +174,7 @@ def main() -> None:
     for shifts, ape in floor.items():
         moved = ", ".join(f"{t} {d * 1e3:+.3f} ms" for t, d in zip(FLOOR_TOPICS, shifts, strict=True))
         print(f"    {moved}: {ape:.5f} m ({ape / a_twin - 1:+.1%})")
-    averaging(twin, work)
+    averaging(twin, work, found)
 
     if not args.skip_speed:
         print("3. speed on a 10-minute log (whole process, cold, median of 5)")

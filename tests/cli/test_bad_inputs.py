@@ -157,13 +157,13 @@ CASES = [
     (["ekf", "{log}", "--config", "{tmp}/topic.yaml"], 2, "ekf.sensor[0].topic nan: must be a topic name"),
     # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
     (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
-    # a sweep whose every task failed said nothing under -q and exited 0
     # no sensor of the configuration is in the log: each one with the role it looks for, and the option
     (
         ["ekf", "{log}", "--config", "{tmp}/vo_only.yaml"],
         2,
         "the EKF's sensors are camera (role visual_odom); set a role with --role",
     ),
+    # a sweep whose every task failed said nothing under -q and exited 0
     (
         ["-q", "sweep", "{tinydb}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw8", "--workers", "1"],
         2,
