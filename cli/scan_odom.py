@@ -68,7 +68,7 @@ def scan_odom(
     """Lidar odometry from raw scans: scan-to-local-map registration (KISS-ICP's recipe, in 2-D)."""
     from cli.options import State, _read_options
     from ddr_replay import jsonio
-    from ddr_replay.pipeline.scanning import scan_odom as run
+    from ddr_replay.pipeline import scan_odom as run
 
     summary = run(
         log,

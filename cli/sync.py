@@ -53,7 +53,7 @@ def sync(
     from cli.options import _read_options
     from ddr_replay import jsonio
     from ddr_replay.pipeline import parse_role_overrides
-    from ddr_replay.pipeline.syncing import sync as run_sync
+    from ddr_replay.pipeline import sync as run_sync
 
     result = run_sync(
         log,

@@ -81,7 +81,7 @@ def tune(
     from ddr_replay.checks import option
     from ddr_replay.errors import UsageError
     from ddr_replay.pipeline import SCHEDULER_ENV, TUNE_OBJECTIVES, check_scheduler, parse_role_overrides
-    from ddr_replay.pipeline.tuning import tune as run_tune
+    from ddr_replay.pipeline import tune as run_tune
 
     if objective is not None and objective not in TUNE_OBJECTIVES:
         raise UsageError(f"--objective {objective!r}: choose {', '.join(TUNE_OBJECTIVES)}")

@@ -158,3 +158,15 @@ def test_every_name_the_pipeline_offers_resolves():
     missing = [name for name in pipeline.__all__ if not hasattr(pipeline, name)]
     assert not missing, missing
     assert set(pipeline.__all__) == set(pipeline._HOME)
+
+
+def test_every_command_has_its_library_function():
+    """Every command can be run from Python without the CLI: ``pipeline`` names a function for each
+    (``run`` is ``run_one``/``run_many``; ``ape`` and ``rpe`` share ``evaluating.evaluate``)."""
+    import ddr_replay.pipeline as pipeline
+    from cli.main import COMMANDS
+    from ddr_replay.pipeline import evaluating
+
+    other = {"run": pipeline.run_one, "ape": evaluating.evaluate, "rpe": evaluating.evaluate}
+    missing = [c for c in COMMANDS if not callable(other.get(c) or getattr(pipeline, c.replace("-", "_"), None))]
+    assert not missing, missing

@@ -37,8 +37,11 @@ if TYPE_CHECKING:
     from ddr_replay.pipeline.measuring import estimation_of, metrics, table, tracking_of
     from ddr_replay.pipeline.reading import EXPORT_FORMATS, export, info, info_many
     from ddr_replay.pipeline.running import RunConfig, load_run_config, replay, run_many, run_one
+    from ddr_replay.pipeline.scanning import scan_odom
     from ddr_replay.pipeline.simulating import simulate
     from ddr_replay.pipeline.sweeping import sweep
+    from ddr_replay.pipeline.syncing import sync
+    from ddr_replay.pipeline.tuning import tune
     from ddr_replay.pipeline.views import figures, scene, scene_of, view
     from ddr_replay.simulation.simulator import MAX_DURATION_S as MAX_SIMULATION_S
 
@@ -69,8 +72,11 @@ _HOME = {
     "replay": "running",
     "run_many": "running",
     "run_one": "running",
+    "scan_odom": "scanning",
     "simulate": "simulating",
     "sweep": "sweeping",
+    "sync": "syncing",
+    "tune": "tuning",
     "figures": "views",
     "scene": "views",
     "scene_of": "views",
@@ -141,12 +147,15 @@ __all__ = [
     "resimulate_log",
     "run_many",
     "run_one",
+    "scan_odom",
     "scene",
     "scene_of",
     "simulate",
     "state_stream",
     "sweep",
+    "sync",
     "table",
     "tracking_of",
+    "tune",
     "view",
 ]

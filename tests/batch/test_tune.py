@@ -83,6 +83,22 @@ def test_seeded_and_resumable(tuned, tmp_path):
     assert clash.exit_code == 2 and "another tune" in clash.stderr
 
 
+def test_dask_gives_what_local_processes_give(tuned, tmp_path):
+    """`--scheduler`: the trials run on a Dask cluster, and the seeded search chooses what it chose in
+    this process (the batches of 4 do not depend on where they run)."""
+    distributed = pytest.importorskip("distributed")
+    from ddr_replay import pipeline
+
+    _out, s = tuned
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        dask = pipeline.tune([LOG], tmp_path / "d", trials=8, seed=3, scheduler=client)
+    assert dask["executor"].startswith("Dask at ") and dask["trials"] == 8
+    assert dask["parameters"] == s["parameters"] and dask["after"] == s["after"]
+
+
 @pytest.mark.parametrize("objective", ["nis", "nll"])
 def test_innovation_objective_without_truth(tmp_path, objective):
     result = run("tune", LOG, "-o", tmp_path / "n", "--objective", objective, "--trials", 4, "--workers", 1, "--json")
