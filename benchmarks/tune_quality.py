@@ -62,13 +62,25 @@ def grid_baseline() -> float:
     return best
 
 
-def tune(logs, objective, trials, holdout=(), workers=2, seed=0):
-    from ddr_replay.pipeline.tuning import tune as run_tune
+def tune(logs, objective, trials, holdout=(), workers=2, seed=0, measure=()):
+    """tune's summary; ``measure``: objectives to evaluate, on the first log, at the starting and the
+    tuned configuration (added as ``measured``: {"before": {...}, "after": {...}})."""
+    from ddr_replay.pipeline import tune as run_tune
+    from ddr_replay.pipeline.trials import PreparedLog
+    from ddr_replay.scenario.loader import load_ekf_config
 
     with tempfile.TemporaryDirectory() as tmp:
-        return run_tune(
-            logs, Path(tmp) / "out", objective=objective, trials=trials, seed=seed, workers=workers, holdout=holdout
-        )
+        out = Path(tmp) / "out"
+        s = run_tune(logs, out, objective=objective, trials=trials, seed=seed, workers=workers, holdout=holdout)
+        if measure:
+            log = PreparedLog.open(logs[0])
+            start = load_ekf_config(preset="paper")  # the sample logs' scenarios name the paper preset
+            tuned = load_ekf_config(out / "tuned_native.yaml")
+            ask = [*measure, objective]
+            s["measured"] = {"before": log.measure(start, ask), "after": log.measure(tuned, ask)}
+            log.close()
+            assert s["measured"]["before"][objective] == s["train"][0]["before"][objective], "not tune's start"
+        return s
 
 
 def per_trial_process(n: int = 3) -> float:
@@ -89,10 +101,15 @@ def apes_and_rates(trials: int, quick: bool) -> None:
     grid = grid_baseline()
     unseen = sorted(p for p in (ROOT / "sample_logs").iterdir() if p.name.startswith(("create3", "bumperbot")))
     unseen = [p for p in unseen if p != SMOOTH]
-    s = tune([SMOOTH], "ape", trials, holdout=unseen)
+    s = tune([SMOOTH], "ape", trials, holdout=unseen, measure=("nis",))
     print(
         f"APE  paper preset {s['before']:.4f} m; best of the 27-point grid {grid:.4f} m; tuned ({trials} trials) "
         f"{s['after']:.4f} m (ratio to the grid {s['after'] / grid:.2f})"
+    )
+    nis_before, nis_after = s["measured"]["before"]["nis"], s["measured"]["after"]["nis"]
+    print(
+        f"     the nis objective (0: consistent) at the paper preset {nis_before:.3f}, at this APE-best "
+        f"configuration {nis_after:.3f}" + (" (less consistent)" if nis_after > nis_before else "")
     )
     better = 0
     for h in s["holdout"]:  # every other sample log, never used to choose
