@@ -88,6 +88,14 @@ def install_signal_handlers() -> None:
     sys.unraisablehook = _unraisable(sys.unraisablehook)
 
 
+def one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` for the console script: a library's warning (matplotlib's, numpy's)
+    as one line like the command's own, not the file path and source line Python prints."""
+    text = " ".join(str(message).split())
+    where = f"{category.__name__}, {os.path.basename(filename)}:{lineno}"
+    print(f"ddr-replay: warning: {text} ({where})", file=file or sys.stderr)
+
+
 def _click(module: str):
     """A module of the click that typer runs on (typer 0.28 carries its own copy, typer._click)."""
     import importlib

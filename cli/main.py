@@ -134,14 +134,16 @@ def app_for(args: list[str]) -> typer.Typer:
 def main() -> None:
     """Console-script entry point."""
     import os
+    import warnings
 
-    from cli.errors import install_signal_handlers, run_app
+    from cli.errors import install_signal_handlers, one_line_warning, run_app
 
     # One OpenBLAS thread (unless the user set it): the linear algebra here is of 15x15 matrices, where
     # a second thread never gets work, yet it spins runnable after numpy's import and took 0.1-0.2 s of
     # CPU from each ekf or run process (and from the side processes and workers, who inherit this).
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     install_signal_handlers()
+    warnings.showwarning = one_line_warning
     args = global_flags_first(sys.argv[1:])
     try:
         run_app(app_for(args), args, "ddr-replay")

@@ -39,6 +39,12 @@ def _save(fig, path: Path, fmt: str) -> None:
         fig.savefig(tmp, format=fmt)
 
 
+def _legend(ax, **kw) -> None:
+    """A legend where something is labelled (matplotlib warns on an empty one, and the user saw it)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
 FIGURE_STEMS = ("trajectory", "velocity_errors")  # the files write_figures may write, FMT aside
 
 
@@ -61,7 +67,9 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
         ax.set_ylabel("y (m)")
         ax.set_title(scene.name)
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        if not ax.lines:  # a log with no pose source (an IMU alone): say so instead of an empty frame
+            ax.text(0.5, 0.5, "no pose source to draw", ha="center", va="center", transform=ax.transAxes)
+        _legend(ax, loc="best", fontsize=8)
     fig.tight_layout()
     path = out / f"trajectory.{fmt}"
     _save(fig, path, fmt)
@@ -82,7 +90,7 @@ def write_figures(scenes: list[Scene], out_dir: str | Path, fmt: str = "png") ->
         axes[1].set_xlabel("time since the controller start (s)")
         for ax in axes:
             ax.grid(alpha=0.3)
-            ax.legend(loc="best", fontsize=8)
+            _legend(ax, loc="best", fontsize=8)
             ax.axhline(0.0, color="0.5", lw=0.6)
         fig.tight_layout()
         path = out / f"velocity_errors.{fmt}"
@@ -115,7 +123,7 @@ def write_sweep_figure(results, parameters: list[str], metric: str, path: str | 
         ax.set_xlabel(name)
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        _legend(ax, loc="best", fontsize=8)
     fig.tight_layout()
     _save(fig, Path(path), Path(path).suffix.lstrip(".") or "png")
     return str(path)
@@ -144,7 +152,7 @@ def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
         ax_t.axhline(value, color="tab:red", ls=style, lw=1.0, label=f"{name} {value:.4g}")
     ax_t.set_xlabel("time since the first associated estimate (s)")
     ax_t.set_ylabel(label)
-    ax_t.legend(loc="upper right", fontsize=8)
+    _legend(ax_t, loc="upper right", fontsize=8)
     ax_t.grid(alpha=0.3)
     plane = ev.settings.project_to_plane or "xy"
     i, j = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}[plane]
@@ -157,7 +165,7 @@ def write_error_figure(ev, path: str | Path, fmt: str | None = None) -> str:
     ax_xy.set_aspect("equal", adjustable="datalim")
     ax_xy.set_xlabel(f"{'xyz'[i]} (m)")
     ax_xy.set_ylabel(f"{'xyz'[j]} (m)")
-    ax_xy.legend(loc="best", fontsize=8)
+    _legend(ax_xy, loc="best", fontsize=8)
     ax_xy.set_title(f"{ev.dimension}; alignment {ev.alignment.method}", fontsize=9)
     _save(fig, path, fmt)
     return str(path)

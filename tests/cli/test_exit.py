@@ -43,3 +43,27 @@ def test_a_bad_input_keeps_its_status_and_message(tmp_path):
     assert "missing.bag" in done.stderr and "atexit ran" in done.stderr
     assert _run("--version").returncode == 0
     assert _run("ekf", "--no-such-flag").returncode == 2
+
+
+WARNS = """
+import sys, warnings
+import cli.errors
+real = cli.errors.run_app
+def run_app(*args, **kwargs):  # a library warning while the command runs
+    warnings.warn("No artists with labels\\n  found", UserWarning)
+    return real(*args, **kwargs)
+cli.errors.run_app = run_app
+sys.argv = ["ddr-replay", "--version"]
+from cli.main import main
+main()
+"""
+
+
+def test_a_library_warning_is_one_line():
+    """A warning inside a command prints as one line in the command's own form, not with the source
+    file's path and line that Python shows."""
+    done = subprocess.run([sys.executable, "-c", WARNS], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == [
+        "ddr-replay: warning: No artists with labels found (UserWarning, <string>:6)"
+    ], done.stderr

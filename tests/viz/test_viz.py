@@ -146,3 +146,16 @@ def test_view_cli_without_display(tmp_path, monkeypatch):
     assert result.exit_code == 0 and f"open it with: rerun {out}" in result.stderr
     again = runner.invoke(app, ["view", str(SAMPLE), "--save", str(out)])
     assert again.exit_code == 2 and "--force" in again.stderr
+
+
+def test_figures_of_a_log_without_poses(tmp_path):
+    """An IMU-only log (the shared abitobot bag) has no path to draw: the figure says so, and
+    matplotlib's warning about an empty legend, which reached the user, is not raised."""
+    import warnings
+
+    from ddr_replay.viz.figures import write_figures
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        (written,) = write_figures([Scene(name="imu only", start_ns=0)], tmp_path)
+    assert Path(written).name == "trajectory.png" and Path(written).read_bytes()[:4] == b"\x89PNG"
