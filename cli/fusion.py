@@ -14,6 +14,7 @@ from cli.options import (
     NoScanOdomOpt,
     RoleOpt,
     SalvageOpt,
+    StaticTfOpt,
     TimeOffsetOpt,
     TimeOpt,
     _read_options,
@@ -46,12 +47,7 @@ def ekf(
             show_default=False,
         ),
     ] = None,
-    static_tf: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--static-tf", help='"PARENT CHILD X Y Z ROLL PITCH YAW" (m, rad), repeatable.', show_default=False
-        ),
-    ] = None,
+    static_tf: StaticTfOpt = None,
     fault: Annotated[
         list[str] | None,
         typer.Option("--fault", help="What-if fault, e.g. vo:drop:20-35 (repeatable).", show_default=False),

@@ -43,6 +43,15 @@ RoleOpt = Annotated[
 TimeOpt = Annotated[
     str, typer.Option("--time", help="Order samples by header stamp or log (receive) time: header|log.")
 ]
+StaticTfOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--static-tf",
+        help='"PARENT CHILD X Y Z ROLL PITCH YAW" (m, rad): a transform the log lacks, e.g. a sensor\'s mounting '
+        "(repeatable).",
+        show_default=False,
+    ),
+]
 TimeOffsetOpt = Annotated[
     list[str] | None,
     typer.Option(

@@ -19,6 +19,7 @@ from cli.options import (
     RoleOpt,
     SalvageOpt,
     State,
+    StaticTfOpt,
     TimeOffsetOpt,
     _read_options,
 )
@@ -72,6 +73,7 @@ def run(
         ),
     ] = False,
     no_scan_odom: NoScanOdomOpt = False,
+    static_tf: StaticTfOpt = None,
 ) -> None:
     """The whole way: read, EKF, controller re-simulation, metrics, recording, figures, report.md."""
     import dataclasses
@@ -101,6 +103,8 @@ def run(
     if no_scan_odom:
         changes["scan_odom"] = False
     cfg = dataclasses.replace(cfg, **changes)
+    if static_tf:  # after the configuration's: for the same two frames the command line's wins
+        cfg = dataclasses.replace(cfg, static_tfs=(*cfg.static_tfs, *static_tf))
     options = _read_options(
         distro, msg_path, salvage or cfg.salvage, time_offset
     )  # a salvaged run's config.json asks for it
@@ -118,8 +122,10 @@ def run(
 
             summary = pipeline.run_one(paths[0], out, cfg, options=options, roles=overrides, stage=stage)
         if not State.quiet:
+            from cli.flags import as_flags
+
             for item in summary["skipped"]:
-                print(f"ddr-replay: skipped: {item}", file=sys.stderr)
+                print(f"ddr-replay: skipped: {as_flags(item, run)}", file=sys.stderr)
             others = sorted(f for f in summary["files"].values() if f != "report.md")
             print(f"wrote {out}/report.md (and {', '.join(others)})", file=sys.stderr)
         return

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
-from cli.options import DistroOpt, MsgPathOpt, SalvageOpt
+from cli.options import DistroOpt, MsgPathOpt, SalvageOpt, StaticTfOpt
 
 
 @handles_errors
@@ -40,14 +40,7 @@ def scan_odom(
     world_frame: Annotated[
         str, typer.Option("--world-frame", help="frame_id of the odometry (its origin: the first scan's base pose).")
     ] = "odom",
-    static_tf: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--static-tf",
-            help='"PARENT CHILD X Y Z ROLL PITCH YAW": a laser mounting the log lacks (repeatable).',
-            show_default=False,
-        ),
-    ] = None,
+    static_tf: StaticTfOpt = None,
     time: Annotated[
         str, typer.Option("--time", help="Order and stamp by header (the scan's stamp) or log (receive) time.")
     ] = "header",

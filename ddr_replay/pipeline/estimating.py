@@ -158,10 +158,18 @@ def run_ekf(
     )
 
 
-def windowed_ekf(log_: Log, cfg: EkfConfig, *, roles: RoleMap, engine: Engine = "fast") -> WindowedEkf:
+def windowed_ekf(
+    log_: Log,
+    cfg: EkfConfig,
+    *,
+    roles: RoleMap,
+    engine: Engine = "fast",
+    static_tfs: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = (),
+) -> WindowedEkf:
     """The bounded-memory replay of ``log_``, ready to be fed its windows (``Log.windows``)."""
     cfg, resolved, notes = resolved_config(cfg, log_, roles)
-    return WindowedEkf(cfg, resolved, frames_of(log_, cfg), log_.message_counts(), notes=notes, engine=engine)
+    frames = frames_of(log_, cfg, static_tfs)
+    return WindowedEkf(cfg, resolved, frames, log_.message_counts(), notes=notes, engine=engine)
 
 
 def run_ekf_windowed(

@@ -14,6 +14,7 @@ engine = "fast"
 recording = true
 figures = true
 figure_format = "png"
+static_tfs = ["base_link imu_link 0 0 0.1 0 0 0"]   # transforms the log lacks (as --static-tf)
 
 [controller]                    # parameter overrides (as `ddr-replay control --set`)
 eta = 0.4
@@ -46,6 +47,7 @@ RUN_KEYS = {
     "sync",
     "time_offsets",
     "scan_odom",
+    "static_tfs",
 }
 METRIC_KEYS = set(METRIC_OPTIONS)  # one list of the metric options (checks.py), the grid's too
 TOP_KEYS = {"run", "ekf", "controller", "metrics", "ddr_replay"}
@@ -70,6 +72,7 @@ class RunConfig:
     sync: bool = False  # estimate the sensors' time offsets first (`ddr-replay sync`) and apply the observable ones
     time_offsets: tuple[tuple[str, float], ...] = ()  # (topic, s) as --time-offset; the command line's win
     scan_odom: bool = True  # no lidar odometry topic but a LaserScan one: derive it and fuse it (pipeline.scanning)
+    static_tfs: tuple[str, ...] = ()  # "PARENT CHILD X Y Z ROLL PITCH YAW" the log lacks, as --static-tf
     source: str = ""
 
 
@@ -163,8 +166,23 @@ def load_run_config(path: str | Path | None) -> RunConfig:
         sync=bool(run.get("sync", False)),
         time_offsets=_offsets(run.get("time_offsets"), path),
         scan_odom=bool(run.get("scan_odom", True)),
+        static_tfs=_static_tfs(run.get("static_tfs", ()), path),
         source=str(path),
     )
+
+
+def _static_tfs(value, path: Path) -> tuple[str, ...]:
+    from ddr_replay.pipeline.common import parse_static_tf
+
+    specs = [value] if isinstance(value, str) else value
+    if not isinstance(specs, list | tuple) or not all(isinstance(s, str) for s in specs):
+        raise ConfigError('run.static_tfs: a list such as ["base_link imu_link 0 0 0.1 0 0 0"]', path=path)
+    for spec in specs:
+        try:
+            parse_static_tf(spec)  # a bad transform is reported now, not after the log is read
+        except DdrReplayError as err:
+            raise ConfigError("run.static_tfs" + err.message.removeprefix("`static_tfs`"), path=path) from None
+    return tuple(specs)
 
 
 def _offsets(value, path: Path) -> tuple[tuple[str, float], ...]:

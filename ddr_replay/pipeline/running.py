@@ -23,7 +23,7 @@ from ddr_replay.errors import DdrReplayError, LogError
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.memory import release_freed
 from ddr_replay.outputs import ParquetRows, atomic_path, check_not_input, write_parquet, written_files
-from ddr_replay.pipeline.common import log_roles
+from ddr_replay.pipeline.common import log_roles, parse_static_tf
 from ddr_replay.pipeline.run_config import (  # noqa: F401  (re-exported: running's names before the split)
     METRIC_KEYS,
     RUN_KEYS,
@@ -163,13 +163,16 @@ def replay(
     ekf_run = None
     from ddr_replay.pipeline.scanning import lidar_from_scans
 
-    ekf_roles, derived, scan_info = lidar_from_scans(log, ekf_cfg, role_map, enabled=cfg.scan_odom)
+    static_tfs = [parse_static_tf(t) for t in cfg.static_tfs]
+    ekf_roles, derived, scan_info = lidar_from_scans(
+        log, ekf_cfg, role_map, enabled=cfg.scan_odom, static_tfs=static_tfs
+    )
     if scan_info:
         info["scan_odom"] = scan_info
     windowed = log.can_read_windows and windowed_reason(ekf_cfg, faults=faults) is None and not derived
     if windowed:
         try:
-            ekf_run = _fuse_in_windows(log, ekf_cfg, cfg.engine, role_map, tracks, on_trace)
+            ekf_run = _fuse_in_windows(log, ekf_cfg, cfg.engine, role_map, tracks, on_trace, static_tfs)
         except WholeLogNeeded:
             windowed, tracks = False, Tracks(log, tracks.topics)
     if windowed:
@@ -187,6 +190,7 @@ def replay(
                 roles=ekf_roles,
                 faults=faults,
                 extra_series=derived,
+                static_tfs=static_tfs,
             )
             if on_trace is not None:
                 on_trace(ekf_run.trace())
@@ -246,14 +250,16 @@ def replay(
     return Replayed(info, scenario, role_map, ekf_cfg, ekf_run, control, metrics, skipped, tracks, windowed)
 
 
-def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace):
+def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace, static_tfs=()):
     """One pass over the log window by window: the EKF fuses each batch as it becomes final and the
     tracks keep their few columns; nothing else of a window is kept."""
     from ddr_replay.estimation.windowed import FusedRun, WholeLogNeeded
     from ddr_replay.pipeline.estimating import windowed_ekf
 
     try:
-        ekf = windowed_ekf(log, ekf_cfg, roles=role_map, engine=cast("Engine", engine))  # a checked RunConfig's
+        ekf = windowed_ekf(
+            log, ekf_cfg, roles=role_map, engine=cast("Engine", engine), static_tfs=static_tfs
+        )  # (engine: a checked RunConfig's)
     except DdrReplayError as err:  # the whole-log replay reports it (and skips the EKF) as it always did
         raise WholeLogNeeded(err.message) from None
     from concurrent.futures import Future, ThreadPoolExecutor
@@ -462,6 +468,7 @@ def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> 
             **({"faults": list(cfg.faults)} if cfg.faults else {}),
             **({"salvage": True} if cfg.salvage or (options is not None and options.salvage) else {}),
             **({} if cfg.scan_odom else {"scan_odom": False}),
+            **({"static_tfs": list(cfg.static_tfs)} if cfg.static_tfs else {}),
             # the offsets applied (sync's estimates included): config.json repeats them without --sync
             **({"time_offsets": dict(options.time_offsets)} if options.time_offsets else {}),
         },

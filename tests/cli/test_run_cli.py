@@ -219,3 +219,47 @@ def test_malformed_config_files_are_one_line(tmp_path, command, option, name, te
     assert result.exit_code == 2, result.output
     line = result.stderr.strip()
     assert "\n" not in line and str(path) in line and message in line and "Traceback" not in result.output
+
+
+def test_static_tf_lets_run_fuse_a_log_without_its_mounting(tmp_path, shared_data):
+    """The abitobot bag (Gazebo, Jazzy) has an IMU in frame abitobot/base_footprint/imu_sensor and no
+    /tf: run skipped the EKF and told the user to give a transform it had no option for. With
+    --static-tf it fuses all 4712 IMU messages, and the fused yaw is the gyro's integral (numpy);
+    config.json repeats the run."""
+    import numpy as np
+
+    from ddr_replay.logs import open_log
+
+    bag = shared_data / "abitobot" / "rosbag"
+    without = run("run", bag, "-o", tmp_path / "a", "--no-recording", "--no-figures")
+    assert without.exit_code == 0, without.stderr
+    assert '--static-tf "base_link abitobot/base_footprint/imu_sensor X Y Z ROLL PITCH YAW"' in without.stderr
+    tf = "base_link abitobot/base_footprint/imu_sensor 0 0 0 0 0 0"
+    given = run("run", bag, "-o", tmp_path / "b", "--no-recording", "--no-figures", "--static-tf", tf)
+    assert given.exit_code == 0, given.stderr
+    fused = pd.read_parquet(tmp_path / "b" / "fused.parquet")
+    with open_log(bag) as log:
+        imu = log.read("/imu/data")
+    assert len(fused) == len(imu.t_ns) == 4712
+    gyro = np.trapezoid(imu.angular_velocity[:, 2], imu.t_ns / 1e9)
+    assert fused["yaw"].iloc[-1] == pytest.approx(gyro, abs=1e-4)
+    config = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert config["run"]["static_tfs"] == [tf]
+    again = run(
+        "run", bag, "-o", tmp_path / "c", "--no-recording", "--no-figures", "--config", tmp_path / "b" / "config.json"
+    )
+    assert again.exit_code == 0, again.stderr
+    assert pd.read_parquet(tmp_path / "c" / "fused.parquet").equals(fused)
+
+
+@pytest.mark.parametrize(
+    "value, words",
+    [("5", "run.static_tfs: a list"), ('["base_link imu 0 0 0"]', "run.static_tfs 'base_link imu 0 0 0': write")],
+)
+def test_bad_static_tfs_in_a_run_configuration(tmp_path, value, words):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(f"[run]\nstatic_tfs = {value}\n")
+    result = run("run", RUGGED_IC, "-o", tmp_path / "o", "--config", cfg)
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0] and "run.toml" in lines[0], result.stderr
