@@ -14,9 +14,11 @@ from cli.options import (
     FIT_HELP,
     DistroOpt,
     MsgPathOpt,
+    NoScanOdomOpt,
     RoleOpt,
     SalvageOpt,
     State,
+    StaticTfOpt,
     _read_options,
 )
 from ddr_replay import jsonio
@@ -64,6 +66,8 @@ def control(
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
+    static_tf: StaticTfOpt = None,
+    no_scan_odom: NoScanOdomOpt = False,
 ) -> None:
     """Re-simulate the paper's controller open-loop over the logged states; compare with /cmd_vel."""
     from cli import render
@@ -92,6 +96,8 @@ def control(
         force=force,
         roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage),
+        static_tfs=static_tf or (),
+        scan_odom=not no_scan_odom,
     )
     if as_json:
         print(jsonio.dumps(summary, indent=2))

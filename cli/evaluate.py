@@ -11,7 +11,9 @@ import typer
 from cli.errors import handles_errors
 from cli.options import DistroOpt as Distro
 from cli.options import MsgPathOpt as MsgPath
+from cli.options import NoScanOdomOpt as NoScanOdom
 from cli.options import SalvageOpt as Salvage
+from cli.options import StaticTfOpt as StaticTf
 from cli.options import TimeOffsetOpt as TimeOffset
 
 Inputs = Annotated[
@@ -89,6 +91,8 @@ def _run(metric: str, params: dict) -> None:
         ekf_config=p["ekf_config"],
         ekf_preset=p["ekf_preset"],
         roles=parse_role_overrides(p["role"] or []),
+        static_tfs=p["static_tf"] or (),
+        scan_odom=not p["no_scan_odom"],
         options=_read_options(p["distro"], p["msg_path"], p["salvage"], p["time_offset"]) if len(inputs) == 3 else None,
     )
     files = evaluating.write_outputs(
@@ -181,6 +185,8 @@ def ape(
     msg_path: MsgPath = None,
     salvage: Salvage = False,
     time_offset: TimeOffset = None,
+    static_tf: StaticTf = None,
+    no_scan_odom: NoScanOdom = False,
 ) -> None:
     """Absolute pose error of an estimate against a reference, as evo_ape computes it (3-D)."""
     _run("ape", dict(locals()))
@@ -228,6 +234,8 @@ def rpe(
     msg_path: MsgPath = None,
     salvage: Salvage = False,
     time_offset: TimeOffset = None,
+    static_tf: StaticTf = None,
+    no_scan_odom: NoScanOdom = False,
 ) -> None:
     """Relative pose error (drift over a delta of frames, metres or degrees), as evo_rpe computes it."""
     _run("rpe", dict(locals()))

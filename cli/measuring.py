@@ -13,8 +13,10 @@ from cli.options import (
     FIT_HELP,
     DistroOpt,
     MsgPathOpt,
+    NoScanOdomOpt,
     RoleOpt,
     SalvageOpt,
+    StaticTfOpt,
     TimeOffsetOpt,
     _read_options,
 )
@@ -101,6 +103,8 @@ def metrics(
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
     time_offset: TimeOffsetOpt = None,
+    static_tf: StaticTfOpt = None,
+    no_scan_odom: NoScanOdomOpt = False,
 ) -> None:
     """Steady-state tracking errors (the paper's Table I rows) and, with ground truth, estimation errors."""
     from cli import render
@@ -138,6 +142,8 @@ def metrics(
         preset=preset,
         roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage, time_offset),
+        static_tfs=static_tf or (),
+        scan_odom=not no_scan_odom,
     )
     if as_json:
         print(jsonio.dumps(result, indent=2))

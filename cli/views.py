@@ -13,9 +13,11 @@ from cli.errors import handles_errors
 from cli.options import (
     DistroOpt,
     MsgPathOpt,
+    NoScanOdomOpt,
     RoleOpt,
     SalvageOpt,
     State,
+    StaticTfOpt,
     TimeOffsetOpt,
     _read_options,
 )
@@ -39,6 +41,8 @@ def view(
     msg_path: MsgPathOpt = None,
     salvage: SalvageOpt = False,
     time_offset: TimeOffsetOpt = None,
+    static_tf: StaticTfOpt = None,
+    no_scan_odom: NoScanOdomOpt = False,
 ) -> None:
     """The whole run in the Rerun viewer: paths, the fused estimate, errors, commands, innovations."""
     import shutil
@@ -62,6 +66,8 @@ def view(
         ekf_config=ekf_config,
         roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage, time_offset),
+        static_tfs=static_tf or (),
+        scan_odom=not no_scan_odom,
     )
     rrd = result["path"]
     if save and not State.quiet:

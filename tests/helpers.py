@@ -98,3 +98,26 @@ def tree_digest(path: Path) -> dict[str, str]:
     """Content hash of every file under ``path`` (or of ``path``): to prove inputs are untouched."""
     files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
     return {str(p.relative_to(path.parent)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+def copy_without(src: Path, out: Path, drop: set[str]) -> Path:
+    """A copy of the log ``src`` (rosbag2, MCAP storage, its scenario kept) without the topics ``drop``:
+    the raw messages, byte for byte."""
+    from ddr_replay.logs import open_log
+
+    with open_log(src) as log, LogWriter(out, storage="mcap", scenario=log.scenario) as w:
+        messages = []
+        for topic in log.topic_names:
+            if topic in drop:
+                continue
+            decoder = log.decoder(topic)
+            store = decoder.typestore
+            msgdef, _ = store.generate_msgdef(decoder.msgtype, ros_version=2)
+            conn = w._writer.add_connection(
+                topic, decoder.msgtype, msgdef=msgdef, rihs01=store.hash_rihs01(decoder.msgtype)
+            )
+            raw = log.read_raw(topic)
+            messages += [(int(t), conn, bytes(d)) for t, d in zip(raw.log_ns.tolist(), raw.data, strict=True)]
+        for t, conn, data in sorted(messages, key=lambda m: m[0]):
+            w._writer.write(conn, t, data)
+    return out

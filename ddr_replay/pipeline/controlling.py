@@ -167,6 +167,8 @@ def control_trace(
     force: bool = False,
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
 ) -> ControlResult:
     from ddr_replay import jsonio
 
@@ -174,6 +176,8 @@ def control_trace(
         *_, result = resimulate_opened(
             log,
             roles=roles,
+            static_tfs=static_tfs,
+            scan_odom=scan_odom,
             state=state,
             ekf_config=ekf_config,
             ekf_preset=ekf_preset,
@@ -217,14 +221,25 @@ def resimulate_opened(
     state: str = "fused",
     ekf_config: str | Path | None = None,
     ekf_preset: str | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
     **resim,
 ) -> tuple[rec.RoleMap, rec.StateSamples, object | None, ControlResult | None]:
     """(role map, states, EKF run or None, ``resimulate_log``'s result) of an opened log: its roles
     (``roles`` given by the user), the ``state`` stream the controller steps over (``fused`` runs the
-    EKF) and the re-simulation over it (``resim``: ``resimulate_log``'s keywords); what control and
-    metrics share."""
+    EKF, with the transforms ``static_tfs`` the log lacks and, unless ``scan_odom`` is off, lidar
+    odometry from the scans where the log has none) and the re-simulation over it (``resim``:
+    ``resimulate_log``'s keywords); what control and metrics share."""
     role_map = log_roles(log, roles=roles)
-    states, ekf_run = state_stream(log, state, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map)
+    states, ekf_run = state_stream(
+        log,
+        state,
+        ekf_config=ekf_config,
+        ekf_preset=ekf_preset,
+        roles=role_map,
+        static_tfs=static_tfs,
+        scan_odom=scan_odom,
+    )
     return role_map, states, ekf_run, resimulate_log(log, role_map, states, ekf_run, **resim)
 
 

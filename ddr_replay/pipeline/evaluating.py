@@ -91,13 +91,16 @@ def _topic_trajectory(log: Log, topic: str, time: str) -> PoseTrajectory:
     )
 
 
-def _ekf_trajectory(log: Log, *, ekf_config, ekf_preset, roles, time: str) -> PoseTrajectory:
+def _ekf_trajectory(
+    log: Log, *, ekf_config, ekf_preset, roles, time: str, static_tfs=(), scan_odom: bool = True
+) -> PoseTrajectory:
     from ddr_replay import geometry
-    from ddr_replay.pipeline.estimating import run_ekf
+    from ddr_replay.pipeline.fusion import fuse
     from ddr_replay.scenario.loader import load_ekf_config
 
     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
-    run = run_ekf(log, cfg, roles=log_roles(log, roles=roles), time_source=cast(rec.TimeSource, time))  # read checks it
+    roles_ = log_roles(log, roles=roles)
+    run, _scan = fuse(log, cfg, roles_, static_tfs=static_tfs, scan_odom=scan_odom, time_source=time)
     tr = run.trace()
     rows = np.flatnonzero(tr.published)
     x = tr.state[rows]
@@ -114,10 +117,15 @@ def pose_source(
     ekf_config=None,
     ekf_preset: str | None = None,
     roles: dict[str, str] | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
 ) -> PoseTrajectory:
-    """The trajectory of one pose source of ``log`` (a topic, ``/tf:PARENT.CHILD`` or ``EKF``)."""
+    """The trajectory of one pose source of ``log`` (a topic, ``/tf:PARENT.CHILD`` or ``EKF``; for the
+    EKF, ``static_tfs``: transforms the log lacks, ``scan_odom``: lidar odometry from the scans where
+    the log has none, as ``ekf`` and ``run``)."""
     if spec == EKF_SOURCE:
-        return _ekf_trajectory(log, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles, time=time)
+        ekf = {"ekf_config": ekf_config, "ekf_preset": ekf_preset, "roles": roles, "static_tfs": static_tfs}
+        return _ekf_trajectory(log, time=time, scan_odom=scan_odom, **ekf)
     tf = parse_tf_source(spec)
     if tf is not None:
         return _tf_trajectory(log, spec, *tf, time=time)
@@ -138,15 +146,24 @@ def load_pair(
     ekf_preset: str | None = None,
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
 ) -> tuple[PoseTrajectory, PoseTrajectory]:
     """(reference, estimate) from ``LOG REF EST`` or ``REF_FILE EST_FILE``."""
     if len(inputs) == 3:
+        ekf = {
+            "ekf_config": ekf_config,
+            "ekf_preset": ekf_preset,
+            "roles": roles,
+            "static_tfs": static_tfs,
+            "scan_odom": scan_odom,
+        }
         with open_log(Path(inputs[0]), options) as log:
             topics = [str(t) for t in inputs[1:] if str(t) != EKF_SOURCE and parse_tf_source(str(t)) is None]
             if all(t in log.topic_names for t in topics):
                 log.prefetch(topics)  # both topics in one pass over the storage (an MCAP chunk holds both)
-            ref = pose_source(log, str(inputs[1]), time=time, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles)
-            est = pose_source(log, str(inputs[2]), time=time, ekf_config=ekf_config, ekf_preset=ekf_preset, roles=roles)
+            ref = pose_source(log, str(inputs[1]), time=time, **ekf)
+            est = pose_source(log, str(inputs[2]), time=time, **ekf)
         return ref, est
     if len(inputs) == 2:
         first = Path(inputs[0])

@@ -43,7 +43,6 @@ def ekf(
 
     from ddr_replay import jsonio
     from ddr_replay.estimation.faults import parse_fault
-    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.loader import load_ekf_config
 
     cfg = load_ekf_config(config, preset=preset, node=node)
@@ -61,23 +60,17 @@ def ekf(
         else contextlib.nullcontext()
     )
     with writing, open_log(log_path, options) as log:
-        role_map = log_roles(log, roles=roles)
-        from ddr_replay.pipeline.scanning import lidar_from_scans
-
-        role_map, derived, scan_info = lidar_from_scans(
-            log, cfg, role_map, enabled=scan_odom, static_tfs=tfs, time_source=time
-        )
         if write_log and out is not None:  # (out is given with write_log: checked above)
             check_log_target(_filtered_target(log, out), force)
-        run = run_ekf(
+        run, scan_info = fuse(
             log,
             cfg,
-            engine=cast(Engine, engine),  # checked by run_ekf
-            roles=role_map,
+            log_roles(log, roles=roles),
             static_tfs=tfs,
+            scan_odom=scan_odom,
+            engine=engine,
             faults=fault_list,
-            time_source=cast(TimeSource, time),  # checked by the log's read
-            extra_series=derived,
+            time_source=time,
         )
         summary: dict[str, Any] = {
             "log": str(log.path),
@@ -91,7 +84,7 @@ def ekf(
             "published": run.n_published(),
             "elapsed_s": round(run.elapsed_s, 4),
             "faults": [f.text for f in fault_list],
-            "notes": run.notes + ([scan_info["note"]] if scan_info else []),
+            "notes": list(run.notes),
         }
         if scan_info:
             summary["scan_odom"] = scan_info
@@ -166,19 +159,66 @@ def _write_filtered_log(log: Log, run, trace, out: Path) -> str:
     return str(target)
 
 
+def fuse(
+    log: Log,
+    cfg,
+    role_map,
+    *,
+    static_tfs: Sequence = (),
+    scan_odom: bool = True,
+    engine: str = "fast",
+    faults: Sequence = (),
+    time_source: str = "header",
+):
+    """The whole-log EKF replay of an opened log as every command runs it (ekf, metrics, control,
+    view, ape's EKF source; run's windowed pass aside): lidar odometry derived from a LaserScan topic
+    where the configuration fuses one and the log has none (``scan_odom``), the user's static
+    transforms (``static_tfs``: parsed, or "PARENT CHILD X Y Z ROLL PITCH YAW"). Returns the run
+    (its notes say what was derived) and the scan summary or None."""
+    from ddr_replay.pipeline.estimating import run_ekf
+    from ddr_replay.pipeline.scanning import lidar_from_scans
+
+    tfs = [parse_static_tf(t) if isinstance(t, str) else t for t in static_tfs]
+    roles, derived, scan_info = lidar_from_scans(
+        log, cfg, role_map, enabled=scan_odom, static_tfs=tfs, time_source=time_source
+    )
+    run = run_ekf(
+        log,
+        cfg,
+        engine=cast(Engine, engine),  # checked by run_ekf
+        roles=roles,
+        static_tfs=tfs,
+        faults=faults,
+        time_source=cast(TimeSource, time_source),  # checked by the log's read
+        extra_series=derived,
+    )
+    if scan_info:
+        run.notes.append(scan_info["note"])
+    return run, scan_info
+
+
 STATE_SOURCES = ("fused", "wheel_odom", "ground_truth")
 
 
-def state_stream(log: Log, source: str, *, ekf_config=None, ekf_preset: str | None = None, roles=None):
-    """The planar state the controller sees: the EKF's fused estimate (re-run here), a role's topic, or
-    any Odometry / pose topic. Pose-only topics get velocities by finite differences."""
+def state_stream(
+    log: Log,
+    source: str,
+    *,
+    ekf_config=None,
+    ekf_preset: str | None = None,
+    roles=None,
+    static_tfs: Sequence = (),
+    scan_odom: bool = True,
+):
+    """The planar state the controller sees: the EKF's fused estimate (re-run here, as ``fuse``), a
+    role's topic, or any Odometry / pose topic. Pose-only topics get velocities by finite differences."""
     from ddr_replay import records as rec
-    from ddr_replay.pipeline.estimating import run_ekf
     from ddr_replay.scenario.loader import load_ekf_config
 
     if source == "fused":
+        roles = roles if roles is not None else log_roles(log)
         cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
-        run = run_ekf(log, cfg, roles=roles)
+        run, _scan = fuse(log, cfg, roles, static_tfs=static_tfs, scan_odom=scan_odom)
         return run.states(), run
     topic = roles.get(source) if source in STATE_SOURCES else source
     if topic is None:

@@ -59,6 +59,8 @@ def metrics(
     ekf_preset: str | None = None,
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
 ) -> dict:
     """Table I's steady-state errors of one run (and estimation errors when it has ground truth).
 
@@ -70,6 +72,8 @@ def metrics(
         role_map, states, ekf_run, res = resimulate_opened(
             log,
             roles=roles,
+            static_tfs=static_tfs,
+            scan_odom=scan_odom,
             state=state,
             ekf_config=ekf_config,
             ekf_preset=ekf_preset,
@@ -106,6 +110,8 @@ def metrics(
         out["estimation"] = est
     else:
         skipped.append(NO_TRUTH)
+    if ekf_run is not None:  # what the fused state is made of: a sensor skipped, lidar odometry derived
+        out["notes"] = [*(f"EKF: {n}" for n in getattr(ekf_run, "notes", ())), *out.get("notes", [])]
     out["skipped"] = skipped
     return out
 

@@ -25,10 +25,12 @@ def scene(
     roles: dict[str, str] | None = None,
     options: ReadOptions | None = None,
     name: str | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
 ):
     """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
     the controller re-simulation where the reference is known, sensor series and dropouts."""
-    from ddr_replay.pipeline.estimating import run_ekf
+    from ddr_replay.pipeline.fusion import fuse
     from ddr_replay.scenario.loader import load_ekf_config
 
     log_path = Path(path)
@@ -42,12 +44,18 @@ def scene(
             try:
                 if log.scenario:
                     states, ekf_run = state_stream(
-                        log, "fused", ekf_config=ekf_config, ekf_preset=ekf_preset, roles=role_map
+                        log,
+                        "fused",
+                        ekf_config=ekf_config,
+                        ekf_preset=ekf_preset,
+                        roles=role_map,
+                        static_tfs=static_tfs,
+                        scan_odom=scan_odom,
                     )
                     control = resimulate_log(log, role_map, states, ekf_run, required=False)
                 else:
                     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
-                    ekf_run = run_ekf(log, cfg, roles=role_map)
+                    ekf_run, _scan = fuse(log, cfg, role_map, static_tfs=static_tfs, scan_odom=scan_odom)
             except DdrReplayError as err:
                 note = f"not run: {err.message}"
         sc = scene_of(log, role_map, ekf_run, control, name=name)

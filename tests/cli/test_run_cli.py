@@ -263,3 +263,39 @@ def test_bad_static_tfs_in_a_run_configuration(tmp_path, value, words):
     assert result.exit_code == 2, result.output
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0] and "run.toml" in lines[0], result.stderr
+
+
+@pytest.fixture(scope="module")
+def scans_only(tmp_path_factory):
+    """create3_intelligent_smooth without its lidar odometry topic: /scan is the lidar's only record."""
+    from pathlib import Path
+
+    from tests.helpers import copy_without
+
+    src = Path("sample_logs/create3_intelligent_smooth")
+    return copy_without(src, tmp_path_factory.mktemp("scans") / "scans_only", {"/odom_rf2o"})
+
+
+def test_every_command_fuses_what_run_fuses(scans_only, tmp_path):
+    """run derives the lidar odometry from /scan; metrics, control, view and ape's EKF source fused the
+    log without it and printed other numbers for the same log (Table I's E_x 0.0520 against run's
+    0.0512, fused APE 0.0269 against 0.0252). Now each fuses what run fuses and says so, and
+    --no-scan-odom turns it off in each."""
+    r = run("run", scans_only, "-o", tmp_path / "r", "--no-recording", "--no-figures", "-q")
+    assert r.exit_code == 0, r.stderr
+    ran = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    m = run("metrics", scans_only, "--json", "-q")
+    assert m.exit_code == 0, m.stderr
+    got = json.loads(m.stdout)
+    assert got["E_x"] == ran["E_x"]
+    fused = got["estimation"]["sources"]["fused"]["ape_translation_rmse"]
+    assert fused == ran["estimation"]["sources"]["fused"]["ape_translation_rmse"]
+    assert any("lidar odometry derived from the scans of /scan" in n for n in got["notes"])
+    off = json.loads(run("metrics", scans_only, "--json", "-q", "--no-scan-odom").stdout)
+    assert off["E_x"] != ran["E_x"] and not any("derived" in n for n in off["notes"])
+    # ape's EKF source is run's fused estimate (its published states, so not bit for bit)
+    a = run("ape", scans_only, "/ground_truth", "EKF", "--json", "-q", "--association", "interpolate")
+    b = run("ape", scans_only, "/ground_truth", "EKF", "--json", "-q", "--association", "interpolate", "--no-scan-odom")
+    assert a.exit_code == 0 and b.exit_code == 0, a.stderr + b.stderr
+    assert json.loads(a.stdout)["rmse"] == pytest.approx(fused, rel=0.01)
+    assert json.loads(b.stdout)["rmse"] != pytest.approx(fused, rel=0.03)
