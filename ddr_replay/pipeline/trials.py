@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -66,6 +66,7 @@ class PreparedLog:
     roles: dict[str, str]
     truth: str | None  # the ground-truth topic, or None
     tracks: Tracks
+    _scans: dict = field(default_factory=dict)  # lidar_from_scans' (roles, derived) by frames and use
 
     @staticmethod
     def open(path: str | Path, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
@@ -87,10 +88,25 @@ class PreparedLog:
     def close(self) -> None:
         self.log.close()
 
+    def inputs(self, cfg):
+        """(roles, derived series) of a replay with ``cfg``: lidar odometry derived from the scans
+        where the configuration fuses one and the log has none, as ``run`` and ``ekf`` do (so that
+        ``run --ekf-config tuned_native.yaml`` repeats the tuned APE); derived once per frames, as a
+        trial changes noise settings, not frames."""
+        from ddr_replay.pipeline.scanning import lidar_from_scans
+
+        wants = any(getattr(s, "topic", "") == "role:lidar_odom" for s in cfg.sensors)
+        key = (cfg.base_link_frame, cfg.world, wants)
+        if key not in self._scans:
+            roles, derived, _info = lidar_from_scans(self.cached, cfg, self.roles)
+            self._scans[key] = (roles, derived)
+        return self._scans[key]
+
     def run(self, cfg):
         from ddr_replay.pipeline.estimating import run_ekf
 
-        return run_ekf(self.cached, cfg, roles=self.roles)
+        roles, derived = self.inputs(cfg)
+        return run_ekf(self.cached, cfg, roles=roles, extra_series=derived)
 
     def ape(self, run) -> float:
         from ddr_replay.pipeline.measuring import estimation_of

@@ -57,7 +57,7 @@ def _survey(paths, cfg, options, roles, truth):
     for path in paths:
         log = PreparedLog.open(path, options=options, roles=roles, truth=truth)
         try:
-            resolved, found, _notes = resolved_config(cfg, log.log, log.roles)
+            resolved, found, _notes = resolved_config(cfg, log.log, *log.inputs(cfg))
             topics = {i: t for i, _s, t in found}  # by sensor index: an "auto" sensor's name changes with its kind
             fused = set()
             for _i, s, _t in found:

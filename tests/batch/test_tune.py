@@ -153,3 +153,24 @@ def test_nis_objective_is_log_consistency():
         SimpleNamespace(measurements=meas, result=SimpleNamespace(status=status, nis=nis / 4))
     )
     assert abs(scaled - np.log(4)) < 0.03
+
+
+def test_a_log_with_scans_only_is_tuned_as_run_fuses_it(tmp_path):
+    """Without a lidar odometry topic, run derives it from /scan; tune's trials did not, so the APE
+    it reported (0.0258) was not the one `run --ekf-config tuned_native.yaml` gave (0.0255). Now the
+    trials fuse the derived lidar odometry, its covariance scale is searched, and run repeats it."""
+    from pathlib import Path
+
+    from tests.helpers import copy_without
+
+    log = copy_without(Path(LOG), tmp_path / "scans_only", {"/odom_rf2o"})
+    result = run("tune", log, "-o", tmp_path / "t", "--trials", 4, "--workers", 1, "--json")
+    assert result.exit_code == 0, result.stderr
+    s = json.loads(result.stdout)
+    assert "sensor.lidar.covariance_scale" in s["parameters"]
+    again = run(
+        "run", log, "--ekf-config", tmp_path / "t" / "tuned_native.yaml", "-o", tmp_path / "r", "--no-recording"
+    )
+    assert again.exit_code == 0, again.stderr
+    metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert metrics["estimation"]["sources"]["fused"]["ape_translation_rmse"] == pytest.approx(s["after"], rel=1e-9)
