@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -87,3 +88,5 @@ def ekf(
         print(jsonio.dumps(summary, indent=2))
     else:
         render.ekf_summary(summary)
+    for warning in summary["warnings"]:  # (-q and --json too: the fused numbers are not what they seem)
+        print(f"ddr-replay: warning: {warning}", file=sys.stderr)

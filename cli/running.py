@@ -121,6 +121,8 @@ def run(
                 bar.advance()
 
             summary = pipeline.run_one(paths[0], out, cfg, options=options, roles=overrides, stage=stage)
+        for warning in (summary["ekf"] or {}).get("warnings", []):  # (-q too, as ekf)
+            print(f"ddr-replay: warning: {warning}", file=sys.stderr)
         if not State.quiet:
             from cli.flags import as_flags
 

@@ -31,11 +31,14 @@ def write_create3_log(
     zero_stamps: tuple[str, ...] = (),
     version: int = 9,
     extra: bool = True,
+    imu_roll_rad: float = 0.0,
 ) -> Path:
     """A Create3-shaped log: /odom 20 Hz, /imu 40 Hz, /cmd_vel, /tf, /tf_static, /wheel_vels, ...
 
-    Header stamps are log time - 1 ms + ``stamp_offset_ns`` (``imu_stamp_offset_ns`` for /imu).
+    Header stamps are log time - 1 ms + ``stamp_offset_ns`` (``imu_stamp_offset_ns`` for /imu); the
+    IMU's orientation is rolled by ``imu_roll_rad`` (a robot on a side slope).
     """
+    imu_q = tuple(geometry.from_rpy(imu_roll_rad, 0, 0))
     imu_off = stamp_offset_ns if imu_stamp_offset_ns is None else imu_stamp_offset_ns
     with LogWriter(path, storage=storage, scenario=scenario, version=version) as w:
         f = MessageFactory(w.ts)
@@ -70,6 +73,7 @@ def write_create3_log(
                     ti + 10,
                     f.imu(
                         stamp_i,
+                        orientation=imu_q,
                         angular_velocity=(0.0, 0.0, 0.5 + 0.01 * (2 * i + j)),
                         linear_acceleration=(0.1 * j, 0.0, 9.81),
                     ),

@@ -152,6 +152,7 @@ class EkfRun:
     out_of_order: dict[int, int] = field(default_factory=dict)  # sensor index -> messages dropped for their stamp
     derived: tuple[str, ...] = ()  # topics fused from memory (``extra_series``), not from the log
     covariance: dict[int, dict[tuple[str, str], int]] = field(default_factory=dict)  # prepare.covariance_counts
+    flattened: str | None = None  # two_d_mode on inputs that left the plane (estimation.planarity): why
     _trace: rec.EstimateTrace | None = field(default=None, repr=False)
     _sums: dict[int, SensorSums] | None = field(default=None, repr=False)
 
@@ -596,4 +597,13 @@ def replay_ekf(
         covariance={i: {**covariance_counts(series[t], s), **initial.get(i, {})} for i, s, t in resolved},
     )
     run.notes += drop_notes(cfg, run.topics, {i: len(series[t]) for i, _s, t in resolved}, run.stat_sums())
+    if cfg.two_d_mode:
+        from ddr_replay.estimation.planarity import Tilt
+
+        tilt = Tilt()
+        for topic in topics:
+            tilt.add(topic, series[topic])
+        run.flattened = tilt.note()
+        if run.flattened is not None:
+            run.notes.append(run.flattened)
     return run

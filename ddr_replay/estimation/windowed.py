@@ -92,6 +92,9 @@ class WindowedEkf:
         self._inputs = resolved
         self.covariance: dict[int, dict[tuple[str, str], int]] = {}  # sensor index -> covariance_counts
         self._clocks_checked = False
+        from ddr_replay.estimation.planarity import Tilt
+
+        self.tilt = Tilt() if cfg.two_d_mode else None  # whether the inputs left two_d_mode's plane
 
     @property
     def sensor_topics(self) -> list[str]:
@@ -104,6 +107,8 @@ class WindowedEkf:
                 continue
             self._left[topic] -= len(series)
             self.delivered[topic] += len(series)
+            if self.tilt is not None:
+                self.tilt.add(topic, series)
             for i, sensor, t in self._inputs:
                 if t == topic:
                     self.covariance[i] = add_counts(self.covariance.get(i, {}), covariance_counts(series, sensor))
@@ -294,7 +299,13 @@ class FusedRun:
             for i, s in enumerate(self.config.sensors)
             if s.name in self.topics
         }
-        return self._ekf.notes + drop_notes(self.config, self.topics, messages, self._sums_with_drops())
+        drops = drop_notes(self.config, self.topics, messages, self._sums_with_drops())
+        return self._ekf.notes + drops + ([self.flattened] if self.flattened else [])
+
+    @property
+    def flattened(self) -> str | None:
+        """As ``EkfRun.flattened``, over every window fed."""
+        return self._ekf.tilt.note() if self._ekf.tilt is not None else None
 
     def sensor_stats(self) -> dict[str, SensorStats]:
         return sensor_stats_of(self.config, self.topics, self._sums_with_drops())

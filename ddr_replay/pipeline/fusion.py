@@ -85,6 +85,7 @@ def ekf(
             "elapsed_s": round(run.elapsed_s, 4),
             "faults": [f.text for f in fault_list],
             "notes": list(run.notes),
+            "warnings": [run.flattened] if run.flattened else [],
         }
         if scan_info:
             summary["scan_odom"] = scan_info

@@ -382,6 +382,7 @@ def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> 
             "sensors": r.ekf_run.sensor_stats(),
             "final": r.ekf_run.final(info["start_ns"]),
             "notes": r.ekf_run.notes,
+            "warnings": [r.ekf_run.flattened] if r.ekf_run.flattened else [],
         }
     )
     del r

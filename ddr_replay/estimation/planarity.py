@@ -1,0 +1,89 @@
+"""Whether the fused inputs say the robot left the plane that two_d_mode keeps it on.
+
+two_d_mode holds z, roll and pitch (and their rates) at 0, as robot_localization does: on a floor
+that is right, on a ramp or a hill the fused state is the 3-D motion flattened onto the plane (its
+path length is the 3-D one, its height is lost). The filter cannot tell; the inputs can: an IMU or a
+pose source whose orientation tilts, a pose source whose height changes. ``Tilt`` gathers that over
+the fused series (window by window, or all at once) and says so in one note.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ddr_replay import records as rec
+
+TILT_DEG = 5.0  # a floor's unevenness and the rocking of a robot on it stay well below this
+TILTED_SHARE = 0.10  # ... for more than this share of the samples: a ramp, not a bump
+CLIMB_M = 0.10  # a pose source's height range beyond this
+
+
+def tilt_deg(orientation: np.ndarray) -> np.ndarray:
+    """The angle between the body's z axis and the world's, in degrees, of (n, 4) quaternions
+    (x, y, z, w): cos = 1 - 2 (x^2 + y^2) for a unit quaternion."""
+    q = np.asarray(orientation, float)
+    norm2 = np.einsum("ij,ij->i", q, q)
+    c = 1.0 - 2.0 * (q[:, 0] ** 2 + q[:, 1] ** 2) / np.where(norm2 > 0, norm2, np.nan)
+    return np.asarray(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def _orientation(series: rec.TimeSeries) -> np.ndarray | None:
+    """The orientations a series carries, or None (an IMU that reports none: covariance[0] = -1)."""
+    if isinstance(series, rec.ImuSamples):
+        given = series.orientation_covariance.reshape(len(series), -1)[:, 0] != -1
+        q = series.orientation[given]
+    elif isinstance(series, rec.OdometrySamples | rec.PoseSamples):
+        q = series.orientation
+    else:
+        return None
+    q = q[np.isfinite(q).all(axis=1) & (np.abs(q).sum(axis=1) > 0)]
+    return q if len(q) else None
+
+
+class Tilt:
+    """``add`` each fused series (or each window's), then ``note``."""
+
+    def __init__(self) -> None:
+        self.samples: dict[str, list[int]] = {}  # topic -> [samples, tilted beyond TILT_DEG]
+        self.worst: dict[str, float] = {}  # topic -> largest tilt, degrees
+        self.heights: dict[str, tuple[float, float]] = {}  # pose topic -> (lowest, highest) z
+
+    def add(self, topic: str, series: rec.TimeSeries) -> None:
+        q = _orientation(series)
+        if q is not None:
+            t = tilt_deg(q)
+            t = t[np.isfinite(t)]
+            if t.size:
+                n = self.samples.setdefault(topic, [0, 0])
+                n[0] += int(t.size)
+                n[1] += int((t > TILT_DEG).sum())
+                self.worst[topic] = max(self.worst.get(topic, 0.0), float(t.max()))
+        if isinstance(series, rec.OdometrySamples | rec.PoseSamples) and len(series):
+            z = series.position[:, 2]
+            z = z[np.isfinite(z)]
+            if z.size:
+                lo, hi = self.heights.get(topic, (math.inf, -math.inf))
+                self.heights[topic] = (min(lo, float(z.min())), max(hi, float(z.max())))
+
+    def note(self) -> str | None:
+        """One note naming what left the plane, or None."""
+        seen = []
+        for topic, (n, tilted) in sorted(self.samples.items()):
+            if n and tilted / n > TILTED_SHARE:
+                seen.append(
+                    f"{topic} tilts more than {TILT_DEG:g} deg in {tilted / n:.0%} of its samples "
+                    f"(up to {self.worst[topic]:.1f} deg)"
+                )
+        for topic, (lo, hi) in sorted(self.heights.items()):
+            if hi - lo > CLIMB_M:
+                seen.append(f"{topic} changes height by {hi - lo:.2f} m")
+        if not seen:
+            return None
+        return (
+            "two_d_mode keeps the fused state on a plane (z, roll, pitch held at 0), but "
+            + "; ".join(seen)
+            + ": the robot did not drive on a plane, and the fused path is its 3-D motion flattened "
+            "(set two_d_mode false, and fuse the orientation, to follow it)"
+        )

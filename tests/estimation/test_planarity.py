@@ -1,0 +1,62 @@
+"""two_d_mode on inputs that leave the plane: said, on the console and in the outputs, never silent."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app, global_flags_first
+from ddr_replay import geometry
+from ddr_replay.estimation.planarity import TILT_DEG, tilt_deg
+from tests.helpers import write_create3_log
+
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, global_flags_first([str(a) for a in args]))
+
+
+def test_tilt_is_the_angle_of_the_body_z_axis():
+    """For roll r and pitch p (any yaw) the body's z axis makes arccos(cos r cos p) with the world's."""
+    roll = np.array([0.0, 0.2, 0.0, -0.1, 0.3])
+    pitch = np.array([0.0, 0.0, -0.15, 0.25, 0.3])
+    q = geometry.from_rpy(roll, pitch, np.array([0.0, 1.0, -2.0, 3.0, 0.5]))
+    expected = np.degrees(np.arccos(np.cos(roll) * np.cos(pitch)))
+    np.testing.assert_allclose(tilt_deg(q), expected, atol=1e-9)
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_a_tilted_imu_under_two_d_mode_is_said(tmp_path, storage):
+    """An IMU rolled by 0.2 rad (11.5 deg) all the time: ekf and run (MCAP: the windowed replay) warn
+    on stderr, in --json and in report.md; rolled by 0.05 rad (2.9 deg, a floor's unevenness), not."""
+    tilted = write_create3_log(tmp_path / "tilted", storage, imu_roll_rad=0.2)
+    e = run("ekf", tilted, "--preset", "paper", "--json")
+    assert e.exit_code == 0, e.stderr
+    (warning,) = json.loads(e.stdout)["warnings"]
+    assert "two_d_mode" in warning and "/imu tilts more than 5 deg in 100% of its samples (up to 11.5 deg)" in warning
+    assert f"ddr-replay: warning: {warning}" in e.stderr.splitlines()
+    r = run("-q", "run", tilted, "-o", tmp_path / "r", "--no-recording", "--no-figures")
+    assert r.exit_code == 0, r.stderr
+    assert r.stderr.splitlines() == [f"ddr-replay: warning: {warning}"]
+    assert warning in (tmp_path / "r" / "report.md").read_text()
+    flat = write_create3_log(tmp_path / "flat", storage, imu_roll_rad=0.05)
+    assert np.degrees(0.05) < TILT_DEG
+    e = run("ekf", flat, "--preset", "paper", "--json")
+    assert e.exit_code == 0 and json.loads(e.stdout)["warnings"] == [] and "warning" not in e.stderr
+
+
+def test_the_jackal_on_its_slope(shared_data):
+    """robot_localization's test2.bag: the Jackal climbs 0.74 m (the test's expected z); its IMU tilts
+    beyond 5 deg in about half the samples. The paper preset (two_d_mode) says so; the test's own
+    3-D configuration does not."""
+    bag = shared_data / "robot_localization" / "test2.bag"
+    paper = run("ekf", bag, "--preset", "paper", "--json")
+    assert paper.exit_code == 0, paper.stderr
+    (warning,) = json.loads(paper.stdout)["warnings"]
+    assert "/imu/data tilts more than 5 deg" in warning
+    three_d = run("ekf", bag, "--config", shared_data / "robot_localization" / "test_ekf_localization_node_bag2.yaml")
+    assert three_d.exit_code == 0 and "warning" not in three_d.stderr
