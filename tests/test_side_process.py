@@ -138,3 +138,25 @@ def test_no_side_process_for_a_process_pinned_to_one_core():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False"]
+
+
+CANCEL_EARLY = """
+import sys, time
+from ddr_replay.pipeline.side_process import SideProcess
+for delay in (0, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2):
+    side = SideProcess(["matplotlib.figure"])
+    time.sleep(delay)
+    side.cancel()  # what a run that fails at once (an empty log) does
+print("cancelled", file=sys.stderr)
+"""
+
+
+def test_cancelled_while_it_starts_it_ends_without_a_word():
+    """A run that failed at once (an empty log) cancelled its side processes while they were still
+    importing: SIGINT then printed a KeyboardInterrupt traceback (3 of these 10 starts) under the
+    command's one-line error. Cancelled at any point of its start now, it ends silently."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", CANCEL_EARLY], capture_output=True, text=True, cwd=root, timeout=120)
+    assert done.returncode == 0 and done.stderr.splitlines() == ["cancelled"], done.stderr

@@ -26,6 +26,23 @@ from pathlib import Path
 from typing import Any
 
 _ROOT = str(Path(__file__).resolve().parents[2])  # the folder holding the ddr_replay package
+# The side process's start. ``cancel`` stops it with SIGTERM: until the line below sets the handler
+# (the interpreter's own start) SIGTERM ends it silently, before any job could have written anything;
+# after, it unwinds as a Ctrl-C does (the job's temporary files go) and ends with 130, without the
+# KeyboardInterrupt traceback that a SIGINT landing in its imports printed under the command's output.
+# It runs in a session of its own, so that a Ctrl-C at the terminal reaches the command only (which
+# cancels it).
+_BOOT = (
+    "import os, signal\n"
+    "def _stop(*_):\n"
+    "    raise KeyboardInterrupt\n"
+    "signal.signal(signal.SIGTERM, _stop)\n"
+    "try:\n"
+    "    import runpy\n"
+    f"    runpy.run_module({__name__!r}, run_name='__main__', alter_sys=True)\n"
+    "except KeyboardInterrupt:\n"
+    "    os._exit(130)\n"
+)
 
 
 def worth_it() -> bool:
@@ -53,10 +70,11 @@ class SideProcess:
         self._outputs: list[Path] = []
         try:
             self._proc: subprocess.Popen | None = subprocess.Popen(
-                [sys.executable, "-m", __name__, *preload],
+                [sys.executable, "-c", _BOOT, *preload],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 env=env,
+                start_new_session=True,
             )
         except OSError:  # no process to be had: the job will run here
             self._proc = None
@@ -131,7 +149,7 @@ class SideProcess:
         return answer
 
     def cancel(self) -> None:
-        """Stops the side process as Ctrl-C would (its temporary files go) and removes what its job
+        """Stops the side process (SIGTERM: as Ctrl-C would, its temporary files go) and removes what its job
         wrote: the command failed before it took the result. Nothing when the result was taken."""
         proc, self._proc = self._proc, None
         if proc is None:
@@ -152,7 +170,7 @@ class SideProcess:
 
 def _end(proc: subprocess.Popen, *, stop: bool) -> None:
     if stop and proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGTERM)
     try:
         proc.wait(timeout=10)
     except subprocess.TimeoutExpired:
@@ -210,5 +228,5 @@ if __name__ == "__main__":
     try:
         code = _serve(sys.argv[1:])
     except KeyboardInterrupt:  # Ctrl-C reaches the whole process group; the command reports it
-        sys.exit(130)
+        os._exit(130)  # (temporary files went as it unwound; nothing to print, nothing else to run)
     exit_now(code)  # the command waits for this process's end: not for matplotlib's and rerun's teardown
