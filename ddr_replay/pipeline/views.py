@@ -12,7 +12,7 @@ from ddr_replay.geometry import wrap_angle
 from ddr_replay.logs import ReadOptions, open_log
 from ddr_replay.logs.log import Log
 from ddr_replay.outputs import atomic_path, output_dir, output_file
-from ddr_replay.pipeline.common import log_roles
+from ddr_replay.pipeline.common import log_roles, parse_static_tf
 from ddr_replay.pipeline.controlling import resimulate_log
 from ddr_replay.pipeline.fusion import state_stream
 
@@ -36,6 +36,7 @@ def scene(
     log_path = Path(path)
     if ekf_config is not None:
         load_ekf_config(ekf_config)  # a configuration the user named is checked, not noted away below
+    tfs = [parse_static_tf(t) for t in static_tfs]  # likewise the transforms
     with open_log(log_path, options) as log:
         role_map = log_roles(log, roles=roles)
         ekf_run = control = None
@@ -49,13 +50,13 @@ def scene(
                         ekf_config=ekf_config,
                         ekf_preset=ekf_preset,
                         roles=role_map,
-                        static_tfs=static_tfs,
+                        static_tfs=tfs,
                         scan_odom=scan_odom,
                     )
                     control = resimulate_log(log, role_map, states, ekf_run, required=False)
                 else:
                     cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
-                    ekf_run, _scan = fuse(log, cfg, role_map, static_tfs=static_tfs, scan_odom=scan_odom)
+                    ekf_run, _scan = fuse(log, cfg, role_map, static_tfs=tfs, scan_odom=scan_odom)
             except DdrReplayError as err:
                 note = f"not run: {err.message}"
         sc = scene_of(log, role_map, ekf_run, control, name=name)

@@ -62,6 +62,20 @@ FILES = {
 # (args, exit code, fragment of the message). {log}: a small log written here; {sample}: a sample log
 # (read-only); {tmp}: a folder for outputs and the files above.
 CASES = [
+    # a static transform that does not parse, on every command that fuses (view noted it away once)
+    *(
+        ([*cmd, "--static-tf", "base_link imu 0 0 nan 0 0 0"], 2, "--static-tf 'base_link imu 0 0 nan 0 0 0'")
+        for cmd in (
+            ["ekf", "{sample}", "--preset", "paper"],
+            ["run", "{sample}", "-o", "{tmp}/st_run"],
+            ["metrics", "{sample}"],
+            ["control", "{sample}"],
+            ["view", "{sample}", "--save", "{tmp}/st.rrd"],
+            ["ape", "{sample}", "/ground_truth", "EKF"],
+            ["rpe", "{sample}", "/ground_truth", "EKF"],
+            ["scan-odom", "{sample}", "-o", "{tmp}/st.tum"],
+        )
+    ),
     (["metrics", "{sample}", "--steady-from", "nan"], 2, "--steady-from nan"),
     (["metrics", "{sample}", "--steady-from", "inf"], 2, "--steady-from inf"),
     (["metrics", "{sample}", "--tolerance", "-1"], 2, "--tolerance -1"),
