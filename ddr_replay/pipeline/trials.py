@@ -10,6 +10,7 @@ would run.
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -151,6 +152,10 @@ class PreparedLog:
 
 _PREPARED: OrderedDict = OrderedDict()
 MAX_PREPARED = 4  # logs a worker process keeps open at once
+# One task at a time in a process: a Dask worker runs tasks in threads (as many as its cores, unless
+# started with --nthreads 1), and two of them on one prepared log (its open storage, its caches) or
+# loading the compiled kernel at once crashed the interpreter (seen with LocalCluster(processes=False)).
+_ONE_AT_A_TIME = threading.Lock()
 
 
 def prepared(path: str, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
@@ -196,12 +201,14 @@ def _base(native: dict):
 
 
 def measure_many(task: MeasureTask) -> list[dict[str, float]]:
-    """The objectives of each configuration of ``task`` on its log (a worker's unit of work)."""
+    """The objectives of each configuration of ``task`` on its log (a worker's unit of work; one at a
+    time per process, see ``_ONE_AT_A_TIME``)."""
     from ddr_replay.scenario.native import with_ekf_changes
 
-    log = prepared(task.log, options=task.options, roles=task.roles, truth=task.truth)
-    base = _base(task.base)
-    return [
-        log.measure(with_ekf_changes(base, changes, where="tune") if changes else base, task.objectives)
-        for changes in task.changes
-    ]
+    with _ONE_AT_A_TIME:
+        log = prepared(task.log, options=task.options, roles=task.roles, truth=task.truth)
+        base = _base(task.base)
+        return [
+            log.measure(with_ekf_changes(base, changes, where="tune") if changes else base, task.objectives)
+            for changes in task.changes
+        ]
