@@ -139,6 +139,9 @@ def run(
             paths, root, cfg, workers=workers, options=options, roles=overrides, done=lambda _r: bar.advance()
         )
     failed = [r for r in result["runs"] if r["error"]]
+    for r in result["runs"]:  # (-q too, as for one log)
+        for warning in r.get("warnings", []):
+            print(f"ddr-replay: warning: {Path(r['log']).name}: {warning}", file=sys.stderr)
     if not State.quiet:
         print(
             f"wrote {root}/summary.md ({len(paths) - len(failed)} of {len(paths)} logs, {result['workers']} processes)",

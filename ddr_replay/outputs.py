@@ -276,7 +276,9 @@ def written_files(folder: Path | None = None, markers: Sequence[str] = ()) -> It
                     path.unlink()
         raise
     finally:
-        _trackers.remove(written)
+        # by identity: a nested block records the same files as the one around it, so the two lists
+        # are equal, and list.remove took the outer one (a traceback as the outer block ended)
+        del _trackers[next(i for i, t in enumerate(_trackers) if t is written)]
 
 
 @contextlib.contextmanager

@@ -417,3 +417,21 @@ def test_sigterm_with_two_workers_exits_143_and_leaves_no_temps_and_no_children(
     assert "Traceback" not in stderr and "terminated" in stderr, stderr
     wait_for(lambda: _group(proc.pid) == [], "the workers to end", limit_s=10)
     assert [p for p in out.rglob("*") if p.name.endswith((".tmp", ".lock"))] == []
+
+
+def test_nested_output_blocks_that_record_the_same_file(tmp_path):
+    """A block inside another records each file in both (run's per-log block inside the folder's);
+    ending the inner one took the outer's list off (equal lists: list.remove), so a file written after
+    it went untracked and the outer block's end raised ValueError. The outer failure removes both."""
+    from ddr_replay.outputs import atomic_path, written_files
+
+    first, second = tmp_path / "first.txt", tmp_path / "second.txt"
+    with pytest.raises(RuntimeError, match="later"), written_files() as outer:
+        with written_files() as inner, atomic_path(first) as tmp:
+            tmp.write_text("x")
+        assert inner == outer == [first]
+        with atomic_path(second) as tmp:
+            tmp.write_text("y")
+        assert outer == [first, second]
+        raise RuntimeError("later")
+    assert not first.exists() and not second.exists()

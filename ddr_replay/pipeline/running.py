@@ -589,6 +589,7 @@ def run_many(
                 "fused_ape": (((m.get("estimation") or {}).get("sources") or {}).get("fused") or {}).get(
                     "ape_translation_rmse"
                 ),
+                "warnings": list((r.get("ekf") or {}).get("warnings", [])),
             }
         )
     summary = {"runs": rows, "workers": workers}
@@ -609,6 +610,9 @@ def run_many(
             + " | ".join(_fmt(row[k]) for k in ("E_x", "E_y", "E_theta", "E_v", "E_omega", "fused_ape"))
             + f" | [{out.name}/report.md]({out.name}/report.md) |"
         )
+    warned = [(Path(row["log"]).name, w) for row in rows for w in row["warnings"]]
+    if warned:  # what makes a row's numbers not what they seem (two_d_mode on a slope, say)
+        lines += ["", "## Warnings", "", *(f"- `{name}`: {w}" for name, w in warned)]
     with atomic_path(out_root / "summary.md") as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return summary

@@ -135,6 +135,18 @@ def test_several_logs_in_parallel_with_a_summary(tmp_path):
         assert (root / name / "report.md").is_file()
 
 
+def test_several_logs_one_after_the_other_in_this_process(tmp_path):
+    """--workers 1 (also the default on a one-core machine) runs the logs in this process: the end of
+    the command's output block raised ValueError (list.remove) with a traceback. Same outputs as in
+    parallel processes."""
+    parallel = run("run", RUGGED_IC, RUGGED_FBL, "-o", tmp_path / "p", "--workers", "2", "--no-recording", "-q")
+    serial = run("run", RUGGED_IC, RUGGED_FBL, "-o", tmp_path / "s", "--workers", "1", "--no-recording", "-q")
+    assert serial.exit_code == 0 and parallel.exit_code == 0, serial.stderr + parallel.stderr
+    rows = [json.loads((tmp_path / d / "summary.json").read_text())["runs"] for d in ("p", "s")]
+    fields = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "fused_ape")
+    assert [[r[f] for f in fields] for r in rows[0]] == [[r[f] for f in fields] for r in rows[1]]
+
+
 def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
     """A real Neato recording (/odom, /cmd_vel, /scan, /tf), no scenario: EKF, recording, and a report
     that names what it skipped and the options that would enable it; exit 0."""

@@ -60,3 +60,22 @@ def test_the_jackal_on_its_slope(shared_data):
     assert "/imu/data tilts more than 5 deg" in warning
     three_d = run("ekf", bag, "--config", shared_data / "robot_localization" / "test_ekf_localization_node_bag2.yaml")
     assert three_d.exit_code == 0 and "warning" not in three_d.stderr
+
+
+def test_several_logs_say_which_one_left_the_plane(tmp_path):
+    """run on a folder: the warning names its log, on stderr (-q too) and in summary.md and
+    summary.json; the flat log has none."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    write_create3_log(logs / "tilted.mcap", "mcap", imu_roll_rad=0.2)
+    write_create3_log(logs / "flat.mcap", "mcap")
+    r = run("-q", "run", logs, "-o", tmp_path / "out", "--no-recording", "--no-figures", "--workers", 1)
+    assert r.exit_code == 0, r.stderr
+    (line,) = r.stderr.splitlines()
+    assert line.startswith("ddr-replay: warning: tilted.mcap: two_d_mode keeps the fused state on a plane")
+    rows = {
+        row["log"].rsplit("/", 1)[-1]: row
+        for row in json.loads((tmp_path / "out" / "summary.json").read_text())["runs"]
+    }
+    assert rows["flat.mcap"]["warnings"] == [] and len(rows["tilted.mcap"]["warnings"]) == 1
+    assert "- `tilted.mcap`: two_d_mode" in (tmp_path / "out" / "summary.md").read_text()
