@@ -8,6 +8,9 @@ from dataclasses import dataclass
 from ddr_replay.logs.storage import Channel, Storage
 from ddr_replay.logs.typesys import is_service_event
 
+MIN_RATE_COUNT = 3
+MIN_RATE_SPAN_S = 1.0
+
 
 @dataclass(frozen=True)
 class TopicInfo:
@@ -22,9 +25,12 @@ class TopicInfo:
 
     @property
     def rate_hz(self) -> float | None:
-        if self.count < 2 or self.first_ns is None or self.last_ns is None or self.last_ns <= self.first_ns:
+        """Messages per second over the topic's span; None for fewer than 3 messages or a span under
+        1 s: a burst (two latched /tf_static messages 0.1 ms apart read "9958.57 Hz"), not a rate."""
+        if self.count < MIN_RATE_COUNT or self.first_ns is None or self.last_ns is None:
             return None
-        return (self.count - 1) / ((self.last_ns - self.first_ns) / 1e9)
+        span_s = (self.last_ns - self.first_ns) / 1e9
+        return None if span_s < MIN_RATE_SPAN_S else (self.count - 1) / span_s
 
 
 @dataclass(frozen=True)

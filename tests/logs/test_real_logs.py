@@ -91,6 +91,9 @@ def test_comprobo_custom_types_reported_not_fatal(shared_data):
         assert topics[name]["decodable"] is True
     assert result["roles"]["wheel_odom"] == "/odom"
     assert result["roles"]["cmd_vel"] == "/cmd_vel"
+    # a rate only where there is one: the two latched /tf_static messages, 0.1 ms apart, read 9958 Hz
+    assert topics["/tf_static"]["rate_hz"] is None
+    assert topics["/odom"]["rate_hz"] == pytest.approx(193 / 41.3, rel=0.02)
 
 
 def test_comprobo_standard_topics_read_and_custom_topic_errors(shared_data):
