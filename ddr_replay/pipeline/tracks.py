@@ -127,6 +127,10 @@ class Tracks:
                 if track is not None:
                     parts.append(track)
 
+    def put(self, series: rec.TimeSeries) -> None:
+        """The track of a series held in memory, not in the log (lidar odometry derived from scans)."""
+        self._done[series.topic] = track_of(series)
+
     def get(self, topic: str) -> PoseTrack | ImuTrack | CommandTrack | None:
         if topic not in self._done:
             if self._windowed and topic in self._parts:

@@ -305,6 +305,21 @@ def test_every_command_fuses_what_run_fuses(scans_only, tmp_path):
     assert any("lidar odometry derived from the scans of /scan" in n for n in got["notes"])
     off = json.loads(run("metrics", scans_only, "--json", "-q", "--no-scan-odom").stdout)
     assert off["E_x"] != ran["E_x"] and not any("derived" in n for n in off["notes"])
+    # the derived lidar odometry is judged as a source too: its APE is scan-odom's trajectory against
+    # the ground truth interpolated at its stamps (numpy), as run takes every source's
+    lidar = ran["estimation"]["sources"]["lidar_odom"]
+    assert lidar["topic"] == "/odom_scan"
+    tum = tmp_path / "lidar.tum"
+    assert run("scan-odom", scans_only, "-o", tum, "-q").exit_code == 0
+    import numpy as np
+
+    from ddr_replay.logs import open_log
+
+    d = np.loadtxt(tum)
+    with open_log(scans_only) as log:
+        gt = log.read("/ground_truth")
+    at = np.column_stack([np.interp(d[:, 0], gt.t_ns / 1e9, gt.position[:, k]) for k in range(3)])
+    assert lidar["ape_translation_rmse"] == pytest.approx(np.sqrt(np.mean(np.sum((d[:, 1:4] - at) ** 2, 1))), rel=1e-6)
     # ape's EKF source is run's fused estimate (its published states, so not bit for bit)
     a = run("ape", scans_only, "/ground_truth", "EKF", "--json", "-q", "--association", "interpolate")
     b = run("ape", scans_only, "/ground_truth", "EKF", "--json", "-q", "--association", "interpolate", "--no-scan-odom")
