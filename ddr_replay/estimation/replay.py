@@ -153,6 +153,7 @@ class EkfRun:
     derived: tuple[str, ...] = ()  # topics fused from memory (``extra_series``), not from the log
     covariance: dict[int, dict[tuple[str, str], int]] = field(default_factory=dict)  # prepare.covariance_counts
     flattened: str | None = None  # two_d_mode on inputs that left the plane (estimation.planarity): why
+    derived_series: dict[str, rec.TimeSeries] = field(default_factory=dict, repr=False)  # of ``derived``
     _trace: rec.EstimateTrace | None = field(default=None, repr=False)
     _sums: dict[int, SensorSums] | None = field(default=None, repr=False)
 

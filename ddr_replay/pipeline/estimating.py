@@ -142,7 +142,7 @@ def run_ekf(
     }
     frames = frames_of(log_, cfg, static_tfs)
     commands = read_commands(cfg, log_, roles) if cfg.control.enabled else None
-    return replay_ekf(
+    run = replay_ekf(
         cfg,
         resolved,
         series,
@@ -156,6 +156,8 @@ def run_ekf(
         derived=[t for t in topics if t in extra],
         started=start,
     )
+    run.derived_series = {t: extra[t] for t in run.derived}  # judged as sources where the log has none
+    return run
 
 
 def windowed_ekf(

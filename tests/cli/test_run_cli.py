@@ -301,7 +301,9 @@ def test_every_command_fuses_what_run_fuses(scans_only, tmp_path):
     got = json.loads(m.stdout)
     assert got["E_x"] == ran["E_x"]
     fused = got["estimation"]["sources"]["fused"]["ape_translation_rmse"]
-    assert fused == ran["estimation"]["sources"]["fused"]["ape_translation_rmse"]
+    assert {k: v["ape_translation_rmse"] for k, v in got["estimation"]["sources"].items()} == {
+        k: v["ape_translation_rmse"] for k, v in ran["estimation"]["sources"].items()
+    }
     assert any("lidar odometry derived from the scans of /scan" in n for n in got["notes"])
     off = json.loads(run("metrics", scans_only, "--json", "-q", "--no-scan-odom").stdout)
     assert off["E_x"] != ran["E_x"] and not any("derived" in n for n in off["notes"])
