@@ -199,7 +199,7 @@ def estimation_of(
     """Every odometry source and the EKF against ground truth (the ground_truth role, or the pose
     topic ``truth``); None when the log has no such topic."""
     from ddr_replay.metrics.estimation import Trajectory, estimation_errors
-    from ddr_replay.pipeline.tracks import Tracks, track_of
+    from ddr_replay.pipeline.tracks import Tracks, source_track
 
     gt_topic = truth or role_map.get("ground_truth")
     if gt_topic is None:
@@ -210,16 +210,10 @@ def estimation_of(
         raise UsageError(f"{gt_topic} is {log.msgtype(gt_topic)}: no poses to compare")
     gt = _trajectory(gt_track)
     sources = {}
-    derived = getattr(ekf_run, "derived_series", {})  # lidar odometry from the scans, where the log has none
     for role in ("wheel_odom", "lidar_odom", "visual_odom"):
-        topic = role_map.get(role)
-        if topic in derived:
-            sources[role] = (topic, _trajectory(track_of(derived[topic])))
-        elif topic is None and role == "lidar_odom" and derived:
-            topic, series = next(iter(derived.items()))
-            sources[role] = (topic, _trajectory(track_of(series)))
-        elif topic is not None and topic != gt_topic:
-            sources[role] = (topic, _trajectory(tracks.get(topic)))
+        found = source_track(role, role_map, tracks, ekf_run)  # (lidar odometry derived from scans too)
+        if found is not None and found[0] != gt_topic:
+            sources[role] = (found[0], _trajectory(found[1]))
     if ekf_run is not None:
         s = ekf_run.states()
         sources["fused"] = ("EKF", Trajectory(s.t_ns, s.x, s.y, s.theta, s.v, s.omega, s.z))

@@ -169,8 +169,6 @@ def replay(
     )
     if scan_info:
         info["scan_odom"] = scan_info
-    for series in derived.values():  # judged and drawn as the lidar odometry it stands in for
-        tracks.put(series)
     windowed = log.can_read_windows and windowed_reason(ekf_cfg, faults=faults) is None and not derived
     if windowed:
         try:
@@ -238,7 +236,7 @@ def replay(
         )
     est = estimation_of(
         log,
-        ekf_roles,
+        role_map,
         ekf_run,
         truth=cfg.truth,
         tracks=tracks,
@@ -249,7 +247,7 @@ def replay(
     elif ekf_run is not None:
         skipped.append(NO_TRUTH)
     lap("metrics")
-    return Replayed(info, scenario, ekf_roles, ekf_cfg, ekf_run, control, metrics, skipped, tracks, windowed)
+    return Replayed(info, scenario, role_map, ekf_cfg, ekf_run, control, metrics, skipped, tracks, windowed)
 
 
 def _fuse_in_windows(log, ekf_cfg, engine: str, role_map, tracks, on_trace, static_tfs=()):

@@ -105,6 +105,18 @@ def _concat(parts: list):
     return type(first)(**fields)
 
 
+def source_track(role: str, role_map, tracks: Tracks, ekf_run=None):
+    """(topic, track) of an odometry role, or None: the log's topic, or, for lidar_odom where the log
+    has none, the lidar odometry the EKF run derived from the scans and fused (``derived_series``)."""
+    derived = getattr(ekf_run, "derived_series", None) or {}
+    topic = role_map.get(role)
+    if topic is None and role == "lidar_odom" and derived:
+        topic = next(iter(derived))
+    if topic is None:
+        return None
+    return topic, (track_of(derived[topic]) if topic in derived else tracks.get(topic))
+
+
 class Tracks:
     """The tracks of ``topics``: from ``add``-ed windows when any was added, else read from ``log``."""
 
@@ -126,10 +138,6 @@ class Tracks:
                 track = track_of(series)
                 if track is not None:
                     parts.append(track)
-
-    def put(self, series: rec.TimeSeries) -> None:
-        """The track of a series held in memory, not in the log (lidar odometry derived from scans)."""
-        self._done[series.topic] = track_of(series)
 
     def get(self, topic: str) -> PoseTrack | ImuTrack | CommandTrack | None:
         if topic not in self._done:

@@ -69,7 +69,7 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
     """The scene of an opened log from what was computed on it (EKF run, re-simulation; either None).
     ``tracks``: the sensor tracks a windowed run gathered (else they are read from the log)."""
     from ddr_replay.estimation.state import STATE_NAMES
-    from ddr_replay.pipeline.tracks import CommandTrack, ImuTrack, PoseTrack, Tracks
+    from ddr_replay.pipeline.tracks import CommandTrack, ImuTrack, PoseTrack, Tracks, source_track
     from ddr_replay.viz.scene import Path2D, Scene, Series, gaps
 
     tracks = tracks or Tracks(log, [])
@@ -81,10 +81,11 @@ def scene_of(log: Log, role_map, ekf_run, control, *, name: str | None = None, t
     if log.scenario and log.scenario.get("controller"):
         sc.labels["controller"] = str(log.scenario["controller"])
     for role in ("ground_truth", "wheel_odom", "lidar_odom", "visual_odom"):
-        topic = role_map.get(role)
-        if topic is None:
+        found = source_track(role, role_map, tracks, ekf_run)  # (lidar odometry derived from scans too)
+        if found is None:
             continue
-        track = tracks.get(topic)
+        topic, track = found
+        sc.labels.setdefault(role, topic)
         if isinstance(track, PoseTrack):
             sc.paths[role] = Path2D(track.t_ns, track.x, track.y, track.z, track.yaw)
             period = float(np.median(np.diff(track.log_ns))) / 1e9 if len(track) > 2 else 0.0

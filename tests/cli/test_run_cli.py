@@ -322,6 +322,10 @@ def test_every_command_fuses_what_run_fuses(scans_only, tmp_path):
         gt = log.read("/ground_truth")
     at = np.column_stack([np.interp(d[:, 0], gt.t_ns / 1e9, gt.position[:, k]) for k in range(3)])
     assert lidar["ape_translation_rmse"] == pytest.approx(np.sqrt(np.mean(np.sum((d[:, 1:4] - at) ** 2, 1))), rel=1e-6)
+    from ddr_replay import pipeline
+
+    scene = pipeline.scene(scans_only)  # what view and figures draw: the derived path too
+    assert "lidar_odom" in scene.paths and scene.labels["lidar_odom"] == "/odom_scan"
     # ape's EKF source is run's fused estimate (its published states, so not bit for bit)
     a = run("ape", scans_only, "/ground_truth", "EKF", "--json", "-q", "--association", "interpolate")
     b = run("ape", scans_only, "/ground_truth", "EKF", "--json", "-q", "--association", "interpolate", "--no-scan-odom")
