@@ -216,6 +216,9 @@ FIT_RULE = (
 )
 
 
+FIT_MIN_EXTENT_M = 0.01  # a path that never leaves 1 cm of its start has no circle to fit
+
+
 class ReferenceFitError(ConfigError):
     """``--reference fit`` on a path that is not a circle."""
 
@@ -228,6 +231,12 @@ def circle_fit(
     centre) and ``heading_rms_rad`` (the heading against the circle's tangent, where ``theta`` is given).
     Raises ``ReferenceFitError``, with these numbers, when the path is not a circle (``FIT_RULE``)."""
     t_s, x, y = (np.asarray(v, float) for v in (t_s, x, y))
+    extent = float(np.nanmax(np.hypot(x - x[0], y - y[0]))) if x.size else 0.0
+    if not extent >= FIT_MIN_EXTENT_M:  # (NaN too) a robot that turns on the spot, or an IMU alone
+        raise ReferenceFitError(
+            f"`reference` fit: the {source} does not move (it stays within {extent:.3f} m of its start): no "
+            "circle to fit. Give the reference with `reference` circle:cx,cy,r,omega, file:PATH or topic:/name"
+        )
     with np.errstate(all="ignore"):
         fitted = fit_circle(t_s, x, y)
         radial = np.hypot(x - fitted.cx, y - fitted.cy) - fitted.r

@@ -245,6 +245,9 @@ def test_circle_fit_rule_on_arrays():
     # A perfectly straight line: no finite circle.
     with pytest.raises(ReferenceFitError, match="not a circle"):
         circle_fit(t, 0.1 * t, 0 * t)
+    # A path that never moves (an IMU alone, a turn on the spot): said so, not "inf% of r".
+    with pytest.raises(ReferenceFitError, match=r"does not move \(it stays within 0.004 m of its start\)"):
+        circle_fit(t, 0.004 * np.sin(t), 0 * t, t)
 
 
 def test_help_states_the_fit_thresholds():
