@@ -149,6 +149,8 @@ def metrics(
         print(jsonio.dumps(result, indent=2))
     else:
         render.metrics_summary(result)
+    for warning in result.get("warnings", []):  # (-q and --json too, as ekf and run)
+        print(f"ddr-replay: warning: {warning}", file=sys.stderr)
     untracked = [s for s in result.get("skipped", []) if s.startswith("tracking metrics")]
     if fail_if and untracked:
         from cli.errors import fail

@@ -112,6 +112,8 @@ def metrics(
         skipped.append(NO_TRUTH)
     if ekf_run is not None:  # what the fused state is made of: a sensor skipped, lidar odometry derived
         out["notes"] = [*(f"EKF: {n}" for n in getattr(ekf_run, "notes", ())), *out.get("notes", [])]
+        flattened = getattr(ekf_run, "flattened", None)
+        out["warnings"] = [f"EKF: {flattened}"] if flattened else []  # the numbers are of a flattened path
     out["skipped"] = skipped
     return out
 

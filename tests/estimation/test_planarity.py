@@ -43,6 +43,10 @@ def test_a_tilted_imu_under_two_d_mode_is_said(tmp_path, storage):
     assert r.exit_code == 0, r.stderr
     assert r.stderr.splitlines() == [f"ddr-replay: warning: {warning}"]
     assert warning in (tmp_path / "r" / "report.md").read_text()
+    m = run("-q", "metrics", tilted, "--json")  # Table I over the flattened path: said there too
+    assert m.exit_code == 0, m.stderr
+    assert json.loads(m.stdout)["warnings"] == [f"EKF: {warning}"]
+    assert m.stderr.splitlines() == [f"ddr-replay: warning: EKF: {warning}"]
     flat = write_create3_log(tmp_path / "flat", storage, imu_roll_rad=0.05)
     assert np.degrees(0.05) < TILT_DEG
     e = run("ekf", flat, "--preset", "paper", "--json")
