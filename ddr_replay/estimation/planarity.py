@@ -3,8 +3,10 @@
 two_d_mode holds z, roll and pitch (and their rates) at 0, as robot_localization does: on a floor
 that is right, on a ramp or a hill the fused state is the 3-D motion flattened onto the plane (its
 path length is the 3-D one, its height is lost). The filter cannot tell; the inputs can: an IMU or a
-pose source whose orientation tilts, a pose source whose height changes. ``Tilt`` gathers that over
-the fused series (window by window, or all at once) and says so in one note.
+pose source whose orientation tilts, a pose source whose height changes (an IMU's tilt is measured
+against gravity; a visual odometry's may be its drift, so the note states what the inputs say and
+leaves the verdict to the user). ``Tilt`` gathers that over the fused series (window by window, or
+all at once) and says so in one note.
 """
 
 from __future__ import annotations
@@ -49,8 +51,11 @@ class Tilt:
         self.samples: dict[str, list[int]] = {}  # topic -> [samples, tilted beyond TILT_DEG]
         self.worst: dict[str, float] = {}  # topic -> largest tilt, degrees
         self.heights: dict[str, tuple[float, float]] = {}  # pose topic -> (lowest, highest) z
+        self.imus: set[str] = set()  # the topics that are IMUs (their tilt is against gravity)
 
     def add(self, topic: str, series: rec.TimeSeries) -> None:
+        if isinstance(series, rec.ImuSamples):
+            self.imus.add(topic)
         q = _orientation(series)
         if q is not None:
             t = tilt_deg(q)
@@ -69,21 +74,28 @@ class Tilt:
 
     def note(self) -> str | None:
         """One note naming what left the plane, or None."""
-        seen = []
+        seen, odometry = [], False
         for topic, (n, tilted) in sorted(self.samples.items()):
             if n and tilted / n > TILTED_SHARE:
+                odometry |= topic not in self.imus
                 seen.append(
                     f"{topic} tilts more than {TILT_DEG:g} deg in {tilted / n:.0%} of its samples "
                     f"(up to {self.worst[topic]:.1f} deg)"
                 )
         for topic, (lo, hi) in sorted(self.heights.items()):
             if hi - lo > CLIMB_M:
+                odometry = True
                 seen.append(f"{topic} changes height by {hi - lo:.2f} m")
         if not seen:
             return None
         return (
-            "two_d_mode keeps the fused state on a plane (z, roll, pitch held at 0), but "
+            "two_d_mode keeps the fused state on a plane (z, roll, pitch held at 0), but its inputs leave it: "
             + "; ".join(seen)
-            + ": the robot did not drive on a plane, and the fused path is its 3-D motion flattened "
-            "(set two_d_mode false, and fuse the orientation, to follow it)"
+            + ". Where the robot did (a ramp, a slope), the fused path is its 3-D motion flattened: set "
+            "two_d_mode false and fuse the orientation to follow it"
+            + (
+                " (an odometry's tilt or height may also be its drift; an IMU's tilt is against gravity)"
+                if odometry
+                else ""
+            )
         )

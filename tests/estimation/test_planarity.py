@@ -38,6 +38,7 @@ def test_a_tilted_imu_under_two_d_mode_is_said(tmp_path, storage):
     assert e.exit_code == 0, e.stderr
     (warning,) = json.loads(e.stdout)["warnings"]
     assert "two_d_mode" in warning and "/imu tilts more than 5 deg in 100% of its samples (up to 11.5 deg)" in warning
+    assert "drift" not in warning  # an IMU's tilt is measured against gravity
     assert f"ddr-replay: warning: {warning}" in e.stderr.splitlines()
     r = run("-q", "run", tilted, "-o", tmp_path / "r", "--no-recording", "--no-figures")
     assert r.exit_code == 0, r.stderr
@@ -83,3 +84,42 @@ def test_several_logs_say_which_one_left_the_plane(tmp_path):
     }
     assert rows["flat.mcap"]["warnings"] == [] and len(rows["tilted.mcap"]["warnings"]) == 1
     assert "- `tilted.mcap`: two_d_mode" in (tmp_path / "out" / "summary.md").read_text()
+
+
+def _odometry(z: np.ndarray, roll: np.ndarray):
+    from ddr_replay import records as rec
+
+    n = len(z)
+    t = np.arange(n, dtype=np.int64) * 50_000_000
+    return rec.OdometrySamples(
+        topic="/visual_odom",
+        msgtype="nav_msgs/msg/Odometry",
+        time_source="header",
+        t_ns=t,
+        header_ns=t,
+        log_ns=t,
+        frame_id=np.full(n, "odom", object),
+        child_frame_id=np.full(n, "base_link", object),
+        position=np.column_stack([np.zeros(n), np.zeros(n), z]),
+        orientation=geometry.from_rpy(roll, np.zeros(n), np.zeros(n)),
+        pose_covariance=np.zeros((n, 6, 6)),
+        linear_velocity=np.zeros((n, 3)),
+        angular_velocity=np.zeros((n, 3)),
+        twist_covariance=np.zeros((n, 6, 6)),
+    )
+
+
+def test_an_odometry_that_climbs_is_said_with_its_caveat():
+    """A pose source's height range beyond 0.1 m, or its tilt, is reported as what that input says, with
+    the caveat that an odometry's height may be its drift (an IMU's tilt is against gravity: no caveat);
+    0.08 m and 3 deg are not reported."""
+    from ddr_replay.estimation.planarity import Tilt
+
+    n = 100
+    climbing = Tilt()
+    climbing.add("/visual_odom", _odometry(np.linspace(0, 0.35, n), np.zeros(n)))
+    note = climbing.note()
+    assert note is not None and "/visual_odom changes height by 0.35 m" in note and "may also be its drift" in note
+    level = Tilt()
+    level.add("/visual_odom", _odometry(np.linspace(0, 0.08, n), np.full(n, np.radians(3.0))))
+    assert level.note() is None
