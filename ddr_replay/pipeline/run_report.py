@@ -147,15 +147,24 @@ def _sync_section(s: dict) -> list[str]:
     lines = []
     sync = s.get("sync")
     if sync:
+        injected = (s.get("scenario") or {}).get("delays")  # a simulated log records the delays it injected
         lines += [
             "## Sensor time offsets (`ddr-replay sync`)",
             "",
             f"Against `{sync['reference']}` by yaw-rate cross-correlation; > 0: the topic's stamps are late. "
             f"Applied (moved by -offset): the observable ones at least {SIGNIFICANT:g} standard errors from zero, "
-            "except the ground truth's.",
+            "except the ground truth's."
+            + (
+                " The last column: the delays the simulator injected (the log's scenario), the truth."
+                if injected
+                else ""
+            ),
             "",
-            "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |",
-            "|---|---|---|---|---|---|---|---|",
+        ]
+        lines += [
+            "| topic | method | offset (ms) | std (ms) | correlation | latency median / p95 (ms) | applied | note |"
+            + (" injected (ms) |" if injected else ""),
+            "|---|---|---|---|---|---|---|---|" + ("---|" if injected else ""),
         ]
         for r in sync["topics"]:
             lat = r["latency_s"]
@@ -168,11 +177,20 @@ def _sync_section(s: dict) -> list[str]:
             lines.append(
                 f"| `{r['topic']}` | {r['method']} | {ms(r['offset_s']) if r['observable'] else '-'} | "
                 f"{std} | {corr} | {latency} | {applied} | {note} |"
+                + (f" {ms(injected.get(r['topic'], 0.0))} |" if injected else "")
             )
         lines.append("")
     if s.get("time_offsets"):
         lines += [
             "Time offsets applied: " + ", ".join(f"`{k}` {v * 1000:+.2f} ms" for k, v in s["time_offsets"].items()),
+            "",
+        ]
+    ape = (sync or {}).get("fused_ape")
+    if ape:
+        w, wo = ape["with_sync"], ape["without_sync"]
+        lines += [
+            f"Fused APE against the ground truth: {_fmt(w)} m with sync's offsets, {_fmt(wo)} m without them "
+            f"({(w / wo - 1) if wo else float('nan'):+.1%}; measured alike).",
             "",
         ]
     return lines

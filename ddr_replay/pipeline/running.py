@@ -63,6 +63,36 @@ def _synced_options(path: Path, cfg: RunConfig, options: ReadOptions | None, rol
     return dataclasses.replace(options, time_offsets=tuple(offsets.items())), found
 
 
+def _fused_ape_without_sync(
+    path: Path, cfg: RunConfig, options: ReadOptions | None, roles, metrics: dict
+) -> float | None:
+    """``run --sync``: the fused APE of the same run without sync's estimates (the configuration's and
+    the command line's offsets kept), measured as the run measured its own: what sync did to it."""
+    from ddr_replay.pipeline.fusion import fuse
+    from ddr_replay.pipeline.measuring import estimation_of
+
+    est = metrics.get("estimation")
+    if not est or "fused" not in est["sources"]:
+        return None
+    options = options or ReadOptions()
+    offsets = {**dict(cfg.time_offsets), **dict(options.time_offsets)}
+    with open_log(path, dataclasses.replace(options, time_offsets=tuple(offsets.items()))) as log:
+        role_map = log_roles(log, roles=roles)
+        run, _scan = fuse(
+            log,
+            ekf_config_of(cfg, log.scenario),
+            role_map,
+            static_tfs=cfg.static_tfs,
+            scan_odom=cfg.scan_odom,
+            engine=cfg.engine,
+        )
+        keys = ("association", "tolerance_s", "alignment", "max_gap_s")
+        again = estimation_of(
+            log, role_map, run, truth=est["ground_truth"], **{k: v for k, v in cfg.metrics.items() if k in keys}
+        )
+    return None if again is None else float(again["sources"]["fused"]["ape_translation_rmse"])
+
+
 def ekf_config_of(cfg: RunConfig, scenario: dict | None):
     """Inline [ekf] table, else a file, else a preset, else the log's scenario's, else the paper's."""
     from ddr_replay.scenario.loader import load_ekf_config
@@ -352,6 +382,7 @@ def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> 
         clock = now
 
     say("reading")
+    base_options = options
     options, synced = _synced_options(Path(path), cfg, options, roles)
     fused = ParquetRows(out / "fused.parquet")  # written as the EKF goes (batch by batch when windowed)
     try:
@@ -497,6 +528,11 @@ def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> 
     summary["time_offsets"] = dict(options.time_offsets)
     if synced is not None:
         summary["sync"] = synced
+        applied = ((metrics.get("estimation") or {}).get("sources") or {}).get("fused")
+        if applied is not None:  # what sync did to the fused APE (issue: the report shows it)
+            without = _fused_ape_without_sync(Path(path), cfg, base_options, roles, metrics)
+            if without is not None:
+                synced["fused_ape"] = {"with_sync": applied["ape_translation_rmse"], "without_sync": without}
     if control_summary is not None:
         s = control_summary
         summary["control"] = {k: s[k] for k in ("ticks", "tick_rule", "state", "cmd_error", "final_weights", "notes")}

@@ -212,3 +212,21 @@ def test_run_sync_leaves_the_undelayed_visual_odometry_alone(tmp_path):
     applied = dict(observable_offsets(sync(sample), skip=("/ground_truth",)))
     assert set(applied) == {"/imu", "/odom_rf2o"}
     assert abs(applied["/imu"] - IMU_DELAY) < 0.001 and abs(applied["/odom_rf2o"] - LIDAR_DELAY) < 0.003
+
+
+def test_run_sync_reports_what_it_did_to_the_fused_ape(tmp_path):
+    """The issue: the delayed sample log's report shows what `run --sync` does to the fused APE. The
+    APE without sync's offsets is the plain run's, the one with them the run's own."""
+    from ddr_replay import pipeline
+
+    sample = Path(__file__).resolve().parents[2] / "sample_logs" / "create3_figure8_delayed"
+    plain = pipeline.run_one(sample, tmp_path / "plain", pipeline.RunConfig(recording=False, figures=False))
+    synced = pipeline.run_one(sample, tmp_path / "sync", pipeline.RunConfig(recording=False, figures=False, sync=True))
+    fused = lambda s: s["metrics"]["estimation"]["sources"]["fused"]["ape_translation_rmse"]  # noqa: E731
+    assert synced["sync"]["fused_ape"] == {"with_sync": fused(synced), "without_sync": fused(plain)}
+    assert fused(synced) != fused(plain)
+    report = (tmp_path / "sync" / "report.md").read_text()
+    assert f"{fused(synced):.4f} m with sync's offsets, {fused(plain):.4f} m without them" in report
+    # and what it recovers next to what the simulator injected (the scenario's delays)
+    imu = next(line for line in report.splitlines() if line.startswith("| `/imu` | gyro"))
+    assert imu.endswith("| yes | log | +30.00 |") and "| +29.9" in imu
