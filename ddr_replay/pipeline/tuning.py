@@ -121,6 +121,12 @@ def tune(
             f"`objective` {objective} needs ground truth, and {Path(missing).name} has none: name a pose "
             "topic with `truth` TOPIC, or tune without it: `objective` nis (or nll)"
         )
+    unjudged = [s["log"] for s in held_survey if objective in NEEDS_TRUTH and not s["truth"]]
+    if unjudged:  # its before and after would be blanks: a hold-out that says nothing
+        raise UsageError(
+            f"`holdout` {Path(unjudged[0]).name}: no ground truth to measure `objective` {objective} on; name "
+            "a pose topic with `truth` TOPIC, or hold out a log that has one"
+        )
     sensors = [s["name"] for i, s in enumerate(native["ekf"]["sensor"]) if any(i in v["topics"] for v in survey)]
     if params:
         space = parse_params(params, native)

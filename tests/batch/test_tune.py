@@ -174,3 +174,16 @@ def test_a_log_with_scans_only_is_tuned_as_run_fuses_it(tmp_path):
     assert again.exit_code == 0, again.stderr
     metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert metrics["estimation"]["sources"]["fused"]["ape_translation_rmse"] == pytest.approx(s["after"], rel=1e-9)
+
+
+def test_a_hold_out_without_ground_truth_is_refused(tmp_path):
+    """Under ape a hold-out log without ground truth was measured as blanks ('-' before and after, exit
+    0); it is now a one-line error naming it."""
+    from tests.helpers import write_create3_log
+
+    plain = write_create3_log(tmp_path / "plain.mcap", "mcap")  # /odom, /imu: no ground truth
+    result = run("tune", LOG, "--holdout", plain, "-o", tmp_path / "t", "--trials", 2, "--workers", 1)
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--holdout plain.mcap: no ground truth" in lines[0]
+    assert not (tmp_path / "t").exists()
