@@ -32,13 +32,20 @@ def write_create3_log(
     version: int = 9,
     extra: bool = True,
     imu_roll_rad: float = 0.0,
+    imu_mount_rpy: tuple[float, float, float] | None = None,
 ) -> Path:
     """A Create3-shaped log: /odom 20 Hz, /imu 40 Hz, /cmd_vel, /tf, /tf_static, /wheel_vels, ...
 
     Header stamps are log time - 1 ms + ``stamp_offset_ns`` (``imu_stamp_offset_ns`` for /imu); the
-    IMU's orientation is rolled by ``imu_roll_rad`` (a robot on a side slope).
+    IMU's orientation is rolled by ``imu_roll_rad`` (a robot on a side slope). ``imu_mount_rpy``: the
+    IMU mounted so on base_link (default yaw 90 degrees, its orientation then reported as is); given,
+    the orientation is that of its frame on a body rolled by ``imu_roll_rad``.
     """
     imu_q = tuple(geometry.from_rpy(imu_roll_rad, 0, 0))
+    mount = tuple(geometry.from_rpy(0, 0, np.pi / 2))
+    if imu_mount_rpy is not None:
+        mount = tuple(geometry.from_rpy(*imu_mount_rpy))
+        imu_q = tuple(geometry.multiply(np.asarray(imu_q), np.asarray(mount)))  # world <- body <- imu
     imu_off = stamp_offset_ns if imu_stamp_offset_ns is None else imu_stamp_offset_ns
     with LogWriter(path, storage=storage, scenario=scenario, version=version) as w:
         f = MessageFactory(w.ts)
@@ -48,9 +55,7 @@ def write_create3_log(
             T0,
             f.tf_message(
                 [
-                    f.transform_stamped(
-                        T0, "base_link", "imu_link", (0.05, 0.0, 0.1), tuple(geometry.from_rpy(0, 0, np.pi / 2))
-                    ),
+                    f.transform_stamped(T0, "base_link", "imu_link", (0.05, 0.0, 0.1), mount),
                 ]
             ),
         )

@@ -12,22 +12,34 @@ all at once) and says so in one note.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ddr_replay import records as rec
+
+if TYPE_CHECKING:
+    from ddr_replay.estimation.prepare import Frames
 
 TILT_DEG = 5.0  # a floor's unevenness and the rocking of a robot on it stay well below this
 TILTED_SHARE = 0.10  # ... for more than this share of the samples: a ramp, not a bump
 CLIMB_M = 0.10  # a pose source's height range beyond this
 
 
-def tilt_deg(orientation: np.ndarray) -> np.ndarray:
+def tilt_deg(orientation: np.ndarray, mount: np.ndarray | None = None) -> np.ndarray:
     """The angle between the body's z axis and the world's, in degrees, of (n, 4) quaternions
-    (x, y, z, w): cos = 1 - 2 (x^2 + y^2) for a unit quaternion."""
+    (x, y, z, w) of the sensor's frame. ``mount``: the rotation base_link <- sensor frame (3 x 3), taken
+    off first (an IMU mounted upside down reports 180 degrees on a flat floor); None: the sensor's frame
+    is the body's. Without a mount, cos = 1 - 2 (x^2 + y^2) for a unit quaternion."""
+    from ddr_replay.estimation.state import matrix_from_quaternion
+
     q = np.asarray(orientation, float)
-    norm2 = np.einsum("ij,ij->i", q, q)
-    c = 1.0 - 2.0 * (q[:, 0] ** 2 + q[:, 1] ** 2) / np.where(norm2 > 0, norm2, np.nan)
+    norm = np.sqrt(np.einsum("ij,ij->i", q, q))
+    q = q / np.where(norm > 0, norm, np.nan)[:, None]
+    if mount is None:
+        c = 1.0 - 2.0 * (q[:, 0] ** 2 + q[:, 1] ** 2)
+    else:  # world <- body = (world <- sensor)(sensor <- body); its z-z element is the tilt's cosine
+        c = np.einsum("nj,j->n", matrix_from_quaternion(q)[:, 2, :], np.asarray(mount, float)[2, :])
     return np.asarray(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
@@ -44,6 +56,22 @@ def _orientation(series: rec.TimeSeries) -> np.ndarray | None:
     return q if len(q) else None
 
 
+def _mount(series: rec.TimeSeries, frames: Frames) -> tuple[np.ndarray | None, bool]:
+    """(rotation base_link <- the frame the series' orientation is of, or None for base_link itself;
+    whether it is known)."""
+    from ddr_replay.errors import DdrReplayError
+
+    names = series.frame_id if isinstance(series, rec.ImuSamples) else getattr(series, "child_frame_id", None)
+    frame = str(names[0]).lstrip("/") if names is not None and len(names) else ""
+    if not frame or frame == frames.base_link.lstrip("/"):
+        return None, True
+    try:
+        R, _t = frames.lookup(frames.base_link, frame, "planarity")
+    except DdrReplayError:
+        return None, False
+    return R, True
+
+
 class Tilt:
     """``add`` each fused series (or each window's), then ``note``."""
 
@@ -53,12 +81,18 @@ class Tilt:
         self.heights: dict[str, tuple[float, float]] = {}  # pose topic -> (lowest, highest) z
         self.imus: set[str] = set()  # the topics that are IMUs (their tilt is against gravity)
 
-    def add(self, topic: str, series: rec.TimeSeries) -> None:
+    def add(self, topic: str, series: rec.TimeSeries, frames: Frames | None = None) -> None:
+        """``frames``: the replay's ``Frames``, for the mounting of the sensor's frame (an IMU's frame_id,
+        an odometry's child frame) on base_link; where it is not known the orientation is not judged."""
         if isinstance(series, rec.ImuSamples):
             self.imus.add(topic)
         q = _orientation(series)
+        mount = None
+        if q is not None and frames is not None:
+            mount, known = _mount(series, frames)
+            q = q if known else None
         if q is not None:
-            t = tilt_deg(q)
+            t = tilt_deg(q, mount)
             t = t[np.isfinite(t)]
             if t.size:
                 n = self.samples.setdefault(topic, [0, 0])

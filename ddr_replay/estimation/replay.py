@@ -603,7 +603,7 @@ def replay_ekf(
 
         tilt = Tilt()
         for topic in topics:
-            tilt.add(topic, series[topic])
+            tilt.add(topic, series[topic], frames)
         run.flattened = tilt.note()
         if run.flattened is not None:
             run.notes.append(run.flattened)

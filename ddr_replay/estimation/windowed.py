@@ -82,6 +82,7 @@ class WindowedEkf:
         self.topics = {s.name: t for _i, s, t in resolved}
         self.engine = engine
         self.stream = StreamingEkf(cfg, resolved, frames, engine=engine)
+        self._frames = frames
         self._left: dict[str, float] = {
             t: float("inf") if (n := counts.get(t)) is None else n for t in set(self.topics.values())
         }
@@ -108,7 +109,7 @@ class WindowedEkf:
             self._left[topic] -= len(series)
             self.delivered[topic] += len(series)
             if self.tilt is not None:
-                self.tilt.add(topic, series)
+                self.tilt.add(topic, series, self._frames)
             for i, sensor, t in self._inputs:
                 if t == topic:
                     self.covariance[i] = add_counts(self.covariance.get(i, {}), covariance_counts(series, sensor))

@@ -123,3 +123,27 @@ def test_an_odometry_that_climbs_is_said_with_its_caveat():
     level = Tilt()
     level.add("/visual_odom", _odometry(np.linspace(0, 0.08, n), np.full(n, np.radians(3.0))))
     assert level.note() is None
+
+
+def test_the_mounting_is_taken_off():
+    """An IMU mounted upside down (roll pi) on a body rolled by 0.1 rad reports its own frame's
+    orientation, about 174 deg from the vertical; the body's tilt is 0.1 rad."""
+    body = geometry.from_rpy(np.array([0.1]), np.array([0.0]), np.array([0.7]))
+    mount = geometry.from_rpy(np.pi, 0.0, 0.3)
+    sensor = geometry.multiply(body, mount[None])
+    from ddr_replay.estimation.state import matrix_from_quaternion
+
+    R_mount = matrix_from_quaternion(mount[None])[0]
+    assert tilt_deg(sensor, R_mount)[0] == pytest.approx(np.degrees(0.1), abs=1e-9)
+    assert tilt_deg(sensor)[0] == pytest.approx(180 - np.degrees(0.1), abs=1e-9)
+
+
+def test_an_upside_down_imu_on_a_flat_floor_is_not_warned(tmp_path):
+    """A log whose /tf_static mounts the IMU upside down (roll pi): level, no warning; on a body rolled
+    by 0.2 rad, warned with the body's 11.5 deg, not the frame's 168.5."""
+    level = write_create3_log(tmp_path / "level.mcap", "mcap", imu_mount_rpy=(np.pi, 0.0, np.pi / 2))
+    e = run("ekf", level, "--preset", "paper", "--json")
+    assert e.exit_code == 0 and json.loads(e.stdout)["warnings"] == [], e.stderr
+    rolled = write_create3_log(tmp_path / "rolled.mcap", "mcap", imu_roll_rad=0.2, imu_mount_rpy=(np.pi, 0.0, 0.0))
+    (warning,) = json.loads(run("ekf", rolled, "--preset", "paper", "--json").stdout)["warnings"]
+    assert "(up to 11.5 deg)" in warning
