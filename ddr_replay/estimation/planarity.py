@@ -128,7 +128,8 @@ class Tilt:
             + ". Where the robot did (a ramp, a slope), the fused path is its 3-D motion flattened: set "
             "two_d_mode false and fuse the orientation to follow it"
             + (
-                " (an odometry's tilt or height may also be its drift; an IMU's tilt is against gravity)"
+                " (an odometry's tilt or height may also be its drift, or its frame's tilt; an IMU's tilt is against"
+                " gravity)"
                 if odometry
                 else ""
             )
