@@ -227,6 +227,6 @@ if __name__ == "__main__":
 
     try:
         code = _serve(sys.argv[1:])
-    except KeyboardInterrupt:  # Ctrl-C reaches the whole process group; the command reports it
+    except KeyboardInterrupt:  # cancel's SIGTERM (see _BOOT), or a SIGINT sent to it: the command reports
         os._exit(130)  # (temporary files went as it unwound; nothing to print, nothing else to run)
     exit_now(code)  # the command waits for this process's end: not for matplotlib's and rerun's teardown
