@@ -30,16 +30,15 @@ def tilt_deg(orientation: np.ndarray, mount: np.ndarray | None = None) -> np.nda
     """The angle between the body's z axis and the world's, in degrees, of (n, 4) quaternions
     (x, y, z, w) of the sensor's frame. ``mount``: the rotation base_link <- sensor frame (3 x 3), taken
     off first (an IMU mounted upside down reports 180 degrees on a flat floor); None: the sensor's frame
-    is the body's. Without a mount, cos = 1 - 2 (x^2 + y^2) for a unit quaternion."""
+    is the body's."""
     from ddr_replay.estimation.state import matrix_from_quaternion
 
     q = np.asarray(orientation, float)
     norm = np.sqrt(np.einsum("ij,ij->i", q, q))
     q = q / np.where(norm > 0, norm, np.nan)[:, None]
-    if mount is None:
-        c = 1.0 - 2.0 * (q[:, 0] ** 2 + q[:, 1] ** 2)
-    else:  # world <- body = (world <- sensor)(sensor <- body); its z-z element is the tilt's cosine
-        c = np.einsum("nj,j->n", matrix_from_quaternion(q)[:, 2, :], np.asarray(mount, float)[2, :])
+    body_z = np.eye(3)[2] if mount is None else np.asarray(mount, float)[2, :]
+    # world <- body = (world <- sensor)(sensor <- body); its z-z element is the tilt's cosine
+    c = np.einsum("nj,j->n", matrix_from_quaternion(q)[:, 2, :], body_z)
     return np.asarray(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
@@ -80,6 +79,7 @@ class Tilt:
         self.worst: dict[str, float] = {}  # topic -> largest tilt, degrees
         self.heights: dict[str, tuple[float, float]] = {}  # pose topic -> (lowest, highest) z
         self.imus: set[str] = set()  # the topics that are IMUs (their tilt is against gravity)
+        self._mounts: dict[str, tuple[np.ndarray | None, bool]] = {}  # topic -> _mount's: static, once
 
     def add(self, topic: str, series: rec.TimeSeries, frames: Frames | None = None) -> None:
         """``frames``: the replay's ``Frames``, for the mounting of the sensor's frame (an IMU's frame_id,
@@ -89,7 +89,9 @@ class Tilt:
         q = _orientation(series)
         mount = None
         if q is not None and frames is not None:
-            mount, known = _mount(series, frames)
+            if topic not in self._mounts:
+                self._mounts[topic] = _mount(series, frames)
+            mount, known = self._mounts[topic]
             q = q if known else None
         if q is not None:
             t = tilt_deg(q, mount)

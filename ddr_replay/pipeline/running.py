@@ -63,17 +63,20 @@ def _synced_options(path: Path, cfg: RunConfig, options: ReadOptions | None, rol
     return dataclasses.replace(options, time_offsets=tuple(offsets.items())), found
 
 
-def _fused_ape_without_sync(
-    path: Path, cfg: RunConfig, options: ReadOptions | None, roles, metrics: dict
-) -> float | None:
+ESTIMATION_KEYS = ("association", "tolerance_s", "alignment", "max_gap_s")  # the [metrics] estimation_of takes
+
+
+def _estimation_options(cfg: RunConfig) -> dict:
+    return {k: v for k, v in cfg.metrics.items() if k in ESTIMATION_KEYS}
+
+
+def _fused_ape_without_sync(path: Path, cfg: RunConfig, options: ReadOptions | None, roles, truth: str) -> float | None:
     """``run --sync``: the fused APE of the same run without sync's estimates (the configuration's and
-    the command line's offsets kept), measured as the run measured its own: what sync did to it."""
+    the command line's offsets kept), against ``truth``, measured as the run measured its own: what sync
+    did to it."""
     from ddr_replay.pipeline.fusion import fuse
     from ddr_replay.pipeline.measuring import estimation_of
 
-    est = metrics.get("estimation")
-    if not est or "fused" not in est["sources"]:
-        return None
     options = options or ReadOptions()
     offsets = {**dict(cfg.time_offsets), **dict(options.time_offsets)}
     with open_log(path, dataclasses.replace(options, time_offsets=tuple(offsets.items()))) as log:
@@ -86,10 +89,7 @@ def _fused_ape_without_sync(
             scan_odom=cfg.scan_odom,
             engine=cfg.engine,
         )
-        keys = ("association", "tolerance_s", "alignment", "max_gap_s")
-        again = estimation_of(
-            log, role_map, run, truth=est["ground_truth"], **{k: v for k, v in cfg.metrics.items() if k in keys}
-        )
+        again = estimation_of(log, role_map, run, truth=truth, **_estimation_options(cfg))
     return None if again is None else float(again["sources"]["fused"]["ape_translation_rmse"])
 
 
@@ -270,7 +270,7 @@ def replay(
         ekf_run,
         truth=cfg.truth,
         tracks=tracks,
-        **{k: v for k, v in cfg.metrics.items() if k in ("association", "tolerance_s", "alignment", "max_gap_s")},
+        **_estimation_options(cfg),
     )
     if est is not None:
         metrics["estimation"] = est
@@ -528,9 +528,10 @@ def _run_one(path, out_dir, cfg: RunConfig, *, options, roles, stage, sides) -> 
     summary["time_offsets"] = dict(options.time_offsets)
     if synced is not None:
         summary["sync"] = synced
-        applied = ((metrics.get("estimation") or {}).get("sources") or {}).get("fused")
+        est = metrics.get("estimation") or {}
+        applied = est.get("sources", {}).get("fused")
         if applied is not None:  # what sync did to the fused APE (issue: the report shows it)
-            without = _fused_ape_without_sync(Path(path), cfg, base_options, roles, metrics)
+            without = _fused_ape_without_sync(Path(path), cfg, base_options, roles, est["ground_truth"])
             if without is not None:
                 synced["fused_ape"] = {"with_sync": applied["ape_translation_rmse"], "without_sync": without}
     if control_summary is not None:

@@ -30,7 +30,6 @@ def scene(
 ):
     """Everything a view of one log shows: odometry paths, the EKF replay (paper preset unless told),
     the controller re-simulation where the reference is known, sensor series and dropouts."""
-    from ddr_replay.pipeline.fusion import fuse
     from ddr_replay.scenario.loader import load_ekf_config
 
     log_path = Path(path)
@@ -43,20 +42,17 @@ def scene(
         note = None
         if role_map.get("wheel_odom") is not None or role_map.get("imu") is not None:
             try:
+                states, ekf_run = state_stream(
+                    log,
+                    "fused",
+                    ekf_config=ekf_config,
+                    ekf_preset=ekf_preset,
+                    roles=role_map,
+                    static_tfs=tfs,
+                    scan_odom=scan_odom,
+                )
                 if log.scenario:
-                    states, ekf_run = state_stream(
-                        log,
-                        "fused",
-                        ekf_config=ekf_config,
-                        ekf_preset=ekf_preset,
-                        roles=role_map,
-                        static_tfs=tfs,
-                        scan_odom=scan_odom,
-                    )
                     control = resimulate_log(log, role_map, states, ekf_run, required=False)
-                else:
-                    cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
-                    ekf_run, _scan = fuse(log, cfg, role_map, static_tfs=tfs, scan_odom=scan_odom)
             except DdrReplayError as err:
                 note = f"not run: {err.message}"
         sc = scene_of(log, role_map, ekf_run, control, name=name)
