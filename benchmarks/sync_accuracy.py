@@ -1,7 +1,7 @@
 """`ddr-replay sync`: how well injected delays are recovered, what `run --sync` does to the fused APE,
 and how long `sync` takes on a 10-minute log (whole process).
 
-    python benchmarks/sync_accuracy.py [--dir DIR] [--seeds 3] [--skip-speed]
+    python benchmarks/sync_accuracy.py [--dir DIR] [--seeds 3] [--skip-speed] [--phases N]
 
 1. Accuracy: the sample log ``create3_figure8_delayed`` (IMU 30 ms, lidar odometry 50 ms late) and
    ``--seeds`` more simulated figure-eight runs (90 s, delays drawn per seed): error of the recovered
@@ -10,7 +10,8 @@ and how long `sync` takes on a 10-minute log (whole process).
 2. Fused APE: `run` on the delayed sample log with and without `--sync`, next to `run` on its
    undelayed twin (same seed, no delays: the same motion). Goal: `run --sync` within 1 % of the twin.
    Beside it the timing floor: the twin's own fused APE with one topic moved by +-1 standard error of
-   sync's offset, the spread that offsets of that precision cannot avoid.
+   sync's offset, the spread that offsets of that precision cannot avoid; with ``--phases N``, the
+   same at N points where no two sensors share a stamp.
 3. Speed: `ddr-replay sync LOG --json` on a 10-minute figure eight, whole process, cold (a new
    process each time), median of 5, next to `ddr-replay info LOG --json` (one pass over the same log)
    as the baseline; prints the ratio. Goal: under 2 s.
@@ -111,11 +112,36 @@ def averaging(twin: Path, work: Path, found: dict) -> None:
     )
 
 
+def out_of_phase(twin: Path, work: Path, found: dict, draws: int) -> None:
+    """The timing floor away from the simulator's shared stamps: the twin with every fused topic moved
+    by its own random phase (0.1-0.9 ms, no stamp shared), then the IMU and the lidar odometry moved
+    further by the errors of sync's offsets on the delayed sample log (each alone, and both)."""
+    import random
+
+    rows = {r["topic"]: r for r in found["topics"]}
+    err = {"/imu": rows["/imu"]["offset_s"] - 0.03, "/odom_rf2o": rows["/odom_rf2o"]["offset_s"] - 0.05}
+    rng = random.Random(1)
+
+    def moved(shifts: dict) -> float:
+        extra = [a for t, d in shifts.items() for a in ("--time-offset", f"{t}={d:.6f}")]
+        return fused_ape(twin, work / "run_phase", *extra)
+
+    for k in range(draws):
+        phase = {t: rng.uniform(1e-4, 9e-4) for t in ("/imu", "/odom", "/odom_rf2o", "/visual_odom")}
+        a0 = moved(phase)
+        cells = []
+        for name, extra in (("IMU", ("/imu",)), ("lidar", ("/odom_rf2o",)), ("both", ("/imu", "/odom_rf2o"))):
+            a = moved({t: d + (err[t] if t in extra else 0.0) for t, d in phase.items()})
+            cells.append(f"{name} {a / a0 - 1:+.1%}")
+        print(f"  out of phase, draw {k}: {a0:.5f} m; moved by sync's errors: " + ", ".join(cells))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", type=Path, default=None, help="keep the simulated logs here (default: a temporary folder)")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--skip-speed", action="store_true")
+    ap.add_argument("--phases", type=int, default=0, help="also the timing floor at N out-of-phase points")
     args = ap.parse_args()
     tmp = None if args.dir else tempfile.TemporaryDirectory()
     work = args.dir or Path(tmp.name)
@@ -175,6 +201,7 @@ def main() -> None:
         moved = ", ".join(f"{t} {d * 1e3:+.3f} ms" for t, d in zip(FLOOR_TOPICS, shifts, strict=True))
         print(f"    {moved}: {ape:.5f} m ({ape / a_twin - 1:+.1%})")
     averaging(twin, work, found)
+    out_of_phase(twin, work, found, args.phases)
 
     if not args.skip_speed:
         print("3. speed on a 10-minute log (whole process, cold, median of 5)")
