@@ -81,6 +81,7 @@ def run(
     from cli.progress import progress
     from ddr_replay import pipeline
     from ddr_replay.checks import option
+    from ddr_replay.errors import UsageError
     from ddr_replay.outputs import output_dir
     from ddr_replay.pipeline import expand_logs, parse_role_overrides
 
@@ -93,11 +94,16 @@ def run(
         print(f"ddr-replay: note: {note}", file=sys.stderr)
     cfg = pipeline.load_run_config(config)
     changes: dict[str, Any] = {"recording": recording, "figures": figures_}
-    for key, value in (("reference", reference), ("truth", truth), ("ekf_preset", ekf_preset)):
+    for key, value in (("reference", reference), ("truth", truth)):
         if value is not None:
             changes[key] = value
+    # the command line's EKF replaces whatever EKF the configuration names (its [ekf] table included)
+    if ekf_config is not None and ekf_preset is not None:
+        raise UsageError("give either `ekf_config` FILE or `ekf_preset` NAME, not both")
     if ekf_config is not None:
-        changes.update(ekf_config=str(ekf_config), ekf_inline=None)
+        changes.update(ekf_config=str(ekf_config), ekf_preset=None, ekf_inline=None)
+    if ekf_preset is not None:
+        changes.update(ekf_preset=ekf_preset, ekf_config=None, ekf_inline=None)
     if sync:
         changes["sync"] = True
     if no_scan_odom:

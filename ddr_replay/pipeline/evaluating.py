@@ -96,9 +96,9 @@ def _ekf_trajectory(
 ) -> PoseTrajectory:
     from ddr_replay import geometry
     from ddr_replay.pipeline.fusion import fuse
-    from ddr_replay.scenario.loader import load_ekf_config
+    from ddr_replay.scenario.loader import chosen_ekf_config
 
-    cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
+    cfg = chosen_ekf_config(ekf_config, ekf_preset)
     roles_ = log_roles(log, roles=roles)
     run, _scan = fuse(log, cfg, roles_, static_tfs=static_tfs, scan_odom=scan_odom, time_source=time)
     tr = run.trace()

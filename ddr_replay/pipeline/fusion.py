@@ -214,11 +214,11 @@ def state_stream(
     """The planar state the controller sees: the EKF's fused estimate (re-run here, as ``fuse``), a
     role's topic, or any Odometry / pose topic. Pose-only topics get velocities by finite differences."""
     from ddr_replay import records as rec
-    from ddr_replay.scenario.loader import load_ekf_config
+    from ddr_replay.scenario.loader import chosen_ekf_config
 
     if source == "fused":
         roles = roles if roles is not None else log_roles(log)
-        cfg = load_ekf_config(ekf_config, preset=None if ekf_config else (ekf_preset or "paper"))
+        cfg = chosen_ekf_config(ekf_config, ekf_preset)
         run, _scan = fuse(log, cfg, roles, static_tfs=static_tfs, scan_odom=scan_odom)
         return run.states(), run
     topic = roles.get(source) if source in STATE_SOURCES else source

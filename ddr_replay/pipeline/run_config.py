@@ -105,6 +105,17 @@ def _typed(doc: dict, run: dict, metrics: dict, path: Path) -> None:
     for key in ("ekf_preset", "ekf_config", "truth", "reference"):
         if run.get(key) is not None:
             text(run[key], f"run.{key}", path=path)
+    named = [
+        n
+        for n, given in (
+            ("run.ekf_preset", run.get("ekf_preset") is not None),
+            ("run.ekf_config", run.get("ekf_config") is not None),
+            ("the [ekf] table", doc.get("ekf") is not None),
+        )
+        if given
+    ]
+    if len(named) > 1:
+        raise ConfigError(f"{' and '.join(named)}: name one EKF (a preset, a file or an [ekf] table)", path=path)
     for key in ("recording", "figures", "salvage", "sync", "scan_odom"):
         if key in run:
             flag(run[key], f"run.{key}", path=path)

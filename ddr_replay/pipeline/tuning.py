@@ -37,12 +37,10 @@ FILES = ("tuned.yaml", "tuned_native.yaml", "report.md", "trials.parquet", "conv
 def _base_config(ekf_config, ekf_preset, first_log, options):
     from ddr_replay.logs import open_log
     from ddr_replay.pipeline.running import RunConfig, ekf_config_of
-    from ddr_replay.scenario.loader import load_ekf_config
+    from ddr_replay.scenario.loader import chosen_ekf_config
 
-    if ekf_config is not None and ekf_preset is not None:
-        raise UsageError("give either `ekf_config` FILE or `ekf_preset` NAME")
     if ekf_config is not None or ekf_preset is not None:
-        return load_ekf_config(ekf_config, preset=ekf_preset)
+        return chosen_ekf_config(ekf_config, ekf_preset)
     with open_log(first_log, options) as log:
         return ekf_config_of(RunConfig(), log.scenario)
 

@@ -8,6 +8,16 @@ from ddr_replay.errors import UsageError
 from ddr_replay.scenario.ekf_config import EkfConfig
 
 
+def chosen_ekf_config(ekf_config=None, ekf_preset: str | None = None, *, default: str = "paper") -> EkfConfig:
+    """The EKF a command's ``ekf_config`` FILE or ``ekf_preset`` NAME names (at most one of them), else
+    the ``default`` preset."""
+    if ekf_config is not None and ekf_preset is not None:
+        raise UsageError("give either `ekf_config` FILE or `ekf_preset` NAME, not both")
+    if ekf_config is not None:
+        return load_ekf_config(ekf_config)
+    return load_ekf_config(preset=ekf_preset or default)
+
+
 def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None, node: str | None = None) -> EkfConfig:
     """A robot_localization parameter file (``ros__parameters``), a native TOML/YAML file, or a preset."""
     from ddr_replay.scenario.native import load_native

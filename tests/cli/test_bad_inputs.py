@@ -57,6 +57,7 @@ FILES = {
     "ok.tum": "".join(f"{t}.0 {t} 0 0 0 0 0 1\n" for t in range(5)),
     "topic.yaml": "ekf:\n  sensor:\n    - {topic: .nan, fuse: [vx]}\n",
     "vo_only.yaml": "ekf:\n  sensor:\n    - {role: visual_odom, fuse: [vx], name: camera}\n",
+    "two_ekfs.toml": '[run]\nekf_preset = "paper"\nekf_config = "noise.toml"\n',
 }
 
 # (args, exit code, fragment of the message). {log}: a small log written here; {sample}: a sample log
@@ -177,6 +178,17 @@ CASES = [
         2,
         "the EKF's sensors are camera (role visual_odom); set a role with --role",
     ),
+    # two EKFs named: one was silently taken (a file that does not exist went unread)
+    *(
+        ([*cmd, "--ekf-preset", "paper", "--ekf-config", "{tmp}/nope.yaml"], 2, "give either --ekf-config FILE or")
+        for cmd in (
+            ["run", "{log}", "-o", "{tmp}/two_run"],
+            ["control", "{log}"],
+            ["ape", "{log}", "/odom", "EKF"],
+            ["tune", "{log}", "-o", "{tmp}/two_tune"],
+        )
+    ),
+    (["run", "{log}", "--config", "{tmp}/two_ekfs.toml", "-o", "{tmp}/two"], 2, "run.ekf_preset and run.ekf_config"),
     # a sweep whose every task failed said nothing under -q and exited 0
     (
         ["-q", "sweep", "{tinydb}", "--grid", "{tmp}/ok_grid.yaml", "-o", "{tmp}/sw8", "--workers", "1"],

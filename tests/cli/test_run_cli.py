@@ -101,6 +101,27 @@ def test_run_config_overrides_the_learning_rate(rugged_run, tmp_path):
     assert (control["cmd_v"] - control["logged_v"]).abs().max() > 1e-4
 
 
+def test_command_line_ekf_replaces_the_configurations(rugged_run, tmp_path):
+    # config.json carries the run's EKF as an [ekf] table; --ekf-preset on the command line must win
+    # over it, as README's order says (it was silently ignored).
+    config = json.loads((rugged_run / "config.json").read_text())
+    config["ekf"]["process_noise"] = [10 * q for q in config["ekf"]["process_noise"]]
+    changed = tmp_path / "changed.json"
+    changed.write_text(json.dumps(config))
+    quiet = ("-q", "--no-recording", "--no-figures")
+    assert run("run", RUGGED_IC, "--config", changed, "-o", tmp_path / "table", *quiet).exit_code == 0
+    result = run("run", RUGGED_IC, "--config", changed, "--ekf-preset", "paper", "-o", tmp_path / "preset", *quiet)
+    assert result.exit_code == 0, result.stderr
+
+    def fused_ape(out):
+        return json.loads((out / "metrics.json").read_text())["estimation"]["sources"]["fused"]["ape_translation_rmse"]
+
+    # the sample log's scenario names the paper preset: the plain run used it
+    assert fused_ape(tmp_path / "preset") == fused_ape(rugged_run)
+    assert fused_ape(tmp_path / "table") != fused_ape(rugged_run)
+    assert "[ekf]" not in (tmp_path / "preset" / "report.md").read_text()
+
+
 def test_existing_output_needs_force(rugged_run):
     before = tree_digest(rugged_run)
     result = run("run", RUGGED_IC, "-o", rugged_run, "--no-recording", "--no-figures")
