@@ -128,7 +128,8 @@ def estimation_errors(
     out = {
         "associated": int(a.pairs),
         "alignment": alignment,
-        "dimension": ev.dimension,
+        # se2 projected both before aligning them: the evaluation itself saw planar data
+        "dimension": "projected to the xy plane" if alignment == "se2" else ev.dimension,
         "association": {
             "method": a.method,
             "dropped_in_gaps": a.dropped_in_gaps,

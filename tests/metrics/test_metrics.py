@@ -90,6 +90,20 @@ def test_evo_ape_translation():
     assert plain["yaw"]["rmse"] == pytest.approx(a)
 
 
+def test_se2_alignment_says_it_projected():
+    # ground truth that climbs, an estimate in the plane moved rigidly in it: se2 drops z before
+    # aligning (zero error), and says so; the plain comparison is 3-D and counts the height
+    t = np.arange(0, 10, 0.1)
+    z = 0.5 * np.sin(t)
+    gt = Trajectory((t * 1e9).astype(np.int64), np.cos(t), np.sin(t), t + np.pi / 2, None, None, z)
+    est = Trajectory(gt.t_ns.copy(), gt.x + 1.0, gt.y - 2.0, gt.yaw, None, None, np.zeros_like(t))
+    se2 = estimation_errors(est, gt, alignment="se2")
+    assert se2["ape_translation_rmse"] < 1e-9 and se2["dimension"] == "projected to the xy plane"
+    plain = estimation_errors(est, gt)
+    assert plain["dimension"] == "3-D"
+    assert plain["ape_translation_rmse"] == pytest.approx(np.sqrt(np.mean(1.0 + 4.0 + z**2)))
+
+
 def test_association_interpolates_or_takes_the_nearest():
     tg = np.arange(0, 10, 0.1)
     gt = Trajectory((tg * 1e9).astype(np.int64), tg, 0 * tg, 0 * tg, np.ones_like(tg), 0 * tg)
