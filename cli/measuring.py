@@ -145,6 +145,9 @@ def metrics(
         static_tfs=static_tf or (),
         scan_odom=not no_scan_odom,
     )
+    from cli.flags import as_flags
+
+    result["skipped"] = [as_flags(s, metrics) for s in result.get("skipped", [])]  # the library's names as flags
     if as_json:
         print(jsonio.dumps(result, indent=2))
     else:

@@ -92,6 +92,6 @@ def steady_state_window(
         raise EmptyWindowError(
             f"steady-state window [{window.start_s:.3f}, {window.end_s:.3f}] s ({window.rule}) is empty: the run "
             f"covers [{float(t_s[0]):.3f}, {last:.3f}] s after the controller start; choose a window inside it "
-            "with --steady-from/--steady-to"
+            "with `steady_from` and `steady_to`"
         )
     return window

@@ -63,6 +63,7 @@ def _synced_options(path: Path, cfg: RunConfig, options: ReadOptions | None, rol
     return dataclasses.replace(options, time_offsets=tuple(offsets.items())), found
 
 
+TRACKING_KEYS = ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")  # the [metrics] tracking_of takes
 ESTIMATION_KEYS = ("association", "tolerance_s", "alignment", "max_gap_s")  # the [metrics] estimation_of takes
 
 
@@ -253,17 +254,17 @@ def replay(
     say("metrics")
     metrics: dict = {"log": str(log.path)}
     if control is not None:
+        tracking_skipped: list[str] = []
         metrics.update(
             tracking_or_skipped(
-                control,
-                skipped,
-                **{
-                    k: v
-                    for k, v in cfg.metrics.items()
-                    if k in ("steady_from", "steady_to", "laps", "auto_window", "velocity_error")
-                },
+                control, tracking_skipped, **{k: v for k, v in cfg.metrics.items() if k in TRACKING_KEYS}
             )
         )
+        # run takes these from its configuration's [metrics] table, where metrics takes flags
+        for item in tracking_skipped:
+            for key in TRACKING_KEYS:
+                item = item.replace(f"`{key}`", f"[metrics] {key}")
+            skipped.append(item)
     est = estimation_of(
         log,
         role_map,

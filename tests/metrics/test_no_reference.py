@@ -279,10 +279,18 @@ def test_a_short_log_skips_the_tracking_metrics_with_the_window(short, tmp_path)
         "trajectory.png",
     }
     metrics = json.loads((out / "metrics.json").read_text())
-    assert "E_x" not in metrics and metrics["skipped"] == [reason]
+    # run has no window flags: its advice names the run configuration's settings, and they work
+    words = reason.replace("--steady-from and --steady-to", "[metrics] steady_from and [metrics] steady_to")
+    assert words != reason and "E_x" not in metrics and metrics["skipped"] == [words]
     report = (out / "report.md").read_text()
     assert "## Skipped" in report and "steady-state window [12.566, 5.000] s" in report
     assert "## Controller re-simulation" in report and "## Tracking metrics" not in report
+    config = tmp_path / "window.toml"
+    config.write_text("[metrics]\nsteady_from = 2.0\n")
+    ran = run("run", short, "--config", config, "-o", tmp_path / "windowed", "--no-recording", "--no-figures", "-q")
+    assert ran.exit_code == 0, ran.stderr
+    windowed = json.loads((tmp_path / "windowed" / "metrics.json").read_text())
+    assert windowed["E_x"] == inside["E_x"] and windowed["skipped"] == []
 
 
 CIRCLE_SAMPLES = sorted(
