@@ -76,13 +76,26 @@ def read_folder(folder: Path) -> FolderInfo:
             info.problems.append(f"compression format {fmt!r} is not supported (only zstd)")
         info.compression_mode = mode
     info.custom_data = custom_data_of(meta.get("custom_data"))
-    for entry in meta.get("topics_with_message_count") or []:
+    counts = meta.get("topics_with_message_count") or []
+    if not isinstance(counts, list):
+        info.problems.append(f"metadata.yaml topics_with_message_count is not a list ({type(counts).__name__})")
+        counts = []
+    for entry in counts:
         try:
             info.topic_counts[entry["topic_metadata"]["name"]] = int(entry["message_count"])
         except (KeyError, TypeError, ValueError):
             continue
 
-    listed = [folder / PurePath(str(p)).name for p in meta.get("relative_file_paths") or []]
+    paths = meta.get("relative_file_paths") or []
+    if not isinstance(paths, list):
+        info.problems.append(f"metadata.yaml relative_file_paths is not a list ({type(paths).__name__})")
+        paths = []
+    listed: list[Path] = []
+    for p in (folder / PurePath(str(p)).name for p in paths):
+        if p in listed:  # read once: a file named twice held its messages twice
+            info.problems.append(f"metadata.yaml names storage file {p.name} more than once; reading it once")
+        else:
+            listed.append(p)
     missing = [p for p in listed if not p.is_file()]
     for p in missing:
         what = (

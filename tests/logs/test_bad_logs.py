@@ -134,6 +134,54 @@ def test_one_undecodable_message_is_skipped_with_salvage(tmp_path):
         assert any("1 of 30 messages do not decode" in p for p in log.problems)
 
 
+@pytest.mark.parametrize(
+    ("column", "value"), [("data", "'hello'"), ("data", "NULL"), ("timestamp", "'abc'"), ("timestamp", "1.5e300")]
+)
+def test_rows_of_another_sqlite_type_are_damage(tmp_path, column, value):
+    # sqlite's columns take any type: a text payload or a real timestamp crashed info and ekf
+    folder = write_create3_log(tmp_path / "t", "sqlite3", n=30)
+    db = next(folder.glob("*.db3"))
+    con = sqlite3.connect(db)
+    if value == "NULL":  # rosbag2 declares data NOT NULL: a table without the constraint
+        con.executescript(
+            "CREATE TABLE m2 AS SELECT * FROM messages; DROP TABLE messages; ALTER TABLE m2 RENAME TO messages;"
+        )
+    con.execute(
+        f"UPDATE messages SET {column} = {value} WHERE id IN (SELECT id FROM messages WHERE topic_id = "
+        "(SELECT id FROM topics WHERE name = '/odom') ORDER BY id LIMIT 2)"
+    )
+    con.commit()
+    con.close()
+    words = ("2 messages whose timestamp is not an integer or whose data is not a blob", "--salvage")
+    for command in (("info", folder), ("ekf", folder, "--preset", "paper"), ("export", folder, "--topic", "/odom")):
+        one_line_error(cli(*command, *(["-o", tmp_path / "o.csv"] if command[0] == "export" else [])), *words)
+    with open_log(folder, ReadOptions(salvage=True)) as log:
+        assert len(log.read("/odom")) == 28
+        assert any("2 messages left out" in n for n in log.salvage_notes)
+
+
+def test_metadata_naming_a_file_twice_or_not_a_list(tmp_path):
+    # a storage file named twice in relative_file_paths was read twice: every message fused twice
+    import yaml
+
+    folder = write_create3_log(tmp_path / "d", "sqlite3", n=30)
+    meta_path = folder / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["relative_file_paths"] = info["relative_file_paths"] * 2
+    meta_path.write_text(yaml.safe_dump(meta))
+    with open_log(folder) as log:
+        assert len(log.read("/odom")) == 30
+        assert any("more than once; reading it once" in p for p in log.problems)
+    for key in ("relative_file_paths", "topics_with_message_count"):  # a number where a list goes
+        meta = yaml.safe_load(meta_path.read_text())
+        meta["rosbag2_bagfile_information"][key] = 5
+        meta_path.write_text(yaml.safe_dump(meta))
+        proc = cli("info", folder)
+        assert proc.returncode == 0 and "Traceback" not in proc.stderr
+        assert f"metadata.yaml {key} is not a list (int)" in proc.stdout
+
+
 def test_a_message_that_does_not_decompress_is_damage_named_by_topic(tmp_path):
     """A per-message compressed bag (the sample log's zstd) whose /odom message 8 is not a zstd frame."""
     import shutil

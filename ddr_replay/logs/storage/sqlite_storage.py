@@ -43,6 +43,14 @@ def _damaged(path: Path, err: Exception | str) -> LogDamagedError:
     )
 
 
+# rows whose columns hold another SQLite type than rosbag2 writes (sqlite's columns are not typed)
+_MALFORMED = "(typeof(timestamp) != 'integer' OR typeof(data) != 'blob')"
+
+
+def _malformed(path: Path, n: int) -> LogDamagedError:
+    return _damaged(path, f"{n} messages whose timestamp is not an integer or whose data is not a blob")
+
+
 def _check_length(path: Path) -> None:
     """A file shorter than the pages its header declares was cut short (copy, disk full, crash).
 
@@ -83,9 +91,13 @@ class Sqlite3Storage:
         stats = {c.key: ChannelStats(count=0) for c in self.channels}
         try:
             rows = self._db.execute(
-                "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id"
+                f"SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp), SUM({_MALFORMED}) FROM messages "
+                "GROUP BY topic_id"
             ).fetchall()
-            for key, count, first, last in rows:
+            bad = sum(int(r[4] or 0) for r in rows)
+            if bad:
+                raise _malformed(self.path, bad)
+            for key, count, first, last, _bad in rows:
                 if key not in stats:
                     continue
                 (raw,) = self._db.execute(
@@ -99,11 +111,13 @@ class Sqlite3Storage:
     def quick_stats(self) -> tuple[int, int | None, int | None]:
         """(messages, first and last log time) by SQL, without reading any message."""
         try:
-            n, first, last = self._db.execute(
-                "SELECT COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages"
+            n, first, last, bad = self._db.execute(
+                f"SELECT COUNT(*), MIN(timestamp), MAX(timestamp), SUM({_MALFORMED}) FROM messages"
             ).fetchone()
         except sqlite3.DatabaseError as err:
             raise _damaged(self.path, err) from None
+        if bad:
+            raise _malformed(self.path, int(bad))
         return int(n), first, last
 
     def read(self, keys: Collection[int]) -> RawMessages:
@@ -144,6 +158,9 @@ class Sqlite3Storage:
         if not rows:
             return RawMessages.empty()
         k, t, data = zip(*rows, strict=True)
+        bad = sum(type(v) is not int for v in t) + sum(type(d) is not bytes for d in data)
+        if bad:
+            raise _malformed(self.path, bad)
         return sort_by_time(list(k), list(t), list(data))
 
     def close(self) -> None:
@@ -233,13 +250,19 @@ def salvage_sqlite3(path: Path) -> MemoryStorage:
             ) from None
         messages: list[tuple[int, int, bytes]] = []
         error = None
+        malformed = 0
         try:
             for key, t, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
-                messages.append((key, t, bytes(data)))
+                if type(t) is not int or type(data) is not bytes:
+                    malformed += 1
+                    continue
+                messages.append((key, t, data))
         except sqlite3.DatabaseError as err:
             error = err
         custom = _safe_custom(db)
         db.close()
+        if malformed:
+            damage.append(f"{malformed} messages left out: timestamp not an integer or data not a blob")
         note = salvage_note(len(messages), damage + ([str(error)] if error else []))
         return MemoryStorage(path, "sqlite3", channels, messages, salvage_note=note, custom_data=custom)
     finally:
