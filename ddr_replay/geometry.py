@@ -19,10 +19,13 @@ def normalize(q: np.ndarray) -> np.ndarray:
 
 
 def yaw(q: np.ndarray) -> np.ndarray:
-    """Yaw (rad, about z) of quaternions, the ZYX convention of tf2's getRPY."""
+    """Yaw (rad, about z) of quaternions, the ZYX convention of tf2's getRPY. Written so that a
+    quaternion's norm cancels (a logged quaternion is rarely exactly unit); NaN for a zero quaternion,
+    which is no rotation at all (an unset orientation), not yaw 0."""
     q = np.asarray(q, dtype=float)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    out = np.arctan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+    return np.where(w * w + x * x + y * y + z * z > 1e-24, out, np.nan)[()]  # [()]: a scalar for one
 
 
 def from_rpy(roll: float | np.ndarray, pitch: float | np.ndarray, yaw_: float | np.ndarray) -> np.ndarray:

@@ -86,9 +86,9 @@ class OffsetEstimate:
 
 def yaw_from_quaternions(q: np.ndarray) -> np.ndarray:
     """Yaw (rad) of ROS-order quaternions ``(n, 4)``."""
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    yaw: np.ndarray = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return yaw
+    from ddr_replay import geometry
+
+    return np.asarray(geometry.yaw(q))
 
 
 def rate_from_poses(t_s: np.ndarray, yaw: np.ndarray) -> YawRate:

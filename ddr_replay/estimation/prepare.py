@@ -559,6 +559,14 @@ def covariance_counts(series: rec.TimeSeries, sensor: SensorConfig) -> dict[tupl
         if n:
             out[key] = out.get(key, 0) + n
 
+    # ("zero_quaternion", "orientation"): an all-zero quaternion where roll, pitch or yaw is fused, which
+    # preparePose takes as identity and diagnoses ("invalid orientation quaternion ... Correcting")
+    orientation = getattr(series, "orientation", None)
+    if uv[3:6].any() and orientation is not None and len(orientation):
+        zero = ~np.any(orientation != 0, axis=1)
+        if isinstance(series, rec.ImuSamples) and len(series.orientation_covariance):
+            zero &= ~_not_provided(series.orientation_covariance)  # REP 145: no orientation, as said
+        put(("zero_quaternion", "orientation"), int(np.count_nonzero(zero)))
     fixed = sensor.covariance.mode == "fixed"
     if sensor.kind == "imu" and isinstance(series, rec.ImuSamples):
         for name, block in IMU_PARTS:

@@ -444,6 +444,11 @@ def _covariance_notes(what: str, counts: dict[tuple[str, str], int], total: int)
                 f"{what}: the measurement that initialized the filter had a negative variance for {part}; "
                 "P took the configured initial_estimate_covariance there (robot_localization copies it as it is)"
             )
+        elif reason == "zero_quaternion":
+            notes.append(
+                f"{what}: all-zero orientation quaternion on {n} of {total} messages; taken as identity "
+                "(yaw 0), as robot_localization does (its diagnostic: invalid orientation quaternion)"
+            )
         elif reason == "not_provided":
             notes.append(
                 f"{what}: {part}_covariance[0] = -1 (REP 145: not provided) on {n} of {total} messages; "

@@ -94,7 +94,7 @@ def estimation_errors(
     try:
         ev = evaluate_ape(ref_p, est_p, settings)
     except UsageError as err:
-        if "no poses" not in err.message and "no stamps" not in err.message:
+        if not any(w in err.message for w in ("no poses", "no stamps", "no finite poses")):
             raise
         return {
             "associated": 0,

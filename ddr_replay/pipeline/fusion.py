@@ -225,6 +225,13 @@ def state_stream(
     if topic is None:
         raise UsageError(f"`state` {source}: the log has no {source} topic (set it with `roles` {source}=TOPIC)")
     series = log.read(topic)
+    if isinstance(series, rec.OdometrySamples | rec.PoseSamples):
+        # a pose without a rotation (an all-zero quaternion: yaw NaN) is no state to control from
+        keep = np.isfinite(series.yaw_rad) & np.all(np.isfinite(series.position[:, :2]), axis=1)
+        if not keep.any():
+            raise UsageError(f"`state` {source}: {topic} has no finite poses (all-zero quaternions?)")
+        if not keep.all():
+            series = series.select(np.flatnonzero(keep))
     if isinstance(series, rec.OdometrySamples):
         return rec.StateSamples(
             source=topic,

@@ -320,3 +320,34 @@ def test_a_negative_variance_never_initializes_p(tmp_path, cfg):
         assert run.sensor_stats()["odom0"]["covariance"]["initial_negative_variance"] == {"x": 1}
     np.testing.assert_allclose(runs["fast"].result.x, runs["filterpy"].result.x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(runs["fast"].result.p_diag, runs["filterpy"].result.p_diag, rtol=1e-9, atol=1e-15)
+
+
+def test_an_all_zero_quaternion_is_identity_and_said(tmp_path):
+    """preparePose takes an all-zero quaternion as identity and diagnoses it where orientation is
+    fused: the replay does the same, and says on how many messages (the metrics leave such poses out
+    instead: a zero quaternion is no rotation, geometry.yaw gives NaN)."""
+    from ddr_replay import geometry
+
+    odom = odom_stream(T_ODOM, x=0.2 * T_ODOM, yaw=0.3, vx=0.2)
+    for _, msg, _ in odom[-20:]:
+        q = msg.pose.pose.orientation
+        q.x = q.y = q.z = q.w = 0.0
+    log_path = write(tmp_path / "zq", {"/odom": odom})
+    body = "\n".join(BODY.splitlines()[:4])  # frequency, two_d_mode, odom0 and its config
+    cfg = load_robot_localization(rl_yaml(tmp_path / "ekf.yaml", body))
+    with open_log(log_path) as log:
+        run = run_ekf(log, cfg)
+        odom = log.read("/odom")
+        assert np.isnan(odom.yaw_rad[-20:]).all() and np.isfinite(odom.yaw_rad[:-20]).all()
+        first_zero = odom.t_ns[-20]
+        from ddr_replay.pipeline.fusion import state_stream
+
+        states, _ = state_stream(log, "/odom")  # the controller's state from the topic: those left out
+        assert len(states) == T_ODOM.size - 20 and np.isfinite(states.theta).all()
+    assert f"odom0 (/odom): all-zero orientation quaternion on 20 of {T_ODOM.size} messages" in " ".join(run.notes)
+    # yaw 0.3 up to the first zero quaternion, then identity (yaw 0) fused: the estimate heads for 0
+    s = run.states()
+    assert abs(s.theta[s.t_ns < first_zero][-1] - 0.3) < 0.01 and abs(s.theta[-1]) < 0.1
+    # the norm cancels in geometry.yaw; zero is NaN
+    q = geometry.from_rpy(0.1, -0.2, 0.7)
+    assert geometry.yaw(3.0 * q) == pytest.approx(0.7) and np.isnan(geometry.yaw(np.zeros(4)))
