@@ -353,3 +353,30 @@ def test_sweep_with_a_salvaged_runs_config_reads_with_salvage(tmp_path):
     proc = cli("sweep", bag, "--grid", grid, "--config", run / "config.json", "-o", tmp_path / "sw", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     assert "Salvaged logs" in (tmp_path / "sw" / "summary.md").read_text()
+
+
+def test_a_record_length_beyond_memory_is_damage(tmp_path):
+    """A ROS 1 bag whose first record header claims 4 GiB: under a 3 GB address-space limit the
+    reader's buffer for it cannot be had, which is the file's damage (a MemoryError traceback before)."""
+    import resource
+    import struct
+
+    bag = write_create3_log(tmp_path / "b.bag", "rosbag1", n=20)
+    data = bytearray(bag.read_bytes())
+    assert data.startswith(b"#ROSBAG V2.0\n")
+    struct.pack_into("<I", data, 13, 0xFFFFFFF0)  # the bag header record's header length
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, 3_000_000_000))
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "cli.main", "info", str(bad)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        preexec_fn=limit,
+        env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+    )
+    one_line_error(proc, "bad.bag", "damaged")

@@ -168,6 +168,10 @@ def stats_of(channels: list[Channel], raw: RawMessages) -> dict[int, ChannelStat
     return stats
 
 
+# a record whose length field exceeds what can be allocated: damage, not the machine's fault
+LENGTH_TOO_BIG = "a record's length field asks for more memory than there is"
+
+
 def salvage_note(recovered: int, damage: list[str], expected: int | None = None) -> str:
     """What --salvage says of one file: how many messages it recovered, of how many when the file's
     index or statistics still tell, and the damage met (never "no damage" when messages are missing)."""

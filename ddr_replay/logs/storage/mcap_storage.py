@@ -16,6 +16,7 @@ import numpy as np
 
 from ddr_replay.errors import LogDamagedError
 from ddr_replay.logs.storage import (
+    LENGTH_TOO_BIG,
     Channel,
     ChannelStats,
     MemoryStorage,
@@ -106,6 +107,8 @@ class McapStorage:
             raise _damaged(path, str(err).rstrip(".")) from None
         except (OSError, ValueError, IndexError, KeyError, TypeError) as err:
             raise _damaged(path, f"{type(err).__name__}: {err}") from None
+        except MemoryError:  # a length field read as the size of a buffer
+            raise _damaged(path, LENGTH_TOO_BIG) from None
         self._conns = {c.id: c for c in self._reader.connections}
         schemas = {s.name: s for s in self._reader.schemas.values()}
         self.channels = []
@@ -139,6 +142,8 @@ class McapStorage:
             raise _damaged(self.path, str(err).rstrip(".")) from None
         except (OSError, ValueError, IndexError, TypeError) as err:
             raise _damaged(self.path, f"{type(err).__name__}: {err}") from None
+        except MemoryError:  # a length field read as the size of a buffer
+            raise _damaged(self.path, LENGTH_TOO_BIG) from None
 
     def scan(self) -> dict[int, ChannelStats]:
         return stats_of(self.channels, self.read(list(self._conns)))

@@ -18,6 +18,7 @@ import numpy as np
 
 from ddr_replay.errors import LogDamagedError
 from ddr_replay.logs.storage import (
+    LENGTH_TOO_BIG,
     Channel,
     ChannelStats,
     MemoryStorage,
@@ -98,6 +99,8 @@ class Rosbag1Storage:
             raise _damaged(path, str(err).rstrip(".")) from None
         except (OSError, ValueError, IndexError, KeyError, TypeError, struct.error) as err:
             raise _damaged(path, f"{type(err).__name__}: {err}") from None
+        except MemoryError:  # a length field read as the size of a buffer
+            raise _damaged(path, LENGTH_TOO_BIG) from None
         assert reader.bio is not None
         self._bio = reader.bio
         channels = [
@@ -134,6 +137,8 @@ class Rosbag1Storage:
             raise _damaged(self.path, str(err).rstrip(".")) from None
         except (OSError, ValueError, IndexError, TypeError, struct.error) as err:
             raise _damaged(self.path, f"{type(err).__name__}: {err}") from None
+        except MemoryError:  # a length field read as the size of a buffer
+            raise _damaged(self.path, LENGTH_TOO_BIG) from None
 
     def scan(self) -> dict[int, ChannelStats]:
         return stats_of(self.channels, self.read(list(self._conns)))
