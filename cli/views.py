@@ -59,6 +59,9 @@ def view(
             spawn = True
         else:
             raise UsageError("no display here: write the recording with --save FILE.rrd, or use --serve")
+    viewer = shutil.which("rerun")
+    if (spawn or serve) and viewer is None:  # before the recording is written, not after
+        raise UsageError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
     result = pipeline.view(
         log,
         save=save,
@@ -72,9 +75,9 @@ def view(
     rrd = result["path"]
     if save and not State.quiet:
         print(f"wrote {rrd}; open it with: rerun {rrd}", file=sys.stderr)
-    viewer = shutil.which("rerun")
-    if (spawn or serve) and viewer is None:
-        raise UsageError("the rerun viewer is not on PATH (it comes with rerun-sdk)")
+    # without --save the recording is a temporary file: the served one goes when the server does (the
+    # spawned viewer reads it after this command has ended, so that one stays for it)
+    temporary = None if save or result.get("existing") else Path(rrd).parent
     if spawn:
         assert viewer is not None  # (checked above)
         subprocess.Popen([viewer, rrd])  # the viewer of the installed rerun-sdk
@@ -84,19 +87,23 @@ def view(
         # The web viewer's own address shows Rerun's welcome screen; ?url= names the gRPC proxy that
         # serves the recording, so this address opens it.
         print(f"serving the recording on {serve_url(web_port, grpc_port)} (Ctrl-C to stop)", file=sys.stderr)
-        _serve_until_stopped(
-            [
-                viewer,
-                "--serve-web",
-                "--bind",
-                "127.0.0.1",
-                "--web-viewer-port",
-                str(web_port),
-                "--port",
-                str(grpc_port),
-                rrd,
-            ]
-        )
+        try:
+            _serve_until_stopped(
+                [
+                    viewer,
+                    "--serve-web",
+                    "--bind",
+                    "127.0.0.1",
+                    "--web-viewer-port",
+                    str(web_port),
+                    "--port",
+                    str(grpc_port),
+                    rrd,
+                ]
+            )
+        finally:
+            if temporary is not None and temporary.name.startswith("ddr-replay-view-"):
+                shutil.rmtree(temporary, ignore_errors=True)
 
 
 def _serve_until_stopped(cmd: list[str]) -> None:

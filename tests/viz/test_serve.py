@@ -35,11 +35,11 @@ def _wait(predicate, seconds: float) -> bool:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="signals and ports as on Linux")
-def test_serve_prints_the_address_that_opens_the_recording_and_sigterm_stops_the_server():
+def test_serve_prints_the_address_that_opens_the_recording_and_sigterm_stops_the_server(tmp_path):
     rerun = Path(sys.executable).parent / "rerun"
     if not rerun.exists():
         pytest.skip("the rerun viewer of rerun-sdk is not installed beside this interpreter")
-    env = {**os.environ, "PATH": f"{rerun.parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    env = {**os.environ, "PATH": f"{rerun.parent}{os.pathsep}{os.environ.get('PATH', '')}", "TMPDIR": str(tmp_path)}
     proc = subprocess.Popen(
         [sys.executable, "-m", "cli.main", "view", str(LOG), "--serve", "--port", "0"],
         stdout=subprocess.DEVNULL,
@@ -65,8 +65,10 @@ def test_serve_prints_the_address_that_opens_the_recording_and_sigterm_stops_the
         assert _wait(lambda: _listening(web_port) and _listening(grpc_port), 60), "the servers never listened"
         with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read(4096).lower()
+        assert list(tmp_path.glob("ddr-replay-view-*/*.rrd")), "the recording served is a temporary file"
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=30) == 143
+        assert not list(tmp_path.glob("ddr-replay-view-*")), "the temporary recording outlived the server"
         assert _wait(lambda: not _listening(web_port) and not _listening(grpc_port), 15), "the rerun server outlived it"
     finally:
         if proc.poll() is None:
