@@ -380,3 +380,18 @@ def test_a_record_length_beyond_memory_is_damage(tmp_path):
         env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
     )
     one_line_error(proc, "bad.bag", "damaged")
+
+
+def test_an_mcap_without_its_footer_or_closing_magic_is_cut_short(tmp_path):
+    """The file's 8-byte magic alone read as an empty log, and a file missing its closing magic as
+    whole (exit 0): both are cut short, and --salvage still recovers every message before the cut."""
+    whole = (ROOT / "sample_logs" / "create3_fbl_soft.mcap").read_bytes()
+    magic_only, no_closing = tmp_path / "magic.mcap", tmp_path / "cut.mcap"
+    magic_only.write_bytes(whole[:8])
+    no_closing.write_bytes(whole[:-8])
+    one_line_error(cli("info", magic_only), "magic.mcap", "ends without a footer", "--salvage")
+    one_line_error(cli("info", no_closing), "cut.mcap", "closing magic after the footer is missing")
+    with open_log(ROOT / "sample_logs" / "create3_fbl_soft.mcap") as log:
+        n = log.message_count
+    with open_log(no_closing, ReadOptions(salvage=True)) as log:
+        assert log.message_count == n

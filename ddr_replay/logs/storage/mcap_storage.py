@@ -377,7 +377,11 @@ def _mcap_records(buf: bytes | memoryview, start: int, *, partial_chunks: bool):
         yield op, buf[pos + 9 : pos + 9 + length]
         pos += 9 + length
         if op == 0x02:  # the footer: only the closing magic follows
+            if bytes(buf[pos : pos + len(MAGIC)]) != MAGIC:
+                raise _Cut("the closing magic after the footer is missing (file cut short)")
             return
+    if partial_chunks:  # the file's own records (a chunk's end with its last record)
+        raise _Cut("the file ends without a footer (cut short, or still being recorded)")
 
 
 def _string(buf, pos: int) -> tuple[str, int]:
