@@ -153,7 +153,10 @@ def _free_port() -> int:
 
 @handles_errors
 def figures(
-    logs: Annotated[list[Path], typer.Argument(metavar="LOG|RUN_DIR...", help="One run, or two to show side by side.")],
+    logs: Annotated[
+        list[Path],
+        typer.Argument(metavar="LOG [LOG2]", help="One log, or two to show side by side (FBL, intelligent)."),
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the figures.")],
     fmt: Annotated[str, typer.Option("--format", help="png or pdf.")] = "png",
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing figures.")] = False,

@@ -173,6 +173,8 @@ def figures(
 
     if fmt not in FORMATS:
         raise UsageError(f"`fmt` {fmt!r}: choose png or pdf")
+    if not 1 <= len(paths) <= 2:
+        raise UsageError(f"{len(paths)} logs: give one, or two to show side by side")
     out = Path(out_dir)
     targets = (f"trajectory.{fmt}", f"velocity_errors.{fmt}")  # other files in the folder are no concern
     with output_dir(out, inputs=paths, force=force, command="figures", targets=targets):

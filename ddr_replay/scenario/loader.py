@@ -27,6 +27,8 @@ def load_ekf_config(path: str | Path | None = None, *, preset: str | None = None
     if (path is None) == (preset is None):
         raise UsageError("give either `config` FILE or `preset` NAME")
     if preset is not None:
+        if node is not None:
+            raise UsageError(f"`node` {node!r}: names a node of a parameter file (`config`), not of a preset")
         return load_preset(preset)
     assert path is not None  # exactly one of path and preset is given
     from ddr_replay.yamlio import read_text

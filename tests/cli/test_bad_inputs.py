@@ -178,6 +178,9 @@ CASES = [
         2,
         "the EKF's sensors are camera (role visual_odom); set a role with --role",
     ),
+    (["ekf", "{log}", "--preset", "paper", "--node", "ekf_node"], 2, "--node 'ekf_node': names a node of a"),
+    # figures draws one run, or two side by side: a third was accepted and drawn over them
+    (["figures", "{sample}", "{sample}", "{sample}", "-o", "{tmp}/fig3"], 2, "3 logs: give one, or two"),
     # two EKFs named: one was silently taken (a file that does not exist went unread)
     *(
         ([*cmd, "--ekf-preset", "paper", "--ekf-config", "{tmp}/nope.yaml"], 2, "give either --ekf-config FILE or")
