@@ -45,12 +45,29 @@ def _version(value: bool) -> None:
         raise typer.Exit(0)
 
 
+def _once() -> Callable[[logging.LogRecord], bool]:
+    """A logging filter that lets each distinct warning through once per command."""
+    seen: set[tuple[int, str]] = set()
+
+    def first(record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING:
+            return True
+        key = (record.levelno, record.getMessage())
+        if key in seen:
+            return False
+        seen.add(key)
+        return True
+
+    return first
+
+
 def _configure_logging(quiet: bool, verbose: int) -> None:
     level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
     logger = logging.getLogger("ddr_replay")
     logger.handlers.clear()
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("ddr-replay: %(levelname)s: %(message)s"))
+    handler.addFilter(_once())  # a log read by several stages warns of each thing once
     logger.addHandler(handler)
     logger.setLevel(level)
     logger.propagate = False

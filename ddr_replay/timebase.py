@@ -43,6 +43,17 @@ def order_by(series: S, time: str, *, has_header: bool, where: Path | None = Non
                 "%s: %s: %d of %d header stamps are zero; ordered by log time", where, series.topic, zero, len(series)
             )
         use_header = False
+    if use_header and len(series) >= 3 and np.all(series.header_ns == series.header_ns[0]):
+        # a stamp set once and never again (a driver's bug): no order and no time between messages
+        static = isinstance(series, rec.TransformSamples) and bool(series.is_static.all())
+        if not static and np.any(series.log_ns != series.log_ns[0]):
+            log.warning(
+                "%s: %s: its header stamps are all equal (%d ns); ordered by log time",
+                where,
+                series.topic,
+                int(series.header_ns[0]),
+            )
+            use_header = False
     if use_header:
         t, source = series.header_ns, "header"
     else:

@@ -163,6 +163,28 @@ def test_quiet_silences_warnings(tmp_path):
     assert quiet.exit_code == 0 and quiet.stderr.strip() == ""
 
 
+def test_each_warning_once_though_stages_read_the_log_again(tmp_path):
+    # run reads /odom for the EKF and again for the tracks: the same warning was printed twice
+    path = write_create3_log(tmp_path / "z", "sqlite3", n=40, zero_stamps=("/odom",))
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli.main",
+            "run",
+            str(path),
+            "-o",
+            str(tmp_path / "r"),
+            "--no-recording",
+            "--no-figures",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("/odom: 40 of 40 header stamps are zero") == 1
+
+
 def test_console_script_exit_code_without_traceback(tmp_path):
     garbage = tmp_path / "garbage.db3"
     garbage.write_bytes(b"not sqlite" * 20)

@@ -158,6 +158,24 @@ def test_7_zero_header_stamps_fall_back_to_log_time(tmp_path, caplog):
     assert "header stamps are zero; ordered by log time" in caplog.text
 
 
+def test_7_header_stamps_that_never_advance_fall_back_to_log_time(tmp_path, caplog):
+    # a driver that set the stamp once: every message at one time gave the EKF no time between them
+    import dataclasses
+
+    from ddr_replay.timebase import order_by
+
+    folder = write_create3_log(tmp_path / "run", "mcap", n=10)
+    with open_log(folder) as log:
+        odom = log.read("/odom")
+    stuck = dataclasses.replace(odom, header_ns=np.full(len(odom), odom.header_ns[3]))
+    with caplog.at_level(logging.WARNING, logger="ddr_replay"):
+        ordered = order_by(stuck, "header", has_header=True)
+    assert ordered.time_source == "log"
+    np.testing.assert_array_equal(ordered.t_ns, odom.log_ns)
+    assert "/odom: its header stamps are all equal" in caplog.text
+    assert order_by(odom, "header", has_header=True).time_source == "header"  # stamps that advance: kept
+
+
 def test_7_header_stamps_in_another_clock_domain(tmp_path):
     # The IMU stamps in boot time (about 3 hours since power-on); the rest in wall time.
     boot = -(T0 - 3 * 3600 * 10**9)
