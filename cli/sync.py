@@ -37,8 +37,8 @@ def sync(
         list[str] | None,
         typer.Option(
             "--topics",
-            help="Topics to compare (repeatable; default: every Imu, Odometry, TwistStamped, PoseStamped topic). A "
-            "TF chain: /tf:PARENT.CHILD.",
+            help="Topics to compare (repeatable, or comma-separated; default: every Imu, Odometry, TwistStamped, "
+            "PoseStamped topic). A TF chain: /tf:PARENT.CHILD.",
             show_default=False,
         ),
     ] = None,
@@ -58,7 +58,7 @@ def sync(
     result = run_sync(
         log,
         reference=reference,
-        topics=topics or (),
+        topics=[t for value in topics or () for t in value.split(",") if t],  # /imu,/odom as two --topics
         max_offset=max_offset,
         roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage, time_offset),

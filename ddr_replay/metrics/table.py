@@ -56,6 +56,13 @@ def _cell(mean: float, std: float, n: int, digits: int = 4) -> str:
     return f"{mean:.{digits}f}" if n < 2 else f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
+def window_text(table: dict) -> str:
+    """The steady-state window(s) the runs of ``table`` used, in words."""
+    windows = table["window"] if isinstance(table["window"], list) else [table["window"]]
+    parts = [f"[{w['start_s']:.3f}, {w['end_s']:.3f}] s after the controller start ({w['rule']})" for w in windows]
+    return ("steady-state windows: " if len(parts) > 1 else "steady-state window: ") + "; ".join(parts)
+
+
 def render(table: dict, fmt: str) -> str:
     lb, lc = table["labels"]["baseline"], table["labels"]["candidate"]
     if fmt == "json":
@@ -89,7 +96,7 @@ def render(table: dict, fmt: str) -> str:
     if fmt == "latex":
         lines = ["\\begin{tabular}{lccc}", "\\hline", " & ".join(head) + " \\\\", "\\hline"]
         lines += [" & ".join(c.replace("±", "$\\pm$").replace("_", "\\_") for c in row) + " \\\\" for row in body]
-        lines += ["\\hline", "\\end{tabular}"]
+        lines += ["\\hline", "\\end{tabular}", f"% {window_text(table)}"]
         return "\n".join(lines) + "\n"
     widths = [max(len(h), *(len(row[i]) for row in body)) for i, h in enumerate(head)]
 
@@ -97,4 +104,4 @@ def render(table: dict, fmt: str) -> str:
         return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
 
     lines = [fmt_row(head), "|" + "|".join("-" * (w + 2) for w in widths) + "|"] + [fmt_row(r) for r in body]
-    return "\n".join(lines) + "\n"
+    return "\n".join([*lines, "", window_text(table)]) + "\n"

@@ -115,12 +115,15 @@ def test_association_interpolates_or_takes_the_nearest():
     assert estimation_errors(est, gt, association="nearest", tolerance_s=0.01)["associated"] == 0
 
 
+WINDOW = {"start_s": 10.0, "end_s": 60.0, "rule": "explicit"}
+
+
 def test_table_layout_and_change():
     base = [
-        {"E_x": 0.0712, "E_y": 0.0416, "E_theta": 0.1242, "E_v": 0.0416, "E_omega": 0.055, "window": {"start_s": 1}}
+        {"E_x": 0.0712, "E_y": 0.0416, "E_theta": 0.1242, "E_v": 0.0416, "E_omega": 0.055, "window": WINDOW}
     ]
     cand = [
-        {"E_x": 0.0138, "E_y": 0.0315, "E_theta": 0.0218, "E_v": 0.0192, "E_omega": 0.0391, "window": {"start_s": 1}}
+        {"E_x": 0.0138, "E_y": 0.0315, "E_theta": 0.0218, "E_v": 0.0192, "E_omega": 0.0391, "window": WINDOW}
     ]
     table = build_table(base, cand)
     change = {r["metric"]: r["change_pct"] for r in table["rows"]}
@@ -131,6 +134,9 @@ def test_table_layout_and_change():
     assert md.splitlines()[0].startswith("| Metric") and "E_theta (rad)" in md
     assert render(table, "csv").splitlines()[0] == "metric,baseline,candidate,change_pct"
     assert "\\begin{tabular}" in render(table, "latex")
+    # what the numbers assume is said beside them, not only in the JSON
+    said = "steady-state window: [10.000, 60.000] s after the controller start (explicit)"
+    assert md.splitlines()[-1] == said and render(table, "latex").splitlines()[-1] == f"% {said}"
     assert json.loads(render(table, "json"))["rows"][0]["metric"] == "E_x"
     two = build_table(base * 2, [*cand, {**cand[0], "E_x": 0.0238}])
     assert two["rows"][0]["candidate"] == pytest.approx(0.0188) and two["rows"][0]["candidate_std"] == pytest.approx(

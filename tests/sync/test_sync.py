@@ -64,6 +64,16 @@ def test_pose_only_sources(delayed):
     assert abs(tf["offset_s"]) < 0.003  # /tf is published from /odom's own poses
 
 
+def test_topics_repeated_or_comma_separated(delayed):
+    import json
+
+    one = cli("sync", delayed, "--topics", "/imu,/odom_rf2o", "--json")
+    two = cli("sync", delayed, "--topics", "/imu", "--topics", "/odom_rf2o", "--json")
+    assert one.exit_code == 0 and two.exit_code == 0, one.output + two.output
+    assert json.loads(one.stdout) == json.loads(two.stdout)
+    assert {r["topic"] for r in json.loads(one.stdout)["topics"]} == {"/odom", "/imu", "/odom_rf2o"}
+
+
 def test_scenario_records_delays(delayed):
     with open_log(delayed) as log:
         assert log.scenario["delays"] == {"/imu": IMU_DELAY, "/odom_rf2o": LIDAR_DELAY}
