@@ -80,8 +80,7 @@ def scan_odom(
     )
     if as_json:
         print(jsonio.dumps(summary, indent=2))
-        return
-    if not State.quiet:
+    elif not State.quiet:
         print(
             f"{summary['topic']}: {summary['matched']} of {summary['scans']} scans matched "
             f"({summary['failed']} failed, {summary['skipped']} skipped, {summary['gaps']} gaps); "

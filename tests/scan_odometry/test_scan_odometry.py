@@ -301,3 +301,4 @@ def test_scan_odom_warns_where_ekf_and_run_would_not_fuse(tmp_path):
     assert len(warning) == 1 and "ekf and run would not fuse it" in warning[0]
     j = runner.invoke(app, ["scan-odom", str(DRIVE_SQUARE), "-o", str(tmp_path / "u.tum"), "--json"])
     assert len(json.loads(j.stdout)["warnings"]) == 1
+    assert [ln for ln in j.stderr.splitlines() if ln.startswith("ddr-replay: warning: /scan:")] == warning  # as ekf
