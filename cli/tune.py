@@ -10,7 +10,16 @@ from typing import Annotated
 import typer
 
 from cli.errors import handles_errors
-from cli.options import MAX_WORKERS, DistroOpt, MsgPathOpt, RoleOpt
+from cli.options import (
+    MAX_WORKERS,
+    DistroOpt,
+    MsgPathOpt,
+    NoScanOdomOpt,
+    RoleOpt,
+    SalvageOpt,
+    StaticTfOpt,
+    TimeOffsetOpt,
+)
 
 
 @handles_errors
@@ -72,6 +81,10 @@ def tune(
     role: RoleOpt = None,
     distro: DistroOpt = None,
     msg_path: MsgPathOpt = None,
+    salvage: SalvageOpt = False,
+    time_offset: TimeOffsetOpt = None,
+    static_tf: StaticTfOpt = None,
+    no_scan_odom: NoScanOdomOpt = False,
 ) -> None:
     """Search the EKF's process noise, sensor covariance scales (and more) for the lowest APE, RPE or innovation
     inconsistency."""
@@ -106,8 +119,10 @@ def tune(
             scheduler=scheduler,
             holdout=holdout or (),
             force=force,
-            options=_read_options(distro, msg_path, False),
+            options=_read_options(distro, msg_path, salvage, time_offset),
             roles=parse_role_overrides(role or []),
+            static_tfs=static_tf or (),
+            scan_odom=not no_scan_odom,
             done=lambda _r: bar.advance(),
         )
     if as_json:

@@ -22,6 +22,7 @@ from ddr_replay.errors import UsageError
 from ddr_replay.estimation.tuning import NEEDS_TRUTH, innovation_consistency, innovation_nll
 
 if TYPE_CHECKING:
+    from ddr_replay.logs import ReadOptions
     from ddr_replay.logs.log import Log
     from ddr_replay.pipeline.tracks import Tracks
 
@@ -57,6 +58,53 @@ class CachedLog:
         return self._tf[key]
 
 
+@dataclass(frozen=True)
+class LogInputs:
+    """How a trial reads and fuses a log, besides the EKF: what ``run`` takes for it on the command
+    line (its reading options, time offsets included, roles, ground-truth topic, static transforms,
+    lidar odometry from scans), so that ``run --ekf-config tuned_native.yaml`` with the same options
+    repeats the tuned value."""
+
+    options: ReadOptions | None = None
+    roles: dict | None = None
+    truth: str | None = None
+    static_tfs: tuple[str, ...] = ()  # as --static-tf gives them
+    scan_odom: bool = True
+
+    def run_flags(self) -> str:
+        """These inputs as ``run``'s options (with a leading space; empty where all are defaults)."""
+        import shlex
+
+        from ddr_replay.logs import ReadOptions
+
+        o = self.options or ReadOptions()
+        flags = [f"--distro {shlex.quote(o.distro)}"] if o.distro else []
+        flags += [f"--msg-path {shlex.quote(str(p))}" for p in o.msg_paths]
+        flags += ["--salvage"] if o.salvage else []
+        flags += [f"--time-offset {shlex.quote(f'{t}={v:g}')}" for t, v in o.time_offsets]
+        flags += [f"--role {shlex.quote(f'{r}={t}')}" for r, t in sorted((self.roles or {}).items())]
+        flags += [f"--truth {shlex.quote(self.truth)}"] if self.truth else []
+        flags += [f"--static-tf {shlex.quote(t)}" for t in self.static_tfs]
+        flags += [] if self.scan_odom else ["--no-scan-odom"]
+        return "".join(f" {f}" for f in flags)
+
+    def key(self) -> str:
+        """A stable text of everything here (the resume key of tune, the worker's cache key)."""
+        import json
+
+        from ddr_replay.logs import ReadOptions
+
+        return json.dumps(
+            [
+                repr(self.options or ReadOptions()),
+                sorted((self.roles or {}).items()),
+                self.truth,
+                list(self.static_tfs),
+                self.scan_odom,
+            ]
+        )
+
+
 @dataclass
 class PreparedLog:
     """One log, opened and kept for many replays (see the module)."""
@@ -67,21 +115,25 @@ class PreparedLog:
     roles: dict[str, str]
     truth: str | None  # the ground-truth topic, or None
     tracks: Tracks
+    static_tfs: tuple = ()  # parsed (transforms.parse_static_tf)
+    scan_odom: bool = True
     _scans: dict = field(default_factory=dict)  # lidar_from_scans' (roles, derived) by frames and use
 
     @staticmethod
-    def open(path: str | Path, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
+    def open(path: str | Path, inputs: LogInputs = LogInputs()) -> PreparedLog:
         from ddr_replay.logs import open_log
-        from ddr_replay.pipeline.common import log_roles
+        from ddr_replay.pipeline.common import log_roles, parse_static_tf
         from ddr_replay.pipeline.tracks import Tracks
 
-        log = open_log(Path(path), options)
+        static_tfs = tuple(parse_static_tf(t) for t in inputs.static_tfs)  # refused before the log is opened
+        log = open_log(Path(path), inputs.options)
         try:
-            role_map = log_roles(log, roles=roles)
-            gt = truth or role_map.get("ground_truth")
+            role_map = log_roles(log, roles=inputs.roles)
+            gt = inputs.truth or role_map.get("ground_truth")
             if gt is not None and gt not in log.topic_names:
                 raise UsageError(f"`truth` {gt}: the log {Path(path).name} has no such topic")
-            return PreparedLog(str(path), log, CachedLog(log), role_map, gt, Tracks(log, [gt]))
+            tracks = Tracks(log, [gt])
+            return PreparedLog(str(path), log, CachedLog(log), role_map, gt, tracks, static_tfs, inputs.scan_odom)
         except BaseException:
             log.close()
             raise
@@ -99,7 +151,9 @@ class PreparedLog:
         wants = any(getattr(s, "topic", "") == "role:lidar_odom" for s in cfg.sensors)
         key = (cfg.base_link_frame, cfg.world, wants)
         if key not in self._scans:
-            roles, derived, _info = lidar_from_scans(self.cached, cfg, self.roles)
+            roles, derived, _info = lidar_from_scans(
+                self.cached, cfg, self.roles, enabled=self.scan_odom, static_tfs=self.static_tfs
+            )
             self._scans[key] = (roles, derived)
         return self._scans[key]
 
@@ -107,7 +161,7 @@ class PreparedLog:
         from ddr_replay.pipeline.estimating import run_ekf
 
         roles, derived = self.inputs(cfg)
-        return run_ekf(self.cached, cfg, roles=roles, extra_series=derived)
+        return run_ekf(self.cached, cfg, roles=roles, extra_series=derived, static_tfs=self.static_tfs)
 
     def ape(self, run) -> float:
         from ddr_replay.pipeline.measuring import estimation_of
@@ -158,13 +212,13 @@ MAX_PREPARED = 4  # logs a worker process keeps open at once
 _ONE_AT_A_TIME = threading.Lock()
 
 
-def prepared(path: str, *, options=None, roles: dict | None = None, truth: str | None = None) -> PreparedLog:
+def prepared(path: str, inputs: LogInputs = LogInputs()) -> PreparedLog:
     """The worker's prepared copy of a log (opened on first use and kept, a few at a time)."""
-    key = (str(Path(path).resolve()), repr(options), repr(sorted((roles or {}).items())), truth)
+    key = (str(Path(path).resolve()), inputs.key())
     if key in _PREPARED:
         _PREPARED.move_to_end(key)
         return _PREPARED[key]
-    entry = PreparedLog.open(path, options=options, roles=roles, truth=truth)
+    entry = PreparedLog.open(path, inputs)
     _PREPARED[key] = entry
     while len(_PREPARED) > MAX_PREPARED:
         _PREPARED.popitem(last=False)[1].close()
@@ -179,9 +233,7 @@ class MeasureTask:
     base: dict  # the starting configuration's native mapping
     changes: tuple  # one dict of ``with_ekf_changes`` per configuration
     objectives: tuple[str, ...]
-    options: object = None
-    roles: dict | None = None
-    truth: str | None = None
+    inputs: LogInputs = LogInputs()
 
 
 _BASES: OrderedDict = OrderedDict()
@@ -206,7 +258,7 @@ def measure_many(task: MeasureTask) -> list[dict[str, float]]:
     from ddr_replay.scenario.native import with_ekf_changes
 
     with _ONE_AT_A_TIME:
-        log = prepared(task.log, options=task.options, roles=task.roles, truth=task.truth)
+        log = prepared(task.log, task.inputs)
         base = _base(task.base)
         return [
             log.measure(with_ekf_changes(base, changes, where="tune") if changes else base, task.objectives)

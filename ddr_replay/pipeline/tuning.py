@@ -29,7 +29,7 @@ from ddr_replay.batch.tuning import best, changes_of, default_params, parse_para
 from ddr_replay.errors import OutputError, UsageError
 from ddr_replay.estimation.tuning import NEEDS_TRUTH, OBJECTIVES
 from ddr_replay.outputs import atomic_path, is_ours, output_dir
-from ddr_replay.pipeline.trials import MeasureTask, measure_many
+from ddr_replay.pipeline.trials import LogInputs, MeasureTask, measure_many
 
 FILES = ("tuned.yaml", "tuned_native.yaml", "report.md", "trials.parquet", "convergence.png")
 
@@ -45,7 +45,7 @@ def _base_config(ekf_config, ekf_preset, first_log, options):
         return ekf_config_of(RunConfig(), log.scenario)
 
 
-def _survey(paths, cfg, options, roles, truth):
+def _survey(paths, cfg, inputs: LogInputs):
     """Per log: its ground-truth topic (or None), the sensors it feeds (name -> topic), their
     resolved configuration, and the states they measure."""
     from ddr_replay.pipeline.estimating import resolved_config
@@ -53,7 +53,7 @@ def _survey(paths, cfg, options, roles, truth):
 
     out = []
     for path in paths:
-        log = PreparedLog.open(path, options=options, roles=roles, truth=truth)
+        log = PreparedLog.open(path, inputs)
         try:
             resolved, found, _notes = resolved_config(cfg, log.log, *log.inputs(cfg))
             topics = {i: t for i, _s, t in found}  # by sensor index: an "auto" sensor's name changes with its kind
@@ -92,6 +92,8 @@ def tune(
     force: bool = False,
     options=None,
     roles: dict | None = None,
+    static_tfs: Sequence[str] = (),
+    scan_odom: bool = True,
     done: Callable[[dict], None] | None = None,
 ) -> dict:
     from ddr_replay.logs.detect import expand_logs
@@ -109,8 +111,9 @@ def tune(
         raise UsageError("`holdout`: a hold-out log is also a training log; hold-out logs are never used to choose")
     base_cfg = _base_config(ekf_config, ekf_preset, paths[0], options)
     native = to_native(base_cfg)
-    survey = _survey(paths, base_cfg, options, roles, truth)
-    held_survey = _survey(held, base_cfg, options, roles, truth)
+    inputs = LogInputs(options, roles, truth, tuple(static_tfs), scan_odom)
+    survey = _survey(paths, base_cfg, inputs)
+    held_survey = _survey(held, base_cfg, inputs)
     with_truth = all(s["truth"] for s in survey)
     objective = objective or ("ape" if with_truth else "nis")
     if objective in NEEDS_TRUTH and not with_truth:
@@ -135,11 +138,16 @@ def tune(
             space = [p for p in space if p.kind == "covariance_scale"]
     out = Path(out_dir)
     store_path = out / "tasks.jsonl"
+    # what decides a trial's value, reading and fusing included: a rerun that differs in any resumes nothing
     key = task_id(
-        [str(Path(p).resolve()) for p in paths], native, [dataclasses.astuple(p) for p in space], objective, seed, truth
+        [str(Path(p).resolve()) for p in paths],
+        native,
+        [dataclasses.astuple(p) for p in space],
+        objective,
+        seed,
+        inputs.key(),
     )
-    inputs = [*logs, *paths, *holdout, *held]
-    with output_dir(out, inputs=inputs, force=True, command="tune", markers=("report.md",)):
+    with output_dir(out, inputs=[*logs, *paths, *holdout, *held], force=True, command="tune", markers=("report.md",)):
         if not force and not store_path.exists() and any(not is_ours(e.name) for e in out.iterdir()):
             raise OutputError(
                 "output folder holds something else than a tune; choose another or pass `force`", path=out
@@ -180,9 +188,7 @@ def tune(
                                 native,
                                 tuple(changes_of(space, points[i], native) for i in chunk),
                                 objectives,
-                                options,
-                                roles,
-                                truth,
+                                inputs,
                             )
                         )
                         where.append((j, chunk))
@@ -215,7 +221,7 @@ def tune(
                 else (objective,)
             )
             start_point = {p.name: p.before for p in space}
-            both = _before_after(pool, native, space, chosen["values"], [*paths, *held], extra, options, roles, truth)
+            both = _before_after(pool, native, space, chosen["values"], [*paths, *held], extra, inputs)
         tuned_cfg = with_ekf_changes(base_cfg, changes_of(space, chosen["values"], native), where="tune")
         result = _summary(
             objective,
@@ -231,6 +237,7 @@ def tune(
             pool.description,
             notes,
         )
+        result["repeat"] = f"ddr-replay run LOG --ekf-config {out / 'tuned_native.yaml'}{inputs.run_flags()}"
         result.update(_write(out, base_cfg, tuned_cfg, survey, result, records, space))
     return result
 
@@ -248,10 +255,10 @@ def _mean(values: list) -> float:
     return math.inf if any(not math.isfinite(v) for v in vals) else sum(vals) / len(vals)
 
 
-def _before_after(pool, native, space, values, logs_, objectives, options, roles, truth) -> list[tuple[dict, dict]]:
+def _before_after(pool, native, space, values, logs_, objectives, inputs: LogInputs) -> list[tuple[dict, dict]]:
     """Per log: (the starting configuration's objectives, the tuned one's)."""
     tuned = changes_of(space, values, native)
-    tasks = [MeasureTask(str(log), native, ({}, tuned), objectives, options, roles, truth) for log in logs_]
+    tasks = [MeasureTask(str(log), native, ({}, tuned), objectives, inputs) for log in logs_]
     return [tuple(r) for r in pool.map(measure_many, tasks)]
 
 
@@ -317,7 +324,9 @@ def _write(out: Path, base_cfg, tuned_cfg, survey, result, records, space) -> di
         tmp.write_text(to_robot_localization(ros_tuned, topics, ros_base, header=header))
     missing = inexpressible(ros_tuned, topics)
     native_text = (
-        "# Everything ddr-replay tune tuned (covariance scales included):\n# ddr-replay run LOG --ekf-config THIS\n"
+        "# Everything ddr-replay tune tuned (covariance scales included):\n# "
+        + result["repeat"].replace(str(out / "tuned_native.yaml"), "THIS")
+        + "\n"
         + yaml.safe_dump(to_native(tuned_cfg), sort_keys=False, default_flow_style=None, width=120)
     )
     with atomic_path(out / "tuned_native.yaml") as tmp:
@@ -364,8 +373,8 @@ def _report(r: dict) -> str:
         lines.append(f"| `{name}` | {_fmt(p['before'])} | {_fmt(p['after'])} | {p['low']:g} .. {p['high']:g} |")
     lines += [
         "",
-        "`tuned.yaml` holds robot_localization's parameters; `tuned_native.yaml` everything tuned "
-        "(`ddr-replay run LOG --ekf-config tuned_native.yaml`).",
+        "`tuned.yaml` holds robot_localization's parameters; `tuned_native.yaml` everything tuned; "
+        f"`{r['repeat']}` repeats the tuned value.",
     ]
     if r["driver_changes"]:
         lines += [

@@ -187,3 +187,29 @@ def test_a_hold_out_without_ground_truth_is_refused(tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "--holdout plain.mcap: no ground truth" in lines[0]
     assert not (tmp_path / "t").exists()
+
+
+def test_reading_and_fusing_options_reach_the_trials_and_the_resume_key(tmp_path):
+    """tune takes what run takes to read and fuse a log (here --time-offset; likewise --static-tf,
+    --no-scan-odom, --salvage): the trials use it, the report's command repeats the tuned value with
+    it, and a rerun with another value resumes nothing of the first (it mixed them before: the
+    resume key held neither the offsets nor the roles)."""
+    import shlex
+
+    out = tmp_path / "t"
+    result = run("tune", LOG, "-o", out, "--trials", 3, "--workers", 1, "--time-offset", "/imu=0.01", "--json")
+    assert result.exit_code == 0, result.stderr
+    s = json.loads(result.stdout)
+    assert s["repeat"].endswith("tuned_native.yaml --time-offset /imu=0.01")
+    argv = shlex.split(s["repeat"].replace("LOG", LOG))[1:]
+    quiet = ("-o", tmp_path / "r", "--no-recording", "--no-figures", "-q")
+    again = run(*argv, *quiet)
+    assert again.exit_code == 0, again.stderr
+    ape = json.loads((tmp_path / "r" / "metrics.json").read_text())["estimation"]["sources"]["fused"]
+    assert ape["ape_translation_rmse"] == pytest.approx(s["after"], rel=1e-9)
+    plain = run("run", LOG, "--ekf-config", out / "tuned_native.yaml", "-o", tmp_path / "p", *quiet[2:])
+    assert plain.exit_code == 0, plain.stderr
+    moved = json.loads((tmp_path / "p" / "metrics.json").read_text())["estimation"]["sources"]["fused"]
+    assert moved["ape_translation_rmse"] != ape["ape_translation_rmse"]  # the offset mattered
+    other = run("tune", LOG, "-o", out, "--trials", 3, "--workers", 1, "--time-offset", "/imu=0.02")
+    assert other.exit_code == 2 and "another tune" in other.stderr

@@ -119,12 +119,8 @@ WINDOW = {"start_s": 10.0, "end_s": 60.0, "rule": "explicit"}
 
 
 def test_table_layout_and_change():
-    base = [
-        {"E_x": 0.0712, "E_y": 0.0416, "E_theta": 0.1242, "E_v": 0.0416, "E_omega": 0.055, "window": WINDOW}
-    ]
-    cand = [
-        {"E_x": 0.0138, "E_y": 0.0315, "E_theta": 0.0218, "E_v": 0.0192, "E_omega": 0.0391, "window": WINDOW}
-    ]
+    base = [{"E_x": 0.0712, "E_y": 0.0416, "E_theta": 0.1242, "E_v": 0.0416, "E_omega": 0.055, "window": WINDOW}]
+    cand = [{"E_x": 0.0138, "E_y": 0.0315, "E_theta": 0.0218, "E_v": 0.0192, "E_omega": 0.0391, "window": WINDOW}]
     table = build_table(base, cand)
     change = {r["metric"]: r["change_pct"] for r in table["rows"]}
     # the paper's own Table I numbers
