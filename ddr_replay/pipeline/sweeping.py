@@ -156,6 +156,14 @@ def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadO
             gains = {k: v for k, v in parts["simulate"].items() if k not in SIMULATE_KEYS}
             if gains:
                 with_overrides(controller_preset(preset), gains, where="grid: simulate")
+            settings = {k: v for k, v in parts["simulate"].items() if k in SIMULATE_KEYS}
+            if settings and scenario:  # the closed loop's own settings (a floor, a duration), as simulate checks them
+                from ddr_replay.simulation.simulator import config_of_scenario
+
+                try:
+                    config_of_scenario(scenario, **settings).check()
+                except UsageError as err:
+                    raise ConfigError(f"simulate.{err.message.lstrip('`').replace('`', '', 1)}") from None
             if parts["metrics"]:  # a NaN window bound would make every task's metrics NaN
                 metric_options({**base.metrics, **parts["metrics"]}, where="grid: metrics")
             for spec in parts["fault"].get("fault", []):

@@ -52,6 +52,7 @@ FILES = {
     "steady.toml": "[metrics]\nsteady_from = nan\n",
     "nan_metric_grid.yaml": "grid:\n  metrics.steady_from: [.nan]\n",
     "fault_grid.yaml": "grid:\n  fault: ['vo:noise:-1']\n",
+    "floor_grid.yaml": "points:\n  - {simulate.floor: lava}\n",
     "empty.tum": "",
     "huge.tum": "".join(f"{t}.0 1e308 0 0 0 0 0 1\n" for t in range(5)),
     "ok.tum": "".join(f"{t}.0 {t} 0 0 0 0 0 1\n" for t in range(5)),
@@ -170,6 +171,8 @@ CASES = [
     (["sweep", "{log}", "--grid", "{tmp}/nan_metric_grid.yaml", "-o", "{tmp}/sw6"], 2, "metrics.steady_from nan"),
     (["sweep", "{log}", "--grid", "{tmp}/fault_grid.yaml", "-o", "{tmp}/sw7"], 2, "'vo:noise:-1': a noise standard"),
     (["ekf", "{log}", "--config", "{tmp}/topic.yaml"], 2, "ekf.sensor[0].topic nan: must be a topic name"),
+    # a closed loop's settings too, before anything is written (each task failed, after the files)
+    (["sweep", "{sample}", "--grid", "{tmp}/floor_grid.yaml", "-o", "{tmp}/sw9"], 2, "simulate.floor 'lava'"),
     # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
     (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
     # no sensor of the configuration is in the log: each one with the role it looks for, and the option

@@ -59,3 +59,14 @@ def test_unreachable_scheduler_is_one_line(tmp_path):
     )
     assert result.exit_code == 2
     assert "cannot connect" in result.stderr and "Traceback" not in result.output
+
+
+def test_a_closed_loop_setting_that_cannot_be_is_refused_before_anything_is_written(tmp_path):
+    # simulate.* values were checked by each task, after results.parquet and summary.md were written
+    grid = tmp_path / "g.yaml"
+    grid.write_text("points:\n  - {simulate.floor: lava}\n  - {simulate.duration_s: 5}\n")
+    out = tmp_path / "sw"
+    result = run("sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", out)
+    assert result.exit_code == 2
+    assert "simulate.floor 'lava': choose one of smooth, rugged, soft" in result.stderr
+    assert not out.exists()
