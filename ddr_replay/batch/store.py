@@ -13,6 +13,21 @@ def task_id(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def log_identity(path: str | Path) -> list:
+    """What tells one recording from another at the same path: its resolved path and each file's
+    name, size and modification time (a log replaced in place resumes nothing of the old one's)."""
+    p = Path(path).resolve()
+    files = sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
+    out: list = [str(p)]
+    for f in files:
+        try:
+            st = f.stat()
+        except OSError:
+            continue
+        out.append([f.name, st.st_size, st.st_mtime_ns])
+    return out
+
+
 class TaskStore:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)

@@ -119,10 +119,15 @@ def _resimulated(path: Path, changes: dict, tmp: Path, options) -> Path:
 def plan(
     logs: Sequence[Path], grid: Grid, base: RunConfig, *, options: ReadOptions | None = None, roles: dict | None = None
 ) -> list[SweepTask]:
-    """Every (log, point) task; ids depend on the log, the point and the base configuration."""
+    """Every (log, point) task; ids depend on the log (its files as they are now), the point, the base
+    configuration and how the log is read (options, roles): a rerun that differs in any resumes nothing."""
+    from ddr_replay.batch import log_identity
+    from ddr_replay.logs import ReadOptions
+
     base_key = dataclasses.asdict(dataclasses.replace(base, source=""))
+    reading = [repr(options or ReadOptions()), sorted((roles or {}).items())]
     return [
-        SweepTask(task_id(str(Path(log).resolve()), point, base_key), str(log), point, base, options, roles)
+        SweepTask(task_id(log_identity(log), point, base_key, reading), str(log), point, base, options, roles)
         for log in logs
         for point in grid.points
     ]
@@ -256,8 +261,8 @@ def check_same_sweep(store: TaskStore, tasks: Sequence[SweepTask], force: bool, 
     if other and not force:
         raise OutputError(
             f"holds another sweep ({other} of its {len(store.rows)} tasks are not in this grid, "
-            "with these logs and this configuration); its results would be replaced: pass --force "
-            "to replace them (tasks.jsonl keeps its rows), or choose another folder",
+            "with these logs as they are now, this configuration and these reading options); its results "
+            "would be replaced: pass --force to replace them (tasks.jsonl keeps its rows), or choose another folder",
             path=out,
         )
 

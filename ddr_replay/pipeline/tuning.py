@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ddr_replay.batch import TaskStore, task_id
+from ddr_replay.batch import TaskStore, log_identity, task_id
 from ddr_replay.batch.pool import TaskPool
 from ddr_replay.batch.tuning import best, changes_of, default_params, parse_params, search
 from ddr_replay.errors import OutputError, UsageError
@@ -140,7 +140,7 @@ def tune(
     store_path = out / "tasks.jsonl"
     # what decides a trial's value, reading and fusing included: a rerun that differs in any resumes nothing
     key = task_id(
-        [str(Path(p).resolve()) for p in paths],
+        [log_identity(p) for p in paths],  # the files as they are: a log replaced in place resumes nothing
         native,
         [dataclasses.astuple(p) for p in space],
         objective,

@@ -70,3 +70,26 @@ def test_a_closed_loop_setting_that_cannot_be_is_refused_before_anything_is_writ
     assert result.exit_code == 2
     assert "simulate.floor 'lava': choose one of smooth, rugged, soft" in result.stderr
     assert not out.exists()
+
+
+def test_a_rerun_that_reads_the_log_differently_or_a_replaced_log_resumes_nothing(tmp_path):
+    """The task ids held the log's path, the point and the configuration, not the reading options nor
+    the log's files: a rerun with another --role, or on a log replaced at the same path, resumed the
+    old values and ranked them as the new setting's."""
+    import os
+    import shutil
+
+    log = tmp_path / "log"
+    shutil.copytree("sample_logs/create3_fbl_rugged", log)
+    grid = tmp_path / "g.yaml"
+    grid.write_text("grid:\n  ekf.process_noise.vx: [0.01]\n")
+    out = tmp_path / "sw"
+    assert run("-q", "sweep", log, "--grid", grid, "-o", out, "--workers", 1).exit_code == 0
+    assert "resuming: 1 of 1" in run("sweep", log, "--grid", grid, "-o", out, "--workers", 1).stderr
+    other = run("sweep", log, "--grid", grid, "-o", out, "--workers", 1, "--role", "visual_odom=/odom_rf2o")
+    assert other.exit_code == 2 and "holds another sweep" in other.stderr
+    storage = next(log.glob("*.mcap"))
+    st = storage.stat()
+    os.utime(storage, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the log written again
+    replaced = run("sweep", log, "--grid", grid, "-o", out, "--workers", 1)
+    assert replaced.exit_code == 2 and "holds another sweep" in replaced.stderr
