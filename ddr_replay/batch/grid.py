@@ -86,6 +86,30 @@ def check_name(name: str, path: Path) -> None:
         raise ConfigError(f"grid: {name!r}: the metrics take {', '.join(METRIC_KEYS)}", path=path)
 
 
+def _kind(value) -> str:
+    if isinstance(value, bool):
+        return "true/false"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "text"
+    return "a list" if isinstance(value, list) else "a table"
+
+
+def _one_kind_per_parameter(points: list[dict], path: Path) -> None:
+    """One kind of value per parameter (null aside): '10' and 10 in one column is a typo, and the
+    results table's column holds one type."""
+    kinds: dict[str, dict[str, object]] = {}
+    for point in points:
+        for name, value in point.items():
+            if value is not None:
+                kinds.setdefault(name, {}).setdefault(_kind(value), value)
+    for name, seen in kinds.items():
+        if len(seen) > 1:
+            shown = ", ".join(f"{v!r} is {k}" for k, v in seen.items())
+            raise ConfigError(f"grid: {name}: values of different kinds ({shown}); give them one kind", path=path)
+
+
 def grid_of(doc, path: Path) -> Grid:
     if not isinstance(doc, dict):
         raise ConfigError("a grid file has a `grid:` table of parameter: [values] (and/or `points:`)", path=path)
@@ -123,6 +147,7 @@ def grid_of(doc, path: Path) -> Grid:
         points.append(dict(point))
     if not points:
         raise ConfigError("no points: give a `grid:` table or a `points:` list", path=path)
+    _one_kind_per_parameter(points, path)
     rank = doc.get("rank")
     if rank is not None and not (isinstance(rank, str) and rank in RANKABLE):
         raise ConfigError(

@@ -370,7 +370,9 @@ def with_ekf_changes(cfg: EkfConfig, changes: dict[str, object], *, where: str =
                 raise ConfigError(f"ekf.{name}: no sensor named {parts[1]!r} (sensors: {', '.join(names)})", path=path)
             entry, key = entries[0], parts[2]
             if key == "enabled":
-                if not value:
+                from ddr_replay.checks import flag
+
+                if not flag(value, f"ekf.{name}", path=path):  # the text "false" was true
                     ekf["sensor"] = [s for s in ekf["sensor"] if s is not entry]
             elif key == "covariance_scale":
                 entry["covariance"] = {"scale": number(value, f"ekf.{name}", low=0, low_open=True, path=path)}

@@ -53,6 +53,8 @@ FILES = {
     "nan_metric_grid.yaml": "grid:\n  metrics.steady_from: [.nan]\n",
     "fault_grid.yaml": "grid:\n  fault: ['vo:noise:-1']\n",
     "floor_grid.yaml": "points:\n  - {simulate.floor: lava}\n",
+    "mixed_grid.yaml": "grid:\n  ekf.sensor.vo.covariance_scale: ['10', 10]\n",
+    "text_flag_grid.yaml": "grid:\n  ekf.sensor.vo.enabled: ['false']\n",
     "empty.tum": "",
     "huge.tum": "".join(f"{t}.0 1e308 0 0 0 0 0 1\n" for t in range(5)),
     "ok.tum": "".join(f"{t}.0 {t} 0 0 0 0 0 1\n" for t in range(5)),
@@ -173,6 +175,9 @@ CASES = [
     (["ekf", "{log}", "--config", "{tmp}/topic.yaml"], 2, "ekf.sensor[0].topic nan: must be a topic name"),
     # a closed loop's settings too, before anything is written (each task failed, after the files)
     (["sweep", "{sample}", "--grid", "{tmp}/floor_grid.yaml", "-o", "{tmp}/sw9"], 2, "simulate.floor 'lava'"),
+    # a column of text and numbers crashed writing results.parquet; the text "false" enabled a sensor
+    (["sweep", "{sample}", "--grid", "{tmp}/mixed_grid.yaml", "-o", "{tmp}/sw10"], 2, "values of different kinds"),
+    (["sweep", "{sample}", "--grid", "{tmp}/text_flag_grid.yaml", "-o", "{tmp}/sw11"], 2, "'false': must be true or"),
     # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
     (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
     # no sensor of the configuration is in the log: each one with the role it looks for, and the option
