@@ -136,8 +136,10 @@ def plan(
 def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None) -> None:
     """Parameter names that cannot work are errors now, naming the grid file, not one per task later."""
     from ddr_replay.checks import metric_options
+    from ddr_replay.estimation.faults import ALIASES as FAULT_ALIASES
     from ddr_replay.estimation.faults import parse_fault
     from ddr_replay.pipeline.running import ekf_config_of
+    from ddr_replay.records import ROLES
     from ddr_replay.scenario.controller_config import controller_preset, with_overrides
     from ddr_replay.scenario.native import with_ekf_changes
 
@@ -172,7 +174,12 @@ def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadO
             if parts["metrics"]:  # a NaN window bound would make every task's metrics NaN
                 metric_options({**base.metrics, **parts["metrics"]}, where="grid: metrics")
             for spec in parts["fault"].get("fault", []):
-                parse_fault(spec)
+                fault = parse_fault(spec)
+                known = {x.name for x in ekf_cfg.sensors} | set(FAULT_ALIASES) | set(ROLES)
+                if not fault.sensor.startswith("/") and fault.sensor not in known:  # a topic: the task's to find
+                    raise UsageError(
+                        f"faults {spec!r}: no fused sensor {fault.sensor!r} (use one of: {', '.join(sorted(known))})"
+                    )
         except (ConfigError, UsageError) as err:
             raise ConfigError(err.message, path=grid.source) from None
 
