@@ -87,6 +87,7 @@ def evaluate(task: SweepTask) -> dict:
                     row["salvaged"] = "; ".join(log.salvage_notes) or None
         if r.ekf_run is None:
             row["error"] = r.skipped[0]
+        row["skipped"] = "; ".join(r.skipped) or None  # what the task could not compute, and why
         row.update(metric_row(r))
     except DdrReplayError as err:
         row["error"] = str(err)
@@ -285,15 +286,19 @@ def default_rank(grid: Grid, rows: list[dict]) -> str:
 
 def ranked(pairs: list[tuple[dict, dict]], rank: str) -> list[dict]:
     """Points by the mean of ``rank`` over their logs (lower first); ``pairs``: (point, row) per task.
-    A failed task, or one without that metric, counts as failed."""
+    A task that failed counts as failed; one that ran but could not compute that metric (a log shorter
+    than the steady-state window, no ground truth) as ``unmeasured``."""
     by_point: dict[str, dict] = {}
     for point, row in pairs:
         entry = by_point.setdefault(
-            json.dumps(point, sort_keys=True, default=str), {"point": point, "values": [], "failed": 0}
+            json.dumps(point, sort_keys=True, default=str),
+            {"point": point, "values": [], "failed": 0, "unmeasured": 0},
         )
         value = row.get(rank)
-        if row.get("error") or value is None or not math.isfinite(value):
+        if row.get("error"):
             entry["failed"] += 1
+        elif value is None or not math.isfinite(value):
+            entry["unmeasured"] += 1
         else:
             entry["values"].append(value)
     out = [
@@ -302,10 +307,15 @@ def ranked(pairs: list[tuple[dict, dict]], rank: str) -> list[dict]:
             "mean": sum(e["values"]) / len(e["values"]) if e["values"] else None,
             "logs": len(e["values"]),
             "failed": e["failed"],
+            "unmeasured": e["unmeasured"],
         }
         for e in by_point.values()
     ]
     return sorted(out, key=lambda e: (e["mean"] is None, e["mean"] if e["mean"] is not None else 0.0))
+
+
+def _finite(value) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value)
 
 
 def write_results(out: Path, pairs: list[tuple[dict, dict]], grid: Grid, rank: str) -> None:
@@ -322,13 +332,14 @@ def write_results(out: Path, pairs: list[tuple[dict, dict]], grid: Grid, rank: s
         "",
         f"Points ranked by the mean {rank} over the logs (lower is better); grid `{grid.source}`.",
         "",
-        "| rank | " + " | ".join(f"`{n}`" for n in names) + f" | mean {rank} | logs | failed |",
-        "|---|" + "---|" * len(names) + "---|---|---|",
+        "| rank | " + " | ".join(f"`{n}`" for n in names) + f" | mean {rank} | logs | failed | without {rank} |",
+        "|---|" + "---|" * len(names) + "---|---|---|---|",
     ]
     for i, entry in enumerate(order, 1):
         cells = [json.dumps(entry["point"][n]) if n in entry["point"] else "-" for n in names]
         mean = "-" if entry["mean"] is None else f"{entry['mean']:.4f}"
-        lines.append(f"| {i} | " + " | ".join(cells) + f" | {mean} | {entry['logs']} | {entry['failed']} |")
+        counts = f"{entry['logs']} | {entry['failed']} | {entry['unmeasured']}"
+        lines.append(f"| {i} | " + " | ".join(cells) + f" | {mean} | {counts} |")
     if any(n.startswith("controller.") for n in names):
         lines += [
             "",
@@ -339,6 +350,11 @@ def write_results(out: Path, pairs: list[tuple[dict, dict]], grid: Grid, rank: s
     if salvaged:
         lines += ["", "## Salvaged logs (read with --salvage)", ""] + [
             f"- `{Path(k).name}`: {v}" for k, v in salvaged.items()
+        ]
+    unmeasured = [r for r in rows if not r.get("error") and not _finite(r.get(rank))]
+    if unmeasured:
+        lines += ["", f"## Tasks without {rank}", ""] + [
+            f"- `{Path(r['log']).name}` {r['task']}: {r.get('skipped') or 'not computed'}" for r in unmeasured
         ]
     failed = [r for r in rows if r.get("error")]
     if failed:

@@ -93,3 +93,19 @@ def test_a_rerun_that_reads_the_log_differently_or_a_replaced_log_resumes_nothin
     os.utime(storage, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the log written again
     replaced = run("sweep", log, "--grid", grid, "-o", out, "--workers", 1)
     assert replaced.exit_code == 2 and "holds another sweep" in replaced.stderr
+
+
+def test_a_task_that_ran_without_the_rank_metric_is_not_counted_failed(tmp_path):
+    # a log shorter than the steady-state window has no E_theta: the task did not fail, and says why
+    from ddr_replay.simulation import SimulationConfig, simulate
+
+    log = tmp_path / "short"
+    simulate(SimulationConfig(duration_s=6.0, seed=3), log)
+    grid = tmp_path / "g.yaml"
+    grid.write_text("grid:\n  ekf.process_noise.vx: [0.01]\nrank: E_theta\n")
+    result = run("sweep", log, "--grid", grid, "-o", tmp_path / "sw", "--workers", 1, "--json")
+    assert result.exit_code == 0, result.stderr
+    [entry] = json.loads(result.stdout)["ranking"]
+    assert (entry["failed"], entry["unmeasured"], entry["logs"], entry["mean"]) == (0, 1, 0, None)
+    summary = (tmp_path / "sw" / "summary.md").read_text()
+    assert "## Tasks without E_theta" in summary and "steady-state window" in summary
