@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import math
 from pathlib import Path
 
@@ -148,6 +149,12 @@ def grid_of(doc, path: Path) -> Grid:
     if not points:
         raise ConfigError("no points: give a `grid:` table or a `points:` list", path=path)
     _one_kind_per_parameter(points, path)
+    seen: dict[str, int] = {}
+    for i, point in enumerate(points, 1):  # a repeated point was one task counted as two logs
+        text = json.dumps(point, sort_keys=True, default=str)
+        if text in seen:
+            raise ConfigError(f"point {i} {text} repeats point {seen[text]}: give each point once", path=path)
+        seen[text] = i
     rank = doc.get("rank")
     if rank is not None and not (isinstance(rank, str) and rank in RANKABLE):
         raise ConfigError(

@@ -53,6 +53,7 @@ FILES = {
     "nan_metric_grid.yaml": "grid:\n  metrics.steady_from: [.nan]\n",
     "fault_grid.yaml": "grid:\n  fault: ['vo:noise:-1']\n",
     "floor_grid.yaml": "points:\n  - {simulate.floor: lava}\n",
+    "dup_grid.yaml": "grid:\n  ekf.process_noise.vx: [0.05, 0.05]\n",
     "zz_fault_grid.yaml": "points:\n  - {fault: 'zz:drop:1-2'}\n",
     "mixed_grid.yaml": "grid:\n  ekf.sensor.vo.covariance_scale: ['10', 10]\n",
     "text_flag_grid.yaml": "grid:\n  ekf.sensor.vo.enabled: ['false']\n",
@@ -179,6 +180,7 @@ CASES = [
     # a column of text and numbers crashed writing results.parquet; the text "false" enabled a sensor
     (["sweep", "{sample}", "--grid", "{tmp}/mixed_grid.yaml", "-o", "{tmp}/sw10"], 2, "values of different kinds"),
     (["sweep", "{sample}", "--grid", "{tmp}/zz_fault_grid.yaml", "-o", "{tmp}/sw12"], 2, "no fused sensor 'zz'"),
+    (["sweep", "{sample}", "--grid", "{tmp}/dup_grid.yaml", "-o", "{tmp}/sw13"], 2, "repeats point 1: give each"),
     (["sweep", "{sample}", "--grid", "{tmp}/text_flag_grid.yaml", "-o", "{tmp}/sw11"], 2, "'false': must be true or"),
     # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
     (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
