@@ -95,6 +95,7 @@ def tune(
     from ddr_replay.errors import UsageError
     from ddr_replay.pipeline import SCHEDULER_ENV, TUNE_OBJECTIVES, check_scheduler, parse_role_overrides
     from ddr_replay.pipeline import tune as run_tune
+    from ddr_replay.pipeline.tuning import rate_text
 
     if objective is not None and objective not in TUNE_OBJECTIVES:
         raise UsageError(f"--objective {objective!r}: choose {', '.join(TUNE_OBJECTIVES)}")
@@ -130,7 +131,7 @@ def tune(
     elif not State.quiet:
         print(
             f"{summary['objective']}: {summary['before']:.6g} -> {summary['after']:.6g} on the training logs "
-            f"({summary['trials']} trials, {summary['trials_per_minute']} trials/min); wrote {output}/tuned.yaml, "
+            f"({summary['trials']} trials, {rate_text(summary)}); wrote {output}/tuned.yaml, "
             "tuned_native.yaml and report.md",
             file=sys.stderr,
         )

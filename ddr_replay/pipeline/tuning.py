@@ -106,8 +106,8 @@ def tune(
     paths, notes = expand_logs([Path(p) for p in logs])
     held, held_notes = expand_logs([Path(p) for p in holdout]) if holdout else ([], [])
     notes += held_notes
-    train_set = {str(Path(p).resolve()) for p in paths}
-    if any(str(Path(p).resolve()) in train_set for p in held):
+    train_set = {_recording(p) for p in paths}
+    if any(_recording(p) in train_set for p in held):
         raise UsageError("`holdout`: a hold-out log is also a training log; hold-out logs are never used to choose")
     base_cfg = _base_config(ekf_config, ekf_preset, paths[0], options)
     native = to_native(base_cfg)
@@ -242,6 +242,14 @@ def tune(
     return result
 
 
+def _recording(path) -> str:
+    """The recording a log path names: a rosbag2 folder for its metadata.yaml or a storage file in it."""
+    p = Path(path).resolve()
+    if p.is_file() and (p.name == "metadata.yaml" or (p.parent / "metadata.yaml").is_file()):
+        p = p.parent
+    return str(p)
+
+
 def _row_id(key: str, log, point: dict) -> str:
     return task_id(key, str(Path(log).resolve()), point)
 
@@ -282,7 +290,8 @@ def _summary(objective, space, records, chosen, both, paths, held, start_point, 
         "evaluated": evaluated,
         "executor": executor,
         "elapsed_s": round(search_s, 3),
-        "trials_per_minute": round(len(records) / search_s * 60, 1) if search_s > 0 else None,
+        # the trials this run evaluated (a resumed one's recorded trials cost nothing): None where none
+        "trials_per_minute": round(evaluated / n / search_s * 60, 1) if evaluated and search_s > 0 else None,
         "parameters": {
             p.name: {"before": p.before, "after": chosen["values"][p.name], "low": p.low, "high": p.high} for p in space
         },
@@ -347,6 +356,12 @@ def _write(out: Path, base_cfg, tuned_cfg, survey, result, records, space) -> di
     }
 
 
+def rate_text(r: dict) -> str:
+    if r["trials_per_minute"] is None:
+        return "every trial resumed from tasks.jsonl"
+    return f"{r['trials_per_minute']} trials/min"
+
+
 def _fmt(v) -> str:
     return "-" if v is None else f"{v:.6g}"
 
@@ -356,7 +371,7 @@ def _report(r: dict) -> str:
     lines = [
         f"# ddr-replay tune: {obj}",
         "",
-        f"{r['trials']} trials ({r['executor']}, {r['elapsed_s']:.1f} s, {r['trials_per_minute']} trials/min); "
+        f"{r['trials']} trials ({r['executor']}, {r['elapsed_s']:.1f} s, {rate_text(r)}); "
         f"best trial {r['best_trial']}. Mean {obj} over the training logs: {_fmt(r['before'])} -> {_fmt(r['after'])}.",
         "",
         "## Per log",

@@ -78,7 +78,9 @@ def test_seeded_and_resumable(tuned, tmp_path):
     assert other["parameters"] == s["parameters"] and other["after"] == s["after"]
     resumed = run("tune", LOG, "-o", tmp_path / "b", "--trials", 8, "--seed", 3, "--workers", 1, "--json")
     assert resumed.exit_code == 0, resumed.stderr
-    assert json.loads(resumed.stdout)["evaluated"] == 0
+    done = json.loads(resumed.stdout)
+    assert done["evaluated"] == 0 and done["trials_per_minute"] is None  # no rate made of nothing evaluated
+    assert "every trial resumed from tasks.jsonl" in (tmp_path / "b" / "report.md").read_text()
     clash = run("tune", LOG, "-o", tmp_path / "b", "--trials", 8, "--seed", 4, "--workers", 1)
     assert clash.exit_code == 2 and "another tune" in clash.stderr
 

@@ -181,6 +181,8 @@ CASES = [
     (["sweep", "{sample}", "--grid", "{tmp}/mixed_grid.yaml", "-o", "{tmp}/sw10"], 2, "values of different kinds"),
     (["sweep", "{sample}", "--grid", "{tmp}/zz_fault_grid.yaml", "-o", "{tmp}/sw12"], 2, "no fused sensor 'zz'"),
     (["sweep", "{sample}", "--grid", "{tmp}/dup_grid.yaml", "-o", "{tmp}/sw13"], 2, "repeats point 1: give each"),
+    # the training log named through its metadata.yaml (or its storage file) was let through as its own hold-out
+    (["tune", "{sample}", "--holdout", "{sample}/metadata.yaml", "-o", "{tmp}/th"], 2, "also a training log"),
     (["sweep", "{sample}", "--grid", "{tmp}/text_flag_grid.yaml", "-o", "{tmp}/sw11"], 2, "'false': must be true or"),
     # a sqlite file of its header only: salvage refuses it in one line (an IndexError before)
     (["info", "--salvage", "{tinydb}"], 2, "not one whole page"),
