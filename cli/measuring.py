@@ -36,11 +36,21 @@ FailIf = Annotated[
 ]
 
 
-def _parse_gates(fail_if: list[str] | None) -> list:
-    """The --fail-if bounds, checked before any work (a bad one is a one-line error, exit 2)."""
+# what --fail-if can bound: metrics' steady-state errors (Table I's rows and the path-frame ones)
+GATED_METRICS = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading")
+
+
+def _parse_gates(fail_if: list[str] | None, known: tuple[str, ...]) -> list:
+    """The --fail-if bounds, checked before any work (a bad one, or one on a metric the command never
+    gives, is a one-line error, exit 2)."""
+    from ddr_replay.errors import UsageError
     from ddr_replay.pipeline import parse_gate
 
-    return [parse_gate(t) for t in fail_if or []]
+    gates = [parse_gate(t) for t in fail_if or []]
+    for g in gates:
+        if g.metric not in known:
+            raise UsageError(f"--fail-if {g.text!r}: no metric {g.metric} (metrics: {', '.join(known)})")
+    return gates
 
 
 def _gates(gates: list, values: dict[str, float | None]) -> None:
@@ -112,7 +122,7 @@ def metrics(
     from ddr_replay.checks import metric_options
     from ddr_replay.pipeline import parse_role_overrides
 
-    gates = _parse_gates(fail_if)
+    gates = _parse_gates(fail_if, GATED_METRICS)
     metric_options(
         dict(
             steady_from=steady_from,
@@ -189,7 +199,7 @@ def table(
 
     if fmt not in TABLE_FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(TABLE_FORMATS)}")
-    gates = _parse_gates(fail_if)
+    gates = _parse_gates(fail_if, GATED_METRICS[:5])  # Table I's rows
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error))
     sides = []
     for arg in (baseline, candidate):

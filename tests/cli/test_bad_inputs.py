@@ -286,3 +286,13 @@ def test_help_of_every_command(command):
     assert result.exit_code == 0, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit)
     assert "Usage:" in result.output
+
+
+@pytest.mark.parametrize(
+    "args", [["metrics", str(SAMPLE), "--fail-if", "nosuch>1"], ["table", str(SAMPLE), str(SAMPLE), "--fail-if", "x<1"]]
+)
+def test_a_gate_on_no_metric_is_refused_before_any_output(args):
+    # the whole summary was printed, then the gate refused
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2 and result.stdout == ""
+    assert "no metric" in result.stderr and "E_theta" in result.stderr
