@@ -45,8 +45,9 @@ def number(
     allowed = _describe(low, high, low_open, high_open, integer)
     if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise error(f"{name} {value!r}: must be {allowed}", path=path)
+    exact = _exact_int(value) if integer else None  # a seed beyond 2**53 is not a float
     try:
-        number_ = float(value)
+        number_ = float(value) if exact is None else exact
     except (ValueError, OverflowError):
         raise error(f"{name} {value!r}: must be {allowed}", path=path) from None
     if not math.isfinite(number_) or (integer and number_ != int(number_)):
@@ -58,6 +59,15 @@ def number(
     if high is None and abs(number_) > MAX_MAGNITUDE:
         raise error(f"{name} {value!r}: must be {allowed}, at most {MAX_MAGNITUDE:g} in magnitude", path=path)
     return int(number_) if integer else number_
+
+
+def _exact_int(value) -> int | None:
+    """``value`` as an exact int where it is one (an int, or text of digits), else None."""
+    if isinstance(value, int):
+        return value
+    if isinstance(value, str) and value.strip().lstrip("+-").isdigit() and len(value) < 100:
+        return int(value)
+    return None
 
 
 def option(value, name: str, **kwargs) -> float:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -153,3 +154,17 @@ def test_toml_and_json_loaders(text):
 def test_json_output_is_valid_json(value):
     text = jsonio.dumps(value)
     json.loads(text, parse_constant=lambda name: (_ for _ in ()).throw(AssertionError(name)))
+
+
+def test_integer_options_are_exact_to_their_bounds():
+    # the largest allowed seed was refused ("must be an integer in [0, 9223372036854775807]") and seeds
+    # beyond 2**53 were rounded, through a float
+    from ddr_replay.checks import option
+    from ddr_replay.errors import UsageError
+
+    top = 2**63 - 1
+    assert option(top, "--seed", low=0, high=top, integer=True) == top
+    assert option(str(top - 807), "--seed", low=0, high=top, integer=True) == top - 807
+    with pytest.raises(UsageError, match=r"must be an integer in \[0, 9223372036854775807\]"):
+        option(top + 1, "--seed", low=0, high=top, integer=True)
+    assert option("0.25", "--x") == 0.25
