@@ -104,6 +104,12 @@ class SimulationConfig:
             if topic not in delayable:
                 raise UsageError(f"`delays` {topic}: the simulator's sensor topics are {', '.join(delayable)}")
             option(seconds, f"`delays` {topic}", low=-MAX_DELAY_S, high=MAX_DELAY_S)
+        for f in self.vo_failures:  # the log's scenario records them: one that never happened must not be
+            if not f.start_s < self.duration_s:
+                raise UsageError(
+                    f"`vo_failures` {f.start_s:g}-{f.end_s:g}: starts at or after the end of the run "
+                    f"({self.duration_s:g} s)"
+                )
         if self.room is not None and not isinstance(self.room, str | RoomSpec):
             raise UsageError(f"`room` {self.room!r}: one of {', '.join(ROOMS)} or a room file")
 

@@ -160,6 +160,8 @@ CASES = [
     (["metrics", "{sample}", "--reference", "file:{tmp}/huge.tum"], 2, "huge.tum"),
     (["ape", "{tmp}/huge.tum", "{tmp}/ok.tum"], 2, "exceeds 1e+15 m"),
     (["simulate", "-o", "{tmp}/s2", "--duration", "3", "--vo-failure", "nan-2"], 2, "--vo-failure 'nan-2'"),
+    # a failure after the run's end was recorded in the scenario though it never happened
+    (["simulate", "-o", "{tmp}/s3", "--duration", "3", "--vo-failure", "30-40"], 2, "--vo-failure 30-40: starts at"),
     # inputs that are not regular files: a fifo blocked the read forever, a device or /proc a traceback
     (["info", "{tmp}/fifo"], 2, "not a regular file or a folder"),
     (["info", "/dev/null"], 2, "/dev/null: is not a regular file"),
