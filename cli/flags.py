@@ -14,6 +14,7 @@ _NAME = re.compile(r"`([a-z][a-z0-9_]*)`")
 # parameter they are, and how a message writes it.
 _ALIASES = {
     "overrides": ("set", "--set"),
+    "controller_overrides": ("set", "--set"),  # SimulationConfig's: simulate --set
     "out_dir": ("output", "-o"),
     "out": ("output", "-o"),
     "ekf_preset": ("preset", "--preset"),  # `ekf` calls its EKF preset --preset (run, tune: --ekf-preset)

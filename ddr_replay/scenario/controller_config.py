@@ -152,7 +152,8 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
             changes[key] = value
         else:
             valid = sorted(names | {"eta", "lambda"} | {f"reference.{n}" for n in ref_names})
-            raise ConfigError(f"{where}: unknown parameter {key!r}{did_you_mean(key, valid)}")
+            hint = did_you_mean(key, valid, listing="parameters")
+            raise ConfigError(f"{where}: unknown parameter {key!r}{hint}")
     for key in ref_changes:
         if key not in ref_names:
             raise ConfigError(f"{where}: unknown reference parameter {key!r}{did_you_mean(key, ref_names)}")

@@ -201,7 +201,11 @@ def controller_for(cfg: SimulationConfig) -> ControllerConfig:
         # The circle through the start pose (origin, facing +x), counter-clockwise: centre (0, r).
         ref = ReferenceConfig(kind="circle", cx=0.0, cy=r, r=r, omega=w, phase=-math.pi / 2, t0_ns=t0_ns)
     ctrl = dataclasses.replace(base, eta_v=eta, eta_omega=eta, reference=ref)
-    return with_overrides(ctrl, cfg.controller_overrides, where="simulation") if cfg.controller_overrides else ctrl
+    return (
+        with_overrides(ctrl, cfg.controller_overrides, where="`controller_overrides`")
+        if cfg.controller_overrides
+        else ctrl
+    )
 
 
 def scenario_of(cfg: SimulationConfig, ctrl: ControllerConfig, room: RoomSpec | None = None) -> dict:

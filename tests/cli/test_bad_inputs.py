@@ -162,6 +162,13 @@ CASES = [
     (["simulate", "-o", "{tmp}/s2", "--duration", "3", "--vo-failure", "nan-2"], 2, "--vo-failure 'nan-2'"),
     # a failure after the run's end was recorded in the scenario though it never happened
     (["simulate", "-o", "{tmp}/s3", "--duration", "3", "--vo-failure", "30-40"], 2, "--vo-failure 30-40: starts at"),
+    # an unknown parameter names the option and what it takes
+    (
+        ["simulate", "-o", "{tmp}/s4", "--duration", "3", "--set", "foo=1"],
+        2,
+        "--set: unknown parameter 'foo' (parameters:",
+    ),
+    (["control", "{log}", "--state", "wheel_odom", "--set", "nosuch=1"], 2, "--set: unknown parameter 'nosuch' (param"),
     # inputs that are not regular files: a fifo blocked the read forever, a device or /proc a traceback
     (["info", "{tmp}/fifo"], 2, "not a regular file or a folder"),
     (["info", "/dev/null"], 2, "/dev/null: is not a regular file"),
