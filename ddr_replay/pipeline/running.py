@@ -572,10 +572,13 @@ def _with_found_topics(cfg, ekf_run):
 
 def _worker(args):
     path, out, cfg, options, roles = args
+    existed = out.exists()
     try:
         with written_files(out, markers=("report.md",)):  # a failed log leaves nothing that looks done
             return run_one(path, out, cfg, options=options, roles=roles, side_processes=False)  # the cores run logs
     except DdrReplayError as err:
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # nor an empty folder of its name
         return {"error": str(err), "log": {"path": str(path)}, "out_dir": str(out)}
 
 

@@ -168,6 +168,20 @@ def test_several_logs_one_after_the_other_in_this_process(tmp_path):
     assert [[r[f] for f in fields] for r in rows[0]] == [[r[f] for f in fields] for r in rows[1]]
 
 
+def test_a_damaged_log_among_several_leaves_no_folder_of_its_name(tmp_path):
+    from pathlib import Path
+
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(Path("sample_logs/create3_fbl_soft.mcap").read_bytes()[:5000])  # cut in its first chunk
+    root = tmp_path / "runs"
+    result = run("run", RUGGED_FBL, broken, "-o", root, "--workers", "1", "--no-recording", "--no-figures", "-q")
+    assert result.exit_code == 2 and "broken.mcap" in result.stderr
+    assert (root / "create3_fbl_rugged" / "report.md").is_file()  # the other log finished
+    assert not (root / "broken").exists()  # it was left as an empty folder
+    [failed] = [r for r in json.loads((root / "summary.json").read_text())["runs"] if r["error"]]
+    assert "damaged or truncated" in failed["error"]
+
+
 def test_plain_recording_does_what_it_allows(shared_data, tmp_path):
     """A real Neato recording (/odom, /cmd_vel, /scan, /tf), no scenario: EKF, recording, and a report
     that names what it skipped and the options that would enable it; exit 0."""
