@@ -136,9 +136,10 @@ def with_overrides(cfg: ControllerConfig, values: dict, *, where: str = "control
     for key, value in values.items():
         key = str(key)
         if key == "eta":
-            changes["eta_v"] = changes["eta_omega"] = number(value, f"{where}: eta")
+            # checked as the name given (the check of both components below would name eta_v)
+            changes["eta_v"] = changes["eta_omega"] = number(value, f"{where}: eta", low=0)
         elif key == "lambda":
-            changes["lambda_v"] = changes["lambda_omega"] = number(value, f"{where}: lambda")
+            changes["lambda_v"] = changes["lambda_omega"] = number(value, f"{where}: lambda", low=0)
         elif key == "reference" and isinstance(value, dict):
             for k, v in value.items():
                 ref_changes[str(k)] = v

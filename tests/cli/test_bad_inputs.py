@@ -169,6 +169,11 @@ CASES = [
         "--set: unknown parameter 'foo' (parameters:",
     ),
     (["control", "{log}", "--state", "wheel_odom", "--set", "nosuch=1"], 2, "--set: unknown parameter 'nosuch' (param"),
+    (
+        ["control", "{log}", "--state", "wheel_odom", "--set", "eta=-1"],
+        2,
+        "--set: eta -1.0: must be a finite number >= 0",
+    ),
     # inputs that are not regular files: a fifo blocked the read forever, a device or /proc a traceback
     (["info", "{tmp}/fifo"], 2, "not a regular file or a folder"),
     (["info", "/dev/null"], 2, "/dev/null: is not a regular file"),
