@@ -143,12 +143,16 @@ class Log:
                 firsts = [(s.first_ns, s.first_raw) for s in sts if s.first_ns is not None]
                 first_ns, first_raw = min(firsts, key=lambda x: x[0]) if firsts else (None, None)
                 lasts = [s.last_ns for s in sts if s.last_ns is not None]
+                undone = None
                 if first_raw is not None and self._compressed_messages:
                     try:
                         first_raw = decompress_message(first_raw)
                     except DecompressionError:  # damage: the read says so (or skips it with salvage)
                         first_raw = None
+                        undone = "its first message does not decompress (metadata.yaml: zstd per message)"
                 decodable, problem, source = self._check_decodable(topic, first_raw)
+                if undone:  # no message was decoded: "decodes" would claim what nobody checked
+                    decodable, problem = False, "; ".join(p for p in (problem, undone) if p)
                 if decodable and first_raw is not None:
                     stamp_note = self._stamp_note(topic, first_raw, first_ns)
                     problem = "; ".join(p for p in (problem, stamp_note) if p) or None

@@ -182,6 +182,22 @@ def test_metadata_naming_a_file_twice_or_not_a_list(tmp_path):
         assert f"metadata.yaml {key} is not a list (int)" in proc.stdout
 
 
+def test_metadata_saying_compressed_messages_that_are_not(tmp_path):
+    # info said "decodes yes" though no message decompressed, and export then failed
+    import yaml
+
+    from ddr_replay import pipeline
+
+    folder = write_create3_log(tmp_path / "c", "sqlite3", n=10)
+    meta_path = folder / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    meta["rosbag2_bagfile_information"].update(compression_mode="message", compression_format="zstd")
+    meta_path.write_text(yaml.safe_dump(meta))
+    odom = {t["name"]: t for t in pipeline.info(folder)["topics"]}["/odom"]
+    assert odom["decodable"] is False and "first message does not decompress" in odom["problem"]
+    one_line_error(cli("export", folder, "--topic", "/odom", "-o", tmp_path / "o.csv"), "/odom", "decompress")
+
+
 def test_a_message_that_does_not_decompress_is_damage_named_by_topic(tmp_path):
     """A per-message compressed bag (the sample log's zstd) whose /odom message 8 is not a zstd frame."""
     import shutil
