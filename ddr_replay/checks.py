@@ -5,6 +5,7 @@ and what is allowed."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 from ddr_replay.errors import ConfigError, UsageError
@@ -65,7 +66,7 @@ def _exact_int(value) -> int | None:
     """``value`` as an exact int where it is one (an int, or text of digits), else None."""
     if isinstance(value, int):
         return value
-    if isinstance(value, str) and value.strip().lstrip("+-").isdigit() and len(value) < 100:
+    if isinstance(value, str) and len(value) < 100 and re.fullmatch(r"\s*[+-]?[0-9]+\s*", value):
         return int(value)
     return None
 

@@ -168,3 +168,6 @@ def test_integer_options_are_exact_to_their_bounds():
     with pytest.raises(UsageError, match=r"must be an integer in \[0, 9223372036854775807\]"):
         option(top + 1, "--seed", low=0, high=top, integer=True)
     assert option("0.25", "--x") == 0.25
+    for text in ("--5", "+-3", "\u00b2"):  # not integers: refused in words, never a ValueError
+        with pytest.raises(UsageError, match="must be an integer"):
+            option(text, "--seed", low=0, high=top, integer=True)

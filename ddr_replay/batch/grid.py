@@ -104,7 +104,8 @@ def _one_kind_per_parameter(points: list[dict], path: Path) -> None:
     for point in points:
         for name, value in point.items():
             if value is not None:
-                kinds.setdefault(name, {}).setdefault(_kind(value), value)
+                kind = "text" if name == "fault" and isinstance(value, list) else _kind(value)  # one spec or several
+                kinds.setdefault(name, {}).setdefault(kind, value)
     for name, seen in kinds.items():
         if len(seen) > 1:
             shown = ", ".join(f"{v!r} is {k}" for k, v in seen.items())

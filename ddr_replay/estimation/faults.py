@@ -144,6 +144,14 @@ def _topic_of(fault: Fault, sensors: dict[str, str], roles: RoleMap, labels: dic
     raise UsageError(f"`faults` {fault.text!r}: no fused sensor {name!r} (use one of: {known})")
 
 
+def check_sensors(
+    faults: Sequence[Fault], sensors: dict[str, str], roles: RoleMap, labels: dict[str, str] | None = None
+) -> None:
+    """A UsageError for the first fault whose sensor ``apply`` would not find (the same resolution)."""
+    for fault in faults:
+        _topic_of(fault, sensors, roles, labels or {})
+
+
 def _in_windows(t_s: np.ndarray, windows: tuple[tuple[float, float], ...]) -> np.ndarray:
     if not windows:
         return np.ones(t_s.shape, bool)

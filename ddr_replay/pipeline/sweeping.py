@@ -134,21 +134,33 @@ def plan(
     ]
 
 
-def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None) -> None:
+def check_grid(
+    grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadOptions | None = None, roles: dict | None = None
+) -> None:
     """Parameter names that cannot work are errors now, naming the grid file, not one per task later."""
     from ddr_replay.checks import metric_options
     from ddr_replay.estimation.faults import ALIASES as FAULT_ALIASES
-    from ddr_replay.estimation.faults import parse_fault
+    from ddr_replay.estimation.faults import check_sensors, parse_fault
+    from ddr_replay.pipeline.common import log_roles
+    from ddr_replay.pipeline.estimating import resolved_config
     from ddr_replay.pipeline.running import ekf_config_of
     from ddr_replay.records import ROLES
     from ddr_replay.scenario.controller_config import controller_preset, with_overrides
     from ddr_replay.scenario.native import with_ekf_changes
 
     scenario = None
+    sensors: tuple | None = None  # what a fault may name on the first log: (sensor -> topic, roles, labels)
     for path in logs:  # the first log that opens; a damaged one is its tasks' error, not the sweep's
         try:
             with open_log(path, options) as log:
                 scenario = log.scenario
+                role_map = log_roles(log, roles=roles)
+                _cfg, found, _notes = resolved_config(ekf_config_of(base, scenario), log, role_map)
+                sensors = (
+                    {x.name: t for _i, x, t in found},
+                    role_map,
+                    {x.label: x.name for _i, x, _t in found if x.label},
+                )
             break
         except DdrReplayError:
             continue
@@ -176,11 +188,11 @@ def check_grid(grid: Grid, logs: Sequence[Path], base: RunConfig, options: ReadO
                 metric_options({**base.metrics, **parts["metrics"]}, where="grid: metrics")
             for spec in parts["fault"].get("fault", []):
                 fault = parse_fault(spec)
-                known = {x.name for x in ekf_cfg.sensors} | set(FAULT_ALIASES) | set(ROLES)
-                if not fault.sensor.startswith("/") and fault.sensor not in known:  # a topic: the task's to find
-                    raise UsageError(
-                        f"faults {spec!r}: no fused sensor {fault.sensor!r} (use one of: {', '.join(sorted(known))})"
-                    )
+                # resolved as the tasks resolve it; a role or alias may still name a topic only a task
+                # derives (lidar odometry from scans), and a topic the task finds: those are theirs
+                named = fault.sensor not in set(FAULT_ALIASES) | set(ROLES) and not fault.sensor.startswith("/")
+                if sensors is not None and named:
+                    check_sensors([fault], *sensors)
         except (ConfigError, UsageError) as err:
             raise ConfigError(err.message, path=grid.source) from None
 
@@ -210,7 +222,7 @@ def sweep(
     paths, notes = expand_logs([Path(p) for p in logs])
     out = Path(out_dir)
     store_path = out / "tasks.jsonl"
-    check_grid(grid, paths, base, options)
+    check_grid(grid, paths, base, options, roles)
     # tasks.jsonl stays on failure (it is what a rerun resumes); results and summary go
     with output_dir(out, inputs=[*logs, *paths], force=True, command="sweep", markers=("summary.md",)):
         if not force and not store_path.exists() and any(not is_ours(e.name) for e in out.iterdir()):

@@ -216,3 +216,11 @@ def test_output_folder_of_something_else_needs_force(tmp_path):
     with pytest.raises(Exception, match="holds something else than a sweep"):
         pipeline.sweep([RUGGED_FBL], grid, out, workers=1)
     shutil.rmtree(out)
+
+
+def test_a_grid_parameter_takes_values_of_one_kind_a_fault_one_spec_or_several():
+    # one spec or a list of them is one kind for fault (the results table writes lists as JSON text)
+    doc = {"points": [{"fault": "vo:drop:20-35"}, {"fault": ["vo:drop:20-35", "imu:noise:0.02"]}]}
+    assert len(grid_of(doc, Path("g.yaml")).points) == 2
+    with pytest.raises(ConfigError, match=r"values of different kinds \('10' is text, 10 is a number\)"):
+        grid_of({"grid": {"ekf.sensor.vo.covariance_scale": ["10", 10]}}, Path("g.yaml"))

@@ -109,3 +109,15 @@ def test_a_task_that_ran_without_the_rank_metric_is_not_counted_failed(tmp_path)
     assert (entry["failed"], entry["unmeasured"], entry["logs"], entry["mean"]) == (0, 1, 0, None)
     summary = (tmp_path / "sw" / "summary.md").read_text()
     assert "## Tasks without E_theta" in summary and "steady-state window" in summary
+
+
+def test_a_grid_fault_names_sensors_as_ekf_fault_does(tmp_path):
+    # resolved as the tasks resolve them: the paper preset's auto1 is odom1 on this log (its kind);
+    # the check before the sweep had refused odom1 and let auto1 through to fail in every task
+    grid = tmp_path / "g.yaml"
+    grid.write_text("points:\n  - {fault: 'odom1:drop:20-35'}\n")
+    ok = run("-q", "sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", tmp_path / "a", "--workers", 1)
+    assert ok.exit_code == 0, ok.stderr
+    grid.write_text("points:\n  - {fault: 'auto1:drop:20-35'}\n")
+    bad = run("sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", tmp_path / "b", "--workers", 1)
+    assert bad.exit_code == 2 and "no fused sensor 'auto1'" in bad.stderr and not (tmp_path / "b").exists()

@@ -152,7 +152,7 @@ def test_rows_of_another_sqlite_type_are_damage(tmp_path, column, value):
     )
     con.commit()
     con.close()
-    words = ("2 messages whose timestamp is not an integer or whose data is not a blob", "--salvage")
+    words = ("messages whose timestamp is not an integer or whose data is not a blob", "--salvage")
     for command in (("info", folder), ("ekf", folder, "--preset", "paper"), ("export", folder, "--topic", "/odom")):
         one_line_error(cli(*command, *(["-o", tmp_path / "o.csv"] if command[0] == "export" else [])), *words)
     with open_log(folder, ReadOptions(salvage=True)) as log:

@@ -43,12 +43,15 @@ def _damaged(path: Path, err: Exception | str) -> LogDamagedError:
     )
 
 
-# rows whose columns hold another SQLite type than rosbag2 writes (sqlite's columns are not typed)
-_MALFORMED = "(typeof(timestamp) != 'integer' OR typeof(data) != 'blob')"
+# rows whose timestamp holds another SQLite type than rosbag2 writes (sqlite's columns are not typed):
+# counted by SQL through rosbag2's covering index on timestamp; the data's type is checked per row
+# as the rows are read (typeof(data) would read every row of the table)
+_MALFORMED = "(typeof(timestamp) != 'integer')"
 
 
-def _malformed(path: Path, n: int) -> LogDamagedError:
-    return _damaged(path, f"{n} messages whose timestamp is not an integer or whose data is not a blob")
+def _malformed(path: Path, n: int | None = None) -> LogDamagedError:
+    many = f"{n} messages" if n else "messages"
+    return _damaged(path, f"{many} whose timestamp is not an integer or whose data is not a blob")
 
 
 def _check_length(path: Path) -> None:
@@ -103,7 +106,9 @@ class Sqlite3Storage:
                 (raw,) = self._db.execute(
                     "SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp, id LIMIT 1", (key,)
                 ).fetchone()
-                stats[key] = ChannelStats(count=count, first_ns=first, last_ns=last, first_raw=bytes(raw))
+                if type(raw) is not bytes:  # (the others' data are checked as they are read)
+                    raise _malformed(self.path)
+                stats[key] = ChannelStats(count=count, first_ns=first, last_ns=last, first_raw=raw)
         except sqlite3.DatabaseError as err:
             raise _damaged(self.path, err) from None
         return stats
@@ -158,7 +163,7 @@ class Sqlite3Storage:
         if not rows:
             return RawMessages.empty()
         k, t, data = zip(*rows, strict=True)
-        bad = sum(type(v) is not int for v in t) + sum(type(d) is not bytes for d in data)
+        bad = sum(type(v) is not int or type(d) is not bytes for v, d in zip(t, data, strict=True))
         if bad:
             raise _malformed(self.path, bad)
         return sort_by_time(list(k), list(t), list(data))
