@@ -36,10 +36,6 @@ FailIf = Annotated[
 ]
 
 
-# what --fail-if can bound: metrics' steady-state errors (Table I's rows and the path-frame ones)
-GATED_METRICS = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading")
-
-
 def _parse_gates(fail_if: list[str] | None, known: tuple[str, ...]) -> list:
     """The --fail-if bounds, checked before any work (a bad one, or one on a metric the command never
     gives, is a one-line error, exit 2)."""
@@ -120,6 +116,7 @@ def metrics(
     from cli import render
     from ddr_replay import pipeline
     from ddr_replay.checks import metric_options
+    from ddr_replay.metrics.gates import GATED_METRICS
     from ddr_replay.pipeline import parse_role_overrides
 
     gates = _parse_gates(fail_if, GATED_METRICS)
@@ -199,7 +196,9 @@ def table(
 
     if fmt not in TABLE_FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(TABLE_FORMATS)}")
-    gates = _parse_gates(fail_if, GATED_METRICS[:5])  # Table I's rows
+    from ddr_replay.metrics.gates import TABLE_METRICS
+
+    gates = _parse_gates(fail_if, TABLE_METRICS)
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error))
     sides = []
     for arg in (baseline, candidate):

@@ -9,6 +9,11 @@ from dataclasses import dataclass
 
 from ddr_replay.errors import UsageError
 
+# what a gate can bound: metrics' steady-state errors (Table I's rows, then the path-frame ones);
+# table gives the first five
+GATED_METRICS = ("E_x", "E_y", "E_theta", "E_v", "E_omega", "along_track", "cross_track", "heading")
+TABLE_METRICS = GATED_METRICS[:5]
+
 _OPS = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le, "==": operator.eq}
 _GATE = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*(>=|<=|==|>|<)\s*([-+0-9.eE]+)\s*$")
 

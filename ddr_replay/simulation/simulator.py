@@ -182,6 +182,10 @@ def config_of_scenario(scenario: dict, **changes) -> SimulationConfig:
     failures = tuple(
         VoFailure(**{**f, "jump": tuple(f.get("jump", VoFailure.jump))}) for f in scenario.get("vo_failures", [])
     )
+    duration = values.get("duration_s")
+    if isinstance(duration, int | float) and not isinstance(duration, bool):
+        # a shorter run again (a swept duration) ends before the log's later failures: they do not happen
+        failures = tuple(f for f in failures if f.start_s < duration)
     try:
         return SimulationConfig(**values, vo_failures=failures, controller_overrides=overrides)
     except TypeError as err:

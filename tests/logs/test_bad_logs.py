@@ -384,8 +384,13 @@ def test_a_record_length_beyond_memory_is_damage(tmp_path):
     bad = tmp_path / "bad.bag"
     bad.write_bytes(bytes(data))
 
-    def limit() -> None:
-        resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, 3_000_000_000))
+    hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+    cap = 3_000_000_000 if hard == resource.RLIM_INFINITY else min(3_000_000_000, hard)
+    if cap < 1_000_000_000:
+        pytest.skip(f"the address space here is limited to {hard} bytes: no room to test a 4 GiB request")
+
+    def limit() -> None:  # below the 4 GiB the header asks for, within what this machine allows
+        resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
 
     proc = subprocess.run(
         [sys.executable, "-m", "cli.main", "info", str(bad)],

@@ -158,3 +158,17 @@ def test_vo_failure_episode_is_survived_in_differential_mode(tmp_path):
     ex = trace.state[:, 0] - np.interp(trace.t_ns, gt.t_ns, gt.position[:, 0])
     ey = trace.state[:, 1] - np.interp(trace.t_ns, gt.t_ns, gt.position[:, 1])
     assert np.max(np.hypot(ex, ey)) < 0.1
+
+
+def test_a_shorter_run_again_drops_the_failures_after_its_end():
+    # a swept duration on the VO-failure sample log was refused as a whole ("starts after the end")
+    from ddr_replay.logs import open_log
+    from ddr_replay.simulation.simulator import config_of_scenario
+
+    with open_log("sample_logs/create3_intelligent_vo_failure") as log:
+        scenario = log.scenario
+    assert [(f.start_s, f.end_s) for f in config_of_scenario(scenario).vo_failures] == [(30.0, 40.0)]
+    short = config_of_scenario(scenario, duration_s=20.0)
+    short.check()
+    assert short.vo_failures == ()
+    assert len(config_of_scenario(scenario, duration_s=35.0).vo_failures) == 1  # begun before the end: kept
