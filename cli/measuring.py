@@ -116,8 +116,7 @@ def metrics(
     from cli import render
     from ddr_replay import pipeline
     from ddr_replay.checks import metric_options
-    from ddr_replay.metrics.gates import GATED_METRICS
-    from ddr_replay.pipeline import parse_role_overrides
+    from ddr_replay.pipeline import GATED_METRICS, parse_role_overrides
 
     gates = _parse_gates(fail_if, GATED_METRICS)
     metric_options(
@@ -196,7 +195,7 @@ def table(
 
     if fmt not in TABLE_FORMATS:
         raise UsageError(f"--format {fmt!r}: choose one of {', '.join(TABLE_FORMATS)}")
-    from ddr_replay.metrics.gates import TABLE_METRICS
+    from ddr_replay.pipeline import TABLE_METRICS
 
     gates = _parse_gates(fail_if, TABLE_METRICS)
     metric_options(dict(steady_from=steady_from, steady_to=steady_to, laps=laps, velocity_error=velocity_error))

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from ddr_replay.logs.roles import parse_role_overrides
     from ddr_replay.logs.typesys import check_distro
     from ddr_replay.metrics.evaluation import Settings as EvaluationSettings
-    from ddr_replay.metrics.gates import parse_gate
+    from ddr_replay.metrics.gates import GATED_METRICS, TABLE_METRICS, parse_gate
     from ddr_replay.metrics.table import FORMATS as TABLE_FORMATS
     from ddr_replay.metrics.table import render as render_table
     from ddr_replay.pipeline.common import log_roles, parse_sets, parse_static_tf
@@ -91,6 +91,8 @@ _HOME = {
     "TUNE_OBJECTIVES": "ddr_replay.estimation.tuning:OBJECTIVES",
     "EvaluationSettings": "ddr_replay.metrics.evaluation:Settings",
     "parse_gate": "ddr_replay.metrics.gates:parse_gate",
+    "GATED_METRICS": "ddr_replay.metrics.gates:GATED_METRICS",
+    "TABLE_METRICS": "ddr_replay.metrics.gates:TABLE_METRICS",
     "TABLE_FORMATS": "ddr_replay.metrics.table:FORMATS",
     "render_table": "ddr_replay.metrics.table:render",
     "SCHEDULER_ENV": "ddr_replay.batch.executors:SCHEDULER_ENV",
@@ -111,10 +113,12 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "EXPORT_FORMATS",
+    "GATED_METRICS",
     "MAX_SIMULATION_S",
     "SCHEDULER_ENV",
     "STATE_SOURCES",
     "TABLE_FORMATS",
+    "TABLE_METRICS",
     "TUNE_OBJECTIVES",
     "ControlResult",
     "EvaluationSettings",
