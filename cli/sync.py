@@ -55,10 +55,15 @@ def sync(
     from ddr_replay.pipeline import parse_role_overrides
     from ddr_replay.pipeline import sync as run_sync
 
+    named = [t.strip() for value in topics or () for t in value.split(",") if t.strip()]  # /imu,/odom: two
+    if topics and not named:  # an empty value is a mistake, never "every topic"
+        from ddr_replay.errors import UsageError
+
+        raise UsageError(f"--topics {','.join(topics)!r}: names no topic")
     result = run_sync(
         log,
         reference=reference,
-        topics=[t for value in topics or () for t in value.split(",") if t],  # /imu,/odom as two --topics
+        topics=named,
         max_offset=max_offset,
         roles=parse_role_overrides(role or []),
         options=_read_options(distro, msg_path, salvage, time_offset),

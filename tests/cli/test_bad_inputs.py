@@ -151,6 +151,7 @@ CASES = [
     (["run", "{log}", "--ekf-preset", "bogus", "-o", "{tmp}/ep"], 2, "--ekf-preset 'bogus': unknown EKF preset"),
     (["info", "{log}", "--role", "bogus=/odom"], 2, "--role 'bogus': unknown role"),
     (["metrics", "{sample}", "--truth", ""], 2, "--truth ''"),
+    (["sync", "{sample}", "--topics", ","], 2, "--topics ',': names no topic"),
     (["ape", "{tmp}/ok.tum", "{tmp}/ok.tum", "--project-to-plane", " "], 2, "--project-to-plane ' '"),
     # finite but absurd magnitudes overflowed into NaN results with exit 0
     (["control", "{log}", "--state", "wheel_odom", "--set", "m=1e308"], 2, "m 1e+308: must be a finite number"),
