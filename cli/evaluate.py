@@ -143,8 +143,9 @@ def _print_table(s: dict) -> None:
         "sim3": "Sim(3) Umeyama alignment",
         "scale": "scale corrected",
         "origin": "origin alignment",
+        "scale+origin": "scale corrected, then origin alignment",
     }[align["method"]]
-    if align["method"] in ("sim3", "scale"):
+    if align["method"] in ("sim3", "scale", "scale+origin"):
         how += f", scale {align['scale']:.6g}"
     print(title)
     print(f"  reference  {s['ref']['name']} ({s['ref']['poses']} poses)")

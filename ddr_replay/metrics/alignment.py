@@ -16,7 +16,7 @@ import numpy as np
 from ddr_replay.errors import UsageError
 from ddr_replay.metrics.trajectory import PoseTrajectory, homogeneous, se3_inverse
 
-AlignmentMethod = Literal["none", "se3", "sim3", "scale", "origin"]
+AlignmentMethod = Literal["none", "se3", "sim3", "scale", "origin", "scale+origin"]
 ALIGNMENTS: tuple[AlignmentMethod, ...] = get_args(AlignmentMethod)
 
 
@@ -74,15 +74,21 @@ def align(
     ``-a`` an SE(3) Umeyama fit, ``-a -s`` Sim(3), ``-s`` alone the scale only."""
     if n_to_align == 0 or n_to_align < -1:
         raise UsageError(f"`n_to_align` {n_to_align}: give a number of poses >= 1 (or -1 for all)")
-    if origin and (se3 or correct_scale):
-        raise UsageError("`align_origin` cannot be combined with `align` or `correct_scale`")
+    if origin and se3:
+        raise UsageError("`align_origin` cannot be combined with `align`")
     if len(ref) != len(est):
         raise ValueError("align needs associated trajectories")
     if origin:
         if len(est) == 0:
             raise UsageError("`align_origin`: no associated poses")
+        c, k = 1.0, 1
+        if correct_scale:  # as evo: the scale first (alone), then the first poses made to coincide
+            k = len(est) if n_to_align == -1 else min(n_to_align, len(est))
+            _R, _t, c = umeyama(est.position[:k], ref.position[:k], with_scale=True)
+            est = est.transformed(np.eye(3), np.zeros(3), c)
         T = homogeneous(ref.select(slice(0, 1)))[0] @ se3_inverse(homogeneous(est.select(slice(0, 1)))[0])
-        return est.transformed(T[:3, :3], T[:3, 3]), Alignment("origin", T[:3, :3], T[:3, 3], 1.0, 1)
+        kind: AlignmentMethod = "scale+origin" if correct_scale else "origin"
+        return est.transformed(T[:3, :3], T[:3, 3]), Alignment(kind, T[:3, :3], T[:3, 3], c, k)
     if not (se3 or correct_scale):
         return est, Alignment("none", np.eye(3), np.zeros(3), 1.0, 0)
     k = len(est) if n_to_align == -1 else min(n_to_align, len(est))

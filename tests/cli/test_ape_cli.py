@@ -225,3 +225,33 @@ def test_non_finite_poses_are_left_out_and_said(tmp_path):
     assert "2 poses of" in result.stderr and "left out" in result.stderr
     bad = run("ape", tmp_path / "a.tum", tmp_path / "b.tum", "--n-to-align", "0")
     assert bad.exit_code == 2 and "--n-to-align 0" in bad.output
+
+
+def test_scale_correction_then_origin_alignment_as_evo(tmp_path):
+    """-s with --align-origin (refused before; evo takes it): the scale alone first, then the first
+    poses made to coincide. An estimate that is the ground truth moved rigidly and halved about the
+    world origin comes back exactly; origin alignment alone leaves the scale error."""
+    t = np.arange(0.0, 20.0, 0.1)
+    gt = np.column_stack([np.cos(0.3 * t), np.sin(0.3 * t), 0.05 * t])
+    yaw = 0.3 * t + np.pi / 2
+    a, shift = 0.4, np.array([1.0, -2.0, 0.5])
+    rot = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    est = 0.5 * (gt @ rot.T + shift)
+
+    def write(path, p, heading):
+        q = geometry.from_rpy(np.zeros_like(heading), np.zeros_like(heading), heading)
+        path.write_text(
+            "".join(
+                f"{ti:.3f} {x:.9f} {y:.9f} {z:.9f} {qq[0]:.9f} {qq[1]:.9f} {qq[2]:.9f} {qq[3]:.9f}\n"
+                for ti, (x, y, z), qq in zip(t, p, q, strict=True)
+            )
+        )
+
+    write(tmp_path / "gt.tum", gt, yaw)
+    write(tmp_path / "est.tum", est, yaw + a)
+    both = ape_json(tmp_path / "gt.tum", tmp_path / "est.tum", "-s", "--align-origin")
+    assert both["rmse"] < 1e-6 and both["alignment"]["method"] == "scale+origin"
+    assert both["alignment"]["scale"] == pytest.approx(2.0, rel=1e-6)
+    assert ape_json(tmp_path / "gt.tum", tmp_path / "est.tum", "--align-origin")["rmse"] > 0.1
+    refused = run("ape", tmp_path / "gt.tum", tmp_path / "est.tum", "-a", "--align-origin")
+    assert refused.exit_code == 2 and "cannot be combined with --align" in refused.stderr
