@@ -34,7 +34,12 @@ AlignOrigin = Annotated[
 NToAlign = Annotated[int, typer.Option("--n-to-align", help="Align with the first N associated poses only (-1: all).")]
 Relation = Annotated[
     str,
-    typer.Option("-r", "--pose-relation", help="trans_part, rot_part, full, angle_deg, angle_rad or point_distance."),
+    typer.Option(
+        "-r",
+        "--pose-relation",
+        help="trans_part, rot_part, full, angle_deg, angle_rad or point_distance (rpe also: "
+        "point_distance_error_ratio, in %).",
+    ),
 ]
 TMaxDiff = Annotated[float, typer.Option("--t-max-diff", help="Largest stamp difference of an associated pair (s).")]
 TOffset = Annotated[float, typer.Option("--t-offset", help="Added to the estimate's stamps for the association (s).")]
@@ -126,6 +131,7 @@ _RELATION_TEXT = {
     "angle_deg": "rotation angle in degrees",
     "angle_rad": "rotation angle in radians",
     "point_distance": "point distance",
+    "point_distance_error_ratio": "point distance error ratio",
 }
 
 

@@ -6,9 +6,10 @@ The definitions are evo's, so that its users read the same numbers:
   ``point_distance`` are ``|p_i - q_i|``, ``rot_part`` is ``|R(E_i) - I|_F``, ``full`` is
   ``|E_i - I|_F``, ``angle_deg`` / ``angle_rad`` the rotation angle of ``E_i``.
 - RPE: per pose pair (i, j), ``E_ij = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)`` with the same relations;
-  ``point_distance`` is ``| |q_j - q_i| - |p_j - p_i| |``. Pairs are chosen on the estimate's poses
-  (or the reference's) by a ``delta`` in frames, metres of path, or degrees / radians of accumulated
-  rotation, consecutive or all pairs (within ``delta * delta_tol``).
+  ``point_distance`` is ``| |q_j - q_i| - |p_j - p_i| |``, ``point_distance_error_ratio`` (RPE only)
+  that in percent of ``|q_j - q_i|`` (pairs whose reference did not move are left out). Pairs are
+  chosen on the estimate's poses (or the reference's) by a ``delta`` in frames, metres of path, or
+  degrees / radians of accumulated rotation, consecutive or all pairs (within ``delta * delta_tol``).
 - Statistics: rmse, mean, median, std (population), min, max, sse over the errors.
 """
 
@@ -22,8 +23,17 @@ from ddr_replay.errors import UsageError
 from ddr_replay.metrics.trajectory import PoseTrajectory, homogeneous, rotation_angles, se3_inverse
 
 RELATIONS = ("trans_part", "rot_part", "full", "angle_deg", "angle_rad", "point_distance")
+RPE_RELATIONS = (*RELATIONS, "point_distance_error_ratio")  # evo's: the point distance error in % of |q_j - q_i|
 DELTA_UNITS = ("f", "m", "d", "r")
-UNITS = {"trans_part": "m", "point_distance": "m", "angle_deg": "deg", "angle_rad": "rad", "rot_part": "", "full": ""}
+UNITS = {
+    "trans_part": "m",
+    "point_distance": "m",
+    "point_distance_error_ratio": "%",
+    "angle_deg": "deg",
+    "angle_rad": "rad",
+    "rot_part": "",
+    "full": "",
+}
 
 
 @dataclass(frozen=True)
@@ -77,9 +87,9 @@ class PoseErrors:
         return UNITS[self.relation]
 
 
-def _check_relation(relation: str) -> None:
-    if relation not in RELATIONS:
-        raise UsageError(f"`pose_relation` {relation!r}: choose one of {', '.join(RELATIONS)}")
+def _check_relation(relation: str, allowed: tuple[str, ...] = RELATIONS) -> None:
+    if relation not in allowed:
+        raise UsageError(f"`pose_relation` {relation!r}: choose one of {', '.join(allowed)}")
 
 
 def _relation_errors(E: np.ndarray, relation: str) -> np.ndarray:
@@ -196,15 +206,19 @@ def rpe(
     pairs_from_reference: bool = False,
 ) -> PoseErrors:
     """RPE of associated (and aligned) trajectories of equal length."""
-    _check_relation(relation)
+    _check_relation(relation, RPE_RELATIONS)
     if len(ref) != len(est):
         raise ValueError("rpe needs associated trajectories")
     pairs = rpe_pairs(ref if pairs_from_reference else est, delta, delta_unit, all_pairs=all_pairs, delta_tol=delta_tol)
     i, j = pairs[:, 0], pairs[:, 1]
-    if relation == "point_distance":
+    if relation in ("point_distance", "point_distance_error_ratio"):
         dq = np.linalg.norm(ref.position[j] - ref.position[i], axis=1)
         dp = np.linalg.norm(est.position[j] - est.position[i], axis=1)
         err = np.abs(dq - dp)
+        if relation == "point_distance_error_ratio":  # as evo: pairs whose reference did not move left out
+            moved = dq != 0
+            pairs, err = pairs[moved], 100.0 * err[moved] / dq[moved]
+            i, j = pairs[:, 0], pairs[:, 1]
     else:
         Q, P = homogeneous(ref), homogeneous(est)
         Q_rel = np.einsum("nij,njk->nik", se3_inverse(Q[i]), Q[j])

@@ -152,7 +152,14 @@ EVO_APE = shutil.which("evo_ape")
 @pytest.mark.skipif(EVO_APE is None, reason="evo is not installed here (it is GPL-3.0: never a dependency)")
 @pytest.mark.parametrize(
     "flags",
-    [[], ["-a"], ["-a", "-s"], ["--align_origin", "-r", "angle_deg"], ["-a", "--project_to_plane", "xy", "-r", "full"]],
+    [
+        [],
+        ["-a"],
+        ["-a", "-s"],
+        ["--align_origin", "-r", "angle_deg"],
+        ["-a", "--project_to_plane", "xy", "-r", "full"],
+        ["-s", "--align_origin"],  # evo's order: the scale alone, then the origin
+    ],
 )
 def test_same_numbers_as_evo_ape(tf_log, tmp_path, flags):
     zipped = tmp_path / "evo.zip"
@@ -255,3 +262,25 @@ def test_scale_correction_then_origin_alignment_as_evo(tmp_path):
     assert ape_json(tmp_path / "gt.tum", tmp_path / "est.tum", "--align-origin")["rmse"] > 0.1
     refused = run("ape", tmp_path / "gt.tum", tmp_path / "est.tum", "-a", "--align-origin")
     assert refused.exit_code == 2 and "cannot be combined with --align" in refused.stderr
+
+
+def test_rpe_point_distance_error_ratio_as_evo(tmp_path):
+    """evo's seventh RPE relation (refused before): |dist_est - dist_ref| in % of dist_ref per pair;
+    a pair whose reference did not move is left out. An estimate 10 % larger about the origin is
+    10 % on every pair."""
+    t = np.arange(0.0, 10.0, 0.1)
+    x = np.where(t < 5.0, t, 5.0)  # still for the last 5 s: those pairs' reference does not move
+    q = "0 0 0 1"
+    (tmp_path / "gt.tum").write_text(
+        "".join(f"{ti:.2f} {a:.9f} {0.2 * a:.9f} 0 {q}\n" for ti, a in zip(t, x, strict=True))
+    )
+    (tmp_path / "est.tum").write_text(
+        "".join(f"{ti:.2f} {1.1 * a:.9f} {0.22 * a:.9f} 0 {q}\n" for ti, a in zip(t, x, strict=True))
+    )
+    result = run("rpe", tmp_path / "gt.tum", tmp_path / "est.tum", "-r", "point_distance_error_ratio", "--json")
+    assert result.exit_code == 0, result.output
+    s = json.loads(result.stdout)
+    assert s["min"] == pytest.approx(10.0, rel=1e-6) and s["max"] == pytest.approx(10.0, rel=1e-6)
+    assert s["unit"] == "%"
+    refused = run("ape", tmp_path / "gt.tum", tmp_path / "est.tum", "-r", "point_distance_error_ratio")
+    assert refused.exit_code == 2 and "--pose-relation" in refused.stderr
