@@ -102,6 +102,15 @@ def classify(path: Path) -> str:
     raise LogError("not a ROS log: unknown file signature (expected rosbag2, MCAP or ROS 1 bag)", path=path)
 
 
+def recording_of(path: Path) -> Path:
+    """The recording a log path names, resolved: the rosbag2 folder for its metadata.yaml or for a
+    storage file in it, else the path itself (so that two spellings of one log compare equal)."""
+    p = Path(path).resolve()
+    if p.is_file() and (p.name == "metadata.yaml" or (p.parent / "metadata.yaml").is_file()):
+        return p.parent
+    return p
+
+
 def expand_logs(paths: list[Path]) -> tuple[list[Path], list[str]]:
     """The logs named by ``paths``: a folder of logs stands for the logs in it; with several paths (a
     shell glob), files that are not logs are left out with a note. One path that is not a log is an

@@ -124,11 +124,14 @@ def plan(
     configuration and how the log is read (options, roles): a rerun that differs in any resumes nothing."""
     from ddr_replay.batch import log_identity
     from ddr_replay.logs import ReadOptions
+    from ddr_replay.logs.detect import recording_of
 
     base_key = dataclasses.asdict(dataclasses.replace(base, source=""))
     reading = [repr(options or ReadOptions()), sorted((roles or {}).items())]
     return [
-        SweepTask(task_id(log_identity(log), point, base_key, reading), str(log), point, base, options, roles)
+        SweepTask(
+            task_id(log_identity(recording_of(log)), point, base_key, reading), str(log), point, base, options, roles
+        )
         for log in logs
         for point in grid.points
     ]

@@ -28,6 +28,7 @@ from ddr_replay.batch.pool import TaskPool
 from ddr_replay.batch.tuning import best, changes_of, default_params, parse_params, search
 from ddr_replay.errors import OutputError, UsageError
 from ddr_replay.estimation.tuning import NEEDS_TRUTH, OBJECTIVES
+from ddr_replay.logs.detect import recording_of
 from ddr_replay.outputs import atomic_path, is_ours, output_dir
 from ddr_replay.pipeline.trials import LogInputs, MeasureTask, measure_many
 
@@ -106,8 +107,8 @@ def tune(
     paths, notes = expand_logs([Path(p) for p in logs])
     held, held_notes = expand_logs([Path(p) for p in holdout]) if holdout else ([], [])
     notes += held_notes
-    train_set = {_recording(p) for p in paths}
-    if any(_recording(p) in train_set for p in held):
+    train_set = {recording_of(p) for p in paths}
+    if any(recording_of(p) in train_set for p in held):
         raise UsageError("`holdout`: a hold-out log is also a training log; hold-out logs are never used to choose")
     base_cfg = _base_config(ekf_config, ekf_preset, paths[0], options)
     native = to_native(base_cfg)
@@ -140,7 +141,7 @@ def tune(
     store_path = out / "tasks.jsonl"
     # what decides a trial's value, reading and fusing included: a rerun that differs in any resumes nothing
     key = task_id(
-        [log_identity(p) for p in paths],  # the files as they are: a log replaced in place resumes nothing
+        [log_identity(recording_of(p)) for p in paths],  # the files as they are: a log replaced resumes nothing
         native,
         [dataclasses.astuple(p) for p in space],
         objective,
@@ -240,14 +241,6 @@ def tune(
         result["repeat"] = f"ddr-replay run LOG --ekf-config {out / 'tuned_native.yaml'}{inputs.run_flags()}"
         result.update(_write(out, base_cfg, tuned_cfg, survey, result, records, space))
     return result
-
-
-def _recording(path) -> str:
-    """The recording a log path names: a rosbag2 folder for its metadata.yaml or a storage file in it."""
-    p = Path(path).resolve()
-    if p.is_file() and (p.name == "metadata.yaml" or (p.parent / "metadata.yaml").is_file()):
-        p = p.parent
-    return str(p)
 
 
 def _row_id(key: str, log, point: dict) -> str:

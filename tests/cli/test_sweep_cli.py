@@ -121,3 +121,21 @@ def test_a_grid_fault_names_sensors_as_ekf_fault_does(tmp_path):
     grid.write_text("points:\n  - {fault: 'auto1:drop:20-35'}\n")
     bad = run("sweep", "sample_logs/create3_fbl_rugged", "--grid", grid, "-o", tmp_path / "b", "--workers", 1)
     assert bad.exit_code == 2 and "no fused sensor 'auto1'" in bad.stderr and not (tmp_path / "b").exists()
+
+
+def test_a_log_named_by_its_metadata_is_identified_by_its_storage(tmp_path):
+    # given as LOG/metadata.yaml, the identity was metadata.yaml's alone: a storage replaced beside it resumed
+    import os
+    import shutil
+
+    log = tmp_path / "log"
+    shutil.copytree("sample_logs/create3_fbl_rugged", log)
+    grid = tmp_path / "g.yaml"
+    grid.write_text("grid:\n  ekf.process_noise.vx: [0.01]\n")
+    out = tmp_path / "sw"
+    assert run("-q", "sweep", log / "metadata.yaml", "--grid", grid, "-o", out, "--workers", 1).exit_code == 0
+    storage = next(log.glob("*.mcap"))
+    st = storage.stat()
+    os.utime(storage, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    replaced = run("sweep", log / "metadata.yaml", "--grid", grid, "-o", out, "--workers", 1)
+    assert replaced.exit_code == 2 and "holds another sweep" in replaced.stderr
