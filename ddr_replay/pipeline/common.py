@@ -17,6 +17,14 @@ def log_roles(log: Log, *, profile: str | None = "create3", roles: dict[str, str
     return detect_roles(types, profile=profile, overrides=roles)
 
 
+def reading_key(options, roles: dict[str, str] | None) -> list:
+    """How a log is read, as a resume key holds it: the reading options (defaults when None) and the
+    role overrides, in a stable order (sweep's task ids and tune's trials both)."""
+    from ddr_replay.logs import ReadOptions
+
+    return [repr(options or ReadOptions()), sorted((roles or {}).items())]
+
+
 def parse_static_tf(text: str) -> tuple[str, str, np.ndarray, np.ndarray]:
     """``"PARENT CHILD X Y Z ROLL PITCH YAW"`` (metres, radians), as tf2's static_transform_publisher."""
     from ddr_replay import geometry

@@ -123,11 +123,11 @@ def plan(
     """Every (log, point) task; ids depend on the log (its files as they are now), the point, the base
     configuration and how the log is read (options, roles): a rerun that differs in any resumes nothing."""
     from ddr_replay.batch import log_identity
-    from ddr_replay.logs import ReadOptions
     from ddr_replay.logs.detect import recording_of
+    from ddr_replay.pipeline.common import reading_key
 
     base_key = dataclasses.asdict(dataclasses.replace(base, source=""))
-    reading = [repr(options or ReadOptions()), sorted((roles or {}).items())]
+    reading = reading_key(options, roles)
     return [
         SweepTask(
             task_id(log_identity(recording_of(log)), point, base_key, reading), str(log), point, base, options, roles

@@ -92,17 +92,9 @@ class LogInputs:
         """A stable text of everything here (the resume key of tune, the worker's cache key)."""
         import json
 
-        from ddr_replay.logs import ReadOptions
+        from ddr_replay.pipeline.common import reading_key
 
-        return json.dumps(
-            [
-                repr(self.options or ReadOptions()),
-                sorted((self.roles or {}).items()),
-                self.truth,
-                list(self.static_tfs),
-                self.scan_odom,
-            ]
-        )
+        return json.dumps([*reading_key(self.options, self.roles), self.truth, list(self.static_tfs), self.scan_odom])
 
 
 @dataclass
