@@ -24,8 +24,9 @@ def yaw(q: np.ndarray) -> np.ndarray:
     which is no rotation at all (an unset orientation), not yaw 0."""
     q = np.asarray(q, dtype=float)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.arctan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
-    return np.where(w * w + x * x + y * y + z * z > 1e-24, out, np.nan)[()]  # [()]: a scalar for one
+    ww_xx, yy_zz = w * w + x * x, y * y + z * z
+    out = np.arctan2(2.0 * (w * z + x * y), ww_xx - yy_zz)
+    return np.where(ww_xx + yy_zz > 1e-24, out, np.nan)[()]  # [()]: a scalar for one
 
 
 def from_rpy(roll: float | np.ndarray, pitch: float | np.ndarray, yaw_: float | np.ndarray) -> np.ndarray:

@@ -225,35 +225,36 @@ def state_stream(
     if topic is None:
         raise UsageError(f"`state` {source}: the log has no {source} topic (set it with `roles` {source}=TOPIC)")
     series = log.read(topic)
-    if isinstance(series, rec.OdometrySamples | rec.PoseSamples):
-        # a pose without a rotation (an all-zero quaternion: yaw NaN) is no state to control from
-        keep = np.isfinite(series.yaw_rad) & np.all(np.isfinite(series.position[:, :2]), axis=1)
-        if not keep.any():
-            raise UsageError(f"`state` {source}: {topic} has no finite poses (all-zero quaternions?)")
-        if not keep.all():
-            series = series.select(np.flatnonzero(keep))
+    if not isinstance(series, rec.OdometrySamples | rec.PoseSamples):
+        raise UsageError(f"`state` {source}: {topic} is {series.msgtype}; give an Odometry or pose topic")
+    theta = series.yaw_rad  # (computed from the quaternions at each access: once here)
+    # a pose without a rotation (an all-zero quaternion: yaw NaN) is no state to control from
+    keep = np.isfinite(theta) & np.all(np.isfinite(series.position[:, :2]), axis=1)
+    if not keep.any():
+        raise UsageError(f"`state` {source}: {topic} has no finite poses (all-zero quaternions?)")
+    if not keep.all():
+        rows = np.flatnonzero(keep)
+        series, theta = series.select(rows), theta[rows]
     if isinstance(series, rec.OdometrySamples):
         return rec.StateSamples(
             source=topic,
             t_ns=series.t_ns,
             x=series.position[:, 0],
             y=series.position[:, 1],
-            theta=series.yaw_rad,
+            theta=theta,
             v=series.linear_velocity[:, 0],
             omega=series.angular_velocity[:, 2],
         ), None
-    if isinstance(series, rec.PoseSamples):
-        t = (series.t_ns - series.t_ns[0]) / 1e9
-        yaw = np.unwrap(series.yaw_rad)
-        vx = np.gradient(series.position[:, 0], t)
-        vy = np.gradient(series.position[:, 1], t)
-        return rec.StateSamples(
-            source=f"{topic} (velocities by differences)",
-            t_ns=series.t_ns,
-            x=series.position[:, 0],
-            y=series.position[:, 1],
-            theta=series.yaw_rad,
-            v=np.cos(yaw) * vx + np.sin(yaw) * vy,
-            omega=np.gradient(yaw, t),
-        ), None
-    raise UsageError(f"`state` {source}: {topic} is {series.msgtype}; give an Odometry or pose topic")
+    t = (series.t_ns - series.t_ns[0]) / 1e9  # a pose topic: velocities by finite differences
+    yaw = np.unwrap(theta)
+    vx = np.gradient(series.position[:, 0], t)
+    vy = np.gradient(series.position[:, 1], t)
+    return rec.StateSamples(
+        source=f"{topic} (velocities by differences)",
+        t_ns=series.t_ns,
+        x=series.position[:, 0],
+        y=series.position[:, 1],
+        theta=theta,
+        v=np.cos(yaw) * vx + np.sin(yaw) * vy,
+        omega=np.gradient(yaw, t),
+    ), None

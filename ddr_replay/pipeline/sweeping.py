@@ -312,7 +312,7 @@ def ranked(pairs: list[tuple[dict, dict]], rank: str) -> list[dict]:
         value = row.get(rank)
         if row.get("error"):
             entry["failed"] += 1
-        elif value is None or not math.isfinite(value):
+        elif not _finite(value):
             entry["unmeasured"] += 1
         else:
             entry["values"].append(value)

@@ -49,6 +49,11 @@ def _damaged(path: Path, err: Exception | str) -> LogDamagedError:
 _MALFORMED = "(typeof(timestamp) != 'integer')"
 
 
+def _well_typed(timestamp, data) -> bool:
+    """A messages row as rosbag2 writes it: an integer timestamp, a blob of data."""
+    return type(timestamp) is int and type(data) is bytes
+
+
 def _malformed(path: Path, n: int | None = None) -> LogDamagedError:
     many = f"{n} messages" if n else "messages"
     return _damaged(path, f"{many} whose timestamp is not an integer or whose data is not a blob")
@@ -163,7 +168,7 @@ class Sqlite3Storage:
         if not rows:
             return RawMessages.empty()
         k, t, data = zip(*rows, strict=True)
-        bad = sum(type(v) is not int or type(d) is not bytes for v, d in zip(t, data, strict=True))
+        bad = sum(not _well_typed(v, d) for v, d in zip(t, data, strict=True))
         if bad:
             raise _malformed(self.path, bad)
         return sort_by_time(list(k), list(t), list(data))
@@ -258,7 +263,7 @@ def salvage_sqlite3(path: Path) -> MemoryStorage:
         malformed = 0
         try:
             for key, t, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
-                if type(t) is not int or type(data) is not bytes:
+                if not _well_typed(t, data):
                     malformed += 1
                     continue
                 messages.append((key, t, data))
